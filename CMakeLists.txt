@@ -1,0 +1,92 @@
+cmake_minimum_required(VERSION 3.18)
+
+# The version lives in include/cobotsafe/version.hpp only.
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/include/cobotsafe/version.hpp" _version_line
+     REGEX "^#define COBOTSAFE_VERSION ")
+string(REGEX REPLACE ".*\"([0-9.]+)\".*" "\\1" COBOTSAFE_VERSION "${_version_line}")
+project(cobotsafe VERSION ${COBOTSAFE_VERSION} LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(COBOTSAFE_BUILD_TESTS "Build the GoogleTest suite" OFF)
+option(COBOTSAFE_BUILD_BENCHMARKS "Build the C++ benchmark" OFF)
+option(COBOTSAFE_BUILD_EXAMPLES "Build the C++ example" OFF)
+option(COBOTSAFE_BUILD_PYTHON "Build the nanobind extension" OFF)
+option(COBOTSAFE_NATIVE "Optimise for this machine's CPU (-march=native); not portable" OFF)
+
+add_library(cobotsafe
+  src/core/kernel.cpp
+  src/core/segment.cpp
+  src/core/validate.cpp)
+add_library(cobotsafe::cobotsafe ALIAS cobotsafe)
+target_include_directories(cobotsafe PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:include>)
+target_compile_features(cobotsafe PUBLIC cxx_std_17)
+set_target_properties(cobotsafe PROPERTIES POSITION_INDEPENDENT_CODE ON)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(cobotsafe PRIVATE -Wall -Wextra -Wpedantic -fno-math-errno)
+  if(COBOTSAFE_NATIVE)
+    target_compile_options(cobotsafe PRIVATE -march=native)
+  endif()
+endif()
+
+if(COBOTSAFE_BUILD_PYTHON)
+  find_package(Python 3.9 COMPONENTS Interpreter Development.Module REQUIRED)
+  find_package(nanobind CONFIG REQUIRED)
+  nanobind_add_module(_core NB_STATIC bindings/core.cpp)
+  target_link_libraries(_core PRIVATE cobotsafe)
+  install(TARGETS _core LIBRARY DESTINATION cobotsafe)
+endif()
+
+if(COBOTSAFE_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_executable(cobotsafe_tests
+    tests/cpp/test_kernel.cpp
+    tests/cpp/test_vectors.cpp
+    tests/cpp/test_validation.cpp
+    tests/cpp/test_allocation.cpp)
+  target_include_directories(cobotsafe_tests PRIVATE tests/cpp src/core)
+  target_link_libraries(cobotsafe_tests PRIVATE cobotsafe GTest::gtest GTest::gtest_main)
+  target_compile_definitions(cobotsafe_tests PRIVATE
+    COBOTSAFE_TESTVECTORS="${CMAKE_CURRENT_SOURCE_DIR}/../shared/testvectors/kernel.json")
+  include(GoogleTest)
+  gtest_discover_tests(cobotsafe_tests)
+endif()
+
+if(COBOTSAFE_BUILD_BENCHMARKS)
+  add_executable(cobotsafe_bench benchmarks/bench_kernel.cpp)
+  target_link_libraries(cobotsafe_bench PRIVATE cobotsafe)
+  if(COBOTSAFE_NATIVE)
+    target_compile_options(cobotsafe_bench PRIVATE -march=native)
+  endif()
+endif()
+
+if(COBOTSAFE_BUILD_EXAMPLES)
+  add_executable(cobotsafe_example examples/minimal.cpp)
+  target_link_libraries(cobotsafe_example PRIVATE cobotsafe)
+endif()
+
+# Install headers, library and a CMake package so that find_package(cobotsafe) works.
+if(NOT SKBUILD)
+  include(GNUInstallDirs)
+  include(CMakePackageConfigHelpers)
+  install(TARGETS cobotsafe EXPORT cobotsafeTargets
+    ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+    LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+  install(DIRECTORY include/cobotsafe DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(EXPORT cobotsafeTargets NAMESPACE cobotsafe:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/cobotsafe)
+  write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/cobotsafeConfigVersion.cmake
+    COMPATIBILITY SameMinorVersion)
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/cobotsafeConfig.cmake
+    "include(\"\${CMAKE_CURRENT_LIST_DIR}/cobotsafeTargets.cmake\")\n")
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/cobotsafeConfig.cmake
+    ${CMAKE_CURRENT_BINARY_DIR}/cobotsafeConfigVersion.cmake
+    DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/cobotsafe)
+endif()

@@ -1,0 +1,60 @@
+# cobotsafe: `make demo` and `make test` each do all set-up on a fresh machine.
+SHELL := /bin/bash
+PYTHON ?= python3.11
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+BUILD := build/cpp
+JOBS ?= $(shell nproc)
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+# Debian packages the C++ tests need (GoogleTest, a JSON reader for the shared test vectors).
+APT_PACKAGES := cmake ninja-build g++ googletest libgtest-dev nlohmann-json3-dev
+
+.PHONY: all demo test test-cpp test-python test-long examples bench system-deps python clean
+
+all: python cpp
+
+system-deps:
+	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then echo "installing Debian packages:$$missing"; \
+	  $(SUDO) apt-get update -q && $(SUDO) apt-get install -y -q $$missing; fi
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+
+# The package with its extension, and the extras tests and tools need (listed in pyproject.toml).
+python: $(PY)
+	$(PIP) install -q ".[test,tools]"
+
+cpp: system-deps
+	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release \
+	  -DCOBOTSAFE_BUILD_TESTS=ON -DCOBOTSAFE_BUILD_EXAMPLES=ON -DCOBOTSAFE_BUILD_BENCHMARKS=ON >/dev/null
+	cmake --build $(BUILD) -j $(JOBS)
+
+test-cpp: cpp
+	$(BUILD)/cobotsafe_tests --gtest_brief=1
+
+test-python: python
+	$(PY) -m pytest -q
+
+examples: cpp python
+	$(BUILD)/cobotsafe_example
+	$(PY) examples/minimal.py
+
+test: test-cpp test-python examples
+
+# Long randomized runs (millions of cases): make test-long CASES=1000000
+CASES ?= 200000
+test-long: cpp python
+	COBOTSAFE_CASES=$(CASES) $(BUILD)/cobotsafe_tests --gtest_brief=1
+	$(PY) -m pytest -q --runslow --cases $(CASES)
+
+demo: python
+	$(VENV)/bin/cobotsafe demo
+
+bench: cpp python
+	$(PY) benchmarks/run_all.py
+
+clean:
+	rm -rf build _skbuild

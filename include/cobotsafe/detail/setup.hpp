@@ -1,0 +1,53 @@
+// Per-call precomputed data the kernel keeps in its workspace. Not part of the stable API.
+#pragma once
+
+#include <cstddef>
+
+namespace cobotsafe::detail {
+
+// Quantities of one segment that do not depend on the human point (docs/design.md §3).
+// Symmetric 3x3 matrices are packed as {xx, yy, zz, xy, xz, yz}.
+struct SegmentSetup {
+    double a[3];        // [m]    axis start
+    double rba[3];      // [m]    b - a
+    double va[3];       // [m/s]  velocity of a
+    double dv[3];       // [m/s]  vb - va
+    double rba2;        // [m^2]  |b - a|^2
+    double l1_const;    // [m^2/s] s-coefficient of L(s) not depending on the point: -va.rba + max(0, -dv.rba)
+    double l_slack;     // [m^2/s] |dv.rba|: how far the affine L(s) may exceed the true one (rigidity residual)
+    double radius;      // [m]
+    double vmax;        // [m/s]  max(|va|, |vb|) = max over the segment of |v_s| (norm of an affine map)
+    double vmax_s;      // [-]    where that maximum is attained (0 or 1)
+    double center[3];   // [m]    midpoint of the axis
+    double half_length; // [m]
+    // Q(s) = q0 + q1 s + q2 s^2 with q_j = r^T P_j r + g_j . r + k_j, r = point - a  [m^2/kg]
+    double P[3][6];     // [1/kg]
+    double g[3][3];     // [m/kg]
+    double k[3];        // [m^2/kg]
+    double nu;          // [m/kg] |M6 z|, z = [r_ba; -r_ba]: mass-block rigidity residual (0 when rigid)
+    double eps;         // [m/sqrt(kg)] sqrt(sqrt(2)|r_ba| nu) >= sqrt(z^T M6 z): bound on |sqrt(Q~) - sqrt(Q)|
+    double mu;          // [1/kg] certified lower bound of lambda_min(M(s)) over s in [0,1]
+    double sqrt_mu;     // [1/sqrt(kg)]
+};
+
+// A run of consecutive human points with a bounding sphere, for pruning whole runs at once.
+struct PointBlock {
+    std::size_t begin, end;  // [-] point indices [begin, end)
+    double center[3];        // [m]
+    double radius;           // [m]
+    double c_min;            // [sqrt(N*m)]
+    double c_max;            // [sqrt(N*m)]
+    double h_min;            // [1/kg]
+};
+
+// Best pair found so far for one segment.
+struct SegmentBest {
+    double delta;     // [-]
+    int point;        // [-]
+    double s;         // [-]
+    bool full_speed;  // the rule bounds |v_s| (pure PFL) rather than the approach speed
+};
+
+constexpr std::size_t block_size = 32;  // points per pruning block
+
+}  // namespace cobotsafe::detail

@@ -1,0 +1,45 @@
+// The hot call and its input validation.
+#pragma once
+
+#include <string>
+
+#include "cobotsafe/types.hpp"
+#include "cobotsafe/workspace.hpp"
+
+namespace cobotsafe {
+
+// Largest delta in [0,1] such that delta * qdot_n satisfies params.criterion for every point of every
+// segment and every human point. Validates all input first; on invalid input returns the error status
+// with result.delta = 0. Never allocates, never throws.
+Status scale(const SegmentsView& segments, const HumanView& human, const Parameters& params,
+             Workspace& workspace, Result& result) noexcept;
+
+// What went wrong, for messages: which quantity, at which index, with which value, and what was expected.
+struct InputIssue {
+    Status status = Status::ok;
+    const char* quantity = "";  // e.g. "radius", "maa", "points"
+    long index = -1;            // first offending segment or point, -1 for a parameter
+    double value = 0.0;         // the offending value (for matrices: the smallest eigenvalue or residual)
+    double limit = 0.0;         // the bound it violated
+};
+
+// The checks scale() runs, one source of truth for both the status path and the throwing path.
+InputIssue check_segments(const SegmentsView& segments) noexcept;
+InputIssue check_human(const HumanView& human) noexcept;
+InputIssue check_parameters(const Parameters& params) noexcept;
+
+// Human-readable sentence for an issue; names quantity, index, value and expectation.
+std::string describe(const InputIssue& issue);
+const char* status_name(Status status) noexcept;
+
+// Throwing variants for bindings and setup code: std::invalid_argument with describe()'s message.
+void validate_segments(const SegmentsView& segments);
+void validate_human(const HumanView& human);
+void validate_parameters(const Parameters& params);
+
+// Tolerances of the checks (relative, dimensionless); see docs/design.md §7.
+constexpr double symmetry_tolerance = 1e-9;  // |m_ij - m_ji| <= tol * max|m|
+constexpr double psd_tolerance = 1e-9;       // lambda_min >= -tol * trace
+constexpr double rigidity_tolerance = 1e-6;  // |r_ba.(vb - va)| <= tol * |r_ba| (|va| + |vb|), same for M
+
+}  // namespace cobotsafe

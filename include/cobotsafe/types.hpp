@@ -1,0 +1,97 @@
+// Plain input, parameter and output types of the scaling kernel.
+// All quantities are SI and expressed in one world frame; units stand beside each field.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+
+namespace cobotsafe {
+
+// Which safety rule the kernel enforces (docs/design.md §2).
+enum class Criterion : int {
+    mixed = 0,  // paper eq. (3): delta*v <= d/T_s + c*sqrt(m_R^-1 + m_H^-1), pure PFL below d_min
+    ssm = 1,    // speed and separation monitoring: delta*v <= d/T_s
+    pfl = 2,    // sensorless power and force limiting: delta*|v_s| <= c_min*sqrt(m_R^-1 + m_H^-1)
+};
+
+// How the per-pair problem is solved (docs/design.md §4, §5).
+enum class Solver : int {
+    exact = 0,  // global optimum of the quasi-convex ratio (ERRATA §6)
+    paper = 1,  // Algorithm 1 of the paper, errata fixed, verified before it is returned
+};
+
+// Result of a call. Every value other than ok means delta = 0 (protective stop).
+enum class Status : int {
+    ok = 0,
+    error_null_pointer = -100,         // a required array pointer is null
+    error_capacity = -101,             // more segments or points than the workspace holds
+    error_non_finite = -102,           // NaN or inf in an input array or parameter
+    error_negative_radius = -103,      // radius < 0
+    error_negative_c = -104,           // c < 0
+    error_negative_inv_human_mass = -105,  // inv_human_mass < 0
+    error_stop_time = -106,            // stop_time <= 0
+    error_min_distance = -107,         // min_distance < 0
+    error_not_symmetric = -108,        // maa or mbb not symmetric
+    error_not_psd = -109,              // maa, mbb or [[maa, mab], [mab^T, mbb]] not positive semi-definite
+    error_not_rigid = -110,            // endpoint velocities or mass blocks violate rigidity
+    error_unknown_criterion = -111,    // criterion outside the enum
+    error_unknown_solver = -112,       // solver outside the enum
+    error_iterations = -113,           // paper_max_iterations outside [1, max_paper_iterations]
+};
+
+// Largest k_max accepted for Algorithm 1; also the size of the iteration histogram minus one.
+constexpr int max_paper_iterations = 64;
+
+// Link segments, structure of arrays as NumPy lays out C-contiguous (L,3) and (L,3,3) arrays.
+// Segment k is a capsule whose axis runs from a[k] to b[k]; both points are fixed on one rigid body.
+struct SegmentsView {
+    std::size_t count = 0;           // L, number of segments
+    const double* a = nullptr;       // [m]    (L,3) axis start
+    const double* b = nullptr;       // [m]    (L,3) axis end (a == b: a sphere)
+    const double* va = nullptr;      // [m/s]  (L,3) J_a * qdot_n, velocity of a under the nominal joint velocity
+    const double* vb = nullptr;      // [m/s]  (L,3) J_b * qdot_n
+    const double* maa = nullptr;     // [1/kg] (L,3,3) J_a B^-1 J_a^T, row-major
+    const double* mab = nullptr;     // [1/kg] (L,3,3) J_a B^-1 J_b^T
+    const double* mbb = nullptr;     // [1/kg] (L,3,3) J_b B^-1 J_b^T
+    const double* radius = nullptr;  // [m]    (L) capsule radius >= 0; nullptr means 0 for every segment
+};
+
+// Labelled human point cloud.
+struct HumanView {
+    std::size_t count = 0;                   // N, number of points
+    const double* points = nullptr;          // [m]       (N,3) positions
+    const double* c = nullptr;               // [sqrt(N*m)] (N) F_max/sqrt(k) of each point's body region, >= 0
+    const double* inv_human_mass = nullptr;  // [1/kg]    (N) 1/m_H >= 0; nullptr means 0 (clamped, quasi-static)
+};
+
+struct Parameters {
+    double stop_time = 0.5;                 // [s] T_s > 0, robot stopping time
+    double min_distance = 0.05;             // [m] d_min >= 0: closer pairs follow pure PFL (paper eq. 5), mixed only
+    Criterion criterion = Criterion::mixed;
+    Solver solver = Solver::exact;
+    int paper_max_iterations = 10;          // [-] k_max of Algorithm 1, 1..max_paper_iterations
+    bool prune = true;                      // skip pairs whose certified lower bound cannot limit (exact solver)
+    bool per_point = false;                 // also compute the delta of every human point (slower)
+};
+
+// The pair that sets delta.
+struct LimitingPair {
+    int segment = -1;             // [-] segment index, -1 when nothing limits
+    int point = -1;               // [-] human point index, -1 when nothing limits
+    double s = 0.0;               // [-] position along the axis, 0 at a, 1 at b
+    double distance = 0.0;        // [m] distance from the point to the capsule surface at s (negative: inside)
+    double approach_speed = 0.0;  // [m/s] nominal speed of the axis point at s toward the human point
+                                  //       (pfl and pure-PFL pairs: the full speed |v_s|)
+    double c = 0.0;               // [sqrt(N*m)] c of the limiting point's body region
+};
+
+struct Result {
+    Status status = Status::ok;
+    double delta = 0.0;           // [-] largest safe scaling of the nominal joint velocity, in [0, 1]
+    LimitingPair limiting;
+    int paper_iterations = 0;     // [-] most Algorithm 1 iterations any pair needed (paper solver)
+    std::size_t pairs_solved = 0;     // [-] pairs handed to a per-pair solver (the rest were pruned)
+    std::size_t paper_fallbacks = 0;  // [-] pairs where Algorithm 1's delta failed verification
+};
+
+}  // namespace cobotsafe

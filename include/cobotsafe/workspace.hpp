@@ -1,0 +1,46 @@
+// Reusable per-caller memory of the kernel: allocated once, never during scale().
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "cobotsafe/detail/setup.hpp"
+#include "cobotsafe/types.hpp"
+
+namespace cobotsafe {
+
+class Workspace {
+public:
+    // Holds up to max_segments segments and max_points human points; this is the only allocation.
+    Workspace(std::size_t max_segments, std::size_t max_points);
+
+    std::size_t max_segments() const noexcept { return max_segments_; }
+    std::size_t max_points() const noexcept { return max_points_; }
+
+    // After scale(): delta of each segment (count of the last call), capped at 1.
+    const double* segment_delta() const noexcept { return segment_delta_.data(); }
+    // After scale() with Parameters::per_point: delta of each human point, capped at 1.
+    const double* point_delta() const noexcept { return point_delta_.data(); }
+    // After scale() with Solver::paper: number of pairs that needed k iterations, k = 1..k_max;
+    // entry k_max + 1 counts pairs that hit the cap without converging. Entry 0 is unused.
+    const std::array<std::uint64_t, max_paper_iterations + 2>& paper_iteration_histogram() const noexcept {
+        return histogram_;
+    }
+
+private:
+    friend struct KernelAccess;
+
+    std::size_t max_segments_;
+    std::size_t max_points_;
+    std::vector<detail::SegmentSetup> setup_;
+    std::vector<detail::SegmentBest> best_;
+    std::vector<double> segment_delta_;
+    std::vector<double> point_delta_;
+    std::vector<detail::PointBlock> blocks_;
+    std::vector<double> block_bound_;
+    std::array<std::uint64_t, max_paper_iterations + 2> histogram_{};
+};
+
+}  // namespace cobotsafe

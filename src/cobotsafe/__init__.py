@@ -1,0 +1,10 @@
+"""cobotsafe: the largest safe speed scaling for a robot near people (combined SSM + PFL, ISO/TS 15066).
+
+The pipeline runs one way: robot state -> segment kinematics (:class:`Segments`) -> kernel
+(:func:`scale`, with the labelled human cloud) -> delta and the limiting pair -> trajectory scaling.
+"""
+
+from ._core import version as __version__
+from .kernel import CRITERIA, SOLVERS, ScaleResult, Segments, scale
+
+__all__ = ["CRITERIA", "SOLVERS", "ScaleResult", "Segments", "scale", "__version__"]

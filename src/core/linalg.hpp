@@ -1,0 +1,168 @@
+// Small fixed-size linear algebra for the kernel: 3-vectors, packed symmetric 3x3 matrices,
+// eigenvalue bounds and a tolerant positive semi-definiteness test. Allocation-free.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+
+namespace cobotsafe::detail {
+
+inline double dot3(const double* x, const double* y) { return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]; }
+inline double norm3(const double* x) { return std::sqrt(dot3(x, x)); }
+inline void sub3(const double* x, const double* y, double* out) {
+    out[0] = x[0] - y[0];
+    out[1] = x[1] - y[1];
+    out[2] = x[2] - y[2];
+}
+
+// Row-major 3x3 times vector.
+inline void matvec3(const double* m, const double* x, double* out) {
+    out[0] = m[0] * x[0] + m[1] * x[1] + m[2] * x[2];
+    out[1] = m[3] * x[0] + m[4] * x[1] + m[5] * x[2];
+    out[2] = m[6] * x[0] + m[7] * x[1] + m[8] * x[2];
+}
+// Row-major 3x3 transposed times vector.
+inline void matTvec3(const double* m, const double* x, double* out) {
+    out[0] = m[0] * x[0] + m[3] * x[1] + m[6] * x[2];
+    out[1] = m[1] * x[0] + m[4] * x[1] + m[7] * x[2];
+    out[2] = m[2] * x[0] + m[5] * x[1] + m[8] * x[2];
+}
+
+// Packed symmetric 3x3: {xx, yy, zz, xy, xz, yz}.
+using Sym3 = double[6];
+
+// Symmetric part of a row-major 3x3, packed.
+inline void pack_sym(const double* m, double* out) {
+    out[0] = m[0];
+    out[1] = m[4];
+    out[2] = m[8];
+    out[3] = 0.5 * (m[1] + m[3]);
+    out[4] = 0.5 * (m[2] + m[6]);
+    out[5] = 0.5 * (m[5] + m[7]);
+}
+
+// x^T S x for packed symmetric S.
+inline double quad_form(const double* s, const double* x) {
+    return s[0] * x[0] * x[0] + s[1] * x[1] * x[1] + s[2] * x[2] * x[2] +
+           2.0 * (s[3] * x[0] * x[1] + s[4] * x[0] * x[2] + s[5] * x[1] * x[2]);
+}
+
+// Whether packed symmetric S - shift*I is positive semi-definite (LDL^T with exact zero handling).
+inline bool psd_after_shift(const double* s, double shift) {
+    const double a00 = s[0] - shift, a11 = s[1] - shift, a22 = s[2] - shift;
+    const double a01 = s[3], a02 = s[4], a12 = s[5];
+    if (a00 < 0.0) return false;
+    if (a00 == 0.0) {  // then the first row must vanish, and the 2x2 block must be PSD
+        if (a01 != 0.0 || a02 != 0.0) return false;
+        return a11 >= 0.0 && a22 >= 0.0 && a11 * a22 - a12 * a12 >= 0.0;
+    }
+    const double b11 = a11 - a01 * a01 / a00;
+    const double b12 = a12 - a01 * a02 / a00;
+    const double b22 = a22 - a02 * a02 / a00;
+    return b11 >= 0.0 && b22 >= 0.0 && b11 * b22 - b12 * b12 >= 0.0;
+}
+
+// Smallest eigenvalue of packed symmetric S by the trigonometric closed form (may be off by rounding).
+inline double lambda_min_estimate(const double* s) {
+    const double p1 = s[3] * s[3] + s[4] * s[4] + s[5] * s[5];
+    const double q = (s[0] + s[1] + s[2]) / 3.0;
+    if (p1 == 0.0) return std::min({s[0], s[1], s[2]});
+    const double d0 = s[0] - q, d1 = s[1] - q, d2 = s[2] - q;
+    const double p = std::sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1) / 6.0);
+    if (p == 0.0) return q;
+    const double b00 = d0 / p, b11 = d1 / p, b22 = d2 / p, b01 = s[3] / p, b02 = s[4] / p, b12 = s[5] / p;
+    const double det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02);
+    const double r = std::clamp(0.5 * det, -1.0, 1.0);
+    const double phi = std::acos(r) / 3.0;
+    return q + 2.0 * p * std::cos(phi + 2.0943951023931954923);  // 2*pi/3
+}
+
+// A certified lower bound of the smallest eigenvalue: the estimate, lowered until S - bound*I
+// passes the PSD test, so rounding in the closed form can only make the bound smaller.
+inline double lambda_min_lower_bound(const double* s) {
+    const double scale = std::abs(s[0]) + std::abs(s[1]) + std::abs(s[2]) + 1e-300;
+    double margin = 1e-12 * scale;
+    const double estimate = lambda_min_estimate(s);
+    for (int attempt = 0; attempt < 60; ++attempt) {
+        const double bound = estimate - margin;
+        if (psd_after_shift(s, bound)) return bound;
+        margin *= 4.0;
+    }
+    // The shift reached many times the matrix scale: a Gershgorin bound is always valid.
+    return std::min({s[0] - std::abs(s[3]) - std::abs(s[4]), s[1] - std::abs(s[3]) - std::abs(s[5]),
+                     s[2] - std::abs(s[4]) - std::abs(s[5])});
+}
+
+// Tolerant PSD test of a symmetric n x n matrix (n <= 6, row-major, modified in place):
+// Cholesky with diagonal pivoting; a pivot below -tol fails, a remainder whose entries are all
+// within tol passes. Returns the most negative pivot seen (>= -tol when PSD within tolerance).
+inline bool psd_within(double* m, int n, double tol, double* worst_pivot) {
+    int order[6];
+    for (int i = 0; i < n; ++i) order[i] = i;
+    *worst_pivot = 0.0;
+    for (int k = 0; k < n; ++k) {
+        int best = k;
+        for (int j = k + 1; j < n; ++j)
+            if (m[order[j] * n + order[j]] > m[order[best] * n + order[best]]) best = j;
+        std::swap(order[k], order[best]);
+        const int pk = order[k];
+        const double pivot = m[pk * n + pk];
+        if (pivot <= tol) {
+            // Remaining block: every diagonal is <= tol. It is PSD within tolerance only if it is small.
+            for (int i = k; i < n; ++i)
+                for (int j = k; j < n; ++j) {
+                    const double v = m[order[i] * n + order[j]];
+                    if (i == j) *worst_pivot = std::min(*worst_pivot, v);
+                    if (std::abs(v) > tol) {
+                        if (i != j) *worst_pivot = std::min(*worst_pivot, -std::abs(v));
+                        return false;
+                    }
+                }
+            return true;
+        }
+        for (int i = k + 1; i < n; ++i) {
+            const int pi = order[i];
+            const double f = m[pi * n + pk] / pivot;
+            for (int j = k + 1; j < n; ++j) {
+                const int pj = order[j];
+                m[pi * n + pj] -= f * m[pk * n + pj];
+            }
+        }
+    }
+    return true;
+}
+
+// Eigenvalues of a symmetric n x n matrix (n <= 6, row-major copy) by cyclic Jacobi; for messages only.
+inline double jacobi_lambda_min(const double* in, int n) {
+    double a[36];
+    for (int i = 0; i < n * n; ++i) a[i] = in[i];
+    for (int sweep = 0; sweep < 100; ++sweep) {
+        double off = 0.0;
+        for (int p = 0; p < n; ++p)
+            for (int q = p + 1; q < n; ++q) off += a[p * n + q] * a[p * n + q];
+        if (off < 1e-300) break;
+        for (int p = 0; p < n; ++p)
+            for (int q = p + 1; q < n; ++q) {
+                const double apq = a[p * n + q];
+                if (apq == 0.0) continue;
+                const double theta = (a[q * n + q] - a[p * n + p]) / (2.0 * apq);
+                const double t = (theta >= 0 ? 1.0 : -1.0) / (std::abs(theta) + std::sqrt(theta * theta + 1.0));
+                const double c = 1.0 / std::sqrt(t * t + 1.0), s = t * c;
+                for (int k = 0; k < n; ++k) {  // columns p, q
+                    const double akp = a[k * n + p], akq = a[k * n + q];
+                    a[k * n + p] = c * akp - s * akq;
+                    a[k * n + q] = s * akp + c * akq;
+                }
+                for (int k = 0; k < n; ++k) {  // rows p, q
+                    const double apk = a[p * n + k], aqk = a[q * n + k];
+                    a[p * n + k] = c * apk - s * aqk;
+                    a[q * n + k] = s * apk + c * aqk;
+                }
+            }
+    }
+    double lo = a[0];
+    for (int i = 1; i < n; ++i) lo = std::min(lo, a[i * n + i]);
+    return lo;
+}
+
+}  // namespace cobotsafe::detail

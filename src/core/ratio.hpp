@@ -1,0 +1,222 @@
+// The per-pair problem of the mixed and ssm criteria as a ratio R(s) = A(s) / L(s) over s in [0,1]
+// (docs/design.md §3-§4). A is convex where the point is outside the capsule, L is affine, so R is
+// pseudo-convex on {L > 0}: the sign change of phi = A'L - A L' is the global minimum.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "cobotsafe/detail/setup.hpp"
+#include "linalg.hpp"
+
+namespace cobotsafe::detail {
+
+constexpr double infinity = std::numeric_limits<double>::infinity();
+
+// Coefficients of one segment-point pair, all as functions of s.
+struct RatioProblem {
+    double d0, d1, d2;  // [m^2]      D^2(s) = |point - r_s|^2 = d0 + d1 s + d2 s^2
+    double l0, l1;      // [m^2/s]    L(s) = v_s.(point - r_s) <= l0 + l1 s (exact when rigid)
+    double q0, q1, q2;  // [m^2/kg]   Q(s) = beta^T B^-1 beta + D^2/m_H = q0 + q1 s + q2 s^2
+    double rho;         // [m]        capsule radius
+    double inv_T;       // [1/s]      1/T_s
+    double c;           // [sqrt(N*m)] 0 for ssm
+    double eps;         // [m/sqrt(kg)] mass-block rigidity slack (0 for exactly rigid blocks)
+};
+
+// A and its first two derivatives, and L, at s.
+struct RatioPoint {
+    double A, A1, A2, L;
+};
+
+inline RatioPoint evaluate(const RatioProblem& p, double s) {
+    RatioPoint out;
+    const double D2 = std::max(p.d0 + s * (p.d1 + s * p.d2), 0.0);
+    const double E1 = p.d1 + 2.0 * p.d2 * s;
+    double G = D2, G1 = E1, G2 = 2.0 * p.d2;
+    if (p.rho > 0.0) {
+        const double D = std::sqrt(D2);
+        if (D > 0.0) {
+            const double D1 = E1 / (2.0 * D);
+            const double Dss = (p.d2 - D1 * D1) / D;
+            G -= p.rho * D;
+            G1 -= p.rho * D1;
+            G2 -= p.rho * Dss;
+        }
+    }
+    out.A = G * p.inv_T;
+    out.A1 = G1 * p.inv_T;
+    out.A2 = G2 * p.inv_T;
+    if (p.c > 0.0) {
+        const double Q = std::max(p.q0 + s * (p.q1 + s * p.q2), 0.0);
+        const double S = std::sqrt(Q);
+        if (S > p.eps) {
+            const double S1 = (p.q1 + 2.0 * p.q2 * s) / (2.0 * S);
+            const double S2 = std::max((p.q2 - S1 * S1) / S, 0.0);
+            out.A += p.c * (S - p.eps);
+            out.A1 += p.c * S1;
+            out.A2 += p.c * S2;
+        }
+    }
+    out.L = p.l0 + p.l1 * s;
+    return out;
+}
+
+// Coefficients for the point `pt` against segment `seg`, with human inverse mass h [1/kg].
+inline RatioProblem make_problem(const SegmentSetup& seg, const double* pt, double c, double h, double inv_T) {
+    RatioProblem p;
+    double r[3];
+    sub3(pt, seg.a, r);
+    p.d0 = dot3(r, r);
+    p.d1 = -2.0 * dot3(r, seg.rba);
+    p.d2 = seg.rba2;
+    p.l0 = dot3(seg.va, r);
+    p.l1 = dot3(seg.dv, r) + seg.l1_const;
+    const double mono[6] = {r[0] * r[0], r[1] * r[1], r[2] * r[2], 2.0 * r[0] * r[1], 2.0 * r[0] * r[2],
+                            2.0 * r[1] * r[2]};
+    double q[3];
+    for (int j = 0; j < 3; ++j) {
+        const double* P = seg.P[j];
+        q[j] = P[0] * mono[0] + P[1] * mono[1] + P[2] * mono[2] + P[3] * mono[3] + P[4] * mono[4] + P[5] * mono[5] +
+               dot3(seg.g[j], r) + seg.k[j];
+    }
+    p.q0 = q[0] + h * p.d0;
+    p.q1 = q[1] + h * p.d1;
+    p.q2 = q[2] + h * p.d2;
+    p.rho = seg.radius;
+    p.inv_T = inv_T;
+    p.c = c;
+    // Q = Q~ + 2 s^2 (M6 z).x~ + s^4 z^T M6 z (x = x~ + s^2 z, docs/design.md §3.2), so |Q - Q~| <= eta and,
+    // where Q~ >= eta, sqrt(Q) >= sqrt(Q~) - eta/sqrt(Q~_min): a rounding-level slack for real data.
+    p.eps = 0.0;
+    if (seg.nu > 0.0) {
+        const double eta = seg.nu * (2.0 * std::sqrt(p.d0 + p.d2) + std::sqrt(2.0 * p.d2));
+        double q_min = std::min(p.q0, p.q0 + p.q1 + p.q2);
+        if (p.q2 > 0.0) {
+            const double s = -p.q1 / (2.0 * p.q2);
+            if (s > 0.0 && s < 1.0) q_min = std::min(q_min, p.q0 + s * (p.q1 + s * p.q2));
+        }
+        p.eps = (q_min > eta) ? std::min(seg.eps, eta / std::sqrt(q_min)) : seg.eps;
+    }
+    return p;
+}
+
+// The part of [0,1] where L > 0, as [lo, hi]; false when empty.
+inline bool positive_interval(double l0, double l1, double* lo, double* hi) {
+    if (l1 == 0.0) {
+        *lo = 0.0;
+        *hi = 1.0;
+        return l0 > 0.0;
+    }
+    const double root = -l0 / l1;
+    if (l1 > 0.0) {
+        if (!(root < 1.0)) return false;
+        *lo = std::max(0.0, root);
+        *hi = 1.0;
+    } else {
+        if (!(root > 0.0)) return false;
+        *lo = 0.0;
+        *hi = std::min(1.0, root);
+    }
+    return *lo < *hi;
+}
+
+// Sign change of a nondecreasing function f on [lo, hi], given f(lo) < 0 < f(hi): safeguarded Newton
+// (a step leaving the bracket, or not halving, becomes a bisection). fn(s, &value, &slope).
+// On return *lo, *hi bracket the sign change; returns false only if max_iterations ran out.
+template <class Fn>
+inline bool monotone_root(const Fn& fn, double* lo, double* hi, double* s_out, int max_iterations = 100) {
+    double s = 0.5 * (*lo + *hi);
+    double last_step = *hi - *lo;
+    for (int it = 0; it < max_iterations; ++it) {
+        double f, df;
+        fn(s, &f, &df);
+        if (f == 0.0) {
+            *s_out = s;
+            *lo = *hi = s;
+            return true;
+        }
+        if (f < 0.0)
+            *lo = s;
+        else
+            *hi = s;
+        double next = (df > 0.0) ? s - f / df : 0.5 * (*lo + *hi);
+        if (!(next > *lo && next < *hi) || std::abs(next - s) > 0.5 * last_step) next = 0.5 * (*lo + *hi);
+        last_step = std::abs(next - s);
+        s = next;
+        if (last_step <= 1e-15 || *hi - *lo <= 1e-15) {
+            *s_out = s;
+            return true;
+        }
+    }
+    *s_out = s;
+    return false;
+}
+
+// Certified lower bound of min A/L over [lo, hi] from the convexity of A and the linearity of L.
+inline double bracket_lower_bound(const RatioProblem& p, double lo, double hi) {
+    const RatioPoint a = evaluate(p, lo), b = evaluate(p, hi);
+    const double width = hi - lo;
+    const double a_min = std::min(a.A, b.A) - std::max(std::abs(a.A1), std::abs(b.A1)) * width;
+    const double l_max = std::max(a.L, b.L);
+    if (l_max <= 0.0) return infinity;
+    return std::max(a_min, 0.0) / l_max;
+}
+
+struct RatioMinimum {
+    double delta;  // [-] min of A/L over {L > 0}, +inf when L <= 0 everywhere (uncapped)
+    double s;      // [-] where it is attained
+};
+
+inline double ratio_at(const RatioPoint& v) {
+    if (v.L > 0.0) return std::max(v.A, 0.0) / v.L;
+    return v.A > 0.0 ? infinity : 0.0;
+}
+
+// Exact global minimum of A/L over {s in [0,1] : L(s) > 0}.
+inline RatioMinimum minimise_ratio(const RatioProblem& p) {
+    double lo, hi;
+    if (!positive_interval(p.l0, p.l1, &lo, &hi)) return {infinity, 0.0};
+    const RatioPoint vlo = evaluate(p, lo);
+    const double phi_lo = vlo.A1 * vlo.L - vlo.A * p.l1;
+    if (phi_lo >= 0.0) return {ratio_at(vlo), lo};
+    const RatioPoint vhi = evaluate(p, hi);
+    const double phi_hi = vhi.A1 * vhi.L - vhi.A * p.l1;
+    if (phi_hi <= 0.0) return {ratio_at(vhi), hi};
+    double s;
+    const bool converged = monotone_root(
+        [&p](double x, double* f, double* df) {
+            const RatioPoint v = evaluate(p, x);
+            *f = v.A1 * v.L - v.A * p.l1;
+            *df = v.A2 * v.L;  // phi' = A''L since L'' = 0
+        },
+        &lo, &hi, &s);
+    if (!converged) return {bracket_lower_bound(p, lo, hi), s};  // never an unchecked value
+    return {ratio_at(evaluate(p, s)), s};
+}
+
+// Whether delta satisfies A(s) - delta*L(s) >= 0 for all s in [0,1] (convex in s), up to rounding.
+inline bool ratio_feasible(const RatioProblem& p, double delta) {
+    auto h1 = [&p, delta](double x, double* f, double* df) {
+        const RatioPoint v = evaluate(p, x);
+        *f = v.A1 - delta * p.l1;
+        *df = v.A2;
+    };
+    double f0, d0, f1, d1;
+    h1(0.0, &f0, &d0);
+    h1(1.0, &f1, &d1);
+    double s;
+    if (f0 >= 0.0)
+        s = 0.0;
+    else if (f1 <= 0.0)
+        s = 1.0;
+    else {
+        double lo = 0.0, hi = 1.0;
+        if (!monotone_root(h1, &lo, &hi, &s)) return false;
+    }
+    const RatioPoint v = evaluate(p, s);
+    return v.A - delta * v.L >= -1e-12 * std::max(std::abs(v.A), 1e-300);
+}
+
+}  // namespace cobotsafe::detail

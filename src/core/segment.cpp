@@ -1,0 +1,164 @@
+#include "segment.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "linalg.hpp"
+#include "polynomial.hpp"
+#include "ratio.hpp"
+
+namespace cobotsafe::detail {
+namespace {
+
+constexpr int mass_bound_pieces = 8;  // tangent pieces of the lambda_min bound; error <= lambda_max(Q2)/(4*8^2)
+
+void axpy6(double a, const double* x, const double* y, double* out) {
+    for (int i = 0; i < 6; ++i) out[i] = a * x[i] + y[i];
+}
+
+// x^T S y for packed symmetric S.
+double bilinear(const double* S, const double* x, const double* y) {
+    return S[0] * x[0] * y[0] + S[1] * x[1] * y[1] + S[2] * x[2] * y[2] + S[3] * (x[0] * y[1] + x[1] * y[0]) +
+           S[4] * (x[0] * y[2] + x[2] * y[0]) + S[5] * (x[1] * y[2] + x[2] * y[1]);
+}
+
+void packed_times(const double* S, const double* x, double* out) {
+    out[0] = S[0] * x[0] + S[3] * x[1] + S[4] * x[2];
+    out[1] = S[3] * x[0] + S[1] * x[1] + S[5] * x[2];
+    out[2] = S[4] * x[0] + S[5] * x[1] + S[2] * x[2];
+}
+
+}  // namespace
+
+void mass_polynomial(const SegmentsView& view, std::size_t k, double* Q0, double* Q1, double* Q2) noexcept {
+    double maa[6], mbb[6], mab[6];
+    pack_sym(view.maa + 9 * k, maa);
+    pack_sym(view.mbb + 9 * k, mbb);
+    pack_sym(view.mab + 9 * k, mab);  // only its symmetric part enters n^T M(s) n
+    for (int i = 0; i < 6; ++i) {
+        Q0[i] = maa[i];
+        Q1[i] = 2.0 * (mab[i] - maa[i]);
+        Q2[i] = maa[i] + mbb[i] - 2.0 * mab[i];
+    }
+}
+
+double reflected_inverse_mass_bound(const double* Q0, const double* Q1, const double* Q2) noexcept {
+    // M(s) - [M(c) + (s - c) M'(c)] = (s - c)^2 Q2 is PSD, so the tangent at the piece centre c is a
+    // matrix lower bound on the piece; lambda_min of an affine matrix function is concave, so on the
+    // piece it is smallest at an end.
+    double bound = infinity;
+    for (int piece = 0; piece < mass_bound_pieces; ++piece) {
+        const double s0 = static_cast<double>(piece) / mass_bound_pieces;
+        const double s1 = static_cast<double>(piece + 1) / mass_bound_pieces;
+        const double c = 0.5 * (s0 + s1);
+        double Mc[6], dM[6];
+        for (int i = 0; i < 6; ++i) {
+            Mc[i] = Q0[i] + c * (Q1[i] + c * Q2[i]);
+            dM[i] = Q1[i] + 2.0 * c * Q2[i];
+        }
+        double T0[6], T1[6];
+        axpy6(s0 - c, dM, Mc, T0);
+        axpy6(s1 - c, dM, Mc, T1);
+        bound = std::min({bound, lambda_min_lower_bound(T0), lambda_min_lower_bound(T1)});
+    }
+    return std::max(bound, 0.0);
+}
+
+void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) noexcept {
+    const double* a = view.a + 3 * k;
+    const double* b = view.b + 3 * k;
+    const double* va = view.va + 3 * k;
+    const double* vb = view.vb + 3 * k;
+    for (int i = 0; i < 3; ++i) {
+        out.a[i] = a[i];
+        out.rba[i] = b[i] - a[i];
+        out.va[i] = va[i];
+        out.dv[i] = vb[i] - va[i];
+        out.center[i] = 0.5 * (a[i] + b[i]);
+    }
+    out.rba2 = dot3(out.rba, out.rba);
+    out.half_length = 0.5 * std::sqrt(out.rba2);
+    // L(s) = v_s.(r_oa - s r_ba) has the s^2 term -dv.r_ba, zero for a rigid body; bound it from above
+    // by an affine function so a rounding-level residual can only lower delta.
+    const double rigid_residual = dot3(out.dv, out.rba);
+    out.l1_const = -dot3(va, out.rba) + std::max(0.0, -rigid_residual);
+    out.l_slack = std::abs(rigid_residual);
+    out.radius = view.radius ? view.radius[k] : 0.0;
+    out.vmax = std::max(norm3(va), norm3(vb));
+    out.vmax_s = norm3(vb) > norm3(va) ? 1.0 : 0.0;
+
+    double Q0[6], Q1[6], Q2[6];
+    mass_polynomial(view, k, Q0, Q1, Q2);
+    double maa_rba[3], mabT_rba[3];
+    packed_times(Q0, out.rba, maa_rba);
+    matTvec3(view.mab + 9 * k, out.rba, mabT_rba);
+    // Q(s) with x~(s) = [r - s(r + r_ba); s r] (docs/design.md §3), q_j = r^T P_j r + g_j.r + k_j.
+    for (int i = 0; i < 6; ++i) {
+        out.P[0][i] = Q0[i];
+        out.P[1][i] = Q1[i];
+        out.P[2][i] = Q2[i];
+    }
+    for (int i = 0; i < 3; ++i) {
+        out.g[0][i] = 0.0;
+        out.g[1][i] = -2.0 * maa_rba[i];
+        out.g[2][i] = 2.0 * (maa_rba[i] - mabT_rba[i]);
+    }
+    out.k[0] = 0.0;
+    out.k[1] = 0.0;
+    out.k[2] = quad_form(Q0, out.rba);
+    // Rigidity slack of the mass blocks: M6 z with z = [r_ba; -r_ba] vanishes for a rigid body; its size
+    // bounds how far the affine representative x~ may misstate Q (docs/design.md §3.2).
+    double mab_rba[3], mbb_s[6], mbb_rba[3], u1[3], u2[3];
+    matvec3(view.mab + 9 * k, out.rba, mab_rba);
+    pack_sym(view.mbb + 9 * k, mbb_s);
+    packed_times(mbb_s, out.rba, mbb_rba);
+    sub3(maa_rba, mab_rba, u1);
+    sub3(mabT_rba, mbb_rba, u2);
+    out.nu = std::sqrt(dot3(u1, u1) + dot3(u2, u2));
+    out.eps = std::sqrt(std::sqrt(2.0) * std::sqrt(out.rba2) * out.nu);
+    out.mu = reflected_inverse_mass_bound(Q0, Q1, Q2);
+    out.sqrt_mu = std::sqrt(out.mu);
+}
+
+SegmentPfl pfl_segment(const SegmentsView& view, std::size_t k, double c, double h) noexcept {
+    const double* va = view.va + 3 * k;
+    double dv[3];
+    sub3(view.vb + 3 * k, va, dv);
+    double Q0[6], Q1[6], Q2[6];
+    mass_polynomial(view, k, Q0, Q1, Q2);
+    // N(s) = v_s^T M(s) v_s + h |v_s|^2 (quartic), V(s) = |v_s|^2 (quadratic); minimise N / V^2.
+    const double w[3] = {dot3(va, va), 2.0 * dot3(va, dv), dot3(dv, dv)};
+    double n[5] = {bilinear(Q0, va, va), 2.0 * bilinear(Q0, dv, va) + bilinear(Q1, va, va),
+                   bilinear(Q0, dv, dv) + 2.0 * bilinear(Q1, dv, va) + bilinear(Q2, va, va),
+                   bilinear(Q1, dv, dv) + 2.0 * bilinear(Q2, dv, va), bilinear(Q2, dv, dv)};
+    for (int i = 0; i < 3; ++i) n[i] += h * w[i];
+    // d/ds (N/V^2) has the numerator E = N'V - 2 N V' (degree 5).
+    const double dn[4] = {n[1], 2.0 * n[2], 3.0 * n[3], 4.0 * n[4]};
+    const double dw[2] = {w[1], 2.0 * w[2]};
+    double e[6] = {0, 0, 0, 0, 0, 0};
+    for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 3; ++j) e[i + j] += dn[i] * w[j];
+    for (int i = 0; i < 5; ++i)
+        for (int j = 0; j < 2; ++j) e[i + j] -= 2.0 * n[i] * dw[j];
+    double cand[7];
+    int nc = roots_in_interval(e, 5, 0.0, 1.0, cand + 2);
+    cand[0] = 0.0;
+    cand[1] = 1.0;
+    nc += 2;
+    SegmentPfl best{infinity, 0.0};
+    for (int i = 0; i < nc; ++i) {
+        const double s = cand[i];
+        double v[3];
+        for (int j = 0; j < 3; ++j) v[j] = va[j] + s * dv[j];
+        const double v2 = dot3(v, v);
+        if (v2 <= 0.0) continue;  // a point at rest cannot hit anyone
+        double M[6];
+        for (int j = 0; j < 6; ++j) M[j] = Q0[j] + s * (Q1[j] + s * Q2[j]);
+        const double inv_mass = std::max(quad_form(M, v) / v2, 0.0);  // n^T M n along the motion
+        const double value = c * std::sqrt(inv_mass + h) / std::sqrt(v2);
+        if (value < best.delta) best = {value, s};
+    }
+    return best;
+}
+
+}  // namespace cobotsafe::detail

@@ -1,0 +1,261 @@
+// Input checks shared by the status path (scale) and the throwing path (bindings).
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+#include <string>
+
+#include "cobotsafe/scale.hpp"
+#include "linalg.hpp"
+
+namespace cobotsafe {
+namespace {
+
+InputIssue issue(Status status, const char* quantity, long index, double value, double limit = 0.0) {
+    InputIssue out;
+    out.status = status;
+    out.quantity = quantity;
+    out.index = index;
+    out.value = value;
+    out.limit = limit;
+    return out;
+}
+
+// First non-finite entry of an array, or -1.
+long first_non_finite(const double* x, std::size_t n) {
+    for (std::size_t i = 0; i < n; ++i)
+        if (!std::isfinite(x[i])) return static_cast<long>(i);
+    return -1;
+}
+
+InputIssue check_symmetric(const double* m, const char* name, long k) {
+    double largest = 0.0, asym = 0.0;
+    for (int i = 0; i < 9; ++i) largest = std::max(largest, std::abs(m[i]));
+    asym = std::max({std::abs(m[1] - m[3]), std::abs(m[2] - m[6]), std::abs(m[5] - m[7])});
+    const double limit = symmetry_tolerance * largest;
+    if (asym > limit) return issue(Status::error_not_symmetric, name, k, asym, limit);
+    return {};
+}
+
+// PSD within tolerance of a symmetric n x n (row-major); on failure reports the smallest eigenvalue.
+InputIssue check_psd(const double* m, int n, const char* name, long k) {
+    double trace = 0.0;
+    for (int i = 0; i < n; ++i) trace += m[i * n + i];
+    const double tol = psd_tolerance * std::max(trace, 0.0);
+    double work[36];
+    for (int i = 0; i < n * n; ++i) work[i] = m[i];
+    // Symmetrise: a slightly asymmetric maa passed the symmetry check and is used through its symmetric part.
+    for (int i = 0; i < n; ++i)
+        for (int j = i + 1; j < n; ++j) work[i * n + j] = work[j * n + i] = 0.5 * (m[i * n + j] + m[j * n + i]);
+    double sym[36];
+    for (int i = 0; i < n * n; ++i) sym[i] = work[i];
+    double worst = 0.0;
+    if (trace >= 0.0 && detail::psd_within(work, n, tol, &worst)) return {};
+    return issue(Status::error_not_psd, name, k, detail::jacobi_lambda_min(sym, n), -tol);
+}
+
+}  // namespace
+
+InputIssue check_segments(const SegmentsView& s) noexcept {
+    const std::size_t L = s.count;
+    if (L == 0) return {};
+    const struct {
+        const double* data;
+        const char* name;
+        std::size_t width;
+    } arrays[] = {{s.a, "a", 3},     {s.b, "b", 3},     {s.va, "va", 3},  {s.vb, "vb", 3},
+                  {s.maa, "maa", 9}, {s.mab, "mab", 9}, {s.mbb, "mbb", 9}};
+    for (const auto& arr : arrays) {
+        if (arr.data == nullptr) return issue(Status::error_null_pointer, arr.name, -1, static_cast<double>(L));
+        const long bad = first_non_finite(arr.data, L * arr.width);
+        if (bad >= 0)
+            return issue(Status::error_non_finite, arr.name, bad / static_cast<long>(arr.width), arr.data[bad]);
+    }
+    if (s.radius != nullptr) {
+        const long bad = first_non_finite(s.radius, L);
+        if (bad >= 0) return issue(Status::error_non_finite, "radius", bad, s.radius[bad]);
+        for (std::size_t k = 0; k < L; ++k)
+            if (s.radius[k] < 0.0) return issue(Status::error_negative_radius, "radius", static_cast<long>(k), s.radius[k]);
+    }
+    for (std::size_t k = 0; k < L; ++k) {
+        const long kk = static_cast<long>(k);
+        const double* maa = s.maa + 9 * k;
+        const double* mab = s.mab + 9 * k;
+        const double* mbb = s.mbb + 9 * k;
+        InputIssue found = check_symmetric(maa, "maa", kk);
+        if (found.status == Status::ok) found = check_symmetric(mbb, "mbb", kk);
+        if (found.status == Status::ok) found = check_psd(maa, 3, "maa", kk);
+        if (found.status == Status::ok) found = check_psd(mbb, 3, "mbb", kk);
+        if (found.status == Status::ok) {
+            double m6[36];
+            for (int i = 0; i < 3; ++i)
+                for (int j = 0; j < 3; ++j) {
+                    m6[i * 6 + j] = maa[3 * i + j];
+                    m6[i * 6 + j + 3] = mab[3 * i + j];
+                    m6[(i + 3) * 6 + j] = mab[3 * j + i];
+                    m6[(i + 3) * 6 + j + 3] = mbb[3 * i + j];
+                }
+            found = check_psd(m6, 6, "[[maa, mab], [mab^T, mbb]]", kk);
+        }
+        if (found.status != Status::ok) return found;
+
+        // Rigidity (ERRATA §8): the velocity of b relative to a is orthogonal to b - a, and the
+        // mass blocks agree along b - a because J_a^T r_ba = J_b^T r_ba.
+        double rba[3], dv[3];
+        detail::sub3(s.b + 3 * k, s.a + 3 * k, rba);
+        detail::sub3(s.vb + 3 * k, s.va + 3 * k, dv);
+        const double len = detail::norm3(rba);
+        const double speed = detail::norm3(s.va + 3 * k) + detail::norm3(s.vb + 3 * k);
+        const double v_res = std::abs(detail::dot3(rba, dv));
+        const double v_lim = rigidity_tolerance * len * speed;
+        if (v_res > v_lim) return issue(Status::error_not_rigid, "r_ba . (vb - va)", kk, v_res, v_lim);
+        const double mass_scale = std::abs(maa[0] + maa[4] + maa[8]) + std::abs(mbb[0] + mbb[4] + mbb[8]);
+        double x1[3], x2[3], y1[3], y2[3];
+        detail::matvec3(maa, rba, x1);
+        detail::matvec3(mab, rba, x2);
+        detail::matTvec3(mab, rba, y1);
+        detail::matvec3(mbb, rba, y2);
+        double d1[3], d2[3];
+        detail::sub3(x1, x2, d1);
+        detail::sub3(y1, y2, d2);
+        const double m_lim = rigidity_tolerance * mass_scale * len;
+        const double r1 = detail::norm3(d1), r2 = detail::norm3(d2);
+        if (r1 > m_lim) return issue(Status::error_not_rigid, "(maa - mab) r_ba", kk, r1, m_lim);
+        if (r2 > m_lim) return issue(Status::error_not_rigid, "(mab^T - mbb) r_ba", kk, r2, m_lim);
+    }
+    return {};
+}
+
+InputIssue check_human(const HumanView& h) noexcept {
+    const std::size_t N = h.count;
+    if (N == 0) return {};
+    if (h.points == nullptr) return issue(Status::error_null_pointer, "points", -1, static_cast<double>(N));
+    if (h.c == nullptr) return issue(Status::error_null_pointer, "c", -1, static_cast<double>(N));
+    long bad = first_non_finite(h.points, 3 * N);
+    if (bad >= 0) return issue(Status::error_non_finite, "points", bad / 3, h.points[bad]);
+    bad = first_non_finite(h.c, N);
+    if (bad >= 0) return issue(Status::error_non_finite, "c", bad, h.c[bad]);
+    for (std::size_t i = 0; i < N; ++i)
+        if (h.c[i] < 0.0) return issue(Status::error_negative_c, "c", static_cast<long>(i), h.c[i]);
+    if (h.inv_human_mass != nullptr) {
+        bad = first_non_finite(h.inv_human_mass, N);
+        if (bad >= 0) return issue(Status::error_non_finite, "inv_human_mass", bad, h.inv_human_mass[bad]);
+        for (std::size_t i = 0; i < N; ++i)
+            if (h.inv_human_mass[i] < 0.0)
+                return issue(Status::error_negative_inv_human_mass, "inv_human_mass", static_cast<long>(i),
+                             h.inv_human_mass[i]);
+    }
+    return {};
+}
+
+InputIssue check_parameters(const Parameters& p) noexcept {
+    if (!std::isfinite(p.stop_time)) return issue(Status::error_non_finite, "stop_time", -1, p.stop_time);
+    if (p.stop_time <= 0.0) return issue(Status::error_stop_time, "stop_time", -1, p.stop_time);
+    if (!std::isfinite(p.min_distance)) return issue(Status::error_non_finite, "min_distance", -1, p.min_distance);
+    if (p.min_distance < 0.0) return issue(Status::error_min_distance, "min_distance", -1, p.min_distance);
+    const int crit = static_cast<int>(p.criterion);
+    if (crit < 0 || crit > 2) return issue(Status::error_unknown_criterion, "criterion", -1, crit);
+    const int solver = static_cast<int>(p.solver);
+    if (solver < 0 || solver > 1) return issue(Status::error_unknown_solver, "solver", -1, solver);
+    if (p.paper_max_iterations < 1 || p.paper_max_iterations > max_paper_iterations)
+        return issue(Status::error_iterations, "paper_max_iterations", -1, p.paper_max_iterations,
+                     max_paper_iterations);
+    return {};
+}
+
+const char* status_name(Status status) noexcept {
+    switch (status) {
+        case Status::ok: return "ok";
+        case Status::error_null_pointer: return "error_null_pointer";
+        case Status::error_capacity: return "error_capacity";
+        case Status::error_non_finite: return "error_non_finite";
+        case Status::error_negative_radius: return "error_negative_radius";
+        case Status::error_negative_c: return "error_negative_c";
+        case Status::error_negative_inv_human_mass: return "error_negative_inv_human_mass";
+        case Status::error_stop_time: return "error_stop_time";
+        case Status::error_min_distance: return "error_min_distance";
+        case Status::error_not_symmetric: return "error_not_symmetric";
+        case Status::error_not_psd: return "error_not_psd";
+        case Status::error_not_rigid: return "error_not_rigid";
+        case Status::error_unknown_criterion: return "error_unknown_criterion";
+        case Status::error_unknown_solver: return "error_unknown_solver";
+        case Status::error_iterations: return "error_iterations";
+    }
+    return "unknown status";
+}
+
+std::string describe(const InputIssue& is) {
+    char buf[512];
+    const std::string where =
+        is.index >= 0 ? std::string(is.quantity) + "[" + std::to_string(is.index) + "]" : std::string(is.quantity);
+    const char* w = where.c_str();
+    switch (is.status) {
+        case Status::ok: return "ok";
+        case Status::error_null_pointer:
+            std::snprintf(buf, sizeof buf, "%s is null but %.0f entries were announced: expected an array", is.quantity,
+                          is.value);
+            break;
+        case Status::error_capacity:
+            std::snprintf(buf, sizeof buf, "%s count %.0f exceeds the workspace capacity: expected at most %.0f",
+                          is.quantity, is.value, is.limit);
+            break;
+        case Status::error_non_finite:
+            std::snprintf(buf, sizeof buf, "%s = %g: expected a finite number", w, is.value);
+            break;
+        case Status::error_negative_radius:
+            std::snprintf(buf, sizeof buf, "%s = %g m: expected a radius >= 0", w, is.value);
+            break;
+        case Status::error_negative_c:
+            std::snprintf(buf, sizeof buf, "%s = %g sqrt(N*m): expected c = F/sqrt(k) >= 0", w, is.value);
+            break;
+        case Status::error_negative_inv_human_mass:
+            std::snprintf(buf, sizeof buf, "%s = %g 1/kg: expected 1/m_H >= 0 (0 for a clamped contact)", w,
+                          is.value);
+            break;
+        case Status::error_stop_time:
+            std::snprintf(buf, sizeof buf, "stop_time = %g s: expected T_s > 0", is.value);
+            break;
+        case Status::error_min_distance:
+            std::snprintf(buf, sizeof buf, "min_distance = %g m: expected >= 0", is.value);
+            break;
+        case Status::error_not_symmetric:
+            std::snprintf(buf, sizeof buf, "%s is not symmetric: largest |m_ij - m_ji| = %g 1/kg, expected <= %g", w,
+                          is.value, is.limit);
+            break;
+        case Status::error_not_psd:
+            std::snprintf(buf, sizeof buf,
+                          "%s is not positive semi-definite: smallest eigenvalue %g 1/kg, expected >= %g", w,
+                          is.value, is.limit);
+            break;
+        case Status::error_not_rigid:
+            std::snprintf(buf, sizeof buf,
+                          "segment %ld is not rigid: |%s| = %g, expected <= %g (both endpoints must be fixed on one "
+                          "rigid body with exact Jacobians; split the segment otherwise)",
+                          is.index, is.quantity, is.value, is.limit);
+            break;
+        case Status::error_unknown_criterion:
+            std::snprintf(buf, sizeof buf, "criterion = %.0f: expected mixed (0), ssm (1) or pfl (2)", is.value);
+            break;
+        case Status::error_unknown_solver:
+            std::snprintf(buf, sizeof buf, "solver = %.0f: expected exact (0) or paper (1)", is.value);
+            break;
+        case Status::error_iterations:
+            std::snprintf(buf, sizeof buf, "paper_max_iterations = %.0f: expected an integer in [1, %.0f]", is.value,
+                          is.limit);
+            break;
+        default:
+            std::snprintf(buf, sizeof buf, "%s: invalid input", w);
+    }
+    return buf;
+}
+
+namespace {
+void throw_if(const InputIssue& is) {
+    if (is.status != Status::ok) throw std::invalid_argument(describe(is));
+}
+}  // namespace
+
+void validate_segments(const SegmentsView& segments) { throw_if(check_segments(segments)); }
+void validate_human(const HumanView& human) { throw_if(check_human(human)); }
+void validate_parameters(const Parameters& params) { throw_if(check_parameters(params)); }
+
+}  // namespace cobotsafe
