@@ -47,15 +47,22 @@ endif()
 if(COBOTSAFE_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
+  # Reads the shared test vectors (tests/data/kernel.json); Debian's nlohmann-json3-dev, see the Makefile.
+  find_package(nlohmann_json 3 REQUIRED)
   add_executable(cobotsafe_tests
     tests/cpp/test_kernel.cpp
     tests/cpp/test_vectors.cpp
     tests/cpp/test_validation.cpp
     tests/cpp/test_allocation.cpp)
-  target_include_directories(cobotsafe_tests PRIVATE tests/cpp src/core)
-  target_link_libraries(cobotsafe_tests PRIVATE cobotsafe GTest::gtest GTest::gtest_main)
+  # Only the public headers: the tests must not lean on the kernel's internals (src/core).
+  target_include_directories(cobotsafe_tests PRIVATE tests/cpp)
+  if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+    target_compile_options(cobotsafe_tests PRIVATE -Wall -Wextra)
+  endif()
+  target_link_libraries(cobotsafe_tests PRIVATE cobotsafe GTest::gtest GTest::gtest_main
+    nlohmann_json::nlohmann_json)
   target_compile_definitions(cobotsafe_tests PRIVATE
-    COBOTSAFE_TESTVECTORS="${CMAKE_CURRENT_SOURCE_DIR}/../shared/testvectors/kernel.json")
+    COBOTSAFE_TESTVECTORS="${CMAKE_CURRENT_SOURCE_DIR}/tests/data/kernel.json")
   include(GoogleTest)
   gtest_discover_tests(cobotsafe_tests)
 endif()
@@ -63,6 +70,13 @@ endif()
 if(COBOTSAFE_BUILD_BENCHMARKS)
   add_executable(cobotsafe_bench benchmarks/bench_kernel.cpp)
   target_link_libraries(cobotsafe_bench PRIVATE cobotsafe)
+  # The flags the kernel library was compiled with, printed beside every timing.
+  string(TOUPPER "${CMAKE_BUILD_TYPE}" _bt)
+  set(_flags "${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${_bt}} -fno-math-errno")
+  if(COBOTSAFE_NATIVE)
+    string(APPEND _flags " -march=native")
+  endif()
+  target_compile_definitions(cobotsafe_bench PRIVATE COBOTSAFE_BENCH_FLAGS="${_flags}")
   if(COBOTSAFE_NATIVE)
     target_compile_options(cobotsafe_bench PRIVATE -march=native)
   endif()

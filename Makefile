@@ -25,7 +25,7 @@ $(PY):
 
 # The package with its extension, and the extras tests and tools need (listed in pyproject.toml).
 python: $(PY)
-	$(PIP) install -q ".[test,tools]"
+	$(PIP) install -q -e ".[test,tools]"
 
 cpp: system-deps
 	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release \

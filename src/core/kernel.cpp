@@ -72,7 +72,8 @@ struct Kernel {
 
     double h_of(std::size_t i) const { return human.inv_human_mass ? human.inv_human_mass[i] : 0.0; }
 
-    PairValue pair(const SegmentSetup& seg, std::size_t i, double threshold, bool prune) const {
+    PairValue pair(std::size_t k, std::size_t i, double threshold, bool prune) const {
+        SegmentSetup& seg = setup[k];
         const bool ssm = params.criterion == Criterion::ssm;
         const double* pt = human.points + 3 * i;
         const double c = ssm ? 0.0 : human.c[i];
@@ -86,6 +87,7 @@ struct Kernel {
             // Pure PFL (paper eq. 5): n unknown, so the bound holds for every direction and every s.
             const double s = seg.vmax_s;
             if (seg.vmax <= 0.0) return {infinity, s, true, false, 0, false};
+            refine_mass_bound(segments, k, seg);
             const double root = (h == 0.0) ? seg.sqrt_mu : std::sqrt(seg.mu + h);
             return {human.c[i] * root / seg.vmax, s, true, false, 0, false};
         }
@@ -124,10 +126,9 @@ struct Kernel {
     }
 
     void scan_points(std::size_t k, std::size_t begin, std::size_t end, bool prune) {
-        const SegmentSetup& seg = setup[k];
         for (std::size_t i = begin; i < end; ++i) {
             const double threshold = params.per_point ? std::max(best[k].delta, point_delta[i]) : best[k].delta;
-            consider(k, i, pair(seg, i, threshold, prune));
+            consider(k, i, pair(k, i, threshold, prune));
         }
     }
 

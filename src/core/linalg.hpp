@@ -77,11 +77,12 @@ inline double lambda_min_estimate(const double* s) {
     return q + 2.0 * p * std::cos(phi + 2.0943951023931954923);  // 2*pi/3
 }
 
-// A certified lower bound of the smallest eigenvalue: the estimate, lowered until S - bound*I
-// passes the PSD test, so rounding in the closed form can only make the bound smaller.
+// A lower bound of the smallest eigenvalue (certified up to the rounding of the LDL^T test): the
+// estimate, lowered until S - bound*I passes the PSD test, so error in the closed form (up to
+// ~sqrt(eps) for nearly repeated eigenvalues) can only make the bound smaller.
 inline double lambda_min_lower_bound(const double* s) {
     const double scale = std::abs(s[0]) + std::abs(s[1]) + std::abs(s[2]) + 1e-300;
-    double margin = 1e-12 * scale;
+    double margin = 8.0 * 2.220446049250313e-16 * scale;  // a few ulps of the matrix scale to start
     const double estimate = lambda_min_estimate(s);
     for (int attempt = 0; attempt < 60; ++attempt) {
         const double bound = estimate - margin;

@@ -42,26 +42,74 @@ void mass_polynomial(const SegmentsView& view, std::size_t k, double* Q0, double
     }
 }
 
+namespace {
+
+// M(s) - [M(c) + (s - c) M'(c)] = (s - c)^2 Q2 is PSD, so the tangent at the piece centre c is a matrix
+// lower bound on [s0, s1]; lambda_min of an affine matrix function is concave, so on the piece it is
+// smallest at an end. Also returns an estimate of lambda_min(M(c)) (an upper bound up to rounding).
+double piece_bound(const double* Q0, const double* Q1, const double* Q2, double s0, double s1, double* centre_value) {
+    const double c = 0.5 * (s0 + s1);
+    double Mc[6], dM[6];
+    for (int i = 0; i < 6; ++i) {
+        Mc[i] = Q0[i] + c * (Q1[i] + c * Q2[i]);
+        dM[i] = Q1[i] + 2.0 * c * Q2[i];
+    }
+    double T0[6], T1[6];
+    axpy6(s0 - c, dM, Mc, T0);
+    axpy6(s1 - c, dM, Mc, T1);
+    *centre_value = lambda_min_estimate(Mc);
+    return std::min(lambda_min_lower_bound(T0), lambda_min_lower_bound(T1));
+}
+
+}  // namespace
+
 double reflected_inverse_mass_bound(const double* Q0, const double* Q1, const double* Q2) noexcept {
-    // M(s) - [M(c) + (s - c) M'(c)] = (s - c)^2 Q2 is PSD, so the tangent at the piece centre c is a
-    // matrix lower bound on the piece; lambda_min of an affine matrix function is concave, so on the
-    // piece it is smallest at an end.
-    double bound = infinity;
+    double bound = infinity, centre;
+    for (int piece = 0; piece < mass_bound_pieces; ++piece)
+        bound = std::min(bound, piece_bound(Q0, Q1, Q2, static_cast<double>(piece) / mass_bound_pieces,
+                                            static_cast<double>(piece + 1) / mass_bound_pieces, &centre));
+    return std::max(bound, 0.0);
+}
+
+double reflected_inverse_mass_refined(const double* Q0, const double* Q1, const double* Q2) noexcept {
+    // Branch and bound: split only the pieces whose certified bound is below the best value seen at
+    // a piece centre; the answer is the smallest certified bound of all pieces kept.
+    struct Piece {
+        double s0, s1, lower;
+    };
+    constexpr int capacity = 64;
+    constexpr double relative_tolerance = 1e-10;
+    constexpr double absolute_tolerance = 4e-15;  // times the matrix scale: the floor of lambda_min_lower_bound
+    Piece active[capacity], next[capacity];
+    int n_active = 0;
+    double best_seen = infinity, answer = infinity, centre;
     for (int piece = 0; piece < mass_bound_pieces; ++piece) {
         const double s0 = static_cast<double>(piece) / mass_bound_pieces;
         const double s1 = static_cast<double>(piece + 1) / mass_bound_pieces;
-        const double c = 0.5 * (s0 + s1);
-        double Mc[6], dM[6];
-        for (int i = 0; i < 6; ++i) {
-            Mc[i] = Q0[i] + c * (Q1[i] + c * Q2[i]);
-            dM[i] = Q1[i] + 2.0 * c * Q2[i];
-        }
-        double T0[6], T1[6];
-        axpy6(s0 - c, dM, Mc, T0);
-        axpy6(s1 - c, dM, Mc, T1);
-        bound = std::min({bound, lambda_min_lower_bound(T0), lambda_min_lower_bound(T1)});
+        active[n_active++] = {s0, s1, piece_bound(Q0, Q1, Q2, s0, s1, &centre)};
+        best_seen = std::min(best_seen, centre);
     }
-    return std::max(bound, 0.0);
+    const double scale = std::abs(Q0[0]) + std::abs(Q0[1]) + std::abs(Q0[2]) + 1e-300;
+    for (int depth = 0; depth < 60 && n_active > 0; ++depth) {
+        const double good_enough = best_seen - relative_tolerance * std::abs(best_seen) - absolute_tolerance * scale;
+        int n_next = 0;
+        for (int i = 0; i < n_active; ++i) {
+            const Piece& p = active[i];
+            if (p.lower >= good_enough || best_seen <= 0.0 || n_next + 2 > capacity) {
+                answer = std::min(answer, p.lower);
+                continue;
+            }
+            const double mid = 0.5 * (p.s0 + p.s1);
+            double c0, c1;
+            next[n_next++] = {p.s0, mid, piece_bound(Q0, Q1, Q2, p.s0, mid, &c0)};
+            next[n_next++] = {mid, p.s1, piece_bound(Q0, Q1, Q2, mid, p.s1, &c1)};
+            best_seen = std::min({best_seen, c0, c1});
+        }
+        for (int i = 0; i < n_next; ++i) active[i] = next[i];
+        n_active = n_next;
+    }
+    for (int i = 0; i < n_active; ++i) answer = std::min(answer, active[i].lower);
+    return std::max(answer, 0.0);
 }
 
 void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) noexcept {
@@ -118,6 +166,17 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
     out.eps = std::sqrt(std::sqrt(2.0) * std::sqrt(out.rba2) * out.nu);
     out.mu = reflected_inverse_mass_bound(Q0, Q1, Q2);
     out.sqrt_mu = std::sqrt(out.mu);
+    out.mu_refined = false;
+}
+
+void refine_mass_bound(const SegmentsView& view, std::size_t k, SegmentSetup& seg) noexcept {
+    if (seg.mu_refined) return;
+    double Q0[6], Q1[6], Q2[6];
+    mass_polynomial(view, k, Q0, Q1, Q2);
+    // Both are certified lower bounds, so the larger is too.
+    seg.mu = std::max(seg.mu, reflected_inverse_mass_refined(Q0, Q1, Q2));
+    seg.sqrt_mu = std::sqrt(seg.mu);
+    seg.mu_refined = true;
 }
 
 SegmentPfl pfl_segment(const SegmentsView& view, std::size_t k, double c, double h) noexcept {

@@ -1,0 +1,133 @@
+// Times cobotsafe::scale() on scene files written by benchmarks/scenes.py and prints p50, p99 and
+// worst per call, the pairs per second, the machine and the compiler flags.
+//
+//   cobotsafe_bench SCENE.bin [repetitions] [criterion mixed|ssm|pfl] [prune 1|0]
+#include <algorithm>
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "cobotsafe/cobotsafe.hpp"
+
+namespace {
+
+#ifndef COBOTSAFE_BENCH_FLAGS
+#define COBOTSAFE_BENCH_FLAGS "unknown"
+#endif
+
+struct Scene {
+    std::uint64_t segments = 0, points = 0;
+    double stop_time = 0.5, min_distance = 0.05;
+    std::vector<double> a, b, va, vb, maa, mab, mbb, radius, xyz, c, h;
+};
+
+// Layout (little-endian): "CSSCENE1", uint64 L, uint64 N, float64 stop_time, min_distance, then the
+// arrays a b va vb (L*3) maa mab mbb (L*9) radius (L) points (N*3) c (N) inv_human_mass (N).
+bool read_scene(const char* path, Scene& s) {
+    std::ifstream in(path, std::ios::binary);
+    char magic[8];
+    if (!in.read(magic, 8) || std::memcmp(magic, "CSSCENE1", 8) != 0) return false;
+    in.read(reinterpret_cast<char*>(&s.segments), 8);
+    in.read(reinterpret_cast<char*>(&s.points), 8);
+    in.read(reinterpret_cast<char*>(&s.stop_time), 8);
+    in.read(reinterpret_cast<char*>(&s.min_distance), 8);
+    auto load = [&in](std::vector<double>& v, std::size_t n) {
+        v.resize(n);
+        in.read(reinterpret_cast<char*>(v.data()), static_cast<std::streamsize>(n * sizeof(double)));
+    };
+    const std::size_t L = s.segments, N = s.points;
+    load(s.a, 3 * L);
+    load(s.b, 3 * L);
+    load(s.va, 3 * L);
+    load(s.vb, 3 * L);
+    load(s.maa, 9 * L);
+    load(s.mab, 9 * L);
+    load(s.mbb, 9 * L);
+    load(s.radius, L);
+    load(s.xyz, 3 * N);
+    load(s.c, N);
+    load(s.h, N);
+    return static_cast<bool>(in);
+}
+
+std::string cpu_model() {
+    std::ifstream in("/proc/cpuinfo");
+    std::string line;
+    while (std::getline(in, line))
+        if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
+    return "unknown CPU";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    if (argc < 2) {
+        std::fprintf(stderr, "usage: %s SCENE.bin [repetitions] [mixed|ssm|pfl] [prune 1|0]\n", argv[0]);
+        return 2;
+    }
+    Scene scene;
+    if (!read_scene(argv[1], scene)) {
+        std::fprintf(stderr, "cannot read scene %s\n", argv[1]);
+        return 2;
+    }
+    const int reps = argc > 2 ? std::atoi(argv[2]) : 1000;
+    cobotsafe::Parameters params;
+    params.stop_time = scene.stop_time;
+    params.min_distance = scene.min_distance;
+    if (argc > 3) {
+        const std::string crit = argv[3];
+        params.criterion = crit == "ssm" ? cobotsafe::Criterion::ssm
+                           : crit == "pfl" ? cobotsafe::Criterion::pfl
+                                           : cobotsafe::Criterion::mixed;
+    }
+    if (argc > 4) params.prune = std::atoi(argv[4]) != 0;
+
+    cobotsafe::SegmentsView seg;
+    seg.count = scene.segments;
+    seg.a = scene.a.data();
+    seg.b = scene.b.data();
+    seg.va = scene.va.data();
+    seg.vb = scene.vb.data();
+    seg.maa = scene.maa.data();
+    seg.mab = scene.mab.data();
+    seg.mbb = scene.mbb.data();
+    seg.radius = scene.radius.data();
+    cobotsafe::HumanView human;
+    human.count = scene.points;
+    human.points = scene.xyz.data();
+    human.c = scene.c.data();
+    human.inv_human_mass = scene.h.data();
+
+    cobotsafe::Workspace ws(scene.segments, scene.points);
+    cobotsafe::Result result;
+    for (int i = 0; i < std::min(reps, 20); ++i) cobotsafe::scale(seg, human, params, ws, result);  // warm-up
+
+    std::vector<double> us(static_cast<std::size_t>(reps));
+    for (int i = 0; i < reps; ++i) {
+        const auto t0 = std::chrono::steady_clock::now();
+        cobotsafe::scale(seg, human, params, ws, result);
+        const auto t1 = std::chrono::steady_clock::now();
+        us[static_cast<std::size_t>(i)] = std::chrono::duration<double, std::micro>(t1 - t0).count();
+    }
+    std::vector<double> sorted = us;
+    std::sort(sorted.begin(), sorted.end());
+    auto pct = [&sorted](double q) {
+        return sorted[std::min(sorted.size() - 1, static_cast<std::size_t>(q * static_cast<double>(sorted.size())))];
+    };
+    const double pairs = static_cast<double>(scene.segments) * static_cast<double>(scene.points);
+    // One JSON line, read by benchmarks/run_all.py.
+    std::printf(
+        "{\"scene\": \"%s\", \"segments\": %llu, \"points\": %llu, \"repetitions\": %d, \"criterion\": %d, "
+        "\"prune\": %d, \"p50_us\": %.3f, \"p99_us\": %.3f, \"worst_us\": %.3f, \"pairs_per_s_p50\": %.4g, "
+        "\"delta\": %.17g, \"segment\": %d, \"point\": %d, \"pairs_solved\": %zu, \"status\": \"%s\", "
+        "\"cpu\": \"%s\", \"compiler\": \"%s\", \"flags\": \"%s\"}\n",
+        argv[1], static_cast<unsigned long long>(scene.segments), static_cast<unsigned long long>(scene.points), reps,
+        static_cast<int>(params.criterion), params.prune ? 1 : 0, pct(0.5), pct(0.99), sorted.back(),
+        pairs / (pct(0.5) * 1e-6), result.delta, result.limiting.segment, result.limiting.point, result.pairs_solved,
+        cobotsafe::status_name(result.status), cpu_model().c_str(), __VERSION__, COBOTSAFE_BENCH_FLAGS);
+    return result.status == cobotsafe::Status::ok ? 0 : 1;
+}
