@@ -39,7 +39,10 @@ private:
     std::vector<double> segment_delta_;
     std::vector<double> point_delta_;
     std::vector<detail::PointBlock> blocks_;
-    std::vector<double> block_bound_;
+    std::vector<detail::PointBlock> cells_;        // non-empty grid cells of blocks
+    std::vector<std::size_t> block_order_;         // blocks sorted by cell
+    std::vector<std::uint32_t> block_cell_;        // cell of each block
+    std::vector<std::size_t> cell_start_;          // counting-sort offsets, grid_side^3 + 1
     std::array<std::uint64_t, max_paper_iterations + 2> histogram_{};
 };
 

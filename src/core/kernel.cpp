@@ -18,7 +18,10 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       segment_delta_(max_segments),
       point_delta_(max_points),
       blocks_((max_points + detail::block_size - 1) / detail::block_size),
-      block_bound_(blocks_.size()) {}
+      cells_(std::min(blocks_.size(), detail::grid_side * detail::grid_side * detail::grid_side)),
+      block_order_(blocks_.size()),
+      block_cell_(blocks_.size()),
+      cell_start_(detail::grid_side * detail::grid_side * detail::grid_side + 1) {}
 
 namespace {
 
@@ -33,26 +36,28 @@ struct PairValue {
     bool fallback;    // Algorithm 1's delta failed verification
 };
 
-double axis_parameter(const SegmentSetup& seg, const double* r) {
-    if (seg.rba2 <= 0.0) return 0.0;
-    return std::clamp(dot3(r, seg.rba) / seg.rba2, 0.0, 1.0);
-}
-
-// Distance from point r (relative to a) to the axis, and the closest axis parameter.
-double axis_distance(const SegmentSetup& seg, const double* r, double* t) {
-    *t = axis_parameter(seg, r);
+// Squared distance from point r (relative to a) to the axis, and the closest axis parameter.
+double axis_distance2(const SegmentSetup& seg, const double* r, double* t) {
+    *t = std::clamp(dot3(r, seg.rba) * seg.inv_rba2, 0.0, 1.0);
     double w[3];
     for (int i = 0; i < 3; ++i) w[i] = r[i] - *t * seg.rba[i];
-    return norm3(w);
+    return dot3(w, w);
+}
+
+// Upper bound of L(s) = v_s.(p - r_s) over s in [0,1] for p = a + r: the affine majorant at its ends.
+double l_max_at(const SegmentSetup& seg, const double* r) {
+    const double l0 = dot3(seg.va, r);
+    return std::max(l0, l0 + dot3(seg.dv, r) + seg.l1_const);
 }
 
 // Lower bound of the mixed/ssm ratio for points at axis distance >= D (docs/design.md §8):
-// A >= D((D - rho)/T + c sqrt(mu + h)) - 2 c eps and L <= min(D vmax + slack, l_max).
-double ratio_lower_bound(double D, double rho, double inv_T, double cs, double c_eps2, double vmax, double slack,
-                         double l_max) {
+// A >= D((D - rho)/T + cs) - c_eps2 and L <= min(D vmax + slack, l_max). Returns whether the bound
+// exceeds `threshold` (strictly, so that ties are scanned and broken by index), without dividing.
+bool ratio_bound_reaches(double D, double rho, double inv_T, double cs, double c_eps2, double vmax, double slack,
+                         double l_max, double threshold) {
     const double denom = std::min(D * vmax + slack, l_max);
-    if (!(denom > 0.0)) return denom <= 0.0 && l_max <= 0.0 ? infinity : 0.0;
-    return std::max(D * ((D - rho) * inv_T + cs) - c_eps2, 0.0) / denom;
+    if (denom <= 0.0) return true;  // L <= 0 on the whole segment: no constraint
+    return D * ((D - rho) * inv_T + cs) - c_eps2 > threshold * denom;
 }
 
 struct Kernel {
@@ -64,11 +69,15 @@ struct Kernel {
     double* segment_delta;
     double* point_delta;
     PointBlock* blocks;
-    double* block_bound;
+    PointBlock* cells;
+    std::size_t* block_order;
+    std::uint32_t* block_cell;
+    std::size_t* cell_start;
     std::uint64_t* histogram;
     Result& result;
     double inv_T;
     std::size_t block_count = 0;
+    std::size_t cell_count = 0;
 
     double h_of(std::size_t i) const { return human.inv_human_mass ? human.inv_human_mass[i] : 0.0; }
 
@@ -76,29 +85,29 @@ struct Kernel {
         SegmentSetup& seg = setup[k];
         const bool ssm = params.criterion == Criterion::ssm;
         const double* pt = human.points + 3 * i;
-        const double c = ssm ? 0.0 : human.c[i];
-        const double h = h_of(i);
         double r[3], t;
         sub3(pt, seg.a, r);
-        const double d_axis = axis_distance(seg, r, &t);
-        const double d = d_axis - seg.radius;
-        if (ssm && d <= 0.0) return {0.0, t, false, false, 0, false};  // on or inside the capsule
-        if (!ssm && d < params.min_distance) {
+        // Cheap tests first: squared distances and the direction of motion need no square root.
+        const double D2 = axis_distance2(seg, r, &t);
+        const double rho = seg.radius;
+        if (ssm && D2 <= rho * rho) return {0.0, t, false, false, 0, false};  // on or inside the capsule
+        const double h = h_of(i);
+        if (!ssm && D2 < (rho + params.min_distance) * (rho + params.min_distance)) {
             // Pure PFL (paper eq. 5): n unknown, so the bound holds for every direction and every s.
-            const double s = seg.vmax_s;
-            if (seg.vmax <= 0.0) return {infinity, s, true, false, 0, false};
+            if (seg.vmax <= 0.0) return {infinity, seg.vmax_s, true, false, 0, false};
             refine_mass_bound(segments, k, seg);
             const double root = (h == 0.0) ? seg.sqrt_mu : std::sqrt(seg.mu + h);
-            return {human.c[i] * root / seg.vmax, s, true, false, 0, false};
+            return {human.c[i] * root / seg.vmax, seg.vmax_s, true, false, 0, false};
         }
-        const double l0 = dot3(seg.va, r);
-        const double l_max = std::max(l0, l0 + dot3(seg.dv, r) + seg.l1_const);
+        const double l_max = l_max_at(seg, r);
         if (l_max <= 0.0) return {infinity, t, false, false, 0, false};  // moving away along the whole segment
+        const double c = ssm ? 0.0 : human.c[i];
+        const double d_axis = std::sqrt(D2);
         if (prune) {
             const double root = (h == 0.0) ? seg.sqrt_mu : std::sqrt(seg.mu + h);
-            const double bound = ratio_lower_bound(d_axis, seg.radius, inv_T, c * root, 2.0 * c * seg.eps, seg.vmax,
-                                                   seg.l_slack, l_max);
-            if (bound >= threshold) return {infinity, t, false, false, 0, false};
+            if (ratio_bound_reaches(d_axis, rho, inv_T, c * root, 2.0 * c * seg.eps, seg.vmax, seg.l_slack, l_max,
+                                    threshold))
+                return {infinity, t, false, false, 0, false};
         }
         const RatioProblem problem = make_problem(seg, pt, c, h, inv_T);
         if (params.solver == Solver::paper) {
@@ -121,7 +130,9 @@ struct Kernel {
             if (v.fallback) ++result.paper_fallbacks;
         }
         SegmentBest& b = best[k];
-        if (value < b.delta) b = {value, static_cast<int>(i), v.s, v.full_speed};
+        // Ties go to the lowest point index, so the limiting pair does not depend on the scan order.
+        if (value < b.delta || (value == b.delta && b.point >= 0 && static_cast<int>(i) < b.point))
+            b = {value, static_cast<int>(i), v.s, v.full_speed};
         if (params.per_point && value < point_delta[i]) point_delta[i] = value;
     }
 
@@ -132,56 +143,188 @@ struct Kernel {
         }
     }
 
-    void build_blocks() {
-        const std::size_t N = human.count;
-        block_count = (N + block_size - 1) / block_size;
-        for (std::size_t j = 0; j < block_count; ++j) {
-            PointBlock& blk = blocks[j];
-            blk.begin = j * block_size;
-            blk.end = std::min(N, blk.begin + block_size);
-            double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity};
-            blk.c_min = infinity;
-            blk.c_max = 0.0;
-            blk.h_min = infinity;
-            for (std::size_t i = blk.begin; i < blk.end; ++i) {
-                const double* p = human.points + 3 * i;
-                for (int a = 0; a < 3; ++a) {
-                    lo[a] = std::min(lo[a], p[a]);
-                    hi[a] = std::max(hi[a], p[a]);
-                }
-                blk.c_min = std::min(blk.c_min, human.c[i]);
-                blk.c_max = std::max(blk.c_max, human.c[i]);
-                blk.h_min = std::min(blk.h_min, h_of(i));
-            }
-            double half[3];
-            for (int a = 0; a < 3; ++a) {
-                blk.center[a] = 0.5 * (lo[a] + hi[a]);
-                half[a] = 0.5 * (hi[a] - lo[a]);
-            }
-            // Rounded up so that rounding cannot leave a point outside the sphere.
-            blk.radius = norm3(half) * (1.0 + 1e-12) + 1e-12;
+    // The pair bound of docs/design.md §8 for one block of at most block_size points, as one
+    // branch-free loop the compiler vectorises (loop-invariant choices are template parameters);
+    // keep[i] != 0 marks the points it cannot rule out.
+    template <bool HasH, bool PerPoint>
+    void block_filter(const SegmentSetup& seg, const PointBlock& blk, double c_scale, double zone2,
+                      double block_threshold, double* keep) const {
+        const std::size_t n = blk.end - blk.begin;
+        const double* pts = human.points + 3 * blk.begin;
+        const double* cs = human.c + blk.begin;
+        const double* hs = HasH ? human.inv_human_mass + blk.begin : nullptr;
+        const double* pd = point_delta + blk.begin;
+        const double rho = seg.radius;
+        for (std::size_t i = 0; i < n; ++i) {
+            const double rx = pts[3 * i] - seg.a[0], ry = pts[3 * i + 1] - seg.a[1], rz = pts[3 * i + 2] - seg.a[2];
+            const double proj = (rx * seg.rba[0] + ry * seg.rba[1] + rz * seg.rba[2]) * seg.inv_rba2;
+            const double t = proj < 0.0 ? 0.0 : (proj > 1.0 ? 1.0 : proj);
+            const double wx = rx - t * seg.rba[0], wy = ry - t * seg.rba[1], wz = rz - t * seg.rba[2];
+            const double D2 = wx * wx + wy * wy + wz * wz;
+            const double l0 = seg.va[0] * rx + seg.va[1] * ry + seg.va[2] * rz;
+            const double l1 = seg.dv[0] * rx + seg.dv[1] * ry + seg.dv[2] * rz + seg.l1_const;
+            const double l_max = l1 > 0.0 ? l0 + l1 : l0;
+            const double D = std::sqrt(D2);
+            const double c = c_scale * cs[i];
+            const double root = HasH ? std::sqrt(seg.mu + hs[i]) : seg.sqrt_mu;
+            const double reach = D * seg.vmax + seg.l_slack;
+            const double denom = reach < l_max ? reach : l_max;
+            const double num = D * ((D - rho) * inv_T + c * root) - 2.0 * c * seg.eps;
+            const double threshold = PerPoint ? (pd[i] > block_threshold ? pd[i] : block_threshold) : block_threshold;
+            // Bitwise, not logical, operators keep the loop free of branches.
+            const bool special = D2 <= zone2;  // inside (ssm) or pure PFL (mixed): handled in pair()
+            const bool may_limit = (denom > 0.0) & (num <= threshold * denom);
+            keep[i] = (special | may_limit) ? 1.0 : 0.0;
         }
     }
 
-    double block_lower_bound(const SegmentSetup& seg, const PointBlock& blk) const {
+    void scan_block(std::size_t k, const PointBlock& blk) {
+        const SegmentSetup& seg = setup[k];
+        const bool ssm = params.criterion == Criterion::ssm;
+        const double zone = ssm ? seg.radius : seg.radius + params.min_distance;
+        const double c_scale = ssm ? 0.0 : 1.0;
+        double keep[block_size];
+        const bool has_h = human.inv_human_mass != nullptr;
+        if (has_h && params.per_point)
+            block_filter<true, true>(seg, blk, c_scale, zone * zone, best[k].delta, keep);
+        else if (has_h)
+            block_filter<true, false>(seg, blk, c_scale, zone * zone, best[k].delta, keep);
+        else if (params.per_point)
+            block_filter<false, true>(seg, blk, c_scale, zone * zone, best[k].delta, keep);
+        else
+            block_filter<false, false>(seg, blk, c_scale, zone * zone, best[k].delta, keep);
+        for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
+            if (keep[i] != 0.0) {
+                const std::size_t idx = blk.begin + i;
+                const double threshold =
+                    params.per_point ? std::max(best[k].delta, point_delta[idx]) : best[k].delta;
+                consider(k, idx, pair(k, idx, threshold, true));
+            }
+    }
+
+    static void finish_sphere(PointBlock& b) {
+        double half[3];
+        for (int a = 0; a < 3; ++a) {
+            b.center[a] = 0.5 * (b.lo[a] + b.hi[a]);
+            half[a] = 0.5 * (b.hi[a] - b.lo[a]);
+        }
+        // Rounded up so that rounding cannot leave a point outside the sphere.
+        b.radius = norm3(half) * (1.0 + 1e-12) + 1e-12;
+    }
+
+    static void start_box(PointBlock& b, std::size_t begin, std::size_t end) {
+        b.begin = begin;
+        b.end = end;
+        for (int a = 0; a < 3; ++a) {
+            b.lo[a] = infinity;
+            b.hi[a] = -infinity;
+        }
+        b.c_min = infinity;
+        b.c_max = 0.0;
+        b.h_min = infinity;
+    }
+
+    // Blocks of 32 consecutive points, each with a bounding sphere, grouped by a coarse grid of their
+    // centres (counting sort, so the order of the input does not matter) into cells with spheres too.
+    void build_blocks() {
+        const std::size_t N = human.count;
+        block_count = (N + block_size - 1) / block_size;
+        double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity};
+        for (std::size_t j = 0; j < block_count; ++j) {
+            PointBlock& blk = blocks[j];
+            start_box(blk, j * block_size, std::min(N, (j + 1) * block_size));
+            // Locals, not blk's fields, so the compiler keeps the running extremes in registers.
+            double x0 = infinity, y0 = infinity, z0 = infinity, x1 = -infinity, y1 = -infinity, z1 = -infinity;
+            double c0 = infinity, c1 = 0.0, h0 = infinity;
+            const double* p = human.points;
+            for (std::size_t i = blk.begin; i < blk.end; ++i) {
+                x0 = std::min(x0, p[3 * i]);
+                x1 = std::max(x1, p[3 * i]);
+                y0 = std::min(y0, p[3 * i + 1]);
+                y1 = std::max(y1, p[3 * i + 1]);
+                z0 = std::min(z0, p[3 * i + 2]);
+                z1 = std::max(z1, p[3 * i + 2]);
+                c0 = std::min(c0, human.c[i]);
+                c1 = std::max(c1, human.c[i]);
+            }
+            if (human.inv_human_mass)
+                for (std::size_t i = blk.begin; i < blk.end; ++i) h0 = std::min(h0, human.inv_human_mass[i]);
+            else
+                h0 = 0.0;
+            blk.lo[0] = x0, blk.lo[1] = y0, blk.lo[2] = z0;
+            blk.hi[0] = x1, blk.hi[1] = y1, blk.hi[2] = z1;
+            blk.c_min = c0, blk.c_max = c1, blk.h_min = h0;
+            finish_sphere(blk);
+            for (int a = 0; a < 3; ++a) {
+                lo[a] = std::min(lo[a], blk.center[a]);
+                hi[a] = std::max(hi[a], blk.center[a]);
+            }
+        }
+        std::size_t dims[3];
+        double inv_cell[3];
+        for (int a = 0; a < 3; ++a) {
+            const double extent = hi[a] - lo[a];
+            const double wanted = std::ceil(extent / grid_min_cell);
+            dims[a] = static_cast<std::size_t>(std::clamp(wanted, 1.0, static_cast<double>(grid_side)));
+            inv_cell[a] = extent > 0.0 ? static_cast<double>(dims[a]) / extent : 0.0;
+        }
+        const std::size_t total = dims[0] * dims[1] * dims[2];
+        for (std::size_t c = 0; c <= total; ++c) cell_start[c] = 0;
+        for (std::size_t j = 0; j < block_count; ++j) {
+            std::size_t idx[3];
+            for (int a = 0; a < 3; ++a)
+                idx[a] = std::min(dims[a] - 1, static_cast<std::size_t>((blocks[j].center[a] - lo[a]) * inv_cell[a]));
+            block_cell[j] = static_cast<std::uint32_t>((idx[2] * dims[1] + idx[1]) * dims[0] + idx[0]);
+            ++cell_start[block_cell[j] + 1];
+        }
+        for (std::size_t c = 0; c < total; ++c) cell_start[c + 1] += cell_start[c];
+        cell_count = 0;
+        for (std::size_t c = 0; c < total; ++c)
+            if (cell_start[c + 1] > cell_start[c]) {
+                start_box(cells[cell_count], cell_start[c], cell_start[c + 1]);
+                ++cell_count;
+            }
+        // Place blocks (cell_start[c] becomes the write position of cell c).
+        for (std::size_t j = 0; j < block_count; ++j) block_order[cell_start[block_cell[j]]++] = j;
+        for (std::size_t g = 0; g < cell_count; ++g) {
+            PointBlock& cell = cells[g];
+            for (std::size_t m = cell.begin; m < cell.end; ++m) {
+                const PointBlock& blk = blocks[block_order[m]];
+                for (int a = 0; a < 3; ++a) {
+                    cell.lo[a] = std::min(cell.lo[a], blk.lo[a]);
+                    cell.hi[a] = std::max(cell.hi[a], blk.hi[a]);
+                }
+                cell.c_min = std::min(cell.c_min, blk.c_min);
+                cell.c_max = std::max(cell.c_max, blk.c_max);
+                cell.h_min = std::min(cell.h_min, blk.h_min);
+            }
+            finish_sphere(cell);
+        }
+    }
+
+    // Whether a certified lower bound of delta_pair over all points of a sphere reaches `threshold`.
+    bool sphere_bound_reaches(const SegmentSetup& seg, const PointBlock& blk, double threshold) const {
         const bool ssm = params.criterion == Criterion::ssm;
         double r[3], t;
         sub3(blk.center, seg.a, r);
-        const double D = std::max(0.0, axis_distance(seg, r, &t) - blk.radius);
+        const double D = std::max(0.0, std::sqrt(axis_distance2(seg, r, &t)) - blk.radius);
         const double rho = seg.radius;
+        // L(s) = v_s.(p - r_s) <= v_s.(centre - r_s) + |v_s| radius.
+        const double l_max = l_max_at(seg, r) + seg.vmax * blk.radius;
         if (ssm) {
-            if (D - rho <= 0.0) return 0.0;
-            return ratio_lower_bound(D, rho, inv_T, 0.0, 0.0, seg.vmax, seg.l_slack, infinity);
+            if (D <= rho) return false;  // may hold a point inside the capsule (delta 0)
+            return ratio_bound_reaches(D, rho, inv_T, 0.0, 0.0, seg.vmax, seg.l_slack, l_max, threshold);
         }
-        if (seg.vmax <= 0.0) return infinity;
+        if (seg.vmax <= 0.0) return true;
         const double cs = blk.c_min * std::sqrt(seg.mu + blk.h_min);
         const double c_eps2 = 2.0 * blk.c_max * seg.eps;
         if (D - rho < params.min_distance) {
-            const double D_mixed = std::max(D, rho + params.min_distance);
-            return std::min(cs / seg.vmax,
-                            ratio_lower_bound(D_mixed, rho, inv_T, cs, c_eps2, seg.vmax, seg.l_slack, infinity));
+            // Some points may be in the pure-PFL zone (any direction), the others beyond it.
+            if (cs <= threshold * seg.vmax) return false;
+            return ratio_bound_reaches(std::max(D, rho + params.min_distance), rho, inv_T, cs, c_eps2, seg.vmax,
+                                       seg.l_slack, l_max, threshold);
         }
-        return ratio_lower_bound(D, rho, inv_T, cs, c_eps2, seg.vmax, seg.l_slack, infinity);
+        return ratio_bound_reaches(D, rho, inv_T, cs, c_eps2, seg.vmax, seg.l_slack, l_max, threshold);
     }
 
     void run_pairs() {
@@ -189,22 +332,31 @@ struct Kernel {
         if (prune) build_blocks();
         for (std::size_t k = 0; k < segments.count; ++k) {
             best[k] = {1.0, -1, 0.0, false};
-            if (!prune || block_count == 0) {
+            if (!prune) {
                 scan_points(k, 0, human.count, false);
                 continue;
             }
+            // A cell that may limit is scanned block by block, its blocks that may limit point by point.
+            // The cell nearest the segment goes first, so its delta prunes the rest early.
             std::size_t first = 0;
-            for (std::size_t j = 0; j < block_count; ++j) {
-                block_bound[j] = block_lower_bound(setup[k], blocks[j]);
-                if (block_bound[j] < block_bound[first]) first = j;
+            double nearest = infinity;
+            for (std::size_t g = 0; g < cell_count; ++g) {
+                double r[3], t;
+                sub3(cells[g].center, setup[k].a, r);
+                const double d = std::sqrt(axis_distance2(setup[k], r, &t)) - cells[g].radius;
+                if (d < nearest) {
+                    nearest = d;
+                    first = g;
+                }
             }
-            // The most promising block first, so the segment's running delta prunes the rest early.
-            const double skip_above = params.per_point ? 1.0 : 0.0;
-            for (std::size_t step = 0; step < block_count; ++step) {
-                const std::size_t j = (step == 0) ? first : (step <= first ? step - 1 : step);
-                const double threshold = std::max(best[k].delta, skip_above);
-                if (block_bound[j] >= threshold) continue;
-                scan_points(k, blocks[j].begin, blocks[j].end, true);
+            for (std::size_t step = 0; step < cell_count; ++step) {
+                const std::size_t g = (step == 0) ? first : (step <= first ? step - 1 : step);
+                if (sphere_bound_reaches(setup[k], cells[g], params.per_point ? 1.0 : best[k].delta)) continue;
+                for (std::size_t m = cells[g].begin; m < cells[g].end; ++m) {
+                    const PointBlock& blk = blocks[block_order[m]];
+                    if (sphere_bound_reaches(setup[k], blk, params.per_point ? 1.0 : best[k].delta)) continue;
+                    scan_block(k, blk);
+                }
             }
         }
     }
@@ -296,7 +448,10 @@ struct KernelAccess {
                       ws.segment_delta_.data(),
                       ws.point_delta_.data(),
                       ws.blocks_.data(),
-                      ws.block_bound_.data(),
+                      ws.cells_.data(),
+                      ws.block_order_.data(),
+                      ws.block_cell_.data(),
+                      ws.cell_start_.data(),
                       ws.histogram_.data(),
                       result,
                       1.0 / params.stop_time};

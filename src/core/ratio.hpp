@@ -17,6 +17,7 @@ constexpr double infinity = std::numeric_limits<double>::infinity();
 // Coefficients of one segment-point pair, all as functions of s.
 struct RatioProblem {
     double d0, d1, d2;  // [m^2]      D^2(s) = |point - r_s|^2 = d0 + d1 s + d2 s^2
+    double m2, s_line;  // [m^2], [-] the same as m2 + d2 (s - s_line)^2: m2 = squared distance to the line
     double l0, l1;      // [m^2/s]    L(s) = v_s.(point - r_s) <= l0 + l1 s (exact when rigid)
     double q0, q1, q2;  // [m^2/kg]   Q(s) = beta^T B^-1 beta + D^2/m_H = q0 + q1 s + q2 s^2
     double rho;         // [m]        capsule radius
@@ -32,7 +33,8 @@ struct RatioPoint {
 
 inline RatioPoint evaluate(const RatioProblem& p, double s) {
     RatioPoint out;
-    const double D2 = std::max(p.d0 + s * (p.d1 + s * p.d2), 0.0);
+    // D^2 = m2 + d2 (s - s_line)^2 about the closest point of the axis line: no cancellation near it.
+    const double D2 = p.m2 + p.d2 * (s - p.s_line) * (s - p.s_line);
     const double E1 = p.d1 + 2.0 * p.d2 * s;
     double G = D2, G1 = E1, G2 = 2.0 * p.d2;
     if (p.rho > 0.0) {
@@ -71,6 +73,10 @@ inline RatioProblem make_problem(const SegmentSetup& seg, const double* pt, doub
     p.d0 = dot3(r, r);
     p.d1 = -2.0 * dot3(r, seg.rba);
     p.d2 = seg.rba2;
+    p.s_line = dot3(r, seg.rba) * seg.inv_rba2;
+    double perp[3];
+    for (int i = 0; i < 3; ++i) perp[i] = r[i] - p.s_line * seg.rba[i];
+    p.m2 = dot3(perp, perp);
     p.l0 = dot3(seg.va, r);
     p.l1 = dot3(seg.dv, r) + seg.l1_const;
     const double mono[6] = {r[0] * r[0], r[1] * r[1], r[2] * r[2], 2.0 * r[0] * r[1], 2.0 * r[0] * r[2],
@@ -141,11 +147,21 @@ inline bool monotone_root(const Fn& fn, double* lo, double* hi, double* s_out, i
             *lo = s;
         else
             *hi = s;
+        // A Newton step below 1e-12 leaves an error of order 1e-24 in s (quadratic convergence), far
+        // below rounding: converged (checked before the bracket test, which rounding could fail).
+        if (df > 0.0 && std::abs(f) <= 1e-12 * df) {
+            *s_out = s;
+            return true;
+        }
         double next = (df > 0.0) ? s - f / df : 0.5 * (*lo + *hi);
-        if (!(next > *lo && next < *hi) || std::abs(next - s) > 0.5 * last_step) next = 0.5 * (*lo + *hi);
+        bool newton = true;
+        if (!(next > *lo && next < *hi) || std::abs(next - s) > 0.5 * last_step) {
+            next = 0.5 * (*lo + *hi);
+            newton = false;
+        }
         last_step = std::abs(next - s);
         s = next;
-        if (last_step <= 1e-15 || *hi - *lo <= 1e-15) {
+        if ((newton && last_step <= 1e-12) || *hi - *lo <= 1e-15) {
             *s_out = s;
             return true;
         }

@@ -125,6 +125,7 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
         out.center[i] = 0.5 * (a[i] + b[i]);
     }
     out.rba2 = dot3(out.rba, out.rba);
+    out.inv_rba2 = out.rba2 > 0.0 ? 1.0 / out.rba2 : 0.0;
     out.half_length = 0.5 * std::sqrt(out.rba2);
     // L(s) = v_s.(r_oa - s r_ba) has the s^2 term -dv.r_ba, zero for a rigid body; bound it from above
     // by an affine function so a rounding-level residual can only lower delta.

@@ -20,10 +20,46 @@ InputIssue issue(Status status, const char* quantity, long index, double value, 
     return out;
 }
 
+// The hot call validates every input every cycle, so the common all-valid case is one branch-free,
+// vectorisable pass (a select, which GCC vectorises without fast-math); the index is searched only
+// when something is wrong.
+bool any_non_finite(const double* x, std::size_t n) {
+    double flag = 0.0;
+    for (std::size_t i = 0; i < n; ++i) {
+        const double z = x[i] * 0.0;  // NaN exactly when x is NaN or inf
+        flag = (z == z) ? flag : 1.0;
+    }
+    return flag != 0.0;
+}
+
+bool any_negative(const double* x, std::size_t n) {
+    double flag = 0.0;
+    for (std::size_t i = 0; i < n; ++i) flag = (x[i] < 0.0) ? 1.0 : flag;
+    return flag != 0.0;
+}
+
+bool all_finite_non_negative(const double* x, std::size_t n) {
+    double flag = 0.0;
+    for (std::size_t i = 0; i < n; ++i) {
+        const double z = x[i] * 0.0;
+        flag = ((z == z) & (x[i] >= 0.0)) ? flag : 1.0;
+    }
+    return flag == 0.0;
+}
+
 // First non-finite entry of an array, or -1.
 long first_non_finite(const double* x, std::size_t n) {
+    if (!any_non_finite(x, n)) return -1;
     for (std::size_t i = 0; i < n; ++i)
         if (!std::isfinite(x[i])) return static_cast<long>(i);
+    return -1;
+}
+
+// First entry below zero (-0.0 counts as zero), or -1.
+long first_negative(const double* x, std::size_t n) {
+    if (!any_negative(x, n)) return -1;
+    for (std::size_t i = 0; i < n; ++i)
+        if (x[i] < 0.0) return static_cast<long>(i);
     return -1;
 }
 
@@ -73,8 +109,8 @@ InputIssue check_segments(const SegmentsView& s) noexcept {
     if (s.radius != nullptr) {
         const long bad = first_non_finite(s.radius, L);
         if (bad >= 0) return issue(Status::error_non_finite, "radius", bad, s.radius[bad]);
-        for (std::size_t k = 0; k < L; ++k)
-            if (s.radius[k] < 0.0) return issue(Status::error_negative_radius, "radius", static_cast<long>(k), s.radius[k]);
+        const long neg = first_negative(s.radius, L);
+        if (neg >= 0) return issue(Status::error_negative_radius, "radius", neg, s.radius[neg]);
     }
     for (std::size_t k = 0; k < L; ++k) {
         const long kk = static_cast<long>(k);
@@ -132,17 +168,20 @@ InputIssue check_human(const HumanView& h) noexcept {
     if (h.c == nullptr) return issue(Status::error_null_pointer, "c", -1, static_cast<double>(N));
     long bad = first_non_finite(h.points, 3 * N);
     if (bad >= 0) return issue(Status::error_non_finite, "points", bad / 3, h.points[bad]);
-    bad = first_non_finite(h.c, N);
-    if (bad >= 0) return issue(Status::error_non_finite, "c", bad, h.c[bad]);
-    for (std::size_t i = 0; i < N; ++i)
-        if (h.c[i] < 0.0) return issue(Status::error_negative_c, "c", static_cast<long>(i), h.c[i]);
+    if (!all_finite_non_negative(h.c, N)) {
+        bad = first_non_finite(h.c, N);
+        if (bad >= 0) return issue(Status::error_non_finite, "c", bad, h.c[bad]);
+        bad = first_negative(h.c, N);
+        if (bad >= 0) return issue(Status::error_negative_c, "c", bad, h.c[bad]);
+    }
     if (h.inv_human_mass != nullptr) {
-        bad = first_non_finite(h.inv_human_mass, N);
-        if (bad >= 0) return issue(Status::error_non_finite, "inv_human_mass", bad, h.inv_human_mass[bad]);
-        for (std::size_t i = 0; i < N; ++i)
-            if (h.inv_human_mass[i] < 0.0)
-                return issue(Status::error_negative_inv_human_mass, "inv_human_mass", static_cast<long>(i),
-                             h.inv_human_mass[i]);
+        if (!all_finite_non_negative(h.inv_human_mass, N)) {
+            bad = first_non_finite(h.inv_human_mass, N);
+            if (bad >= 0) return issue(Status::error_non_finite, "inv_human_mass", bad, h.inv_human_mass[bad]);
+            bad = first_negative(h.inv_human_mass, N);
+            if (bad >= 0)
+                return issue(Status::error_negative_inv_human_mass, "inv_human_mass", bad, h.inv_human_mass[bad]);
+        }
     }
     return {};
 }

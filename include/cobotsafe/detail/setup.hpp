@@ -13,6 +13,7 @@ struct SegmentSetup {
     double va[3];       // [m/s]  velocity of a
     double dv[3];       // [m/s]  vb - va
     double rba2;        // [m^2]  |b - a|^2
+    double inv_rba2;    // [1/m^2] 1/|b - a|^2, 0 for a sphere
     double l1_const;    // [m^2/s] s-coefficient of L(s) not depending on the point: -va.rba + max(0, -dv.rba)
     double l_slack;     // [m^2/s] |dv.rba|: how far the affine L(s) may exceed the true one (rigidity residual)
     double radius;      // [m]
@@ -31,10 +32,12 @@ struct SegmentSetup {
     bool mu_refined;    // mu already refined to 1e-10 relative (done on the first pure-PFL pair)
 };
 
-// A run of consecutive human points with a bounding sphere, for pruning whole runs at once.
+// A run of consecutive human points (or, for a grid cell, of entries of the block order) with a
+// bounding sphere, for pruning whole runs at once.
 struct PointBlock {
-    std::size_t begin, end;  // [-] point indices [begin, end)
-    double center[3];        // [m]
+    std::size_t begin, end;  // [-] point indices [begin, end) (cells: indices into the block order)
+    double lo[3], hi[3];     // [m] axis-aligned bounding box
+    double center[3];        // [m] bounding sphere
     double radius;           // [m]
     double c_min;            // [sqrt(N*m)]
     double c_max;            // [sqrt(N*m)]
@@ -49,6 +52,8 @@ struct SegmentBest {
     bool full_speed;  // the rule bounds |v_s| (pure PFL) rather than the approach speed
 };
 
-constexpr std::size_t block_size = 32;  // points per pruning block
+constexpr std::size_t block_size = 32;    // points per pruning block
+constexpr std::size_t grid_side = 16;      // blocks are grouped in a grid of at most 16^3 cells ...
+constexpr double grid_min_cell = 0.15;     // [m] ... no smaller than this
 
 }  // namespace cobotsafe::detail
