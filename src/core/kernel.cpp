@@ -55,8 +55,9 @@ double l_max_at(const SegmentSetup& seg, const double* r) {
 // exceeds `threshold` (strictly, so that ties are scanned and broken by index), without dividing.
 bool ratio_bound_reaches(double D, double rho, double inv_T, double cs, double c_eps2, double vmax, double slack,
                          double l_max, double threshold) {
+    if (l_max <= 0.0) return true;  // L <= 0 on the whole segment: no constraint
     const double denom = std::min(D * vmax + slack, l_max);
-    if (denom <= 0.0) return true;  // L <= 0 on the whole segment: no constraint
+    if (denom <= 0.0) return false;  // D = 0 (a point may sit on the axis): the bound is 0
     return D * ((D - rho) * inv_T + cs) - c_eps2 > threshold * denom;
 }
 
