@@ -38,8 +38,13 @@ test-cpp: cpp
 test-python: python
 	$(PY) -m pytest -q
 
+# The C++ example in-tree, then against an install through find_package, then the Python example.
 examples: cpp python
 	$(BUILD)/cobotsafe_example
+	cmake --install $(BUILD) --prefix build/install >/dev/null
+	cmake -S examples/consumer -B build/consumer -G Ninja -DCMAKE_PREFIX_PATH=$(CURDIR)/build/install >/dev/null
+	cmake --build build/consumer
+	build/consumer/consumer
 	$(PY) examples/minimal.py
 
 test: test-cpp test-python examples

@@ -80,8 +80,9 @@ struct LimitingPair {
     int point = -1;               // [-] human point index, -1 when nothing limits
     double s = 0.0;               // [-] position along the axis, 0 at a, 1 at b
     double distance = 0.0;        // [m] distance from the point to the capsule surface at s (negative: inside)
-    double approach_speed = 0.0;  // [m/s] nominal speed of the axis point at s toward the human point
-                                  //       (pfl and pure-PFL pairs: the full speed |v_s|)
+    double approach_speed = 0.0;  // [m/s] nominal speed of the axis point at s toward the human point;
+                                  //       pfl: the full speed |v_s|; pure-PFL pairs (mixed, closer than
+                                  //       min_distance; s is then the closest axis point): max_s |v_s|
     double c = 0.0;               // [sqrt(N*m)] c of the limiting point's body region
 };
 

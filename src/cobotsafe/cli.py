@@ -1,19 +1,92 @@
-"""Command line: `cobotsafe demo` and friends."""
+"""cobotsafe command line.
+
+  cobotsafe demo [--robot NAME] [--points N] [--seed S]   delta of a sample scene, and the limiting pair
+  cobotsafe robots                                        the bundled robot profiles
+  cobotsafe robot NAME                                    segments, radii, mass, DOF and limits of one
+  cobotsafe iterations [--runs N] [--seed S]              Algorithm 1's iteration histogram vs the paper
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
+import numpy as np
+
+
+def _demo(args) -> int:
+    import cobotsafe as cs
+    from cobotsafe import samples
+
+    rng = np.random.default_rng(args.seed)
+    robot = cs.robots.load(args.robot)
+    q, dq = samples.robot_state(robot, rng)
+    points, c, labels, _ = samples.visible_person(rng, args.points)
+    print(f"cobotsafe {cs.__version__}: sample scene, {robot.name} ({len(robot)} segments, {robot.nq} DOF) and a "
+          f"person of {len(points)} labelled points in front of it; T_s = {args.stop_time} s, "
+          f"d_min = {args.min_distance} m, quasi-static contact")
+    print(f"{'criterion':<10} {'delta':>7}  limiting pair")
+    for criterion in cs.CRITERIA:
+        res = cs.scale_robot(robot, q, dq, points, c, stop_time=args.stop_time, min_distance=args.min_distance,
+                             criterion=criterion)
+        if not res.limited:
+            print(f"{criterion:<10} {res.delta:7.4f}  nothing limits")
+            continue
+        print(f"{criterion:<10} {res.delta:7.4f}  segment {res.segment} ({robot.segment_names[res.segment]}) at "
+              f"s = {res.s:.3f}, point {res.point} ({labels[res.point]}, c = {res.c:.3f} sqrt(N*m)): "
+              f"distance {res.distance * 1000:.1f} mm, nominal approach speed {res.approach_speed:.3f} m/s")
+    return 0
+
+
+def _iterations(args) -> int:
+    from cobotsafe.paper_iterations import histogram_report
+
+    print(histogram_report(runs=args.runs, seed=args.seed, max_iterations=args.max_iterations))
+    return 0
+
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="cobotsafe", description=__doc__)
+    parser = argparse.ArgumentParser(prog="cobotsafe", description="Safe speed scaling near people (SSM + PFL).")
     parser.add_argument("--version", action="store_true", help="print the version")
+    sub = parser.add_subparsers(dest="command")
+    demo = sub.add_parser("demo", help="delta for a sample scene, with the limiting pair")
+    demo.add_argument("--robot", default="baxter")
+    demo.add_argument("--points", type=int, default=5000)
+    demo.add_argument("--seed", type=int, default=2020)
+    demo.add_argument("--stop-time", type=float, default=0.5, help="T_s [s]")
+    demo.add_argument("--min-distance", type=float, default=0.05, help="d_min [m]")
+    sub.add_parser("robots", help="list the bundled robot profiles")
+    one = sub.add_parser("robot", help="describe one bundled robot profile")
+    one.add_argument("name")
+    it = sub.add_parser("iterations", help="Algorithm 1 iteration histogram against the paper's 62/36/<2 %%")
+    it.add_argument("--runs", type=int, default=100_000, help="random limited pairs")
+    it.add_argument("--seed", type=int, default=1)
+    it.add_argument("--max-iterations", type=int, default=64)
     args = parser.parse_args(argv)
     if args.version:
         from . import __version__
 
         print(__version__)
+        return 0
+    try:
+        if args.command == "demo":
+            return _demo(args)
+        if args.command == "robots":
+            from .robots import list_robots
+
+            print(list_robots())
+            return 0
+        if args.command == "robot":
+            from .robots import describe_robot
+
+            print(describe_robot(args.name))
+            return 0
+        if args.command == "iterations":
+            return _iterations(args)
+    except ValueError as exc:
+        print(f"cobotsafe: {exc}", file=sys.stderr)
+        return 2
+    parser.print_help()
     return 0
 
 

@@ -86,7 +86,7 @@ class ScaleResult:
     point: int              # [-] limiting human point
     s: float                # [-] position of the limiting axis point, 0 at a, 1 at b
     distance: float         # [m] distance from the point to the capsule surface at s
-    approach_speed: float   # [m/s] nominal approach speed there (|v_s| under pure PFL and pfl)
+    approach_speed: float   # [m/s] nominal approach speed there; pfl: |v_s|; pure-PFL pairs: max |v_s|
     c: float                # [sqrt(N*m)] c of the limiting point
     segment_delta: np.ndarray             # (L,) [-] delta of each segment
     point_delta: Optional[np.ndarray]     # (N,) [-] delta of each point, when per_point=True

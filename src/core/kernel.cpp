@@ -95,10 +95,11 @@ struct Kernel {
         const double h = h_of(i);
         if (!ssm && D2 < (rho + params.min_distance) * (rho + params.min_distance)) {
             // Pure PFL (paper eq. 5): n unknown, so the bound holds for every direction and every s.
-            if (seg.vmax <= 0.0) return {infinity, seg.vmax_s, true, false, 0, false};
+            // Reported at the closest axis point (its distance is the pair's), with the full speed vmax.
+            if (seg.vmax <= 0.0) return {infinity, t, true, false, 0, false};
             refine_mass_bound(segments, k, seg);
             const double root = (h == 0.0) ? seg.sqrt_mu : std::sqrt(seg.mu + h);
-            return {human.c[i] * root / seg.vmax, seg.vmax_s, true, false, 0, false};
+            return {human.c[i] * root / seg.vmax, t, true, false, 0, false};
         }
         const double l_max = l_max_at(seg, r);
         if (l_max <= 0.0) return {infinity, t, false, false, 0, false};  // moving away along the whole segment
@@ -412,7 +413,11 @@ struct Kernel {
         sub3(human.points + 3 * b.point, rs, w);
         const double D = norm3(w);
         lp.distance = D - seg.radius;
-        lp.approach_speed = (b.full_speed || D == 0.0) ? norm3(vs) : dot3(vs, w) / D;
+        // Pure-PFL pairs bound the largest speed of the segment, pfl the speed at s, the rest the approach.
+        if (b.full_speed)
+            lp.approach_speed = params.criterion == Criterion::pfl ? norm3(vs) : seg.vmax;
+        else
+            lp.approach_speed = D > 0.0 ? dot3(vs, w) / D : norm3(vs);
     }
 };
 

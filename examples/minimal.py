@@ -1,0 +1,26 @@
+"""Minimal use of the cobotsafe Python package: a robot link, a few human points, delta out."""
+
+import numpy as np
+
+import cobotsafe as cs
+
+# One capsule (radius 5 cm) translating at 1 m/s toward +x; a 14 kg point mass at every point [SI].
+inv_mass = np.eye(3)[None] / 14.0
+seg = cs.Segments(a=[[0.0, 0.0, 0.5]], b=[[0.4, 0.0, 0.5]], va=[[1.0, 0.0, 0.0]], vb=[[1.0, 0.0, 0.0]],
+                  maa=inv_mass, mab=inv_mass, mbb=inv_mass, radius=[0.05])
+
+# Three human points on an upper arm (c = F/sqrt(k) from the ISO/TS 15066 table).
+points = np.array([[0.7, 0.0, 0.5], [0.8, 0.1, 0.5], [0.2, 0.6, 0.5]])
+c = cs.body_regions()["upper_arm"].c()
+
+for criterion in cs.CRITERIA:
+    res = cs.scale(seg, points, c, stop_time=0.5, min_distance=0.05, criterion=criterion)
+    print(f"{criterion:>5}: delta = {res.delta:.4f} (segment {res.segment}, point {res.point}, s = {res.s:.3f}, "
+          f"distance {res.distance:.3f} m, approach {res.approach_speed:.3f} m/s)")
+    assert 0.0 < res.delta < 1.0
+
+# Bad input is an error that names the quantity, the index and the value.
+try:
+    cs.scale(seg, points, [0.866, -1.0, 0.866])
+except ValueError as err:
+    print("rejected:", err)
