@@ -20,18 +20,22 @@ from pathlib import Path
 import numpy as np
 
 import cobotsafe as cs
-from cobotsafe.samples import full_frame, visible_person
+from cobotsafe.samples import full_frame, robot_state, visible_person
 
-def baxter_state(rng):
-    """A Baxter configuration with both arms forward in the shared workspace, and a nominal velocity."""
-    robot = cs.robots.load("baxter")
-    q = np.array(robot.random_configuration(rng))
-    # Both arms reaching forward and down over the table, elbows bent (left, then right arm).
-    arm = np.array([0.0, -0.55, 0.0, 1.2, 0.0, 0.9, 0.0])
-    q[:7] = arm * np.array([1, 1, 1, 1, 1, 1, 1]) + [0.35, 0, 0, 0, 0, 0, 0]
-    q[7:14] = arm + [-0.35, 0, 0, 0, 0, 0, 0]
-    dq = rng.uniform(-1.0, 1.0, size=robot.nq) * 0.6 * np.asarray(robot.velocity_limit)
-    return robot, q, dq
+def one_segment_per_link(robot) -> np.ndarray:
+    """Indices of the longest profile segment on each moving body: 14 for Baxter's two 7-link arms."""
+    a, b = robot.positions(np.clip(np.zeros(robot.nq), robot.lower, robot.upper))
+    length = np.linalg.norm(b - a, axis=1)
+    chosen = {}
+    for index, joint in enumerate(robot.segment_joints):
+        if joint not in chosen or length[index] > length[chosen[joint]]:
+            chosen[joint] = index
+    return np.array(sorted(chosen.values()))
+
+
+def subset(seg: cs.Segments, rows) -> cs.Segments:
+    return cs.Segments(a=seg.a[rows], b=seg.b[rows], va=seg.va[rows], vb=seg.vb[rows], maa=seg.maa[rows],
+                       mab=seg.mab[rows], mbb=seg.mbb[rows], radius=seg.radius[rows])
 
 
 def write_scene(path: Path, seg: cs.Segments, points, c, inv_human_mass=None, stop_time=0.5, min_distance=0.05):
@@ -46,34 +50,55 @@ def write_scene(path: Path, seg: cs.Segments, points, c, inv_human_mass=None, st
             np.ascontiguousarray(arr, dtype="<f8").tofile(f)
 
 
-def hugging_cloud(seg: cs.Segments, n, rng):
-    """n points at 6-20 cm from the capsule surfaces (beyond d_min), spread over every segment."""
-    k = rng.integers(0, len(seg), size=n)
-    s = rng.random(n)
-    axis_pt = seg.a[k] + s[:, None] * (seg.b[k] - seg.a[k])
-    direction = rng.normal(size=(n, 3))
-    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    dist = seg.radius[k] + rng.uniform(0.06, 0.20, size=n)
-    pts = axis_pt + dist[:, None] * direction
-    order = np.lexsort((s, k))  # spatially coherent order, as a sensor would deliver
-    return pts[order], np.full(n, cs.body_regions()["upper_arm"].c())
+def surface_distance(seg: cs.Segments, points):
+    """(N,) distance from each point to the nearest capsule surface [m]."""
+    rba = seg.b - seg.a
+    r = points[:, None, :] - seg.a[None]
+    t = np.clip((r * rba[None]).sum(-1) / np.maximum((rba * rba).sum(-1), 1e-300)[None], 0.0, 1.0)
+    d = np.linalg.norm(r - t[..., None] * rba[None], axis=-1) - seg.radius[None]
+    return d.min(axis=1)
+
+
+def hugging_cloud(seg: cs.Segments, n, rng, min_distance=0.05):
+    """n points 6-20 cm from the capsule surfaces of every segment, all beyond d_min of every capsule
+    (so the mixed solver, not the pure-PFL rule, decides), in a spatially coherent order."""
+    pts, keys = [], []
+    while sum(len(p) for p in pts) < n:
+        k = rng.integers(0, len(seg), size=n)
+        s = rng.random(n)
+        direction = rng.normal(size=(n, 3))
+        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+        dist = seg.radius[k] + rng.uniform(0.06, 0.20, size=n)
+        p = seg.a[k] + s[:, None] * (seg.b[k] - seg.a[k]) + dist[:, None] * direction
+        ok = surface_distance(seg, p) > min_distance + 0.005
+        pts.append(p[ok])
+        keys.append(k[ok] + s[ok])
+    pts, keys = np.concatenate(pts)[:n], np.concatenate(keys)[:n]
+    return pts[np.argsort(keys)], np.full(n, cs.body_regions()["upper_arm"].c())
 
 
 def build(out_dir: Path, seed: int = 2020):
-    """Write P, F and W scenes to out_dir; returns their paths and the Python-side inputs."""
+    """Write the scenes to out_dir; returns their paths and inputs {name: (segments, points, c)}.
+
+    P, F, W use the 14 arm-link segments of Baxter (the paper's two 7-link arms); P22 is P with the full
+    22-segment Baxter profile (links covered by several capsules).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    robot, q, dq = baxter_state(rng)
-    seg = robot.segments(q, dq)
+    robot = cs.robots.load("baxter")
+    q, dq = robot_state(robot, rng)
+    full = robot.segments(q, dq)
+    seg14 = subset(full, one_segment_per_link(robot))
     person, person_c, _, _ = visible_person(rng, 5000)
     frame, frame_c = full_frame(rng)
-    close, close_c = hugging_cloud(seg, 5000, rng)
-    scenes = {"P": (person, person_c), "F": (frame, frame_c), "W": (close, close_c)}
+    close, close_c = hugging_cloud(seg14, 5000, rng)
+    scenes = {"P": (seg14, person, person_c), "P22": (full, person, person_c), "F": (seg14, frame, frame_c),
+              "W": (seg14, close, close_c)}
     paths = {}
-    for name, (pts, c) in scenes.items():
+    for name, (seg, pts, c) in scenes.items():
         paths[name] = out_dir / f"scene_{name}.bin"
         write_scene(paths[name], seg, pts, c)
-    return paths, seg, scenes
+    return paths, scenes
 
 
 def main():
@@ -81,9 +106,9 @@ def main():
     ap.add_argument("--out", type=Path, default=Path("build/bench-scenes"))
     ap.add_argument("--seed", type=int, default=2020)
     args = ap.parse_args()
-    paths, seg, scenes = build(args.out, args.seed)
+    paths, scenes = build(args.out, args.seed)
     for name, p in paths.items():
-        print(name, p, len(scenes[name][0]), "points")
+        print(name, p, len(scenes[name][0]), "segments", len(scenes[name][1]), "points")
 
 
 if __name__ == "__main__":

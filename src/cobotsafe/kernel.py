@@ -17,16 +17,15 @@ CRITERIA = ("mixed", "ssm", "pfl")
 SOLVERS = ("exact", "paper")
 
 
-def _array(name: str, value, shape: tuple, count: Optional[int] = None) -> np.ndarray:
-    """`value` as a C-contiguous float64 array of `shape` (None: any length, must equal `count`).
-
-    No copy is made when the input already is C-contiguous float64.
+def _array(name: str, value, shape: tuple, count: Optional[int] = None, length: str = "L") -> np.ndarray:
+    """`value` as a C-contiguous float64 array of `shape` (None: any length, named `length` in messages,
+    that must equal `count` when given). No copy is made when the input already is C-contiguous float64.
     """
     try:
         arr = np.ascontiguousarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} could not be read as an array of floats: {exc}") from None
-    expected = tuple("L" if s is None else s for s in shape)
+    expected = tuple(length if s is None else s for s in shape)
     if arr.ndim != len(shape) or any(s is not None and arr.shape[i] != s for i, s in enumerate(shape)):
         raise ValueError(f"{name} has shape {arr.shape}: expected {expected}".replace("'", ""))
     if count is not None and arr.shape[0] != count:
@@ -109,7 +108,7 @@ def _per_point(name: str, value, count: int, allow_none: bool) -> Optional[np.nd
         raise ValueError(f"{name} is missing: expected a value per point")
     if np.ndim(value) == 0:
         return np.full(count, float(value))
-    return _array(name, value, (None,), count)
+    return _array(name, value, (None,), count, length="N")
 
 
 def _choice(name: str, value, allowed: tuple) -> str:
@@ -141,7 +140,7 @@ def scale(
     """
     if not isinstance(segments, Segments):
         raise ValueError(f"segments is a {type(segments).__name__}: expected cobotsafe.Segments")
-    pts = _array("points", points, (None, 3))
+    pts = _array("points", points, (None, 3), length="N")
     count = pts.shape[0]
     c_arr = _per_point("c", c, count, allow_none=False)
     h_arr = _per_point("inv_human_mass", inv_human_mass, count, allow_none=True)

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "cobotsafe/scale.hpp"
+#include "extent.hpp"
 #include "linalg.hpp"
 #include "paper.hpp"
 #include "ratio.hpp"
@@ -228,40 +229,32 @@ struct Kernel {
 
     // Blocks of 32 consecutive points, each with a bounding sphere, grouped by a coarse grid of their
     // centres (counting sort, so the order of the input does not matter) into cells with spheres too.
-    void build_blocks() {
+    // Returns false if a point, c or 1/m_H is invalid (found in the same pass; the caller reports it).
+    bool build_blocks() {
         const std::size_t N = human.count;
         block_count = (N + block_size - 1) / block_size;
         double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity};
+        bool valid = true;
         for (std::size_t j = 0; j < block_count; ++j) {
             PointBlock& blk = blocks[j];
-            start_box(blk, j * block_size, std::min(N, (j + 1) * block_size));
-            // Locals, not blk's fields, so the compiler keeps the running extremes in registers.
-            double x0 = infinity, y0 = infinity, z0 = infinity, x1 = -infinity, y1 = -infinity, z1 = -infinity;
-            double c0 = infinity, c1 = 0.0, h0 = infinity;
-            const double* p = human.points;
-            for (std::size_t i = blk.begin; i < blk.end; ++i) {
-                x0 = std::min(x0, p[3 * i]);
-                x1 = std::max(x1, p[3 * i]);
-                y0 = std::min(y0, p[3 * i + 1]);
-                y1 = std::max(y1, p[3 * i + 1]);
-                z0 = std::min(z0, p[3 * i + 2]);
-                z1 = std::max(z1, p[3 * i + 2]);
-                c0 = std::min(c0, human.c[i]);
-                c1 = std::max(c1, human.c[i]);
+            blk.begin = j * block_size;
+            blk.end = std::min(N, (j + 1) * block_size);
+            const Extent e = point_extent(human.points, human.c, human.inv_human_mass, blk.begin, blk.end);
+            valid = valid && e.valid;
+            for (int a = 0; a < 3; ++a) {
+                blk.lo[a] = e.lo[a];
+                blk.hi[a] = e.hi[a];
             }
-            if (human.inv_human_mass)
-                for (std::size_t i = blk.begin; i < blk.end; ++i) h0 = std::min(h0, human.inv_human_mass[i]);
-            else
-                h0 = 0.0;
-            blk.lo[0] = x0, blk.lo[1] = y0, blk.lo[2] = z0;
-            blk.hi[0] = x1, blk.hi[1] = y1, blk.hi[2] = z1;
-            blk.c_min = c0, blk.c_max = c1, blk.h_min = h0;
+            blk.c_min = e.c_min;
+            blk.c_max = e.c_max;
+            blk.h_min = e.h_min;
             finish_sphere(blk);
             for (int a = 0; a < 3; ++a) {
                 lo[a] = std::min(lo[a], blk.center[a]);
                 hi[a] = std::max(hi[a], blk.center[a]);
             }
         }
+        if (!valid) return false;
         std::size_t dims[3];
         double inv_cell[3];
         for (int a = 0; a < 3; ++a) {
@@ -302,6 +295,7 @@ struct Kernel {
             }
             finish_sphere(cell);
         }
+        return true;
     }
 
     // Whether a certified lower bound of delta_pair over all points of a sphere reaches `threshold`.
@@ -329,9 +323,13 @@ struct Kernel {
         return ratio_bound_reaches(D, rho, inv_T, cs, c_eps2, seg.vmax, seg.l_slack, l_max, threshold);
     }
 
+    bool pruning() const {
+        return params.prune && params.solver == Solver::exact && params.criterion != Criterion::pfl &&
+               human.count > 0;
+    }
+
     void run_pairs() {
-        const bool prune = params.prune && params.solver == Solver::exact;
-        if (prune) build_blocks();
+        const bool prune = pruning();  // build_blocks() already ran (it validated the cloud)
         for (std::size_t k = 0; k < segments.count; ++k) {
             best[k] = {1.0, -1, 0.0, false};
             if (!prune) {
@@ -438,14 +436,7 @@ struct KernelAccess {
         } else {
             found = check_parameters(params);
             if (found.status == Status::ok) found = check_segments(segments);
-            if (found.status == Status::ok) found = check_human(human);
         }
-        if (found.status != Status::ok) {
-            result.status = found.status;
-            for (std::size_t k = 0; k < std::min(segments.count, ws.max_segments_); ++k) ws.segment_delta_[k] = 0.0;
-            return found.status;
-        }
-        ws.histogram_.fill(0);
         Kernel kernel{segments,
                       human,
                       params,
@@ -461,6 +452,21 @@ struct KernelAccess {
                       ws.histogram_.data(),
                       result,
                       1.0 / params.stop_time};
+        if (found.status == Status::ok) {
+            // With pruning, the cloud is validated in the pass that builds the blocks; check_human() then
+            // only names the problem. Without, it is the check.
+            if (!kernel.pruning() || !kernel.build_blocks()) {
+                found = check_human(human);
+                if (found.status == Status::ok && kernel.pruning())  // cannot happen: same conditions
+                    found = {Status::error_non_finite, "points", -1, 0.0, 0.0};
+            }
+        }
+        if (found.status != Status::ok) {
+            result.status = found.status;
+            for (std::size_t k = 0; k < std::min(segments.count, ws.max_segments_); ++k) ws.segment_delta_[k] = 0.0;
+            return found.status;
+        }
+        ws.histogram_.fill(0);
         if (params.per_point)
             for (std::size_t i = 0; i < human.count; ++i) ws.point_delta_[i] = 1.0;
         for (std::size_t k = 0; k < segments.count; ++k) setup_segment(segments, k, ws.setup_[k]);
