@@ -324,8 +324,9 @@ struct Kernel {
     }
 
     bool pruning() const {
+        // Null arrays are left to check_human(), which reports them.
         return params.prune && params.solver == Solver::exact && params.criterion != Criterion::pfl &&
-               human.count > 0;
+               human.count > 0 && human.points != nullptr && human.c != nullptr;
     }
 
     void run_pairs() {

@@ -16,10 +16,12 @@ constexpr double infinity = std::numeric_limits<double>::infinity();
 
 // Coefficients of one segment-point pair, all as functions of s.
 struct RatioProblem {
-    double d0, d1, d2;  // [m^2]      D^2(s) = |point - r_s|^2 = d0 + d1 s + d2 s^2
-    double m2, s_line;  // [m^2], [-] the same as m2 + d2 (s - s_line)^2: m2 = squared distance to the line
+    double d0, d1, d2;  // [m^2]      D^2(s) = |point - r_s|^2 = d0 + d1 s + d2 s^2 (for the paper solver)
+    double m2, s_line;  // [m^2], [-] evaluated as m2 + d2 (s - s_line)^2: m2 = squared distance to the line
     double l0, l1;      // [m^2/s]    L(s) = v_s.(point - r_s) <= l0 + l1 s (exact when rigid)
-    double q0, q1, q2;  // [m^2/kg]   Q(s) = beta^T B^-1 beta + D^2/m_H = q0 + q1 s + q2 s^2
+    double s0;          // [-]        expansion point of Q: the closest axis point
+    double Q0, Q1, Q2;  // [m^2/kg]   Q = beta^T B^-1 beta + D^2/m_H = Q0 + Q1 u + Q2 u^2 with u = s - s0
+    double q0, q1, q2;  // [m^2/kg]   the same Q as q0 + q1 s + q2 s^2 (for the paper solver)
     double rho;         // [m]        capsule radius
     double inv_T;       // [1/s]      1/T_s
     double c;           // [sqrt(N*m)] 0 for ssm
@@ -34,8 +36,9 @@ struct RatioPoint {
 inline RatioPoint evaluate(const RatioProblem& p, double s) {
     RatioPoint out;
     // D^2 = m2 + d2 (s - s_line)^2 about the closest point of the axis line: no cancellation near it.
-    const double D2 = p.m2 + p.d2 * (s - p.s_line) * (s - p.s_line);
-    const double E1 = p.d1 + 2.0 * p.d2 * s;
+    const double e = s - p.s_line;
+    const double D2 = p.m2 + p.d2 * e * e;
+    const double E1 = 2.0 * p.d2 * e;
     double G = D2, G1 = E1, G2 = 2.0 * p.d2;
     if (p.rho > 0.0) {
         const double D = std::sqrt(D2);
@@ -51,11 +54,12 @@ inline RatioPoint evaluate(const RatioProblem& p, double s) {
     out.A1 = G1 * p.inv_T;
     out.A2 = G2 * p.inv_T;
     if (p.c > 0.0) {
-        const double Q = std::max(p.q0 + s * (p.q1 + s * p.q2), 0.0);
+        const double u = s - p.s0;
+        const double Q = std::max(p.Q0 + u * (p.Q1 + u * p.Q2), 0.0);
         const double S = std::sqrt(Q);
         if (S > p.eps) {
-            const double S1 = (p.q1 + 2.0 * p.q2 * s) / (2.0 * S);
-            const double S2 = std::max((p.q2 - S1 * S1) / S, 0.0);
+            const double S1 = (p.Q1 + 2.0 * p.Q2 * u) / (2.0 * S);
+            const double S2 = std::max((p.Q2 - S1 * S1) / S, 0.0);
             out.A += p.c * (S - p.eps);
             out.A1 += p.c * S1;
             out.A2 += p.c * S2;
@@ -63,6 +67,23 @@ inline RatioPoint evaluate(const RatioProblem& p, double s) {
     }
     out.L = p.l0 + p.l1 * s;
     return out;
+}
+
+// y = M6 x for x = [x1; x2] (R^6): y1 = maa x1 + mab x2, y2 = mab^T x1 + mbb x2.
+inline void apply_m6(const SegmentSetup& seg, const double* x, double* y) {
+    const double* m = seg.mab;
+    const double* a = seg.maa_s;
+    const double* b = seg.mbb_s;
+    y[0] = a[0] * x[0] + a[3] * x[1] + a[4] * x[2] + m[0] * x[3] + m[1] * x[4] + m[2] * x[5];
+    y[1] = a[3] * x[0] + a[1] * x[1] + a[5] * x[2] + m[3] * x[3] + m[4] * x[4] + m[5] * x[5];
+    y[2] = a[4] * x[0] + a[5] * x[1] + a[2] * x[2] + m[6] * x[3] + m[7] * x[4] + m[8] * x[5];
+    y[3] = m[0] * x[0] + m[3] * x[1] + m[6] * x[2] + b[0] * x[3] + b[3] * x[4] + b[4] * x[5];
+    y[4] = m[1] * x[0] + m[4] * x[1] + m[7] * x[2] + b[3] * x[3] + b[1] * x[4] + b[5] * x[5];
+    y[5] = m[2] * x[0] + m[5] * x[1] + m[8] * x[2] + b[4] * x[3] + b[5] * x[4] + b[2] * x[5];
+}
+
+inline double dot6(const double* x, const double* y) {
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2] + x[3] * y[3] + x[4] * y[4] + x[5] * y[5];
 }
 
 // Coefficients for the point `pt` against segment `seg`, with human inverse mass h [1/kg].
@@ -79,29 +100,48 @@ inline RatioProblem make_problem(const SegmentSetup& seg, const double* pt, doub
     p.m2 = dot3(perp, perp);
     p.l0 = dot3(seg.va, r);
     p.l1 = dot3(seg.dv, r) + seg.l1_const;
-    const double mono[6] = {r[0] * r[0], r[1] * r[1], r[2] * r[2], 2.0 * r[0] * r[1], 2.0 * r[0] * r[2],
-                            2.0 * r[1] * r[2]};
-    double q[3];
-    for (int j = 0; j < 3; ++j) {
-        const double* P = seg.P[j];
-        q[j] = P[0] * mono[0] + P[1] * mono[1] + P[2] * mono[2] + P[3] * mono[3] + P[4] * mono[4] + P[5] * mono[5] +
-               dot3(seg.g[j], r) + seg.k[j];
+    // Q = |M6^(1/2) x|^2 with x(s) = [(1-s) w; s w] = x^(s) + (s - s0)^2 z, z = [r_ba; -r_ba] in the null
+    // space of M6 for a rigid body. The affine x^ = x0 + u x1 (u = s - s0) equals x at the closest axis
+    // point s0, where it is small, so Q keeps its relative accuracy near the axis (docs/design.md §3.2).
+    p.s0 = std::clamp(p.s_line, 0.0, 1.0);
+    const double s0 = p.s0;
+    double w0[3];
+    for (int i = 0; i < 3; ++i) w0[i] = r[i] - s0 * seg.rba[i];
+    const double x0[6] = {(1.0 - s0) * w0[0], (1.0 - s0) * w0[1], (1.0 - s0) * w0[2], s0 * w0[0], s0 * w0[1], s0 * w0[2]};
+    double x1[6];
+    for (int i = 0; i < 3; ++i) {
+        x1[i] = (s0 - 1.0) * seg.rba[i] - w0[i];
+        x1[i + 3] = w0[i] - s0 * seg.rba[i];
     }
-    p.q0 = q[0] + h * p.d0;
-    p.q1 = q[1] + h * p.d1;
-    p.q2 = q[2] + h * p.d2;
+    double y0[6], y1[6];
+    apply_m6(seg, x0, y0);
+    apply_m6(seg, x1, y1);
+    // D^2 in u: |w0|^2 - 2u (w0.r_ba) + u^2 |r_ba|^2, weighted by 1/m_H.
+    const double w0w0 = dot3(w0, w0), w0rba = dot3(w0, seg.rba);
+    p.Q0 = dot6(x0, y0) + h * w0w0;
+    p.Q1 = 2.0 * dot6(x1, y0) - 2.0 * h * w0rba;
+    p.Q2 = dot6(x1, y1) + h * p.d2;
+    p.q2 = p.Q2;
+    p.q1 = p.Q1 - 2.0 * s0 * p.Q2;
+    p.q0 = p.Q0 - s0 * p.Q1 + s0 * s0 * p.Q2;
     p.rho = seg.radius;
     p.inv_T = inv_T;
     p.c = c;
-    // Q = Q~ + 2 s^2 (M6 z).x~ + s^4 z^T M6 z (x = x~ + s^2 z, docs/design.md §3.2), so |Q - Q~| <= eta and,
-    // where Q~ >= eta, sqrt(Q) >= sqrt(Q~) - eta/sqrt(Q~_min): a rounding-level slack for real data.
+    // |Q - Q^| <= 2u^2 |M6 z||x^| + u^4 |z||M6 z| <= eta, so where Q^ >= eta,
+    // sqrt(Q) >= sqrt(Q^) - eta/sqrt(Q^_min): a rounding-level slack for real data.
     p.eps = 0.0;
     if (seg.nu > 0.0) {
-        const double eta = seg.nu * (2.0 * std::sqrt(p.d0 + p.d2) + std::sqrt(2.0 * p.d2));
-        double q_min = std::min(p.q0, p.q0 + p.q1 + p.q2);
-        if (p.q2 > 0.0) {
-            const double s = -p.q1 / (2.0 * p.q2);
-            if (s > 0.0 && s < 1.0) q_min = std::min(q_min, p.q0 + s * (p.q1 + s * p.q2));
+        double xa[6], xb[6];
+        for (int i = 0; i < 6; ++i) {
+            xa[i] = x0[i] - s0 * x1[i];
+            xb[i] = x0[i] + (1.0 - s0) * x1[i];
+        }
+        const double x_max = std::sqrt(std::max(dot6(xa, xa), dot6(xb, xb)));
+        const double eta = seg.nu * (2.0 * x_max + std::sqrt(2.0 * p.d2));
+        double q_min = std::min(p.Q0 - s0 * p.Q1 + s0 * s0 * p.Q2, p.Q0 + (1.0 - s0) * (p.Q1 + (1.0 - s0) * p.Q2));
+        if (p.Q2 > 0.0) {
+            const double u = -p.Q1 / (2.0 * p.Q2);
+            if (u > -s0 && u < 1.0 - s0) q_min = std::min(q_min, p.Q0 + u * (p.Q1 + u * p.Q2));
         }
         p.eps = (q_min > eta) ? std::min(seg.eps, eta / std::sqrt(q_min)) : seg.eps;
     }

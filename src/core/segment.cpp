@@ -141,26 +141,14 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
     double maa_rba[3], mabT_rba[3];
     packed_times(Q0, out.rba, maa_rba);
     matTvec3(view.mab + 9 * k, out.rba, mabT_rba);
-    // Q(s) with x~(s) = [r - s(r + r_ba); s r] (docs/design.md §3), q_j = r^T P_j r + g_j.r + k_j.
-    for (int i = 0; i < 6; ++i) {
-        out.P[0][i] = Q0[i];
-        out.P[1][i] = Q1[i];
-        out.P[2][i] = Q2[i];
-    }
-    for (int i = 0; i < 3; ++i) {
-        out.g[0][i] = 0.0;
-        out.g[1][i] = -2.0 * maa_rba[i];
-        out.g[2][i] = 2.0 * (maa_rba[i] - mabT_rba[i]);
-    }
-    out.k[0] = 0.0;
-    out.k[1] = 0.0;
-    out.k[2] = quad_form(Q0, out.rba);
+    for (int i = 0; i < 6; ++i) out.maa_s[i] = Q0[i];
+    pack_sym(view.mbb + 9 * k, out.mbb_s);
+    for (int i = 0; i < 9; ++i) out.mab[i] = view.mab[9 * k + i];
     // Rigidity slack of the mass blocks: M6 z with z = [r_ba; -r_ba] vanishes for a rigid body; its size
     // bounds how far the affine representative x~ may misstate Q (docs/design.md §3.2).
-    double mab_rba[3], mbb_s[6], mbb_rba[3], u1[3], u2[3];
+    double mab_rba[3], mbb_rba[3], u1[3], u2[3];
     matvec3(view.mab + 9 * k, out.rba, mab_rba);
-    pack_sym(view.mbb + 9 * k, mbb_s);
-    packed_times(mbb_s, out.rba, mbb_rba);
+    packed_times(out.mbb_s, out.rba, mbb_rba);
     sub3(maa_rba, mab_rba, u1);
     sub3(mabT_rba, mbb_rba, u2);
     out.nu = std::sqrt(dot3(u1, u1) + dot3(u2, u2));

@@ -21,10 +21,9 @@ struct SegmentSetup {
     double vmax_s;      // [-]    where that maximum is attained (0 or 1)
     double center[3];   // [m]    midpoint of the axis
     double half_length; // [m]
-    // Q(s) = q0 + q1 s + q2 s^2 with q_j = r^T P_j r + g_j . r + k_j, r = point - a  [m^2/kg]
-    double P[3][6];     // [1/kg]
-    double g[3][3];     // [m/kg]
-    double k[3];        // [m^2/kg]
+    double maa_s[6];    // [1/kg] maa, packed symmetric part
+    double mbb_s[6];    // [1/kg] mbb, packed symmetric part
+    double mab[9];      // [1/kg] mab, row-major
     double nu;          // [m/kg] |M6 z|, z = [r_ba; -r_ba]: mass-block rigidity residual (0 when rigid)
     double eps;         // [m/sqrt(kg)] sqrt(sqrt(2)|r_ba| nu) >= sqrt(z^T M6 z): bound on |sqrt(Q~) - sqrt(Q)|
     double mu;          // [1/kg] certified lower bound of lambda_min(M(s)) over s in [0,1]

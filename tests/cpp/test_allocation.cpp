@@ -1,0 +1,212 @@
+// The hot call allocates nothing once its Workspace exists (issue 2: "the hot call is noexcept and
+// allocates nothing after setup"), on every path: all criteria, both solvers, per-point output on and off,
+// pruning on and off, and invalid input. Global operator new/delete are replaced for the whole test binary
+// with versions that count while a test has armed them.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <limits>
+#include <new>
+#include <random>
+#include <utility>
+
+#include "cobotsafe/cobotsafe.hpp"
+#include "reference.hpp"
+#include "support.hpp"
+
+namespace {
+std::atomic<bool> g_armed{false};
+std::atomic<long> g_allocations{0};
+std::atomic<long> g_deallocations{0};
+
+void* counted_alloc(std::size_t size) {
+    if (g_armed.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
+    return std::malloc(size == 0 ? 1 : size);
+}
+void* counted_aligned_alloc(std::size_t size, std::align_val_t align) {
+    if (g_armed.load(std::memory_order_relaxed)) g_allocations.fetch_add(1, std::memory_order_relaxed);
+    void* p = nullptr;
+    const std::size_t a = std::max(static_cast<std::size_t>(align), sizeof(void*));
+    if (posix_memalign(&p, a, size == 0 ? 1 : size) != 0) return nullptr;
+    return p;
+}
+void counted_free(void* p) noexcept {
+    if (p == nullptr) return;
+    if (g_armed.load(std::memory_order_relaxed)) g_deallocations.fetch_add(1, std::memory_order_relaxed);
+    std::free(p);
+}
+}  // namespace
+
+void* operator new(std::size_t size) {
+    if (void* p = counted_alloc(size)) return p;
+    throw std::bad_alloc();
+}
+void* operator new[](std::size_t size) {
+    if (void* p = counted_alloc(size)) return p;
+    throw std::bad_alloc();
+}
+void* operator new(std::size_t size, const std::nothrow_t&) noexcept { return counted_alloc(size); }
+void* operator new[](std::size_t size, const std::nothrow_t&) noexcept { return counted_alloc(size); }
+void* operator new(std::size_t size, std::align_val_t align) {
+    if (void* p = counted_aligned_alloc(size, align)) return p;
+    throw std::bad_alloc();
+}
+void* operator new[](std::size_t size, std::align_val_t align) {
+    if (void* p = counted_aligned_alloc(size, align)) return p;
+    throw std::bad_alloc();
+}
+void* operator new(std::size_t size, std::align_val_t align, const std::nothrow_t&) noexcept {
+    return counted_aligned_alloc(size, align);
+}
+void* operator new[](std::size_t size, std::align_val_t align, const std::nothrow_t&) noexcept {
+    return counted_aligned_alloc(size, align);
+}
+void operator delete(void* p) noexcept { counted_free(p); }
+void operator delete[](void* p) noexcept { counted_free(p); }
+void operator delete(void* p, std::size_t) noexcept { counted_free(p); }
+void operator delete[](void* p, std::size_t) noexcept { counted_free(p); }
+void operator delete(void* p, const std::nothrow_t&) noexcept { counted_free(p); }
+void operator delete[](void* p, const std::nothrow_t&) noexcept { counted_free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { counted_free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { counted_free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { counted_free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { counted_free(p); }
+void operator delete(void* p, std::align_val_t, const std::nothrow_t&) noexcept { counted_free(p); }
+void operator delete[](void* p, std::align_val_t, const std::nothrow_t&) noexcept { counted_free(p); }
+
+namespace {
+
+using cobotsafe::Criterion;
+using cobotsafe::Parameters;
+using cobotsafe::Solver;
+using cobotsafe::Status;
+using reference::Scene;
+
+// The hot call promises never to throw; that is part of its type.
+static_assert(noexcept(cobotsafe::scale(std::declval<const cobotsafe::SegmentsView&>(),
+                                        std::declval<const cobotsafe::HumanView&>(),
+                                        std::declval<const cobotsafe::Parameters&>(),
+                                        std::declval<cobotsafe::Workspace&>(), std::declval<cobotsafe::Result&>())),
+              "cobotsafe::scale must be noexcept");
+
+struct Counts {
+    long allocations, deallocations;
+    Status status;
+};
+
+// One scale() call with the counters armed around it and nothing else (no gtest macro inside).
+Counts counted_call(const cobotsafe::SegmentsView& s, const cobotsafe::HumanView& h, const Parameters& p,
+                    cobotsafe::Workspace& ws, cobotsafe::Result& result) {
+    g_allocations = 0;
+    g_deallocations = 0;
+    g_armed = true;
+    const Status status = cobotsafe::scale(s, h, p, ws, result);
+    g_armed = false;
+    return {g_allocations.load(), g_deallocations.load(), status};
+}
+
+// The counters see allocations at all (otherwise "0 allocations" would prove nothing).
+TEST(Allocation, CounterWorks) {
+    g_allocations = 0;
+    g_armed = true;
+    int* volatile p = new int(3);
+    g_armed = false;
+    delete p;
+    EXPECT_EQ(g_allocations.load(), 1);
+}
+
+// Random scenes of up to 14 segments and 300 points (some in the pure-PFL zone, some inside capsules)
+// through one workspace, as a controller would use it; the very first call counts too (no warm-up).
+TEST(Allocation, ScaleAllocatesNothingAfterSetup) {
+    constexpr std::size_t max_segments = 14, max_points = 300;
+    cobotsafe::Workspace ws(max_segments, max_points);
+    cobotsafe::Result result;
+    int calls = 0;
+    for (std::uint64_t n = 0; n < 12; ++n) {
+        std::mt19937_64 rng(support::case_seed(900, n));
+        reference::GeneratorOptions opt;
+        opt.max_segments = static_cast<int>(max_segments);
+        opt.max_points = static_cast<int>(max_points);
+        opt.radius = n % 2 == 0;
+        opt.human_mass = n % 3 != 0;
+        const Scene sc = reference::random_scene(rng, opt);
+        const cobotsafe::SegmentsView sv = sc.segments_view();
+        const cobotsafe::HumanView hv = sc.human_view();
+        for (const Criterion criterion : {Criterion::mixed, Criterion::ssm, Criterion::pfl})
+            for (const Solver solver : {Solver::exact, Solver::paper})
+                for (const bool per_point : {false, true})
+                    for (const bool prune : {true, false}) {
+                        Parameters params = sc.parameters(criterion);
+                        params.solver = solver;
+                        params.per_point = per_point;
+                        params.prune = prune;
+                        params.paper_max_iterations = (n % 2) ? 3 : 64;
+                        const Counts c = counted_call(sv, hv, params, ws, result);
+                        ++calls;
+                        ASSERT_EQ(c.status, Status::ok);
+                        EXPECT_EQ(c.allocations, 0) << support::name(criterion) << " solver " << int(solver)
+                                                    << " per_point " << per_point << " prune " << prune;
+                        EXPECT_EQ(c.deallocations, 0);
+                    }
+    }
+    EXPECT_EQ(calls, 12 * 24);
+}
+
+// The error paths (including the failed PSD test, which computes an eigenvalue for the message) do not
+// allocate either: scale() only records the status; only describe() and validate_*() build strings.
+TEST(Allocation, InvalidInputAllocatesNothing) {
+    std::mt19937_64 rng(support::case_seed(901, 0));
+    const Scene base = reference::random_scene(rng, {});
+    cobotsafe::Workspace ws(base.segment_count(), base.point_count());
+    cobotsafe::Result result;
+    struct Bad {
+        const char* label;
+        void (*mutate)(Scene&, Parameters&);
+        Status status;
+    };
+    const Bad cases[] = {
+        {"nan in a", [](Scene& s, Parameters&) { s.a[0] = std::numeric_limits<double>::quiet_NaN(); },
+         Status::error_non_finite},
+        {"nan in c", [](Scene& s, Parameters&) { s.c[0] = std::numeric_limits<double>::quiet_NaN(); },
+         Status::error_non_finite},
+        {"negative c", [](Scene& s, Parameters&) { s.c[0] = -1.0; }, Status::error_negative_c},
+        {"maa not symmetric", [](Scene& s, Parameters&) { s.maa[1] += 1.0; }, Status::error_not_symmetric},
+        {"maa not psd", [](Scene& s, Parameters&) { s.maa[0] = s.maa[4] = s.maa[8] = -1.0; }, Status::error_not_psd},
+        {"velocity not rigid",
+         [](Scene& s, Parameters&) {  // b moves away from a along the axis
+             for (int i = 0; i < 3; ++i) {
+                 s.b[i] = s.a[i] + (i == 0 ? 0.3 : 0.0);
+                 s.vb[i] = s.va[i] + (i == 0 ? 1.0 : 0.0);
+             }
+         },
+         Status::error_not_rigid},
+        {"stop_time 0", [](Scene&, Parameters& p) { p.stop_time = 0.0; }, Status::error_stop_time},
+        {"unknown criterion", [](Scene&, Parameters& p) { p.criterion = static_cast<Criterion>(7); },
+         Status::error_unknown_criterion},
+        {"k_max 0", [](Scene&, Parameters& p) { p.paper_max_iterations = 0; }, Status::error_iterations},
+    };
+    for (const Bad& bad : cases)
+        for (const Solver solver : {Solver::exact, Solver::paper}) {
+            Scene sc = base;
+            Parameters params = sc.parameters(Criterion::mixed);
+            params.solver = solver;
+            bad.mutate(sc, params);
+            const Counts c = counted_call(sc.segments_view(), sc.human_view(), params, ws, result);
+            EXPECT_EQ(c.status, bad.status) << bad.label;
+            EXPECT_EQ(c.allocations, 0) << bad.label;
+            EXPECT_EQ(c.deallocations, 0) << bad.label;
+        }
+    // Capacity and null pointers.
+    cobotsafe::Workspace small(0, 0);
+    Counts c = counted_call(base.segments_view(), base.human_view(), base.parameters(Criterion::mixed), small, result);
+    EXPECT_EQ(c.status, Status::error_capacity);
+    EXPECT_EQ(c.allocations, 0);
+    cobotsafe::SegmentsView sv = base.segments_view();
+    sv.maa = nullptr;
+    c = counted_call(sv, base.human_view(), base.parameters(Criterion::mixed), ws, result);
+    EXPECT_EQ(c.status, Status::error_null_pointer);
+    EXPECT_EQ(c.allocations, 0);
+}
+
+}  // namespace
