@@ -10,7 +10,7 @@
 namespace cobotsafe::detail {
 namespace {
 
-constexpr int mass_bound_pieces = 8;  // tangent pieces of the lambda_min bound; error <= lambda_max(Q2)/(4*8^2)
+constexpr int mass_bound_pieces = 4;  // tangent pieces of the lambda_min bound; error <= lambda_max(Q2)/(4*4^2)
 
 void axpy6(double a, const double* x, const double* y, double* out) {
     for (int i = 0; i < 6; ++i) out[i] = a * x[i] + y[i];

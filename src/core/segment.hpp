@@ -15,7 +15,7 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
 // Mass blocks of segment k as M(s) = Q0 + s Q1 + s^2 Q2 (packed symmetric), M(s) = J_s B^-1 J_s^T.
 void mass_polynomial(const SegmentsView& view, std::size_t k, double* Q0, double* Q1, double* Q2) noexcept;
 
-// Certified lower bound of min over s in [0,1] of lambda_min(M(s)) [1/kg], >= 0: eight tangent pieces
+// Certified lower bound of min over s in [0,1] of lambda_min(M(s)) [1/kg], >= 0: four tangent pieces
 // (cheap; used for pruning) ...
 double reflected_inverse_mass_bound(const double* Q0, const double* Q1, const double* Q2) noexcept;
 // ... and refined by branch and bound to within 1e-10 relative (the value of a pure-PFL pair).

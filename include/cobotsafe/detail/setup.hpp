@@ -51,7 +51,7 @@ struct SegmentBest {
     bool full_speed;  // the rule bounds |v_s| (pure PFL) rather than the approach speed
 };
 
-constexpr std::size_t block_size = 32;    // points per pruning block
+constexpr std::size_t block_size = 16;    // points per pruning block
 constexpr std::size_t grid_side = 16;      // blocks are grouped in a grid of at most 16^3 cells ...
 constexpr double grid_min_cell = 0.15;     // [m] ... no smaller than this
 
