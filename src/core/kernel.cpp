@@ -94,7 +94,8 @@ struct Kernel {
         const double rho = seg.radius;
         if (ssm && D2 <= rho * rho) return {0.0, t, false, false, 0, false};  // on or inside the capsule
         const double h = h_of(i);
-        if (!ssm && D2 < (rho + params.min_distance) * (rho + params.min_distance)) {
+        // Closer than d_min, or on or inside the capsule even when d_min = 0: pure PFL.
+        if (!ssm && (D2 < (rho + params.min_distance) * (rho + params.min_distance) || D2 <= rho * rho)) {
             // Pure PFL (paper eq. 5): n unknown, so the bound holds for every direction and every s.
             // Reported at the closest axis point (its distance is the pair's), with the full speed vmax.
             if (seg.vmax <= 0.0) return {infinity, t, true, false, 0, false};
@@ -314,7 +315,7 @@ struct Kernel {
         if (seg.vmax <= 0.0) return true;
         const double cs = blk.c_min * std::sqrt(seg.mu + blk.h_min);
         const double c_eps2 = 2.0 * blk.c_max * seg.eps;
-        if (D - rho < params.min_distance) {
+        if (D - rho < params.min_distance || D - rho <= 0.0) {
             // Some points may be in the pure-PFL zone (any direction), the others beyond it.
             if (cs <= threshold * seg.vmax) return false;
             return ratio_bound_reaches(std::max(D, rho + params.min_distance), rho, inv_T, cs, c_eps2, seg.vmax,

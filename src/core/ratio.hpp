@@ -169,15 +169,16 @@ inline bool positive_interval(double l0, double l1, double* lo, double* hi) {
 }
 
 // Sign change of a nondecreasing function f on [lo, hi], given f(lo) < 0 < f(hi): safeguarded Newton
-// (a step leaving the bracket, or not halving, becomes a bisection). fn(s, &value, &slope).
+// (a step leaving the bracket, or not halving, becomes a bisection). fn(s, &value, &slope, &tolerance)
+// also returns the step below which the iterate is converged (see relative_step_tolerance).
 // On return *lo, *hi bracket the sign change; returns false only if max_iterations ran out.
 template <class Fn>
 inline bool monotone_root(const Fn& fn, double* lo, double* hi, double* s_out, int max_iterations = 100) {
     double s = 0.5 * (*lo + *hi);
     double last_step = *hi - *lo;
     for (int it = 0; it < max_iterations; ++it) {
-        double f, df;
-        fn(s, &f, &df);
+        double f, df, tolerance;
+        fn(s, &f, &df, &tolerance);
         if (f == 0.0) {
             *s_out = s;
             *lo = *hi = s;
@@ -187,27 +188,31 @@ inline bool monotone_root(const Fn& fn, double* lo, double* hi, double* s_out, i
             *lo = s;
         else
             *hi = s;
-        // A Newton step below 1e-12 leaves an error of order 1e-24 in s (quadratic convergence), far
-        // below rounding: converged (checked before the bracket test, which rounding could fail).
-        if (df > 0.0 && std::abs(f) <= 1e-12 * df) {
+        // Converged when the Newton step is below the tolerance (tested before the bracket, which
+        // rounding could fail once the step is below the spacing of doubles).
+        if (df > 0.0 && std::abs(f) <= tolerance * df) {
             *s_out = s;
             return true;
         }
         double next = (df > 0.0) ? s - f / df : 0.5 * (*lo + *hi);
-        bool newton = true;
-        if (!(next > *lo && next < *hi) || std::abs(next - s) > 0.5 * last_step) {
-            next = 0.5 * (*lo + *hi);
-            newton = false;
-        }
+        if (!(next > *lo && next < *hi) || std::abs(next - s) > 0.5 * last_step) next = 0.5 * (*lo + *hi);
         last_step = std::abs(next - s);
         s = next;
-        if ((newton && last_step <= 1e-12) || *hi - *lo <= 1e-15) {
+        if (*hi - *lo <= 1e-15) {
             *s_out = s;
             return true;
         }
     }
     *s_out = s;
     return false;
+}
+
+// The step in s that changes a minimised value A by a relative 1e-16: A''(ds)^2/2 = 1e-16 A. Newton
+// converges quadratically, so once its step is below this the value is exact to rounding, however
+// sharp the minimum (points next to the axis make A'' huge) or flat.
+inline double relative_step_tolerance(double value, double curvature) {
+    if (!(curvature > 0.0)) return 0.0;
+    return std::sqrt(2e-16 * std::max(std::abs(value), 1e-300) / curvature);
 }
 
 // Certified lower bound of min A/L over [lo, hi] from the convexity of A and the linearity of L.
@@ -242,10 +247,11 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     if (phi_hi <= 0.0) return {ratio_at(vhi), hi};
     double s;
     const bool converged = monotone_root(
-        [&p](double x, double* f, double* df) {
+        [&p](double x, double* f, double* df, double* tolerance) {
             const RatioPoint v = evaluate(p, x);
             *f = v.A1 * v.L - v.A * p.l1;
             *df = v.A2 * v.L;  // phi' = A''L since L'' = 0
+            *tolerance = relative_step_tolerance(v.A, v.A2);  // (A/L)'' = A''/L at the minimum
         },
         &lo, &hi, &s);
     if (!converged) return {bracket_lower_bound(p, lo, hi), s};  // never an unchecked value
@@ -254,14 +260,15 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
 
 // Whether delta satisfies A(s) - delta*L(s) >= 0 for all s in [0,1] (convex in s), up to rounding.
 inline bool ratio_feasible(const RatioProblem& p, double delta) {
-    auto h1 = [&p, delta](double x, double* f, double* df) {
+    auto h1 = [&p, delta](double x, double* f, double* df, double* tolerance) {
         const RatioPoint v = evaluate(p, x);
         *f = v.A1 - delta * p.l1;
         *df = v.A2;
+        *tolerance = relative_step_tolerance(v.A, v.A2);
     };
-    double f0, d0, f1, d1;
-    h1(0.0, &f0, &d0);
-    h1(1.0, &f1, &d1);
+    double f0, d0, f1, d1, t0, t1;
+    h1(0.0, &f0, &d0, &t0);
+    h1(1.0, &f1, &d1, &t1);
     double s;
     if (f0 >= 0.0)
         s = 0.0;

@@ -44,21 +44,31 @@ void mass_polynomial(const SegmentsView& view, std::size_t k, double* Q0, double
 
 namespace {
 
-// M(s) - [M(c) + (s - c) M'(c)] = (s - c)^2 Q2 is PSD, so the tangent at the piece centre c is a matrix
-// lower bound on [s0, s1]; lambda_min of an affine matrix function is concave, so on the piece it is
-// smallest at an end. Also returns an estimate of lambda_min(M(c)) (an upper bound up to rounding).
-double piece_bound(const double* Q0, const double* Q1, const double* Q2, double s0, double s1, double* centre_value) {
-    const double c = 0.5 * (s0 + s1);
-    double Mc[6], dM[6];
+// Bound from the tangent at t: M(s) - [M(t) + (s - t) M'(t)] = (s - t)^2 Q2 is PSD, so the tangent is a
+// matrix lower bound on [s0, s1]; lambda_min of an affine matrix function is concave, so on the piece
+// it is smallest at an end.
+double tangent_bound(const double* Q0, const double* Q1, const double* Q2, double s0, double s1, double t,
+                     double* value_at_t) {
+    double Mt[6], dM[6];
     for (int i = 0; i < 6; ++i) {
-        Mc[i] = Q0[i] + c * (Q1[i] + c * Q2[i]);
-        dM[i] = Q1[i] + 2.0 * c * Q2[i];
+        Mt[i] = Q0[i] + t * (Q1[i] + t * Q2[i]);
+        dM[i] = Q1[i] + 2.0 * t * Q2[i];
     }
     double T0[6], T1[6];
-    axpy6(s0 - c, dM, Mc, T0);
-    axpy6(s1 - c, dM, Mc, T1);
-    *centre_value = lambda_min_estimate(Mc);
+    axpy6(s0 - t, dM, Mt, T0);
+    axpy6(s1 - t, dM, Mt, T1);
+    if (value_at_t) *value_at_t = lambda_min_estimate(Mt);
     return std::min(lambda_min_lower_bound(T0), lambda_min_lower_bound(T1));
+}
+
+// Certified bound of min lambda_min(M) over [s0, s1] from the tangent at the centre; a piece that
+// touches an end of the segment also uses the tangent there (exact at the end, where the minimum
+// often sits). Also returns an estimate of lambda_min(M(centre)), an upper bound up to rounding.
+double piece_bound(const double* Q0, const double* Q1, const double* Q2, double s0, double s1, double* centre_value) {
+    double bound = tangent_bound(Q0, Q1, Q2, s0, s1, 0.5 * (s0 + s1), centre_value);
+    if (s0 == 0.0) bound = std::max(bound, tangent_bound(Q0, Q1, Q2, s0, s1, 0.0, nullptr));
+    if (s1 == 1.0) bound = std::max(bound, tangent_bound(Q0, Q1, Q2, s0, s1, 1.0, nullptr));
+    return bound;
 }
 
 }  // namespace
@@ -72,43 +82,54 @@ double reflected_inverse_mass_bound(const double* Q0, const double* Q1, const do
 }
 
 double reflected_inverse_mass_refined(const double* Q0, const double* Q1, const double* Q2) noexcept {
-    // Branch and bound: split only the pieces whose certified bound is below the best value seen at
-    // a piece centre; the answer is the smallest certified bound of all pieces kept.
+    // Best-first branch and bound: always split the piece with the smallest certified bound, until that
+    // bound is within tolerance of the best value seen (exact lambda_min at the ends, estimates at piece
+    // centres). The answer is the smallest certified bound of all pieces, so it stays a valid bound
+    // whenever the search stops.
     struct Piece {
         double s0, s1, lower;
     };
-    constexpr int capacity = 64;
-    constexpr double relative_tolerance = 1e-10;
+    constexpr int capacity = 128;
+    constexpr int max_splits = 300;  // bounds the worst-case time (~0.1 ms per segment); the bound stays valid
+    constexpr double relative_tolerance = 1e-8;
     constexpr double absolute_tolerance = 4e-15;  // times the matrix scale: the floor of lambda_min_lower_bound
-    Piece active[capacity], next[capacity];
-    int n_active = 0;
-    double best_seen = infinity, answer = infinity, centre;
+    Piece pieces[capacity];
+    int n = 0;
+    double retired = infinity;  // smallest bound of pieces dropped for room (never below the answer's use)
+    double centre;
+    double M1[6];
+    for (int i = 0; i < 6; ++i) M1[i] = Q0[i] + Q1[i] + Q2[i];
+    double best_seen = std::min(lambda_min_estimate(Q0), lambda_min_estimate(M1));
     for (int piece = 0; piece < mass_bound_pieces; ++piece) {
         const double s0 = static_cast<double>(piece) / mass_bound_pieces;
         const double s1 = static_cast<double>(piece + 1) / mass_bound_pieces;
-        active[n_active++] = {s0, s1, piece_bound(Q0, Q1, Q2, s0, s1, &centre)};
+        pieces[n++] = {s0, s1, piece_bound(Q0, Q1, Q2, s0, s1, &centre)};
         best_seen = std::min(best_seen, centre);
     }
     const double scale = std::abs(Q0[0]) + std::abs(Q0[1]) + std::abs(Q0[2]) + 1e-300;
-    for (int depth = 0; depth < 60 && n_active > 0; ++depth) {
+    for (int split = 0; split < max_splits; ++split) {
+        int lowest = 0;
+        for (int i = 1; i < n; ++i)
+            if (pieces[i].lower < pieces[lowest].lower) lowest = i;
         const double good_enough = best_seen - relative_tolerance * std::abs(best_seen) - absolute_tolerance * scale;
-        int n_next = 0;
-        for (int i = 0; i < n_active; ++i) {
-            const Piece& p = active[i];
-            if (p.lower >= good_enough || best_seen <= 0.0 || n_next + 2 > capacity) {
-                answer = std::min(answer, p.lower);
-                continue;
-            }
-            const double mid = 0.5 * (p.s0 + p.s1);
-            double c0, c1;
-            next[n_next++] = {p.s0, mid, piece_bound(Q0, Q1, Q2, p.s0, mid, &c0)};
-            next[n_next++] = {mid, p.s1, piece_bound(Q0, Q1, Q2, mid, p.s1, &c1)};
-            best_seen = std::min({best_seen, c0, c1});
+        if (pieces[lowest].lower >= good_enough || best_seen <= 0.0) break;
+        if (n == capacity) {  // make room: drop the piece least likely to matter
+            int highest = 0;
+            for (int i = 1; i < n; ++i)
+                if (pieces[i].lower > pieces[highest].lower) highest = i;
+            retired = std::min(retired, pieces[highest].lower);
+            pieces[highest] = pieces[--n];
+            if (lowest == n) lowest = highest;
         }
-        for (int i = 0; i < n_next; ++i) active[i] = next[i];
-        n_active = n_next;
+        const Piece p = pieces[lowest];
+        const double mid = 0.5 * (p.s0 + p.s1);
+        double c0, c1;
+        pieces[lowest] = {p.s0, mid, piece_bound(Q0, Q1, Q2, p.s0, mid, &c0)};
+        pieces[n++] = {mid, p.s1, piece_bound(Q0, Q1, Q2, mid, p.s1, &c1)};
+        best_seen = std::min({best_seen, c0, c1});
     }
-    for (int i = 0; i < n_active; ++i) answer = std::min(answer, active[i].lower);
+    double answer = retired;
+    for (int i = 0; i < n; ++i) answer = std::min(answer, pieces[i].lower);
     return std::max(answer, 0.0);
 }
 
@@ -199,11 +220,12 @@ SegmentPfl pfl_segment(const SegmentsView& view, std::size_t k, double c, double
         double v[3];
         for (int j = 0; j < 3; ++j) v[j] = va[j] + s * dv[j];
         const double v2 = dot3(v, v);
-        if (v2 <= 0.0) continue;  // a point at rest cannot hit anyone
+        if (v2 == 0.0) continue;  // a point at rest cannot hit anyone (NaN goes on, to give 0)
         double M[6];
         for (int j = 0; j < 6; ++j) M[j] = Q0[j] + s * (Q1[j] + s * Q2[j]);
         const double inv_mass = std::max(quad_form(M, v) / v2, 0.0);  // n^T M n along the motion
-        const double value = c * std::sqrt(inv_mass + h) / std::sqrt(v2);
+        double value = c * std::sqrt(inv_mass + h) / std::sqrt(v2);
+        if (!(value >= 0.0)) value = 0.0;  // NaN from overflow of extreme inputs stops the robot
         if (value < best.delta) best = {value, s};
     }
     return best;

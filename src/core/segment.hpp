@@ -18,7 +18,8 @@ void mass_polynomial(const SegmentsView& view, std::size_t k, double* Q0, double
 // Certified lower bound of min over s in [0,1] of lambda_min(M(s)) [1/kg], >= 0: four tangent pieces
 // (cheap; used for pruning) ...
 double reflected_inverse_mass_bound(const double* Q0, const double* Q1, const double* Q2) noexcept;
-// ... and refined by branch and bound to within 1e-10 relative (the value of a pure-PFL pair).
+// ... and refined by branch and bound to within 1e-8 relative where a budget of 300 splits allows
+// (the value of a pure-PFL pair; docs/design.md §6).
 double reflected_inverse_mass_refined(const double* Q0, const double* Q1, const double* Q2) noexcept;
 
 // Raises seg.mu to the refined bound (once per call and segment).
