@@ -144,6 +144,19 @@ InputIssue check_segments(const SegmentsView& s) noexcept {
         const double v_res = std::abs(detail::dot3(rba, dv));
         const double v_lim = rigidity_tolerance * len * speed;
         if (v_res > v_lim) return issue(Status::error_not_rigid, "r_ba . (vb - va)", kk, v_res, v_lim);
+        if (len == 0.0) {
+            // A sphere (a = b) is one point: one velocity and one inverse-mass block.
+            const double dv_norm = detail::norm3(dv);
+            const double dv_lim = rigidity_tolerance * speed;
+            if (dv_norm > dv_lim) return issue(Status::error_not_rigid, "vb - va (a sphere, a = b)", kk, dv_norm, dv_lim);
+            double dm = 0.0;
+            for (int i = 0; i < 9; ++i)
+                dm = std::max({dm, std::abs(maa[i] - mab[i]), std::abs(mbb[i] - mab[i])});
+            const double m_scale = std::abs(maa[0] + maa[4] + maa[8]) + std::abs(mbb[0] + mbb[4] + mbb[8]);
+            if (dm > rigidity_tolerance * m_scale)
+                return issue(Status::error_not_rigid, "maa - mab, mbb - mab (a sphere, a = b)", kk, dm,
+                             rigidity_tolerance * m_scale);
+        }
         const double mass_scale = std::abs(maa[0] + maa[4] + maa[8]) + std::abs(mbb[0] + mbb[4] + mbb[8]);
         double x1[3], x2[3], y1[3], y2[3];
         detail::matvec3(maa, rba, x1);

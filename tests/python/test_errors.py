@@ -366,3 +366,14 @@ def test_first_bad_segment_is_named():
     seg["radius"] = np.array([0.0, -1.0, -2.0])
     with pytest.raises(ValueError, match=r"radius\[1\] = -1 m"):
         cs.Segments(**seg)
+
+
+def test_sphere_with_two_velocities_is_not_rigid():
+    # a == b is one point: it cannot move with two velocities, nor have two inverse-mass blocks.
+    I = np.eye(3)[None] / 10.0
+    with pytest.raises(ValueError, match=r"segment 0 is not rigid: \|vb - va \(a sphere, a = b\)\|"):
+        cs.Segments(a=[[0.0, 0.0, 0.0]], b=[[0.0, 0.0, 0.0]], va=[[1.0, 0.0, 0.0]], vb=[[0.0, 1.0, 0.0]],
+                    maa=I, mab=I, mbb=I)
+    with pytest.raises(ValueError, match=r"segment 0 is not rigid: \|maa - mab, mbb - mab \(a sphere"):
+        cs.Segments(a=[[0.0, 0.0, 0.0]], b=[[0.0, 0.0, 0.0]], va=[[1.0, 0.0, 0.0]], vb=[[1.0, 0.0, 0.0]],
+                    maa=I, mab=I, mbb=2 * I)
