@@ -3,14 +3,20 @@
 The same mathematics as the C++ kernel (docs/design.md §2-§4, §6; src/core/ratio.hpp, segment.cpp,
 kernel.cpp) written with array operations over every segment x point pair at once: the per-segment
 setup (the Q(s) coefficient matrices, the rigidity slacks, the certified reflected-mass bound mu and its
-branch-and-bound refinement for pure-PFL pairs), the pure-PFL zone below min_distance, and per pair the
-exact minimum of A(s)/L(s): the endpoint tests of phi = A'L - A L' on the whole grid of pairs and, where
-phi changes sign inside S+, safeguarded Newton with bisection fallback (phi' = A''L) on all those pairs at
-once, with the kernel's cap (100) and certified fallback. No pruning: every pair is evaluated, as the
-issue's "vectorised NumPy implementation of the same exact solve" asks. Points go in chunks (bounded
-memory); the pairs needing Newton are pooled across chunks so the iteration tail is paid per batch.
-Rounding-level quantities (the rigidity residuals, lambda_min of the tangent matrices) are computed in
-the kernel's order of operations, so results agree with cs.scale to ~1e-13 on well-conditioned cases.
+branch-and-bound refinement for pure-PFL pairs), the kernel's tests of a pair on the whole grid (inside
+the capsule, the pure-PFL zone below min_distance, moving away), and for the pairs left the exact minimum
+of A(s)/L(s): the endpoint tests of phi = A'L - A L' and, where phi changes sign inside S+, safeguarded
+Newton with bisection fallback (phi' = A''L) on all those pairs at once, with the kernel's cap (100) and
+certified fallback. No pruning: every pair is evaluated, as the issue's "vectorised NumPy implementation
+of the same exact solve" asks. Points go in chunks (bounded memory); the pairs needing Newton are pooled
+across chunks so the iteration tail is paid per batch.
+
+The pair problem is the kernel's representation (make_problem): D^2 = m2 + d2 (s - s_line)^2 about the
+closest point of the axis line, and Q(s) = Q0 + Q1 u + Q2 u^2 in u = s - s0 about the closest axis point,
+from the rigid representative x^ = x0 + u x1, with the per-pair rigidity slack eps. Where rounding matters
+(s_line, s0, w0 = p - r_s0, L(s), the rigidity residuals, lambda_min of the tangent matrices, evaluate())
+it is computed in the kernel's order of operations, so results agree with cs.scale to ~1e-14, near the
+axis too, and are often bit-identical.
 
     delta, segment, point = numpy_scale(a, b, va, vb, maa, mab, mbb, radius, points, c)
 
@@ -28,9 +34,13 @@ import numpy as np
 
 __all__ = ["numpy_scale", "numpy_pair_deltas", "segment_setup"]
 
-_PIECES = 8  # tangent pieces of the mu bound, as in src/core/segment.cpp
+_PIECES = 4  # tangent pieces of the mu bound (mass_bound_pieces in src/core/segment.cpp)
+_REFINE_CAPACITY = 128  # pieces held by reflected_inverse_mass_refined
+_REFINE_SPLITS = 300  # its split budget
+_REFINE_REL = 1e-8  # its relative tolerance ...
+_REFINE_ABS = 4e-15  # ... and floor, times the matrix scale
 _NEWTON_CAP = 100  # iteration cap of monotone_root (ratio.hpp)
-_TOL = 1e-15  # step / bracket width at which the sign change is accepted
+_TOL = 1e-15  # bracket width at which the sign change is accepted (monotone_root)
 
 
 # --------------------------------------------------------------------------------------------
@@ -108,50 +118,75 @@ def _lambda_min_lower_bound(T, estimate=None):
     return np.where(pending, gersh, bound)
 
 
-def _tangent_bound(Q0, Q1, Q2, s0, s1):
-    """Certified lower bound of lambda_min(M) on the pieces [s0, s1] of segments Q* (stacked, (m,3,3) and (m,)),
-    and the estimate of lambda_min(M(centre)) (segment.cpp: piece_bound)."""
-    cen = 0.5 * (s0 + s1)
-    cc = cen[:, None, None]
-    Mc = Q0 + cc * (Q1 + cc * Q2)
-    dM = Q1 + 2.0 * cc * Q2
-    T = np.stack([Mc + (s0 - cen)[:, None, None] * dM, Mc + (s1 - cen)[:, None, None] * dM, Mc])
+def _tangent_bound(Q0, Q1, Q2, s0, s1, t, with_value=False):
+    """Certified lower bound of lambda_min(M) on the pieces [s0, s1] from the tangent at t, for stacked
+    (m, 3, 3) Q* and (m,) s0, s1, t, and with_value the estimate of lambda_min(M(t)) (segment.cpp:
+    tangent_bound)."""
+    tt = t[:, None, None]
+    Mt = Q0 + tt * (Q1 + tt * Q2)
+    dM = Q1 + 2.0 * tt * Q2
+    T = np.stack([(s0 - t)[:, None, None] * dM + Mt, (s1 - t)[:, None, None] * dM + Mt] + ([Mt] if with_value else []))
     estimate = _lambda_min_estimate(T)
-    return _lambda_min_lower_bound(T[:2], estimate[:2]).min(axis=0), estimate[2]
+    bound = _lambda_min_lower_bound(T[:2], estimate[:2]).min(axis=0)
+    return bound, (estimate[2] if with_value else None)
+
+
+def _piece_bound(Q0, Q1, Q2, s0, s1):
+    """Certified lower bound of lambda_min(M) on the pieces [s0, s1] from the tangent at their centres, and at
+    s = 0 or 1 for the pieces touching an end, and the estimate of lambda_min at the centres (segment.cpp:
+    piece_bound)."""
+    bound, centre = _tangent_bound(Q0, Q1, Q2, s0, s1, 0.5 * (s0 + s1), with_value=True)
+    for end, touches in ((0.0, s0 == 0.0), (1.0, s1 == 1.0)):
+        if touches.any():
+            k = np.flatnonzero(touches)
+            bound[k] = np.maximum(bound[k], _tangent_bound(Q0[k], Q1[k], Q2[k], s0[k], s1[k], np.full(k.size, end))[0])
+    return bound, centre
 
 
 def _refined_mu(Q0, Q1, Q2, mu):
-    """mu raised to the branch-and-bound bound within 1e-10 relative (segment.cpp: reflected_inverse_mass_refined),
-    for all the given segments at once: one pass per depth over every piece still open."""
+    """mu raised to the best-first branch-and-bound bound (segment.cpp: reflected_inverse_mass_refined) for
+    all the given segments at once: per step, every segment still open splits its piece with the smallest
+    bound, its pieces kept in the kernel's order (so that ties and the pieces dropped for room match)."""
     L = Q0.shape[0]
+    cap = _REFINE_CAPACITY
+    lo, hi, low = np.zeros((L, cap)), np.zeros((L, cap)), np.full((L, cap), np.inf)
     seg = np.repeat(np.arange(L), _PIECES)
     s0 = np.tile(np.arange(_PIECES) / _PIECES, L)
     s1 = np.tile((np.arange(_PIECES) + 1) / _PIECES, L)
-    lower, centre = _tangent_bound(Q0[seg], Q1[seg], Q2[seg], s0, s1)
-    best_seen = np.full(L, np.inf)
-    np.minimum.at(best_seen, seg, centre)
-    answer = np.full(L, np.inf)
+    bound, centre = _piece_bound(Q0[seg], Q1[seg], Q2[seg], s0, s1)
+    lo[:, :_PIECES], hi[:, :_PIECES], low[:, :_PIECES] = (x.reshape(L, _PIECES) for x in (s0, s1, bound))
+    best = np.minimum(np.minimum(_lambda_min_estimate(Q0), _lambda_min_estimate(Q0 + Q1 + Q2)),
+                      centre.reshape(L, _PIECES).min(axis=1))
+    n = np.full(L, _PIECES)
+    retired = np.full(L, np.inf)
     scale = np.abs(Q0[:, 0, 0]) + np.abs(Q0[:, 1, 1]) + np.abs(Q0[:, 2, 2]) + 1e-300
-    for _ in range(60):
-        if seg.size == 0:
+    rows = np.arange(L)
+    for _ in range(_REFINE_SPLITS):
+        lowest = np.argmin(low[rows], axis=1)
+        good_enough = best[rows] - _REFINE_REL * np.abs(best[rows]) - _REFINE_ABS * scale[rows]
+        go = ~((low[rows, lowest] >= good_enough) | (best[rows] <= 0.0))
+        rows, lowest = rows[go], lowest[go]
+        if rows.size == 0:
             break
-        good_enough = best_seen - 1e-10 * np.abs(best_seen) - 4e-15 * scale
-        split = (lower < good_enough[seg]) & (best_seen[seg] > 0.0)
-        # At most 32 splits per segment and depth (the C++ piece buffer holds 64), first in order.
-        order = np.cumsum(split) - 1
-        first = np.searchsorted(seg, np.arange(L))
-        rank = order - np.where(first > 0, np.cumsum(split)[np.maximum(first - 1, 0)], 0)[seg]
-        split &= rank < 32
-        np.minimum.at(answer, seg[~split], lower[~split])
-        seg, s0, s1 = seg[split], s0[split], s1[split]
-        mid = 0.5 * (s0 + s1)
-        seg = np.repeat(seg, 2)
-        s0, s1 = np.stack([s0, mid], axis=1).ravel(), np.stack([mid, s1], axis=1).ravel()
-        if seg.size == 0:
-            break
-        lower, centre = _tangent_bound(Q0[seg], Q1[seg], Q2[seg], s0, s1)
-        np.minimum.at(best_seen, seg, centre)
-    np.minimum.at(answer, seg, lower if seg.size else np.empty(0))
+        full = n[rows] == cap
+        if full.any():  # make room: drop the piece with the largest bound, the last piece taking its place
+            f, last = rows[full], n[rows[full]] - 1
+            highest = np.argmax(low[f], axis=1)
+            retired[f] = np.minimum(retired[f], low[f, highest])
+            lo[f, highest], hi[f, highest], low[f, highest] = lo[f, last], hi[f, last], low[f, last]
+            low[f, last] = np.inf
+            n[f] = last
+            lowest[full] = np.where(lowest[full] == last, highest, lowest[full])
+        a, b = lo[rows, lowest], hi[rows, lowest]
+        mid = 0.5 * (a + b)
+        k = np.concatenate([rows, rows])
+        bound, centre = _piece_bound(Q0[k], Q1[k], Q2[k], np.concatenate([a, mid]), np.concatenate([mid, b]))
+        m = rows.size
+        lo[rows, lowest], hi[rows, lowest], low[rows, lowest] = a, mid, bound[:m]
+        lo[rows, n[rows]], hi[rows, n[rows]], low[rows, n[rows]] = mid, b, bound[m:]
+        n[rows] += 1
+        best[rows] = np.minimum(best[rows], np.minimum(centre[:m], centre[m:]))
+    answer = np.minimum(retired, low.min(axis=1))
     return np.maximum(mu, np.maximum(answer, 0.0))
 
 
@@ -175,45 +210,60 @@ def segment_setup(a, b, va, vb, maa, mab, mbb, radius):
     Q2 = Q0 + _sym(mbb) - 2.0 * mab_s
     maa_rba = _mv(Q0, rba)
     mabT_rba = _mv(np.swapaxes(mab, 1, 2), rba)
-    # q_j = r^T P_j r + g_j.r + k_j with P_j = Q_j (design.md §3.2).
-    g1 = -2.0 * maa_rba
-    g2 = 2.0 * (maa_rba - mabT_rba)
-    x0, x1, x2 = rba[:, 0], rba[:, 1], rba[:, 2]
-    k2 = (Q0[:, 0, 0] * x0 * x0 + Q0[:, 1, 1] * x1 * x1 + Q0[:, 2, 2] * x2 * x2
-          + 2.0 * (Q0[:, 0, 1] * x0 * x1 + Q0[:, 0, 2] * x0 * x2 + Q0[:, 1, 2] * x1 * x2))
+    mbb_s = _sym(mbb)
     # Rigidity residual of the mass blocks: |M6 z|, z = [r_ba; -r_ba]. It is rounding noise for real data and
     # sets the slack eps, so it is computed in the kernel's order of operations.
     u1 = maa_rba - _mv(mab, rba)
-    u2 = mabT_rba - _mv(_sym(mbb), rba)
+    u2 = mabT_rba - _mv(mbb_s, rba)
     nu = np.sqrt(_dot3(u1, u1) + _dot3(u2, u2))
     eps = np.sqrt(np.sqrt(2.0) * np.sqrt(rba2) * nu)
-    # mu: tangents at the centres of 8 pieces, lambda_min at both ends of each (design.md §6); the kernel
-    # uses it for pruning only and refines it for the value of pure-PFL pairs (done lazily below).
+    # The coefficients of Q(s) = Q0 + Q1 u + Q2 u^2 (u = s - s0) of a pair (ratio.hpp: make_problem). With
+    # w0 = p - r_s0 at the closest axis point s0, t0 = 1 - s0, M6 = [[maa_sym, mab], [mab^T, mbb_sym]],
+    # x0 = [t0 w0; s0 w0] and x1 = [(s0-1) r_ba - w0; w0 - s0 r_ba], expanding the blocks gives (before h D^2)
+    #   x0.M6x0   = w0^T M(s0) w0                                   (M(s) = Q0 + s Q1 + s^2 Q2 above)
+    #   2 x1.M6x0 = w0^T Q1 w0 - 2 al.w0 + s0 (2 w0^T Q2 w0 - 2 (ga + ka - 2 al).w0) - 2 s0^2 (al - ga - ka + be).w0
+    #   x1.M6x1   = w0^T Q2 w0 + 2 (al - ga).w0 + 2 s0 (ka - be - al + ga).w0 + r_ba^T M(s0) r_ba
+    # with al = maa r_ba, ga = mab^T r_ba, ka = mab r_ba, be = mbb r_ba (al = ka and ga = be for a rigid body).
+    # Row j of W maps the features [w0x^2, w0y^2, w0z^2, w0x w0y, w0x w0z, w0y w0z, w0x, w0y, w0z] of a pair to
+    # its coefficient j: rows 0-2 the powers of s0 in x0.M6x0, 3-5 in 2 x1.M6x0, 6-7 in x1.M6x1 without
+    # r_ba^T M(s0) r_ba (k_rba). Quadratic in w0, which is small near the axis: the relative accuracy of the
+    # kernel's x0, x1 form, which the agreement tests confirm (~1e-14).
+    mab_rba = _mv(mab, rba)
+    mbb_rba = _mv(mbb_s, rba)
+    al, ga, ka, be = maa_rba, mabT_rba, mab_rba, mbb_rba
+
+    def quad(P):  # w^T P w as coefficients of the quadratic features
+        return np.stack([P[:, 0, 0], P[:, 1, 1], P[:, 2, 2], 2.0 * P[:, 0, 1], 2.0 * P[:, 0, 2], 2.0 * P[:, 1, 2]],
+                        axis=1)
+
+    W = np.zeros((L, 8, 9))
+    W[:, 0, :6], W[:, 1, :6], W[:, 2, :6] = quad(Q0), quad(Q1), quad(Q2)
+    W[:, 3, :6], W[:, 3, 6:] = quad(Q1), -2.0 * al
+    W[:, 4, :6], W[:, 4, 6:] = quad(2.0 * Q2), -2.0 * (ga + ka - 2.0 * al)
+    W[:, 5, 6:] = -2.0 * (al - ga - ka + be)
+    W[:, 6, :6], W[:, 6, 6:] = quad(Q2), 2.0 * (al - ga)
+    W[:, 7, 6:] = 2.0 * (ka - be - al + ga)
+    k_rba = np.stack([np.einsum("li,lij,lj->l", rba, Q, rba) for Q in (Q0, Q1, Q2)], axis=1)  # r_ba^T M(s) r_ba
+    return SimpleNamespace(L=L, a=a, rba=rba, rba2=rba2, inv_rba2=inv_rba2, va=va, dv=dv, l1_const=l1_const,
+                           radius=rho, vmax=vmax, W=W, k_rba=k_rba, nu=nu, eps=eps, mu=None,
+                           mu_refined=np.zeros(L, dtype=bool), Q0=Q0, Q1=Q1, Q2=Q2)
+
+
+def _mass_bound(Q0, Q1, Q2):
+    """mu of each segment: the piece bounds of 4 pieces (design.md §6; segment.cpp:
+    reflected_inverse_mass_bound)."""
+    L = Q0.shape[0]
     seg = np.repeat(np.arange(L), _PIECES)
     s0 = np.tile(np.arange(_PIECES) / _PIECES, L)
-    mu = np.maximum(_tangent_bound(Q0[seg], Q1[seg], Q2[seg], s0, s0 + 1.0 / _PIECES)[0].reshape(L, _PIECES)
-                    .min(axis=1), 0.0)
-    # One (9 x 7) matrix per segment maps the features [r0^2, r1^2, r2^2, 2r0r1, 2r0r2, 2r1r2, r0, r1, r2]
-    # to [q0, q1, q2, d0 = |r|^2, r.rba, r.va, r.dv].
-    W = np.zeros((L, 9, 7))
-    for j, (Q, g) in enumerate(((Q0, None), (Q1, g1), (Q2, g2))):
-        W[:, 0, j], W[:, 1, j], W[:, 2, j] = Q[:, 0, 0], Q[:, 1, 1], Q[:, 2, 2]
-        W[:, 3, j], W[:, 4, j], W[:, 5, j] = Q[:, 0, 1], Q[:, 0, 2], Q[:, 1, 2]
-        if g is not None:
-            W[:, 6:9, j] = g
-    W[:, 0:3, 3] = 1.0
-    W[:, 6:9, 4] = rba
-    W[:, 6:9, 5] = va
-    W[:, 6:9, 6] = dv
-    Wt = np.ascontiguousarray(np.swapaxes(W, 1, 2))  # (L, 7, 9)
-    return SimpleNamespace(L=L, a=a, rba=rba, rba2=rba2, inv_rba2=inv_rba2, va=va, dv=dv, l1_const=l1_const,
-                           radius=rho, vmax=vmax,
-                           k2=k2, nu=nu, eps=eps, mu=mu, mu_refined=np.zeros(L, dtype=bool), Wt=Wt, Q0=Q0, Q1=Q1,
-                           Q2=Q2)
+    s1 = np.tile((np.arange(_PIECES) + 1) / _PIECES, L)
+    return np.maximum(_piece_bound(Q0[seg], Q1[seg], Q2[seg], s0, s1)[0].reshape(L, _PIECES).min(axis=1), 0.0)
 
 
 def _refine(S, which):
-    """Refine mu of the segments flagged in `which` (once per segment, as refine_mass_bound)."""
+    """Refine mu of the segments flagged in `which` (once per segment, as refine_mass_bound). The kernel uses
+    the unrefined mu for pruning only, so here it is computed on the first pure-PFL pair, with the refinement."""
+    if S.mu is None:
+        S.mu = _mass_bound(S.Q0, S.Q1, S.Q2)
     todo = np.flatnonzero(which & ~S.mu_refined)
     if todo.size:
         S.mu[todo] = _refined_mu(S.Q0[todo], S.Q1[todo], S.Q2[todo], S.mu[todo])
@@ -223,76 +273,120 @@ def _refine(S, which):
 # --------------------------------------------------------------------------------------------
 # The ratio A(s)/L(s) of a pair (ratio.hpp: evaluate, minimise_ratio)
 
-_FIELDS = ("d0", "d1", "d2", "l0", "l1", "q0", "q1", "q2", "rho", "c", "eps")  # RatioProblem
+_FIELDS = ("m2", "s_line", "d2", "l0", "l1", "s0", "Q0", "Q1", "Q2", "Q1h", "rho", "c", "eps")  # RatioProblem
 _STATE = ("lo", "hi", "s", "last", "idx")  # safeguarded Newton, per pair
 _ROW = {name: k for k, name in enumerate(_FIELDS + _STATE)}
 
 
 def _rows(P):
-    """The rows of a (16, m) pair array by name."""
+    """The rows of a (18, m) pair array by name."""
     return SimpleNamespace(**{name: P[k] for name, k in _ROW.items()})
 
 
 class _Ratio:
-    """A(s), A'(s), A''(s) and L(s) of pairs whose coefficients are the broadcastable fields of p."""
+    """A(s), A'(s), A''(s) and L(s) of pairs whose coefficients are the broadcastable fields of p
+    (ratio.hpp: evaluate, in its order of operations)."""
 
-    def __init__(self, inv_T, with_c, with_rho):
-        self.inv_T, self.with_c, self.with_rho = inv_T, with_c, with_rho
+    def __init__(self, inv_T, with_c, with_rho, all_c=False):
+        self.inv_T, self.with_c, self.with_rho, self.all_c = inv_T, with_c, with_rho, all_c
 
     def __call__(self, p, s, second=True):
-        G = np.maximum(p.d0 + s * (p.d1 + s * p.d2), 0.0)  # D^2
-        G1 = p.d1 + 2.0 * p.d2 * s
+        # D^2 = m2 + d2 (s - s_line)^2 about the closest point of the axis line. Halved numerators (D1 = d2 e / D
+        # for E1 / (2D), S1 = (Q1/2 + Q2 u) / S) are the kernel's values exactly, and masks are skipped where
+        # nothing is masked: the same numbers in fewer passes.
+        e = s - p.s_line
+        de = p.d2 * e
+        G = de * e
+        G += p.m2
+        G1 = 2.0 * de
         G2 = 2.0 * p.d2 if second else None
         if self.with_rho:  # D(D - rho) = D^2 - rho D, where D > 0
             D = np.sqrt(G)
             pos = D > 0.0
-            rho = np.where(pos, p.rho, 0.0)
-            Ds = np.where(pos, D, 1.0)
-            D1 = G1 / (2.0 * Ds)
-            G = G - rho * D
+            if pos.all():
+                rho, Ds = p.rho, D
+            else:
+                rho, Ds = np.where(pos, p.rho, 0.0), np.where(pos, D, 1.0)
+            D1 = de / Ds
+            G -= rho * D
             if second:
                 G2 = G2 - rho * ((p.d2 - D1 * D1) / Ds)
-            G1 = G1 - rho * D1
-        A, A1 = G * self.inv_T, G1 * self.inv_T
+            G1 -= rho * D1
+        A = G
+        A *= self.inv_T
+        A1 = G1
+        A1 *= self.inv_T
         A2 = G2 * self.inv_T if second else None
-        if self.with_c:  # + c (sqrt(Q) - eps), where c > 0 and sqrt(Q) > eps
-            S = np.sqrt(np.maximum(p.q0 + s * (p.q1 + s * p.q2), 0.0))
-            use = (p.c > 0.0) & (S > p.eps)
-            c = np.where(use, p.c, 0.0)
-            Ss = np.where(use, S, 1.0)
-            S1 = (p.q1 + 2.0 * p.q2 * s) / (2.0 * Ss)
-            A = A + c * (S - p.eps)
-            A1 = A1 + c * S1
+        if self.with_c:  # + c (sqrt(Q) - eps), where c > 0 and sqrt(Q) > eps; Q in u = s - s0
+            u = s - p.s0
+            Q2u = p.Q2 * u
+            Q = Q2u + p.Q1
+            Q *= u
+            Q += p.Q0
+            S = np.sqrt(np.maximum(Q, 0.0, out=Q), out=Q)
+            use = S > p.eps
+            if self.all_c and use.all():
+                c, Ss = p.c, S
+            else:
+                use &= p.c > 0.0
+                c, Ss = np.where(use, p.c, 0.0), np.where(use, S, 1.0)
+            S1 = Q2u
+            S1 += p.Q1h
+            S1 /= Ss
+            A += c * (S - p.eps)
+            A1 += c * S1
             if second:
-                A2 = A2 + c * np.maximum((p.q2 - S1 * S1) / Ss, 0.0)
-        return A, A1, A2, p.l0 + p.l1 * s
+                A2 = A2 + c * np.maximum((p.Q2 - S1 * S1) / Ss, 0.0)
+        L = p.l1 * s
+        L += p.l0
+        return A, A1, A2, L
 
 
 def _ratio_at(A, L):
     return np.where(L > 0.0, np.maximum(A, 0.0) / np.where(L > 0.0, L, 1.0), np.where(A > 0.0, np.inf, 0.0))
 
 
+def _write_ratio(out, where, A, L):
+    """out[where] = ratio_at(A, L) (only the selected pairs are computed when they are few)."""
+    count = int(np.count_nonzero(where))
+    if count == 0:
+        return
+    if 4 * count < where.size:
+        out[where] = _ratio_at(A[where], L[where])
+    else:
+        np.copyto(out, _ratio_at(A, L), where=where)
+
+
 def _endpoint_stage(p, ev, shape):
-    """Steps 1-2 of the exact solver (design.md §4) on the whole grid of pairs (fields of p broadcastable
-    to `shape`): the values of the pairs whose minimum over S+ = {L > 0} is at an end of S+ (+inf where S+
-    is empty), and the (16, m) array of the others, whose phi changes sign inside S+ (row idx: their flat
-    index in the grid; their value in the first array is +inf until solved)."""
+    """Steps 1-2 of the exact solver (design.md §4) on an array of pairs (fields of p broadcastable to
+    `shape`): the values of the pairs whose minimum over S+ = {L > 0} is at an end of S+ (+inf where S+ is
+    empty), and the (18, m) array of the others, whose phi changes sign inside S+ (row idx: their flat index
+    in `shape`; their value in the first array is +inf until solved)."""
     # S+ = [lo, hi] (positive_interval)
-    flat = p.l1 == 0.0
     up = p.l1 > 0.0
-    root = -p.l0 / np.where(flat, 1.0, p.l1)
-    lo = np.where(up, np.maximum(0.0, root), 0.0)
-    hi = np.where(flat | up, 1.0, np.minimum(1.0, root))
-    ok = np.where(flat, p.l0 > 0.0, np.where(up, root < 1.0, root > 0.0)) & (lo < hi)
+    flat = p.l1 == 0.0
+    if flat.any():
+        root = -p.l0 / np.where(flat, 1.0, p.l1)
+        lo = np.where(up, np.maximum(0.0, root), 0.0)
+        hi = np.where(flat | up, 1.0, np.minimum(1.0, root))
+        ok = np.where(flat, p.l0 > 0.0, np.where(up, root < 1.0, root > 0.0)) & (lo < hi)
+    else:
+        root = -p.l0 / p.l1
+        lo = np.where(up, np.maximum(0.0, root), 0.0)
+        hi = np.where(up, 1.0, np.minimum(1.0, root))
+        ok = np.where(up, root < 1.0, root > 0.0) & (lo < hi)
     # The minimum is at an end of S+ when phi = A'L - A L' does not change sign inside.
+    out = np.full(shape, np.inf)
     A, A1, _, L = ev(p, lo, second=False)
-    at_lo = ok & (A1 * L - A * p.l1 >= 0.0)
-    out = np.where(at_lo, _ratio_at(A, L), np.inf)
+    A1 *= L
+    at_lo = ok & (A1 - A * p.l1 >= 0.0)
+    _write_ratio(out, at_lo, A, L)
     A, A1, _, L = ev(p, hi, second=False)
-    phi_hi = A1 * L - A * p.l1
-    at_hi = ok & ~at_lo & (phi_hi <= 0.0)
-    out = np.where(at_hi, _ratio_at(A, L), out)
-    inner = ok & ~at_lo & ~at_hi
+    A1 *= L
+    rest = ok & ~at_lo
+    at_hi = rest & (A1 - A * p.l1 <= 0.0)
+    _write_ratio(out, at_hi, A, L)
+    inner = rest & ~at_hi
     P = np.empty((len(_ROW), int(np.count_nonzero(inner))))
     if P.shape[1]:
         for name in _FIELDS:
@@ -320,16 +414,20 @@ def _newton_stage(P, ev):
         neg = f < 0.0
         lo = np.where(neg, s, q.lo)
         hi = np.where(neg, q.hi, s)
-        mid = 0.5 * (lo + hi)
         slope = df > 0.0
+        # Converged where f == 0, or where the Newton step is below the step that changes A by a relative 1e-16
+        # (relative_step_tolerance; tested before the bracket).
+        tolerance = np.where(A2 > 0.0, np.sqrt(2e-16 * np.maximum(np.abs(A), 1e-300) / np.where(A2 > 0.0, A2, 1.0)),
+                             0.0)
+        here = (f == 0.0) | (slope & (np.abs(f) <= tolerance * df))
+        mid = 0.5 * (lo + hi)
         nxt = np.where(slope, s - f / np.where(slope, df, 1.0), mid)
         bad = ~((nxt > lo) & (nxt < hi)) | (np.abs(nxt - s) > 0.5 * q.last)
         nxt = np.where(bad, mid, nxt)
         last = np.abs(nxt - s)
-        exact = f == 0.0
-        q.s[:] = np.where(exact, s, nxt)
+        q.s[:] = np.where(here, s, nxt)
         q.lo[:], q.hi[:], q.last[:] = lo, hi, last
-        done = exact | (last <= _TOL) | (hi - lo <= _TOL)
+        done = here | (hi - lo <= _TOL)
         if done.any():
             d = _rows(P[:, done])
             A, _, _, L = ev(d, d.s, second=False)
@@ -350,53 +448,43 @@ def _newton_stage(P, ev):
 # Pairs of one chunk of points (kernel.cpp: Kernel::pair without pruning; ratio.hpp: make_problem)
 
 
+def _sum3(x):
+    """x[:, 0] + x[:, 1] + x[:, 2] (dot3's order) for x of shape (L, 3, n)."""
+    return x[:, 0] + x[:, 1] + x[:, 2]
+
+
 def _chunk_deltas(S, pts, c, h, ssm, ev, min_distance):
     """Uncapped pair deltas for the points `pts` (n,3) with c, h (n,): the (L, n) grid of values, and the
     pairs still to be solved by _newton_stage (row idx: flat index into the grid, whose entry is +inf)."""
     L, n = S.L, pts.shape[0]
     r = np.ascontiguousarray(pts.T)[None, :, :] - S.a[:, :, None]  # (L, 3, n)
-    X = np.empty((L, 9, n))
-    np.multiply(r, r, out=X[:, 0:3])
-    np.multiply(r[:, 0], r[:, 1], out=X[:, 3])
-    np.multiply(r[:, 0], r[:, 2], out=X[:, 4])
-    np.multiply(r[:, 1], r[:, 2], out=X[:, 5])
-    X[:, 3:6] *= 2.0
-    X[:, 6:9] = r
-    F = np.matmul(S.Wt, X)  # (L, 7, n): q0, q1, q2 (without h), d0 = |r|^2, r.rba, r.va, r.dv
-    # Distance to the capsule surface (closest axis point), as axis_distance in kernel.cpp.
-    t = np.clip(F[:, 4] * S.inv_rba2[:, None], 0.0, 1.0)
-    w = r - t[:, None, :] * S.rba[:, :, None]
-    w *= w
-    d = np.sqrt(w.sum(axis=1)) - S.radius[:, None]
-    # make_problem, on the whole (L, n) grid; per-segment fields stay (L, 1), per-point ones (1, n).
-    hp = h[None, :]
-    p = SimpleNamespace(d0=F[:, 3], d1=-2.0 * F[:, 4], d2=S.rba2[:, None], l0=F[:, 5], l1=F[:, 6] + S.l1_const[:, None],
-                        rho=S.radius[:, None], c=(np.zeros((1, n)) if ssm else c[None, :]), eps=np.zeros((1, 1)))
-    p.q0 = F[:, 0] + hp * p.d0
-    p.q1 = F[:, 1] + hp * p.d1
-    p.q2 = F[:, 2] + (S.k2[:, None] + hp * p.d2)
-    if (S.nu > 0.0).any():  # rigidity slack of sqrt(Q): zero for exactly rigid mass blocks
-        nu = S.nu[:, None]
-        eta = nu * (2.0 * np.sqrt(p.d0 + p.d2) + np.sqrt(2.0 * p.d2))
-        q_min = np.minimum(p.q0, p.q0 + p.q1 + p.q2)
-        sv = -p.q1 / (2.0 * np.where(p.q2 > 0.0, p.q2, 1.0))
-        inner = (p.q2 > 0.0) & (sv > 0.0) & (sv < 1.0)
-        q_min = np.where(inner, np.minimum(q_min, p.q0 + sv * (p.q1 + sv * p.q2)), q_min)
-        seg_eps = S.eps[:, None]
-        e = np.where(q_min > eta, np.minimum(seg_eps, eta / np.sqrt(np.where(q_min > 0.0, q_min, 1.0))), seg_eps)
-        p.eps = np.where(nu > 0.0, e, 0.0)
-    # Pairs moving away along the whole segment (max(L(0), L(1)) <= 0) give +inf; so do those in the pure-PFL
-    # zone or inside the capsule until their own values are written below.
-    moving = np.maximum(p.l0, p.l0 + p.l1) > 0.0
-    skip = ~moving | (d <= 0.0 if ssm else d < min_distance)
-    out, inner = _endpoint_stage(p, ev, (L, n))
-    out[skip] = np.inf
-    if inner.shape[1]:
-        inner = inner[:, ~skip.reshape(-1)[inner[_ROW["idx"]].astype(np.intp)]]
+    rba = S.rba[:, :, None]
+    # The closest point of the axis line, s_line (unclamped), and of the axis, s0, with w0 = p - r_s0, and
+    # L(s) = l0 + l1 s, in the kernel's order of operations (make_problem; axis_distance2 gives D2 = |w0|^2):
+    # w0 and L are small near the axis, and their rounding there is the kernel's only if computed alike.
+    s_line = _sum3(r * rba) * S.inv_rba2[:, None]
+    s0 = np.clip(s_line, 0.0, 1.0)
+    F = np.empty((L, 9, n))  # the features of w0 (segment_setup)
+    w0 = F[:, 6:9]
+    np.subtract(r, s0[:, None, :] * rba, out=w0)
+    np.multiply(w0, w0, out=F[:, 0:3])
+    np.multiply(w0[:, 0:1], w0[:, 1:3], out=F[:, 3:5])
+    np.multiply(w0[:, 1], w0[:, 2], out=F[:, 5])
+    D2 = _sum3(F[:, 0:3])
+    l0 = _sum3(r * S.va[:, :, None])
+    l1dot = _sum3(r * S.dv[:, :, None])
+    # The tests of Kernel::pair, in its order: on or inside the capsule (ssm: 0) or in the pure-PFL zone
+    # (mixed), both on D2; then moving away along the whole segment (l_max <= 0: +inf); the rest is solved.
+    out = np.full((L, n), np.inf)
+    rho = S.radius[:, None]
     if ssm:
-        out[d <= 0.0] = 0.0  # on or inside the capsule: separation already lost
+        zone = D2 <= rho * rho
+        out[zone] = 0.0  # separation already lost
     else:
-        zone = d < min_distance
+        reach = rho + min_distance
+        zone = D2 < reach * reach
+        if (reach * reach <= rho * rho).any():  # d_min = 0 (or below rounding): on or inside the capsule too
+            zone |= D2 <= rho * rho
         if zone.any():
             # Pure PFL (eq. 5): c sqrt(mu + h)/max|v_s| for every direction and s; a still segment never limits.
             _refine(S, zone.any(axis=1) & (S.vmax > 0.0))
@@ -404,7 +492,82 @@ def _chunk_deltas(S, pts, c, h, ssm, ev, min_distance):
             hz, vmax = h[zi], S.vmax[zk]
             root = np.where(hz == 0.0, np.sqrt(S.mu[zk]), np.sqrt(S.mu[zk] + hz))
             out[zk, zi] = np.where(vmax > 0.0, c[zi] * root / np.where(vmax > 0.0, vmax, 1.0), np.inf)
-    return out, inner
+    l_max = np.maximum(l0, (l0 + l1dot) + S.l1_const[:, None])  # l_max_at
+    solve = l_max <= 0.0
+    solve |= zone
+    np.logical_not(solve, out=solve)
+    has_h = bool((h != 0.0).any())
+    if ev.with_c:
+        # Q = x^T M6 x + h D^2 in u = s - s0 (make_problem): Q0, Q1, Q2 from the features of w0 (segment_setup).
+        C = np.matmul(S.W, F)  # (L, 8, n)
+        Q0 = C[:, 0] + s0 * (C[:, 1] + s0 * C[:, 2])
+        Q1 = C[:, 3] + s0 * (C[:, 4] + s0 * C[:, 5])
+        k_rba = S.k_rba
+        Q2 = (C[:, 6] + k_rba[:, 0:1]) + s0 * ((C[:, 7] + k_rba[:, 1:2]) + s0 * k_rba[:, 2:3])
+        del C
+        if has_h:  # + h D^2 = h (|w0|^2 - 2u w0.r_ba + u^2 |r_ba|^2)
+            hp = h[None, :]
+            Q0 += hp * D2
+            Q1 -= 2.0 * hp * _sum3(w0 * rba)
+            Q2 += hp * S.rba2[:, None]
+    # Only the pairs to solve go on, as flat arrays (segment-major, so in the order of an unpruned scan).
+    idx = np.flatnonzero(solve)
+    if idx.size == 0:
+        return out, np.empty((len(_ROW), 0))
+    counts = np.count_nonzero(solve, axis=1)
+
+    def per_pair(x):  # a per-segment value for each pair
+        return np.repeat(x, counts)
+
+    def flat(x):  # a grid value for each pair
+        return np.take(x, idx)
+
+    p = SimpleNamespace(s_line=flat(s_line), s0=flat(s0), l0=flat(l0), l1=flat(l1dot + S.l1_const[:, None]),
+                        d2=per_pair(S.rba2), rho=per_pair(S.radius), eps=np.zeros(1), Q0=np.zeros(1), Q1=np.zeros(1),
+                        Q2=np.zeros(1), Q1h=np.zeros(1))
+    p.c = np.zeros(1) if ssm else np.take(c, idx - per_pair(np.arange(0, L * n, n)))
+    D2 = flat(D2)
+    if ev.with_c:
+        Q0, Q1, Q2 = flat(Q0), flat(Q1), flat(Q2)
+    # The grid arrays go before the solve, whose working set is then several times smaller (and faster).
+    del r, F, w0, s_line, s0, l0, l1dot, l_max, solve, zone
+    # m2 = |r - s_line r_ba|^2, the squared distance to the line: where s0 = s_line the perpendicular vector is
+    # w0 itself (m2 = D2 exactly, as in the kernel); elsewhere D2 - d2 (s_line - s0)^2 (Pythagoras), which
+    # differs from the kernel's only by rounding, and where D^2(s) >= d2 (s - s_line)^2 dominates it.
+    off = p.s_line - p.s0
+    p.m2 = D2 - p.d2 * off * off
+    if ev.with_c:
+        p.Q0, p.Q1, p.Q2 = Q0, Q1, Q2
+        p.Q1h = 0.5 * Q1
+        nu = per_pair(S.nu)
+        if (nu > 0.0).any():  # rigidity slack of sqrt(Q): zero for exactly rigid mass blocks
+            s0 = p.s0
+            t0 = 1.0 - s0
+            # |x^|^2 at s = 0 and s = 1 (make_problem: x0 - s0 x1 and x0 + (1-s0) x1) is
+            # D2 + d2 ((s0 t0)^2 + s0^4) and D2 + d2 ((s0 t0)^2 + t0^4) up to +-2 s0 t0 w0.r_ba, which is
+            # rounding (w0 is perpendicular to r_ba where 0 < s0 < 1): x_max to rounding.
+            st = s0 * t0
+            st *= st
+            big = np.maximum(s0, t0)
+            big *= big
+            big *= big
+            big += st
+            big *= p.d2
+            big += D2
+            eta = nu * (2.0 * np.sqrt(big) + per_pair(np.sqrt(2.0 * S.rba2)))
+            # q_min = min of Q over u in [-s0, 1 - s0]: the ends and the interior vertex.
+            q_min = np.minimum(Q0 - s0 * Q1 + s0 * s0 * Q2, Q0 + t0 * (Q1 + t0 * Q2))
+            u = -Q1 / (2.0 * Q2)
+            vertex = (Q2 > 0.0) & (u > -s0) & (u < t0)
+            np.minimum(q_min, Q0 + u * (Q1 + u * Q2), out=q_min, where=vertex)
+            seg_eps = per_pair(S.eps)
+            p.eps = np.where(q_min > eta, np.minimum(seg_eps, eta / np.sqrt(q_min)), seg_eps)
+            p.eps[nu == 0.0] = 0.0
+    vals, P = _endpoint_stage(p, ev, idx.shape)
+    out.reshape(-1)[idx] = vals
+    if P.shape[1]:
+        P[_ROW["idx"]] = idx[P[_ROW["idx"]].astype(np.intp)]
+    return out, P
 
 
 # --------------------------------------------------------------------------------------------
@@ -459,7 +622,9 @@ def _pfl_unit(S, h):
     M = Q0[:, None] + s[..., None, None] * (Q1[:, None] + s[..., None, None] * Q2[:, None])
     with np.errstate(divide="ignore", invalid="ignore"):
         inv_mass = np.maximum(np.einsum("lci,lcij,lcj->lc", v, M, v) / v2, 0.0)
-        value = np.where(v2 > 0.0, np.sqrt(inv_mass + h) / np.sqrt(v2), np.inf)
+        value = np.sqrt(inv_mass + h) / np.sqrt(v2)
+        value = np.where(value >= 0.0, value, 0.0)  # NaN from overflow of extreme inputs stops the robot
+        value = np.where(v2 == 0.0, np.inf, value)  # a point at rest cannot hit anyone
     return value.min(axis=1)
 
 
@@ -475,7 +640,8 @@ def _per_point(x, n, default=None):
 
 
 def _solver(S, c, ssm, stop_time):
-    return _Ratio(1.0 / stop_time, with_c=(not ssm) and bool((c > 0.0).any()), with_rho=bool((S.radius > 0.0).any()))
+    return _Ratio(1.0 / stop_time, with_c=(not ssm) and bool((c > 0.0).any()), with_rho=bool((S.radius > 0.0).any()),
+                  all_c=(not ssm) and bool((c > 0.0).all()))
 
 
 def numpy_pair_deltas(a, b, va, vb, maa, mab, mbb, radius, points, c, inv_human_mass=None, stop_time=0.5,
