@@ -24,9 +24,8 @@ _spec.loader.exec_module(numpy_exact)
 
 REL = 1e-9  # [-] agreement on delta
 CASES = 150  # random cases per parameter set
-# [m] Both solvers write D^2(s) and Q(s) as polynomials in s about the endpoint a, which loses about
-# |p - a|^2/D^2 ulps where the point is D from the axis; the random points keep D above this, so
-# 1e-9 is far above rounding (test_near_axis_points covers the rest at a tolerance that allows it).
+# [m] Random points stay this far from every axis, where both implementations are far from their
+# rounding floor; test_near_axis_points covers points closer to the axis.
 NEAR_AXIS = 2e-3
 
 
