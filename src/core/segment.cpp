@@ -64,8 +64,10 @@ double tangent_bound(const double* Q0, const double* Q1, const double* Q2, doubl
 // Certified bound of min lambda_min(M) over [s0, s1] from the tangent at the centre; a piece that
 // touches an end of the segment also uses the tangent there (exact at the end, where the minimum
 // often sits). Also returns an estimate of lambda_min(M(centre)), an upper bound up to rounding.
-double piece_bound(const double* Q0, const double* Q1, const double* Q2, double s0, double s1, double* centre_value) {
+double piece_bound(const double* Q0, const double* Q1, const double* Q2, double s0, double s1, double* centre_value,
+                   bool end_tangents = true) {
     double bound = tangent_bound(Q0, Q1, Q2, s0, s1, 0.5 * (s0 + s1), centre_value);
+    if (!end_tangents) return bound;
     if (s0 == 0.0) bound = std::max(bound, tangent_bound(Q0, Q1, Q2, s0, s1, 0.0, nullptr));
     if (s1 == 1.0) bound = std::max(bound, tangent_bound(Q0, Q1, Q2, s0, s1, 1.0, nullptr));
     return bound;
@@ -77,7 +79,8 @@ double reflected_inverse_mass_bound(const double* Q0, const double* Q1, const do
     double bound = infinity, centre;
     for (int piece = 0; piece < mass_bound_pieces; ++piece)
         bound = std::min(bound, piece_bound(Q0, Q1, Q2, static_cast<double>(piece) / mass_bound_pieces,
-                                            static_cast<double>(piece + 1) / mass_bound_pieces, &centre));
+                                            static_cast<double>(piece + 1) / mass_bound_pieces, &centre,
+                                            /*end_tangents=*/false));  // per call and segment: keep it cheap
     return std::max(bound, 0.0);
 }
 
