@@ -100,6 +100,16 @@ def main() -> int:
     base = percentiles(time_calls(lambda: numpy_exact.numpy_scale(**arrays, points=pts, c=c), 10 if args.quick else 30,
                                   warmup=2))
     add("NumPy baseline P mixed", scene="P", **base, delta=float(delta_np))
+    # The whole cycle of the robot issue: Baxter's profile (22 segments) updated from (q, dq) by
+    # Pinocchio, then the kernel, on the P cloud.
+    robot = cs.robots.load("baxter")
+    q, dq = scenes.robot_state(robot, np.random.default_rng(2020))
+    seg22, pts22, c22 = inputs["P22"]
+    res = cs.scale_robot(robot, q, dq, pts22, c22)
+    cycle = percentiles(time_calls(lambda: cs.scale_robot(robot, q, dq, pts22, c22), reps))
+    add("Python cycle: baxter.segments + cs.scale, P", scene="P22", **cycle, delta=res.delta)
+    update = percentiles(time_calls(lambda: robot.segments(q, dq, validate=False), reps))
+    add("Python baxter.segments (no check)", scene="P22", **update, delta=float("nan"))
     cpp_p = next(r for r in record["results"] if r["name"] == "C++ P mixed")
     record["speedup_vs_numpy"] = {"cpp": base["p50_us"] / cpp_p["p50_us"], "python": base["p50_us"] / py["p50_us"]}
 
@@ -112,8 +122,9 @@ def main() -> int:
     for r in record["results"]:
         shape = f"{r.get('segments', len(inputs[r['scene']][0]))} x {r.get('points', len(inputs[r['scene']][1]))}"
         pps = f"{r['pairs_per_s']:.3g}" if "pairs_per_s" in r else ""
+        delta = "" if r["delta"] != r["delta"] else f"{r['delta']:.4f}"
         print(f"| {r['name']} | {shape} | {r['p50_us']:.1f} | {r['p99_us']:.1f} | {r['worst_us']:.1f} | {pps} | "
-              f"{r['delta']:.4f} | {r.get('pairs_solved', '')} |")
+              f"{delta} | {r.get('pairs_solved', '')} |")
     s = record["speedup_vs_numpy"]
     print(f"\nP mixed, NumPy baseline p50 / kernel p50: C++ call {s['cpp']:.0f}x, Python call {s['python']:.0f}x")
     return 0
