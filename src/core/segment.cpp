@@ -146,11 +146,9 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
         out.rba[i] = b[i] - a[i];
         out.va[i] = va[i];
         out.dv[i] = vb[i] - va[i];
-        out.center[i] = 0.5 * (a[i] + b[i]);
     }
     out.rba2 = dot3(out.rba, out.rba);
     out.inv_rba2 = out.rba2 > 0.0 ? 1.0 / out.rba2 : 0.0;
-    out.half_length = 0.5 * std::sqrt(out.rba2);
     // L(s) = v_s.(r_oa - s r_ba) has the s^2 term -dv.r_ba, zero for a rigid body; bound it from above
     // by an affine function so a rounding-level residual can only lower delta.
     const double rigid_residual = dot3(out.dv, out.rba);
@@ -158,7 +156,6 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
     out.l_slack = std::abs(rigid_residual);
     out.radius = view.radius ? view.radius[k] : 0.0;
     out.vmax = std::max(norm3(va), norm3(vb));
-    out.vmax_s = norm3(vb) > norm3(va) ? 1.0 : 0.0;
 
     double Q0[6], Q1[6], Q2[6];
     mass_polynomial(view, k, Q0, Q1, Q2);

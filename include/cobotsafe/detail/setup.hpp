@@ -18,9 +18,6 @@ struct SegmentSetup {
     double l_slack;     // [m^2/s] |dv.rba|: how far the affine L(s) may exceed the true one (rigidity residual)
     double radius;      // [m]
     double vmax;        // [m/s]  max(|va|, |vb|) = max over the segment of |v_s| (norm of an affine map)
-    double vmax_s;      // [-]    where that maximum is attained (0 or 1)
-    double center[3];   // [m]    midpoint of the axis
-    double half_length; // [m]
     double maa_s[6];    // [1/kg] maa, packed symmetric part
     double mbb_s[6];    // [1/kg] mbb, packed symmetric part
     double mab[9];      // [1/kg] mab, row-major
@@ -36,7 +33,6 @@ struct SegmentSetup {
 struct PointBlock {
     std::size_t begin, end;  // [-] point indices [begin, end) (cells: indices into the block order)
     double lo[3], hi[3];     // [m] axis-aligned bounding box
-    double center[3];        // [m] bounding sphere
     double radius;           // [m]
     double c_min;            // [sqrt(N*m)]
     double c_max;            // [sqrt(N*m)]
