@@ -33,6 +33,7 @@ struct SegmentSetup {
 struct PointBlock {
     std::size_t begin, end;  // [-] point indices [begin, end) (cells: indices into the block order)
     double lo[3], hi[3];     // [m] axis-aligned bounding box
+    double center[3];        // [m] bounding sphere
     double radius;           // [m]
     double c_min;            // [sqrt(N*m)]
     double c_max;            // [sqrt(N*m)]
