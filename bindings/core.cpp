@@ -120,14 +120,16 @@ NB_MODULE(_core, m) {
             human.points = points.data();
             human.c = c.data();
             human.inv_human_mass = inv_human_mass ? inv_human_mass->data() : nullptr;
-            // The throwing checks first, so Python gets a ValueError that names the problem.
-            cobotsafe::validate_parameters(params);
-            cobotsafe::validate_segments(seg);
-            cobotsafe::validate_human(human);
             cobotsafe::Workspace& ws = workspace_for(seg.count, human.count);
             Result result;
             const cobotsafe::Status status = cobotsafe::scale(seg, human, params, ws, result);
-            if (status != cobotsafe::Status::ok) throw std::runtime_error(cobotsafe::status_name(status));
+            if (status != cobotsafe::Status::ok) {
+                // scale() ran the checks; the throwing variants of the same checks name the problem.
+                cobotsafe::validate_parameters(params);
+                cobotsafe::validate_segments(seg);
+                cobotsafe::validate_human(human);
+                throw std::runtime_error(cobotsafe::status_name(status));
+            }
             nb::object point_delta = nb::none();
             if (params.per_point) point_delta = nb::cast(to_numpy(ws.point_delta(), human.count));
             const auto& hist = ws.paper_iteration_histogram();
