@@ -25,6 +25,8 @@ def _array(name: str, value, shape: tuple, count: Optional[int] = None, length: 
         arr = np.ascontiguousarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} could not be read as an array of floats: {exc}") from None
+    if arr.size == 0 and shape[0] is None and all(s is not None for s in shape[1:]):
+        arr = arr.reshape((0,) + tuple(shape[1:]))  # an empty list is an empty cloud (or no segments)
     expected = tuple(length if s is None else s for s in shape)
     if arr.ndim != len(shape) or any(s is not None and arr.shape[i] != s for i, s in enumerate(shape)):
         raise ValueError(f"{name} has shape {arr.shape}: expected {expected}".replace("'", ""))

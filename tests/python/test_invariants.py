@@ -391,3 +391,16 @@ def test_extreme_inputs_never_raise_delta(scene, params, want, criterion, solver
     res = cs.scale(seg, points, 0.5, criterion=criterion, solver=solver, **params)
     assert 0.0 <= res.delta <= min(1.0, want[criterion]) * (1 + 1e-9), (
         f"delta {res.delta!r}, at most {want[criterion]!r} allowed")
+
+
+def test_empty_lists_are_an_empty_cloud_and_no_segments():
+    # Plain empty lists, as a user would write them, mean "no points" and "no segments": delta = 1.
+    I = np.eye(3)[None] / 10.0
+    seg = cs.Segments(a=[[0.0, 0.0, 0.0]], b=[[1.0, 0.0, 0.0]], va=[[0.0, 1.0, 0.0]], vb=[[0.0, 1.0, 0.0]],
+                      maa=I, mab=I, mbb=I)
+    for criterion in cs.CRITERIA:
+        res = cs.scale(seg, [], [], criterion=criterion)
+        assert (res.delta, res.segment, res.point) == (1.0, -1, -1)
+    none = cs.Segments(a=[], b=[], va=[], vb=[], maa=[], mab=[], mbb=[])
+    assert len(none) == 0
+    assert cs.scale(none, [[1.0, 0.0, 0.0]], [0.5]).delta == 1.0
