@@ -8,7 +8,7 @@ BUILD := build/cpp
 JOBS ?= $(shell nproc)
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Debian packages the C++ tests need (GoogleTest, a JSON reader for the shared test vectors).
-APT_PACKAGES := cmake ninja-build g++ googletest libgtest-dev nlohmann-json3-dev
+APT_PACKAGES := cmake ninja-build g++ googletest libgtest-dev nlohmann-json3-dev libusb-1.0-0
 
 .PHONY: all demo test test-cpp test-python test-long examples bench system-deps python clean
 

@@ -6,9 +6,11 @@ The pipeline runs one way: robot state -> segment kinematics (:class:`Segments`)
 
 from ._core import version as __version__
 from .kernel import CRITERIA, SOLVERS, ScaleResult, Segments, scale
-from .regions import BodyRegion, body_regions
+from .regions import BodyRegion, body_regions, load_table, region_names
+from .contact import ContactModel
 from .robot import INERTIA_MODELS, Payload, Robot, scale_robot
-from . import robots
+from . import human, robots
 
 __all__ = ["CRITERIA", "SOLVERS", "ScaleResult", "Segments", "scale", "__version__", "BodyRegion", "body_regions",
-           "INERTIA_MODELS", "Payload", "Robot", "robots", "scale_robot"]
+           "load_table", "region_names", "ContactModel", "INERTIA_MODELS", "Payload", "Robot", "robots",
+           "scale_robot", "human"]
