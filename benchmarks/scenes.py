@@ -2,14 +2,15 @@
 
 - P: the paper's cycle. Baxter (two 7-DOF arms, 14 segments; the offline analog of the paper's YuMi)
   moving at its nominal velocity, and 5,000 labelled points of a person standing in front of it,
-  one hand reaching into the shared workspace, as a depth camera facing the person sees them.
+  one hand reaching into the shared workspace, as the simulated depth camera sees them
+  (cobotsafe.human.default_scene, the robot occluding).
 - F: a full 512 x 424 depth frame (217,088 points: the person, a table, the floor and the wall
   behind), every pixel passed to the kernel as a human point (the worst case of an unsegmented frame).
 - W: every pair close: points hugging both arms at 6-20 cm from the capsule surfaces, so that the
   bounds rarely prune.
 
-The person comes from cobotsafe.samples (body-part capsules labelled with ISO/TS 15066 regions, the
-camera-facing half, one point per pixel in pixel order).
+F's person comes from cobotsafe.samples (body-part capsules labelled with ISO/TS 15066 regions, the
+camera-facing half, one point per pixel in pixel order) over analytic wall, floor and table planes.
 """
 
 from __future__ import annotations
@@ -85,11 +86,16 @@ def build(out_dir: Path, seed: int = 2020):
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    robot = cs.robots.load("baxter")
-    q, dq = robot_state(robot, rng)
+    # P: the project's human model (posed human_description meshes) seen by the simulated depth camera,
+    # the robot's capsules occluding it; 5,000 of the visible points, kept in pixel order.
+    scene = cs.human.default_scene("baxter", seed=seed)
+    robot, q, dq = scene.robot, scene.q, scene.dq
     full = robot.segments(q, dq)
     seg14 = subset(full, one_segment_per_link(robot))
-    person, person_c, _, _ = visible_person(rng, 5000)
+    cloud = scene.capture().cloud
+    keep = np.sort(rng.choice(len(cloud), size=min(5000, len(cloud)), replace=False))
+    person = cloud.points[keep]
+    person_c = cloud.coefficients()[0][keep]
     frame, frame_c = full_frame(rng)
     close, close_c = hugging_cloud(seg14, 5000, rng)
     scenes = {"P": (seg14, person, person_c), "P22": (full, person, person_c), "F": (seg14, frame, frame_c),
