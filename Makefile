@@ -55,8 +55,9 @@ test-long: cpp python
 	COBOTSAFE_CASES=$(CASES) $(BUILD)/cobotsafe_tests --gtest_brief=1
 	$(PY) -m pytest -q --runslow --cases $(CASES)
 
+# The paper's validation in simulation, quick version (<= 60 s); the report path is printed.
 demo: python
-	$(VENV)/bin/cobotsafe demo
+	$(VENV)/bin/cobotsafe reproduce --quick --out demo-out
 
 bench: cpp python
 	$(PY) benchmarks/run_all.py

@@ -1,5 +1,6 @@
 """cobotsafe command line.
 
+  cobotsafe reproduce [--robot baxter|panda] [--quick] [--seed N] --out DIR   the paper's validation
   cobotsafe demo [--robot NAME] [--points N] [--seed S]   delta of a sample scene, and the limiting pair
   cobotsafe robots                                        the bundled robot profiles
   cobotsafe robot NAME                                    segments, radii, mass, DOF and limits of one
@@ -58,6 +59,10 @@ def main(argv=None) -> int:
     sub.add_parser("robots", help="list the bundled robot profiles")
     one = sub.add_parser("robot", help="describe one bundled robot profile")
     one.add_argument("name")
+    from cobotsafe.sim.reproduce import add_arguments as reproduce_arguments  # light import
+
+    rp = sub.add_parser("reproduce", help="the paper's validation in simulation: summary.json, report.md, figures")
+    reproduce_arguments(rp)
     it = sub.add_parser("iterations", help="Algorithm 1 iteration histogram against the paper's 62/36/<2 %%")
     it.add_argument("--runs", type=int, default=100_000, help="random limited pairs")
     it.add_argument("--seed", type=int, default=1)
@@ -83,6 +88,10 @@ def main(argv=None) -> int:
             return 0
         if args.command == "iterations":
             return _iterations(args)
+        if args.command == "reproduce":
+            from cobotsafe.sim.reproduce import run_from_args
+
+            return run_from_args(args)
     except ValueError as exc:
         print(f"cobotsafe: {exc}", file=sys.stderr)
         return 2

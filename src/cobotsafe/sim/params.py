@@ -1,0 +1,98 @@
+"""Parameters of the closed-loop simulation (docs/simulation.md), SI units beside every field.
+
+One frozen record holds every number a run depends on, so a run is reproduced from (robot, seed,
+SimParams). `check()` names the field, its value and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+CRITERIA = ("pfl", "ssm", "mixed", "mixed_constant_mass")
+
+
+@dataclass(frozen=True)
+class SimParams:
+    # -- timing of the safety function ------------------------------------------------------
+    duration: float = 120.0          # [s] simulated time per criterion
+    sensor_rate: float = 30.0        # [Hz] depth frames per second (Kinect-v2-like)
+    latency: float = 0.120           # [s] frame capture -> delta applied at the robot (the paper's 120 ms)
+    processors: int = 1              # [-] frames processed at once; 1: the next frame is taken when the last is done
+    stop_time: float = 0.5           # [s] T_s of the kernel = braking time from full nominal speed (sigma 1 -> 0)
+    ramp_up_time: float = 0.5        # [s] time for sigma to rise 0 -> 1 (acceleration of the path rate)
+    min_distance: float = 0.05       # [m] d_min: closer pairs follow pure PFL (the paper's 50 mm)
+    command_margin: float = 0.01     # [-] the command is the look-ahead minimum x (1 - this): covers the
+                                     #     variation of delta between two look-ahead samples (docs/simulation.md §3)
+    # -- the nominal task -------------------------------------------------------------------
+    velocity_fraction: float = 0.8   # [-] nominal joint speed limit / URDF velocity limit
+    accel_per_velocity: float = 6.0  # [1/s] joint acceleration capability = this x velocity limit [rad/s^2]
+    dwell: float = 0.3               # [s] (nominal) pause at pick and at place
+    # -- the human --------------------------------------------------------------------------
+    human_speed: float = 0.0         # [m/s] allowance for human motion during latency + hold + braking (0: off)
+    contact: str = "quasi-static"    # "quasi-static" (clamped, 1/m_H = 0, as the paper) or "transient"
+    c_scale: float = 1.0             # [-] global factor on c = F/sqrt(k) (the paper used 0.1 on YuMi)
+    max_points: int = 5000           # [-] visible human points handed to the kernel at most (seeded subsample)
+    # -- metrics and audits -----------------------------------------------------------------
+    sample_period: float = 0.120     # [s] metric sampling (the paper's 120 ms)
+    r_max_distance: float = 0.400    # [m] r is recorded only for min distance <= this (the paper's 400 mm)
+    contact_step: float = 0.010      # [s] finest step of the contact search (bisection refines onsets)
+    audit_grid: int = 129            # [-] samples of s per segment in the dense audit (then refined)
+
+    def check(self) -> "SimParams":
+        positive = ("duration", "sensor_rate", "stop_time", "ramp_up_time", "velocity_fraction",
+                    "accel_per_velocity", "c_scale", "sample_period", "r_max_distance", "contact_step")
+        for name in positive:
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
+                raise ValueError(f"SimParams.{name} = {value!r}: expected a finite number > 0")
+        for name in ("latency", "min_distance", "dwell", "human_speed"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
+                raise ValueError(f"SimParams.{name} = {value!r}: expected a finite number >= 0")
+        if not 0.0 <= self.command_margin < 1.0:
+            raise ValueError(f"SimParams.command_margin = {self.command_margin!r}: expected a value in [0, 1)")
+        if self.velocity_fraction > 1.0:
+            raise ValueError(f"SimParams.velocity_fraction = {self.velocity_fraction}: expected a value in (0, 1] "
+                             f"(the nominal task must respect the URDF velocity limits)")
+        if self.accel_per_velocity * self.stop_time <= self.velocity_fraction:
+            raise ValueError(
+                f"SimParams: braking from the nominal speed in stop_time = {self.stop_time} s needs "
+                f"velocity_fraction / stop_time = {self.velocity_fraction / self.stop_time:.3g} x the velocity limit "
+                f"per second, but the joints can do accel_per_velocity = {self.accel_per_velocity} 1/s: expected "
+                f"accel_per_velocity > velocity_fraction / stop_time, else the nominal task has no acceleration left")
+        if not isinstance(self.processors, int) or isinstance(self.processors, bool) or self.processors < 1:
+            raise ValueError(f"SimParams.processors = {self.processors!r}: expected an integer >= 1")
+        if not isinstance(self.max_points, int) or isinstance(self.max_points, bool) or self.max_points < 1:
+            raise ValueError(f"SimParams.max_points = {self.max_points!r}: expected an integer >= 1")
+        if not isinstance(self.audit_grid, int) or isinstance(self.audit_grid, bool) or self.audit_grid < 3:
+            raise ValueError(f"SimParams.audit_grid = {self.audit_grid!r}: expected an integer >= 3")
+        if self.contact not in ("quasi-static", "transient"):
+            raise ValueError(f"SimParams.contact = {self.contact!r}: expected 'quasi-static' or 'transient'")
+        return self
+
+    @property
+    def frame_period(self) -> float:
+        """[s] time between two depth frames."""
+        return 1.0 / self.sensor_rate
+
+    @property
+    def cycle_period(self) -> float:
+        """[s] time between two commands (= between two processed frames).
+
+        With `processors` frames in flight each taking `latency`, a frame is taken only when a processor is
+        free, i.e. every ceil(latency / (processors * frame period)) frames.
+        """
+        frames = max(1, math.ceil(self.latency * self.sensor_rate / self.processors - 1e-9))
+        return frames * self.frame_period
+
+    @property
+    def allowance_time(self) -> float:
+        """[s] how long a frame's content must stay valid: latency + one command period + braking."""
+        return self.latency + self.cycle_period + self.stop_time
+
+    def with_(self, **changes) -> "SimParams":
+        return replace(self, **changes).check()
+
+
+QUICK = dict(duration=15.0)

@@ -1,0 +1,265 @@
+"""summary.json (the schema checks outside the project read) and report.md."""
+
+from __future__ import annotations
+
+import math
+import platform
+from pathlib import Path
+from typing import Dict, Sequence
+
+import numpy as np
+
+from .metrics import STAT_KEYS, left_tailed_mann_whitney, r_values, stats, throughput
+from .params import CRITERIA, SimParams
+
+# Lucci et al. 2020, Table I (r [1/s]) and the p-values of §IV-B (ABB YuMi, c scaled to 10 %).
+PAPER_TABLE = {"pfl": dict(mean=0.4526, std=0.7978, p25=0.0890, p75=0.3947, max=4.8702),
+               "ssm": dict(mean=0.6448, std=0.6354, p25=0.0791, p75=0.9261, max=4.9942),
+               "mixed": dict(mean=1.1820, std=1.3981, p25=0.4521, p75=1.4517, max=18.464)}
+PAPER_P = dict(r_pfl_lt_ssm_p=1.39e-27, r_ssm_lt_mixed_p=7.21e-54, v_pfl_lt_ssm_p=5.65e-114,
+               v_ssm_lt_mixed_p=6.46e-16)
+SEEN_GAP = 0.03   # [m] a contacted point farther than this from every point of the last frame was not seen
+LABELS = {"pfl": "PFL", "ssm": "SSM", "mixed": "Mixed", "mixed_constant_mass": "Mixed, constant mass (M/2)"}
+
+
+def samples_of(run, params: SimParams):
+    """(r [1/s], ee approach velocity [m/s]) of the samples the paper keeps, pooled over the tool frames."""
+    return r_values(run.ee_velocity, run.ee_distance, params.r_max_distance)
+
+
+def _clean(x: float):
+    """JSON-safe float (NaN stays NaN: json writes it as NaN, which Python's json reads back)."""
+    return float(x)
+
+
+def summary_of(runs: Dict[str, object], robot: str, seed: int, params: SimParams) -> Dict:
+    """The summary.json dict: exactly the documented schema."""
+    criteria = {}
+    values = {}
+    for name in CRITERIA:
+        run = runs[name]
+        r, v = samples_of(run, params)
+        values[name] = (r, v)
+        tp = throughput(run.tau_end, run.cycle_duration, params.duration)
+        criteria[name] = {
+            "r": {k: (int(val) if k == "n" else _clean(val)) for k, val in stats(r).items()},
+            "ee_velocity": {k: (int(val) if k == "n" else _clean(val)) for k, val in stats(v).items()},
+            "throughput_cycles_per_min": _clean(tp.cycles_per_min),
+            "violations": int(run.violations),
+            "impacts_over_limit": int(run.impacts_over_limit),
+        }
+    tests = {
+        "r_pfl_lt_ssm_p": _clean(left_tailed_mann_whitney(values["pfl"][0], values["ssm"][0])),
+        "r_ssm_lt_mixed_p": _clean(left_tailed_mann_whitney(values["ssm"][0], values["mixed"][0])),
+        "v_pfl_lt_ssm_p": _clean(left_tailed_mann_whitney(values["pfl"][1], values["ssm"][1])),
+        "v_ssm_lt_mixed_p": _clean(left_tailed_mann_whitney(values["ssm"][1], values["mixed"][1])),
+    }
+    return {"criteria": criteria, "tests": tests, "robot": robot, "seed": int(seed),
+            "duration_s": float(params.duration)}
+
+
+def _f(x, digits: int = 4) -> str:
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    return f"{x:.{digits}f}"
+
+
+def _p(x) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "– (a sample is empty)"
+    return f"{x:.3g}"
+
+
+def _table(rows: Sequence[Sequence[str]], header: Sequence[str]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def _ordering(summary: Dict, key: str) -> str:
+    m = {c: summary["criteria"][c][key]["mean"] for c in ("pfl", "ssm", "mixed")}
+    if any(math.isnan(v) for v in m.values()):
+        return "not decidable (a sample is empty)"
+    order = sorted(m, key=m.get)
+    return " < ".join(LABELS[c] for c in order) + (" (the paper's ordering)" if order == ["pfl", "ssm", "mixed"]
+                                                   else " (NOT the paper's ordering)")
+
+
+def write_report(runs: Dict[str, object], summary: Dict, figures: Dict[str, str], params: SimParams, out: Path,
+                 *, wall_time: float, quick: bool) -> Path:
+    crit = summary["criteria"]
+    robot = summary["robot"]
+    any_run = runs["mixed"]
+    lines = [f"# cobotsafe reproduce: {robot}, seed {summary['seed']}{' (quick)' if quick else ''}", ""]
+    lines += [f"Simulated {params.duration:.0f} s per criterion ({len(any_run.t)} samples every "
+              f"{params.sample_period * 1000:.0f} ms), wall time {wall_time:.0f} s on {platform.node() or 'this machine'} "
+              f"({platform.processor() or platform.machine()}, Python {platform.python_version()}). "
+              f"Human: {any_run.human}. Nominal task: pick and place, {any_run.cycle_duration:.2f} s per cycle at full "
+              f"speed. How the simulation works, and why its speed stays safe despite the latency: "
+              f"docs/simulation.md.", ""]
+
+    lines += ["## Table I: r = nᵀJ_ee q̇ / min‖r_os‖ [1/s]", "",
+              f"Samples with a positive approach velocity of a tool frame toward its closest visible human point and "
+              f"a distance ≤ {params.r_max_distance * 1000:.0f} mm; each tool frame ({', '.join(any_run.tool_frames)}) "
+              f"gives one value per sample.", ""]
+    rows = []
+    for name in CRITERIA:
+        s = crit[name]["r"]
+        rows.append([f"r {LABELS[name]} (ours)"] + [_f(s[k]) for k in STAT_KEYS])
+        if name in PAPER_TABLE:
+            p = PAPER_TABLE[name]
+            rows.append([f"r {LABELS[name]} (paper)"] + [_f(p[k]) for k in ("mean", "std", "p25", "p75", "max")] + ["–"])
+    lines += [_table(rows, ["quantity", "average", "stdev", "25-th", "75-th", "max", "n"]), ""]
+    lines += [f"Ordering of the means of r: {_ordering(summary, 'r')}.", ""]
+
+    lines += ["## End-effector approach velocity nᵀJ_ee q̇ [m/s] (same samples)", ""]
+    rows = [[LABELS[n]] + [_f(crit[n]["ee_velocity"][k]) for k in STAT_KEYS] for n in CRITERIA]
+    lines += [_table(rows, ["criterion", "average", "stdev", "25-th", "75-th", "max", "n"]), ""]
+    lines += [f"Ordering of the means: {_ordering(summary, 'ee_velocity')}.", ""]
+    m = {n: crit[n]["ee_velocity"]["mean"] for n in CRITERIA}
+    if all(not math.isnan(m[n]) and m[n] > 0 for n in ("pfl", "ssm", "mixed")):
+        lines += [f"Mixed vs SSM: {100 * (m['mixed'] / m['ssm'] - 1):+.0f} %; Mixed vs PFL: "
+                  f"{100 * (m['mixed'] / m['pfl'] - 1):+.0f} % (the paper: +20 % and +460 %).", ""]
+
+    lines += ["## Where the criteria differ: r by distance band", "",
+              "Mean r [1/s] (and sample count) of the Table I samples, by the tool frame's distance to its closest "
+              f"visible human point. Below d_min = {params.min_distance * 1000:.0f} mm Mixed applies pure PFL over all "
+              "directions and the whole segment (eq. 5), which can be stricter than SSM's approach-speed bound there; "
+              f"between d_min and the crossing of Fig. 1 the PFL term dominates; beyond it SSM's d/T_s does.", ""]
+    bands = [(0.0, params.min_distance), (params.min_distance, 0.13), (0.13, 0.25), (0.25, params.r_max_distance)]
+    rows = []
+    for n in CRITERIA:
+        run = runs[n]
+        v, d = run.ee_velocity.ravel(), run.ee_distance.ravel()
+        keep = np.isfinite(v) & (v > 0) & (d > 0) & (d <= params.r_max_distance)
+        row = [LABELS[n]]
+        for lo, hi in bands:
+            sel = keep & (d > lo) & (d <= hi)
+            row.append(f"{np.mean(v[sel] / d[sel]):.3f} ({int(sel.sum())})" if sel.any() else "– (0)")
+        rows.append(row)
+    lines += [_table(rows, ["criterion"] + [f"{lo * 1000:.0f}-{hi * 1000:.0f} mm" for lo, hi in bands]), ""]
+
+    lines += ["## Mann-Whitney-Wilcoxon tests (left-tailed, scipy.stats.mannwhitneyu)", ""]
+    t = summary["tests"]
+    rows = [["r: PFL < SSM", _p(t["r_pfl_lt_ssm_p"]), _p(PAPER_P["r_pfl_lt_ssm_p"])],
+            ["r: SSM < Mixed", _p(t["r_ssm_lt_mixed_p"]), _p(PAPER_P["r_ssm_lt_mixed_p"])],
+            ["ee velocity: PFL < SSM", _p(t["v_pfl_lt_ssm_p"]), _p(PAPER_P["v_pfl_lt_ssm_p"])],
+            ["ee velocity: SSM < Mixed", _p(t["v_ssm_lt_mixed_p"]), _p(PAPER_P["v_ssm_lt_mixed_p"])]]
+    lines += [_table(rows, ["alternative hypothesis", "p (ours)", "p (paper)"]), ""]
+
+    lines += ["## Productivity and safety", ""]
+    rows = []
+    for n in CRITERIA:
+        run = runs[n]
+        tp = throughput(run.tau_end, run.cycle_duration, params.duration)
+        stale = int(run.stale_ok.sum())
+        xv = "" if run.exact_violation is None else f" ({int(run.exact_violation.sum())} against the exact-inertia mixed)"
+        rows.append([LABELS[n], f"{tp.cycles_per_min:.2f}", f"{tp.cycles:.2f}", f"{np.mean(run.sigma):.3f}",
+                     f"{crit[n]['violations']}{xv}", f"{stale}", f"{crit[n]['violations'] - stale}",
+                     f"{len(run.contacts)}", f"{crit[n]['impacts_over_limit']}"])
+    lines += [_table(rows, ["criterion", "cycles/min", "cycles", "mean σ", "violations", "of which explained by the "
+                            "scene changing", "unexplained", "contacts", "over the PFL limit"]), ""]
+    lines += ["- *violations*: recorded samples whose executed path rate σ exceeds the criterion's δ at the true "
+              "robot state for the cloud a latency-free camera sees at that instant, evaluated independently by dense "
+              "sampling (`cobotsafe.sim.audit`, 129 values of s per segment, refined), not by the kernel.",
+              "- *explained by the scene changing*: the executed speed does satisfy the criterion for the cloud of a "
+              f"frame in force within T_c + T_s before. The controller assumes, like the paper, that the person is still "
+              f"between frames (human allowance {params.human_speed:g} m/s); the person moves up to about 1 m/s here, "
+              "so the criterion can be broken by the person's own motion during the latency and the braking. "
+              "*unexplained* counts the rest: failures of the control chain itself (expected 0).",
+              "- *contacts*: onsets of contact between a capsule and the person's true surface "
+              "(the body model's surface sampled at 8,000 points); "
+              "*over the PFL limit*: the robot point's approach speed along the contact normal above "
+              "c·√(nᵀM(s)n + 1/m_H) of the contacted region with the true configuration-dependent inertia. "
+              "The last column is the distance from the contacted point to the nearest point the camera sees at that "
+              "instant: a part hidden by the robot's arms or turned away from the camera is not in any frame, and no "
+              "camera-based criterion protects it.", ""]
+    for n in CRITERIA:
+        run = runs[n]
+        if not run.contacts:
+            continue
+        lines += [f"Contacts under {LABELS[n]}:", ""]
+        rows = [[f"{c.t:.3f}", c.segment_name, c.region, f"{c.approach_speed:.3f}", f"{c.relative_speed:.3f}",
+                 f"{c.limit:.3f}", f"{c.reflected_mass:.2f}", "**yes**" if c.over_limit else "no",
+                 f"{c.seen_gap * 1000:.0f}" + ("" if c.seen_gap <= SEEN_GAP else " (not seen)")] for c in run.contacts]
+        lines += [_table(rows, ["t [s]", "segment", "region", "robot approach [m/s]", "relative [m/s]",
+                                "limit [m/s]", "m_R [kg]", "over", "gap to the visible cloud [mm]"]), ""]
+
+    lines += ["## Figures", ""]
+    for title, name in figures.items():
+        lines += [f"### {title}", "", f"![{title}]({name})", ""]
+
+    lines += ["## How and why our numbers differ from the paper's", ""]
+    lines += _differences(runs, summary, params)
+
+    lines += ["## Parameters", ""]
+    rows = [[k, str(getattr(params, k))] for k in params.__dataclass_fields__]
+    rows.append(["command period T_c [s] (derived)", f"{params.cycle_period:.4f}"])
+    lines += [_table(rows, ["parameter", "value"]), ""]
+    lines += [f"Kernel: {np.mean(np.concatenate([runs[n].kernel_time for n in CRITERIA])) * 1000:.1f} ms per safety "
+              f"cycle on average (all look-ahead evaluations, {int(np.mean(runs['mixed'].decision_points))} points on "
+              f"average).", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _selection_note(runs, params: SimParams) -> str:
+    """Why r can hide Mixed's gain: r keeps only moving samples, and SSM stops where Mixed keeps moving."""
+    stopped = {n: float(np.mean(runs[n].sigma < 0.02)) for n in ("ssm", "mixed")}
+    close = {}
+    for n in ("ssm", "mixed"):
+        v, d = runs[n].ee_velocity.ravel(), runs[n].ee_distance.ravel()
+        close[n] = int((np.isfinite(v) & (v > 0) & (d > 0) & (d <= 0.13)).sum())
+    text = (f"- **What r selects.** r keeps only samples with a positive approach velocity, so a robot that stands "
+            f"still drops out of the sample. Here SSM stands still (σ < 0.02) in {100 * stopped['ssm']:.1f} % of the "
+            f"samples, Mixed in {100 * stopped['mixed']:.1f} %; within 130 mm of the person SSM contributes "
+            f"{close['ssm']} samples and Mixed {close['mixed']}.")
+    if stopped["ssm"] > stopped["mixed"] and close["mixed"] > close["ssm"]:
+        text += (" Where SSM stops near the person, Mixed keeps moving at its PFL speed and adds slow, close samples, "
+                 "which pulls its median toward (or below) SSM's; throughput, which counts the stops, shows the gain "
+                 "directly, and the distance-band table shows where each criterion is faster.")
+    return text + "\n"
+
+
+def _differences(runs, summary, params: SimParams):
+    crit = summary["criteria"]
+    mean = {n: crit[n]["r"]["mean"] for n in CRITERIA}
+    ratio = (mean["mixed"] / mean["ssm"]) if mean["ssm"] and not math.isnan(mean["ssm"]) else float("nan")
+    out = [
+        f"- **Robot.** {summary['robot']} instead of the ABB YuMi (no YuMi model with inertial parameters ships "
+        "offline); Baxter is a dual-arm analog but far heavier (about 20 kg per arm against YuMi's 0.5 kg payload "
+        "class): its reflected masses are several kg, so its PFL speeds are low with the unscaled ISO/TS 15066 limits. "
+        f"The paper scaled c to 10 % because YuMi is PFL-safe at full speed; we use c × {params.c_scale:g}.",
+        "- **Human.** A kinematic body model (example-robot-data's human) with scripted, seeded reach / lean-in / "
+        "walk motions and postural sway, not a person; the camera is simulated (Open3D raycasting, robot occlusion, "
+        "no range noise). The person's hand enters the shared workspace on most reaches, so r samples are dominated "
+        "by close approaches.",
+        "- **Task and timing.** A scripted pick-and-place cycle time-parametrised with toppra within 80 % of the URDF "
+        f"velocity limits; the paper's three experiments were 'similar, yet not identical'. Here the four runs share "
+        f"the scenario and the seed exactly, so the differences between them come only from the criterion (and from "
+        f"the diverging closed-loop histories). Latency {params.latency * 1000:.0f} ms, one command every "
+        f"{params.cycle_period * 1000:.0f} ms, braking T_s = {params.stop_time:g} s.",
+        "- **Latency handling.** The paper absorbs its 120 ms into the braking time; we predict the robot's state "
+        "at the command's apply time, look ahead along the path over the hold and the possible brake, and inflate "
+        "the capsules by the robot's motion between look-ahead samples (docs/simulation.md §3). This costs some "
+        "speed near the person (SSM and Mixed) and nothing under PFL (distance-free).",
+        "- **Metric.** r uses each tool frame's distance to its closest visible human point, as the paper's "
+        "camera-based r; pooled over both grippers for Baxter. ee velocity uses the same samples (positive approach "
+        "velocity, distance ≤ 400 mm).",
+        f"- **Outcome.** Mean r: PFL {_f(mean['pfl'], 3)}, SSM {_f(mean['ssm'], 3)}, Mixed {_f(mean['mixed'], 3)} 1/s "
+        f"(paper 0.453 / 0.645 / 1.182); Mixed/SSM = {_f(ratio, 2)} (paper 1.83). Our PFL is far more restrictive "
+        "relative to SSM than the paper's because Baxter's reflected masses are large and c is unscaled: PFL caps "
+        "every point at a few tenths of a m/s wherever the person is, while SSM and Mixed run at full speed until "
+        "the person is close. Small p-values need many samples: the quick run has few, so its p-values are larger "
+        "than the full run's.",
+        _selection_note(runs, params),
+        "- **Constant mass (M/2).** The ISO/TS 15066 rough model gives each segment the mass of its whole arm chain "
+        "over two; where it is lighter than the true reflected mass along the approach direction, Mixed with "
+        "constant mass allows more speed than the true inertia permits (counted against the exact-inertia "
+        "criterion in the table above); where it is heavier it loses speed. The impact audit always uses the true "
+        "inertia.",
+    ]
+    return out + [""]

@@ -1,0 +1,338 @@
+"""The closed-loop simulation (cobotsafe.sim): the nominal task, the path-rate plant, the independent audits,
+the latency/deceleration guarantee, determinism, and `reproduce` end to end with the summary.json schema.
+
+Every safety claim is checked against a computation that does not share the code under test: the audit
+against the kernel on random states, the plant against an explicit Euler integration of its rule, the
+executed motion's joint accelerations by finite differences, the speed at contact from the definition.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pinocchio")
+pytest.importorskip("toppra")
+pytest.importorskip("open3d")
+
+import cobotsafe as cs  # noqa: E402
+from cobotsafe import samples  # noqa: E402
+from cobotsafe.sim import audit  # noqa: E402
+from cobotsafe.sim.human import HumanCloud, make_scene, SPEED_BOUND  # noqa: E402
+from cobotsafe.sim.params import CRITERIA, SimParams  # noqa: E402
+from cobotsafe.sim.scaling import PathRatePlant, SafetyFunction  # noqa: E402
+from cobotsafe.sim.simulate import simulate  # noqa: E402
+from cobotsafe.sim.trajectory import build_task, joint_limits  # noqa: E402
+
+SEED = 7
+
+
+@pytest.fixture(scope="module")
+def baxter():
+    return cs.robots.load("baxter")
+
+
+@pytest.fixture(scope="module")
+def task(baxter):
+    return build_task(baxter, SimParams())
+
+
+class FrozenScene:
+    """The simulation's person held still at time t0 (velocities zero) and seen whole (every surface sample,
+    no occlusion): the premise of the guarantee, which is about the robot side, not about perception."""
+
+    def __init__(self, inner, t0):
+        self.inner, self.t0 = inner, t0
+        self.name = f"{inner.name}, frozen at {t0:.2f} s, seen whole"
+        self.max_point_speed = 0.0
+
+    def visible(self, t, capsules):
+        return self.surface(t)
+
+    def surface(self, t):
+        s = self.inner.surface(self.t0)
+        return HumanCloud(s.points, s.regions, s.c, s.inv_mass, np.zeros_like(s.points))
+
+    def allowance(self, cloud, radius):
+        return self.inner.allowance(cloud, radius)
+
+
+@pytest.fixture(scope="module")
+def frozen_reach():
+    """The person with the right/left hand furthest into the shared workspace during the first reach."""
+    scene = make_scene("baxter", SEED, 12.0, station=dict(distance=1.2))   # close: the hand enters the robot's path
+    start, kind, length = next(item for item in scene.schedule if item[1] == "reach")
+    times = np.linspace(start, start + length, 40)
+    t0 = min(times, key=lambda t: scene.surface(t).points[:, 0].min())
+    return FrozenScene(scene, float(t0))
+
+
+# ---------------------------------------------------------------------------------------------
+# The nominal task
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["baxter", "panda"])
+def test_task_within_joint_limits(name):
+    robot = cs.robots.load(name)
+    params = SimParams()
+    traj = build_task(robot, params)
+    vmax, anom, _ = joint_limits(robot, params)
+    taus, q, qd, qdd = traj.sample(0.001)
+    assert traj.duration > 1.0
+    assert (q >= robot.lower - 1e-9).all() and (q <= robot.upper + 1e-9).all()
+    assert (np.abs(qd) <= vmax * (1 + 1e-6)).all(), np.abs(qd / vmax).max()
+    assert (np.abs(qdd) <= anom * (1 + 1e-6)).all(), np.abs(qdd / anom).max()
+    # continuous and cyclic: the end of the cycle is where it starts, at rest
+    assert np.allclose(traj.q(0.0), traj.q(np.nextafter(traj.duration, 0)), atol=1e-9)
+    assert np.allclose(traj.state(0.0)[1], 0, atol=1e-9)
+    # finite differences of q agree with the reported velocity (same nominal time base)
+    h = 1e-5
+    for tau in np.linspace(0.05, traj.duration - 0.05, 23):
+        fd = (traj.q(tau + h) - traj.q(tau - h)) / (2 * h)
+        assert np.allclose(fd, traj.state(tau)[1], atol=2e-4), tau
+
+
+def test_joint_limits_reject_braking_beyond_capability(baxter):
+    with pytest.raises(ValueError, match="accel_per_velocity"):
+        SimParams(accel_per_velocity=1.0).check()
+
+
+# ---------------------------------------------------------------------------------------------
+# The path-rate plant: bounded deceleration, exact integration
+# ---------------------------------------------------------------------------------------------
+def test_plant_matches_euler_integration_and_rate_bounds():
+    rng = np.random.default_rng(3)
+    T_s, T_up = 0.5, 0.4
+    plant = PathRatePlant(T_s, T_up)
+    t = 0.0
+    for _ in range(30):
+        t += rng.uniform(0.02, 0.3)
+        plant.schedule(t, float(rng.choice([0.0, 1.0, rng.uniform()])))
+    commands = list(plant.pending)
+    # the rule, integrated independently with tiny Euler steps
+    dt, sigma, tau, cmd, k = 1e-5, 0.0, 0.0, 0.0, 0
+    euler = []
+    grid = np.arange(0.0, t + 0.5, 0.05)
+    g = 0
+    for i in range(int((t + 0.5) / dt) + 1):
+        now = i * dt
+        while k < len(commands) and commands[k][0] <= now:
+            cmd = commands[k][1]
+            k += 1
+        while g < len(grid) and grid[g] <= now:
+            euler.append((sigma, tau))
+            g += 1
+        rate = (1 / T_up) if cmd > sigma else (-1 / T_s)
+        step = rate * dt
+        new = sigma + step
+        if (cmd - sigma) * (cmd - new) <= 0:
+            new = cmd
+        tau += 0.5 * (sigma + new) * dt
+        sigma = new
+    prev = None
+    for (s_ref, tau_ref), tg in zip(euler, grid):
+        plant.advance_to(tg)
+        assert abs(plant.sigma - s_ref) < 1e-4
+        assert abs(plant.tau - tau_ref) < 1e-4
+        if prev is not None:
+            rate = (plant.sigma - prev) / 0.05
+            assert -1 / T_s - 1e-9 <= rate <= 1 / T_up + 1e-9
+        prev = plant.sigma
+
+
+def test_executed_joint_accelerations_within_capability(baxter, task, frozen_reach):
+    """Brakes and ramps of the path rate never ask the joints for more than their capability."""
+    params = SimParams(duration=5.0)
+    run = simulate("baxter", "ssm", SEED, params, scene=frozen_reach, trajectory=task)
+    _, _, capability = joint_limits(baxter, params)
+    plant = PathRatePlant(params.stop_time, params.ramp_up_time)
+    for when, delta in zip(run.decision_t + params.latency, run.decision_delta):
+        plant.schedule(when, delta)
+    h = 1e-3
+    ts = np.arange(0.0, params.duration, h)
+    q = []
+    for t in ts:
+        plant.advance_to(t)
+        q.append(task.q(plant.tau))
+    q = np.array(q)
+    acc = (q[2:] - 2 * q[1:-1] + q[:-2]) / h ** 2
+    assert (np.abs(acc) <= capability * 1.02 + 0.05).all(), np.abs(acc / capability).max()
+    assert run.sigma.min() < 0.5 < run.sigma.max()      # the run did brake and run
+
+
+# ---------------------------------------------------------------------------------------------
+# The independent audit
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["baxter", "panda"])
+@pytest.mark.parametrize("inertia", ["exact", "constant"])
+def test_dense_audit_agrees_with_the_kernel(name, inertia):
+    robot = cs.robots.load(name, inertia=inertia)
+    rng = np.random.default_rng(11)
+    for trial in range(3):
+        q, dq = samples.robot_state(robot, rng)
+        pts, c, _, _ = samples.visible_person(rng, 800)
+        if name == "panda":
+            q = robot.random_configuration(rng)
+            pts = pts - [0.5, 0.0, -0.4]
+        h = np.where(rng.random(len(pts)) < 0.5, 0.0, 1 / 40)
+        st = audit.robot_state(robot, q, dq)
+        for crit in ("pfl", "ssm", "mixed"):
+            res = cs.scale_robot(robot, q, dq, pts, c, stop_time=0.5, min_distance=0.05, criterion=crit,
+                                 inv_human_mass=h)
+            dense = audit.dense_delta(st, pts, c, h, crit, 0.5, 0.05)
+            # dense sampling can only find values attained: never below the exact optimum
+            assert dense.delta >= res.delta * (1 - 1e-9) - 1e-12, (trial, crit)
+            # and it finds it (pfl with mixed 1/m_H: the kernel's documented lower bound, min over h)
+            assert dense.delta <= res.delta * (1 + 1e-6) + 1e-9, (trial, crit, dense.delta, res.delta)
+
+
+def test_auditor_catches_an_injected_violation(baxter):
+    rng = np.random.default_rng(5)
+    q, dq = samples.robot_state(baxter, rng)
+    pts, c, _, _ = samples.visible_person(rng, 1500)
+    h = np.zeros(len(pts))
+    st = audit.robot_state(baxter, q, dq)
+    dq = 4.0 * dq                                        # fast enough that every criterion limits
+    st = audit.robot_state(baxter, q, dq)
+    for crit in ("pfl", "ssm", "mixed"):
+        delta = cs.scale_robot(baxter, q, dq, pts, c, criterion=crit).delta
+        assert delta < 1
+        dense = audit.dense_delta(st, pts, c, h, crit, 0.5, 0.05, threshold=delta * 1.01)
+        assert not audit.is_violation(delta, dense.delta)
+        assert audit.is_violation(delta * 1.01, dense.delta)       # 1 % too fast is caught
+
+
+def test_impact_audit_catches_a_contact_above_the_limit(baxter):
+    rng = np.random.default_rng(2)
+    q, dq = samples.robot_state(baxter, rng)
+    k = 9                                                    # a wrist segment
+    Ja, Jb = baxter.segment_jacobians(q)
+    a, b = baxter.positions(q)
+    s = 0.5
+    v = ((1 - s) * Ja[k] + s * Jb[k]) @ dq
+    n = v / np.linalg.norm(v)
+    point = a[k] + s * (b[k] - a[k]) + baxter.radius[k] * n   # on the surface, straight ahead of the motion
+    c = cs.body_regions()["hand"].c()
+    # the limit from the definition, computed here: c sqrt(n^T J_s B^-1 J_s^T n)
+    Js = (1 - s) * Ja[k] + s * Jb[k]
+    limit = c * math.sqrt(n @ Js @ np.linalg.inv(baxter.mass_matrix(q)) @ Js.T @ n)
+    speed = float(np.linalg.norm(v))
+    for scale, over in ((0.99 * limit / speed, False), (1.02 * limit / speed, True)):
+        chk = audit.impact_check(baxter, q, dq * scale, k, s, point, c, 0.0)
+        assert chk.limit == pytest.approx(limit, rel=1e-9)
+        assert chk.approach_speed == pytest.approx(speed * scale, rel=1e-9)
+        assert chk.over_limit is over
+
+
+def test_closed_loop_without_safety_is_caught(task, frozen_reach):
+    """A controller that always commands full speed: the sample audit and the impact audit both catch it."""
+    params = SimParams(duration=6.0)
+    run = simulate("baxter", "mixed", SEED, params, scene=frozen_reach, trajectory=task,
+                   decide_override=lambda decision: 1.0)
+    assert run.violations > 0
+    assert (run.violation & ~run.stale_ok).sum() > 0          # the person is still: nothing explains them
+    assert run.contacts and run.impacts_over_limit > 0
+
+
+# ---------------------------------------------------------------------------------------------
+# The latency / deceleration guarantee (docs/simulation.md §3)
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("criterion", ["pfl", "ssm", "mixed"])
+def test_latency_guarantee_with_a_still_person(task, frozen_reach, criterion):
+    """With 120 ms latency and the braking bound, the executed speed satisfies the criterion at every
+    recorded instant (dense audit at the true state), SSM never touches, and contacts stay within the limit."""
+    params = SimParams(duration=6.0)
+    run = simulate("baxter", criterion, SEED, params, scene=frozen_reach, trajectory=task)
+    assert run.violations == 0, run.t[run.violation]
+    assert run.impacts_over_limit == 0
+    if criterion == "ssm":
+        assert not run.contacts
+    assert run.sigma.min() < 1.0                       # the person did slow the robot down
+    assert run.tau_end > 0.1 * params.duration         # and the robot did work
+
+
+class NaiveSafetyFunction(SafetyFunction):
+    """The kernel at the state of the capture time, no prediction, no look-ahead: latency ignored."""
+
+    def decide(self, frame_time, plant, points, c, inv_mass):
+        dec = super().decide(frame_time, plant, points, c, inv_mass)
+        q, qd, _ = self.trajectory.state(plant.tau)
+        res = cs.scale(self.robot.segments(q, qd), points, c, stop_time=self.params.stop_time,
+                       min_distance=self.params.min_distance, criterion=self.kernel_criterion,
+                       inv_human_mass=inv_mass)
+        dec.delta = res.delta
+        return dec
+
+
+def test_ignoring_the_latency_is_caught(task, frozen_reach):
+    """The same still person, latency not accounted for: the audit finds violations (the check has teeth)."""
+    params = SimParams(duration=6.0)
+    run = simulate("baxter", "mixed", SEED, params, scene=frozen_reach, trajectory=task,
+                   safety_factory=NaiveSafetyFunction)
+    assert run.violations > 0
+
+
+def test_human_speed_bound_holds(baxter):
+    scene = make_scene("baxter", SEED, 20.0)
+    pts = scene.surface_samples
+    fastest = 0.0
+    for t in np.arange(0.0, 20.0, 0.05):
+        cloud = pts.at(scene.pose(float(t)))
+        fastest = max(fastest, float(np.linalg.norm(cloud.velocities, axis=1).max()))
+    assert 0.3 < fastest <= SPEED_BOUND, fastest
+
+
+# ---------------------------------------------------------------------------------------------
+# Determinism and the command end to end
+# ---------------------------------------------------------------------------------------------
+def test_deterministic_for_a_fixed_seed(task):
+    params = SimParams(duration=2.5)
+    a = simulate("baxter", "mixed", SEED, params, trajectory=task)
+    b = simulate("baxter", "mixed", SEED, params, trajectory=task)
+    for field in ("t", "tau", "sigma", "command", "min_distance", "ee_velocity", "ee_distance", "audit_delta",
+                  "decision_delta", "decision_points"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    assert [c.t for c in a.contacts] == [c.t for c in b.contacts]
+    c = simulate("baxter", "mixed", SEED + 1, params, trajectory=task)
+    assert not np.array_equal(a.min_distance, c.min_distance)     # the seed matters
+
+
+def test_reproduce_end_to_end_and_schema(tmp_path):
+    from cobotsafe.sim.reproduce import main, reproduce
+
+    out = tmp_path / "run"
+    summary = reproduce("baxter", seed=3, out=out, params=SimParams(duration=1.5), processes=2, progress=False)
+    data = json.loads((out / "summary.json").read_text())
+    assert data == json.loads(json.dumps(summary))
+    assert set(data) == {"criteria", "tests", "robot", "seed", "duration_s"}
+    assert set(data["criteria"]) == set(CRITERIA)
+    for name, rec in data["criteria"].items():
+        assert set(rec) == {"r", "ee_velocity", "throughput_cycles_per_min", "violations", "impacts_over_limit"}
+        for key in ("r", "ee_velocity"):
+            assert set(rec[key]) == {"mean", "std", "p25", "p75", "max", "n"}
+            assert isinstance(rec[key]["n"], int)
+        assert isinstance(rec["violations"], int) and isinstance(rec["impacts_over_limit"], int)
+        assert rec["throughput_cycles_per_min"] >= 0
+    assert set(data["tests"]) == {"r_pfl_lt_ssm_p", "r_ssm_lt_mixed_p", "v_pfl_lt_ssm_p", "v_ssm_lt_mixed_p"}
+    assert data["robot"] == "baxter" and data["seed"] == 3 and data["duration_s"] == 1.5
+    report = (out / "report.md").read_text()
+    assert "Table I" in report and "paper" in report and "How and why" in report
+    for png in ("fig1_allowed_speed.png", "fig5_r_distribution.png", "fig6_r_boxplot.png",
+                "fig7_ee_velocity_distribution.png", "fig8_ee_velocity_boxplot.png", "delta_distance_time.png",
+                "scene_snapshot.png"):
+        assert (out / png).stat().st_size > 1000, png
+        assert f"({png})" in report
+    # the command-line entry point rejects a bad robot with a clear message
+    with pytest.raises(SystemExit):
+        main(["--robot", "yumi", "--out", str(tmp_path / "x")])
+
+
+def test_bad_parameters_are_named():
+    with pytest.raises(ValueError, match="SimParams.latency"):
+        SimParams(latency=-0.1).check()
+    with pytest.raises(ValueError, match="SimParams.velocity_fraction"):
+        SimParams(velocity_fraction=1.5).check()
+    with pytest.raises(ValueError, match="criterion"):
+        simulate("baxter", "fast", 1, SimParams(duration=1.0))
