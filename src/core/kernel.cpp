@@ -306,8 +306,17 @@ struct Kernel {
         sub3(blk.center, seg.a, r);
         const double D = std::max(0.0, std::sqrt(axis_distance2(seg, r, &t)) - blk.radius);
         const double rho = seg.radius;
-        // L(s) = v_s.(p - r_s) <= v_s.(centre - r_s) + |v_s| radius.
-        const double l_max = l_max_at(seg, r) + seg.vmax * blk.radius;
+        // L's affine majorant at s = 0 and 1, maximised over the box: v.(centre - a) + sum |v_i| half_i.
+        double spread_a = 0.0, spread_b = 0.0, l_a = 0.0, l_b = seg.l1_const;
+        for (int i = 0; i < 3; ++i) {
+            const double half = 0.5 * (blk.hi[i] - blk.lo[i]);
+            const double vb = seg.va[i] + seg.dv[i];
+            l_a += seg.va[i] * r[i];
+            l_b += vb * r[i];
+            spread_a += std::abs(seg.va[i]) * half;
+            spread_b += std::abs(vb) * half;
+        }
+        const double l_max = std::max(l_a + spread_a, l_b + spread_b);
         if (ssm) {
             if (D <= rho) return false;  // may hold a point inside the capsule (delta 0)
             return ratio_bound_reaches(D, rho, inv_T, 0.0, 0.0, seg.vmax, seg.l_slack, l_max, threshold);
