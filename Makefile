@@ -8,7 +8,7 @@ BUILD := build/cpp
 JOBS ?= $(shell nproc)
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Debian packages the C++ tests need (GoogleTest, a JSON reader for the shared test vectors).
-APT_PACKAGES := cmake ninja-build g++ googletest libgtest-dev nlohmann-json3-dev libusb-1.0-0
+APT_PACKAGES := cmake ninja-build g++ googletest libgtest-dev nlohmann-json3-dev libusb-1.0-0 chromium
 
 .PHONY: all demo test test-cpp test-python test-long examples bench system-deps python clean
 
@@ -25,7 +25,7 @@ $(PY):
 
 # The package with its extension, and the extras tests and tools need (listed in pyproject.toml).
 python: $(PY)
-	$(PIP) install -q -e ".[test,tools]"
+	$(PIP) install -q -e ".[test,tools,monitor,view]"
 
 cpp: system-deps
 	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release \
