@@ -1,0 +1,30 @@
+"""The 3-D web view of cobotsafe (docs/view.md): robot, capsules, labelled human cloud, limiting pair, delta.
+
+    from cobotsafe.view import WebView
+    view = WebView(cs.robots.load("baxter"))     # serves http://127.0.0.1:8080
+    view.update(q=..., points=..., labels=..., delta=..., limiting=..., t=...)
+
+viser and yourdfpy (the `view` extra) are imported only when a WebView is made; the palette and the
+frame checks need neither.
+"""
+
+from __future__ import annotations
+
+from .frame import Limiting, ViewFrame
+from .palette import DELTA_COLORMAP, REGION_COLORS, REGION_HEX, delta_color, delta_colors, region_colors
+
+
+def __getattr__(name):
+    if name in ("WebView", "COLOURINGS"):
+        from . import web
+
+        return getattr(web, name)
+    if name == "RobotMeshes":
+        from .urdf import RobotMeshes
+
+        return RobotMeshes
+    raise AttributeError(f"module 'cobotsafe.view' has no attribute {name!r}")
+
+
+__all__ = ["COLOURINGS", "DELTA_COLORMAP", "Limiting", "REGION_COLORS", "REGION_HEX", "RobotMeshes", "ViewFrame",
+           "WebView", "delta_color", "delta_colors", "region_colors"]
