@@ -1,0 +1,515 @@
+"""One TOML file configures a robot cell for the online monitor (docs/monitor.md §2).
+
+    cfg = load_config("cell.toml")            # or load_config(mapping), or load_cell("baxter")
+    cfg.safety.stop_time                      # [s]
+
+Every section is a frozen dataclass with the unit beside each field. Unknown keys, wrong types and
+out-of-range values raise ValueError naming the dotted key, the value and what was expected, e.g.
+``watchdog.max_cloud_age = -1: expected a number > 0 [s]`` (prefixed by the file when read from one).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Dict, Mapping, Optional, Tuple, Union
+
+from .. import robots as _robots
+from ..contact import ContactModel
+from ..kernel import CRITERIA, SOLVERS
+from ..regions import CONTACTS, BodyRegion, body_regions, load_table, parse_table, region_names
+from ..robot import INERTIA_MODELS
+
+ALLOWANCES = ("certified", "distance")
+NOMINAL_SOURCES = ("topic", "joint_states")
+OUTPUT_TYPES = ("speed_scaling", "float64", "override", "ur_rtde", "csv", "bag")
+BAG_STORAGES = ("mcap", "sqlite3")
+BAG_MSGTYPES = ("speed_scaling", "float64")
+DISTROS = ("humble", "jazzy")
+_MISSING = object()
+
+
+# ---------------------------------------------------------------------------------------------
+# Sections (frozen; units beside every field)
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RobotConfig:
+    profile: str = "baxter"             # bundled profile name (cobotsafe.robots.names()) or a profile TOML path
+    inertia: str = "exact"              # "exact" (B(q)) or "constant" (ISO/TS 15066 m_R = M/2 + payload)
+
+    @property
+    def is_bundled(self) -> bool:
+        return self.profile in _robots.names()
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    criterion: str = "mixed"            # "mixed" (SSM + PFL, the paper), "ssm" or "pfl"
+    solver: str = "exact"               # "exact" or "paper" (Algorithm 1, verified)
+    stop_time: float = 0.5              # [s] T_s: braking time from full nominal speed
+    min_distance: float = 0.05          # [m] d_min: closer pairs follow pure PFL under "mixed"
+    human_speed: float = 1.6            # [m/s] v_h: bound on the speed of any human point (ISO 13855 K)
+    actuation_delay: float = 0.02       # [s] delta emitted -> delta acting at the joints
+    allowance: str = "certified"        # "certified" (covers the change of approach direction, §4) or "distance"
+    human_motion_during_stop: bool = False  # add v_h x T_s to the human allowance (ISO/TS 15066 S_h term)
+
+
+@dataclass(frozen=True)
+class ContactConfig:
+    model: str = "quasi-static"         # "quasi-static" (clamped, 1/m_H = 0) or "transient" (free)
+    c_scale: float = 1.0                # [-] global factor on c = F/sqrt(k), 0 < c_scale <= 1
+    table: str = ""                     # "" = the bundled ISO/TS 15066 table; else a TOML/CSV table path
+    override: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)  # region -> fields replaced
+    regions: Mapping[str, BodyRegion] = field(default_factory=dict, repr=False)  # the resolved table
+
+    def contact_model(self) -> ContactModel:
+        return ContactModel(self.model, scale=self.c_scale, table=self.regions)
+
+
+@dataclass(frozen=True)
+class WatchdogConfig:
+    max_joint_age: float = 0.05         # [s] a joint state older than this at a cycle -> delta = 0
+    max_cloud_age: float = 0.1          # [s] a cloud older than this at a cycle -> delta = 0 (3 frames at 30 Hz)
+    max_compute_time: float = 0.01      # [s] bound on one cycle's compute; above it the delta is not emitted
+    clock_tolerance: float = 0.001      # [s] stamps up to this far ahead of the monitor clock are accepted;
+                                        #     every age in the allowance is increased by it
+    ramp_time: float = 0.5              # [s] after a stop, delta may rise 0 -> 1 over this time (0 = step)
+
+
+@dataclass(frozen=True)
+class CycleConfig:
+    rate: float = 100.0                 # [Hz] watchdog / output cycles (live; replay adds them between clouds);
+                                        #     0 = cycle only when a cloud arrives (replay only)
+    step_on_cloud: bool = True          # also cycle right after each cloud message
+
+
+@dataclass(frozen=True)
+class InputConfig:
+    joint_state_topic: str = "/joint_states"                     # sensor_msgs/JointState: measured positions
+    nominal_topic: str = "/cobotsafe/nominal_joint_states"       # sensor_msgs/JointState: velocity = qdot_n
+    nominal_source: str = "topic"       # "topic": qdot_n from nominal_topic; "joint_states": from joint_state_topic
+    cloud_topic: str = "/cobotsafe/human_cloud"                  # sensor_msgs/PointCloud2, robot base frame
+    cloud_frame: str = ""               # expected header.frame_id of the cloud ("" = not checked)
+    label_field: str = "label"          # PointCloud2 field with the region code (uint8/uint16/int32/float)
+    regions: Tuple[str, ...] = ()       # label code i -> region name regions[i]
+    ignore_joints: Tuple[str, ...] = ()  # JointState names that are not robot joints (others -> rejected)
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    type: str                           # one of OUTPUT_TYPES
+    controller: str = ""                # speed_scaling: the joint_trajectory_controller's name
+    topic: str = ""                     # [-] ROS topic (speed_scaling: /<controller>/speed_scaling_input)
+    host: str = ""                      # ur_rtde: robot address
+    port: int = 0                       # ur_rtde: RTDE port (30004)
+    name: str = ""                      # csv / bag: file or folder name inside the output directory
+    storage: str = "mcap"               # bag: "mcap" or "sqlite3"
+    msgtype: str = "speed_scaling"      # bag: "speed_scaling" (control_msgs/SpeedScalingFactor) or "float64"
+
+
+@dataclass(frozen=True)
+class RosConfig:
+    distro: str = "jazzy"               # "jazzy" or "humble": message definitions and type hashes
+    domain_id: int = 0                  # [-] ROS_DOMAIN_ID
+    router: str = "tcp/127.0.0.1:7447"  # Zenoh router endpoint (rmw_zenoh's default)
+
+
+@dataclass(frozen=True)
+class ViewConfig:
+    enabled: bool = False
+    host: str = "127.0.0.1"             # bind address (loopback by default)
+    port: int = 8080
+    per_point: bool = True              # compute the per-point delta for the view (costs kernel time)
+
+
+@dataclass(frozen=True)
+class CellConfig:
+    name: str
+    description: str
+    robot: RobotConfig
+    safety: SafetyConfig
+    contact: ContactConfig
+    watchdog: WatchdogConfig
+    cycle: CycleConfig
+    inputs: InputConfig
+    outputs: Tuple[OutputConfig, ...]
+    ros: RosConfig
+    view: ViewConfig
+    source: Optional[str] = None        # the file it was read from
+
+    @property
+    def regions(self) -> Tuple[str, ...]:
+        """Label code i -> region name (inputs.regions)."""
+        return self.inputs.regions
+
+    def contact_model(self) -> ContactModel:
+        return self.contact.contact_model()
+
+    def profile_path(self) -> Path:
+        """The robot profile TOML (bundled or the configured path)."""
+        if self.robot.is_bundled:
+            return _robots.profile_path(self.robot.profile)
+        return Path(self.robot.profile)
+
+    def load_robot(self):
+        """The cobotsafe.Robot the cell names."""
+        if self.robot.is_bundled:
+            return _robots.load(self.robot.profile, inertia=self.robot.inertia)
+        from ..robot import Robot, read_profile
+
+        profile = read_profile(self.robot.profile)
+        return Robot.from_urdf(_robots.urdf_path(profile), profile, inertia=self.robot.inertia)
+
+
+# ---------------------------------------------------------------------------------------------
+# Checked readers: every message names the dotted key
+# ---------------------------------------------------------------------------------------------
+def _number(key: str, value, unit: str, *, minimum: Optional[float] = None, strict: bool = False,
+            maximum: Optional[float] = None) -> float:
+    expect = "a number"
+    if minimum is not None:
+        expect += f" {'>' if strict else '>='} {minimum:g}"
+    if maximum is not None:
+        expect += f" and <= {maximum:g}" if minimum is not None else f" <= {maximum:g}"
+    expect += f" [{unit}]"
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{key} = {value!r}: expected {expect}")
+    if minimum is not None and (value < minimum or (strict and value == minimum)):
+        raise ValueError(f"{key} = {value!r}: expected {expect}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{key} = {value!r}: expected {expect}")
+    return float(value)
+
+
+def _integer(key: str, value, *, minimum: int, maximum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
+        raise ValueError(f"{key} = {value!r}: expected an integer in [{minimum}, {maximum}]")
+    return int(value)
+
+
+def _string(key: str, value, *, empty: bool = False) -> str:
+    if not isinstance(value, str) or (not empty and not value):
+        raise ValueError(f"{key} = {value!r}: expected a {'' if empty else 'non-empty '}string")
+    return value
+
+
+def _topic(key: str, value) -> str:
+    value = _string(key, value)
+    if not value.startswith("/") or any(ch.isspace() for ch in value) or value.endswith("/"):
+        raise ValueError(f"{key} = {value!r}: expected a ROS topic name such as '/joint_states'")
+    return value
+
+
+def _choice(key: str, value, allowed) -> str:
+    if value not in allowed:
+        raise ValueError(f"{key} = {value!r}: expected one of {', '.join(repr(a) for a in allowed)}")
+    return value
+
+
+def _bool(key: str, value) -> bool:
+    if not isinstance(value, bool):
+        raise ValueError(f"{key} = {value!r}: expected true or false")
+    return value
+
+
+def _names(key: str, value) -> Tuple[str, ...]:
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v for v in value):
+        raise ValueError(f"{key} = {value!r}: expected a list of non-empty strings")
+    dup = sorted({v for v in value if list(value).count(v) > 1})
+    if dup:
+        raise ValueError(f"{key}: {dup[0]!r} appears more than once")
+    return tuple(value)
+
+
+def _section(key: str, raw: Mapping, allowed) -> Mapping:
+    value = raw.get(key, {})
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{key} is a {type(value).__name__}: expected a table [{key}]")
+    _known(key, value, allowed)
+    return value
+
+
+def _known(key: str, table: Mapping, allowed) -> None:
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        where = f"{key}.{unknown[0]}" if key else unknown[0]
+        raise ValueError(f"{where}: unknown key: expected one of {', '.join(sorted(allowed))}")
+
+
+def _fields(cls) -> Tuple[str, ...]:
+    return tuple(cls.__dataclass_fields__)
+
+
+# ---------------------------------------------------------------------------------------------
+# Parsing
+# ---------------------------------------------------------------------------------------------
+_TOP = ("name", "description", "robot", "safety", "contact", "watchdog", "cycle", "inputs", "outputs", "ros", "view")
+_OUTPUT_KEYS = {
+    "speed_scaling": ("type", "controller"),
+    "float64": ("type", "topic"),
+    "override": ("type", "topic"),
+    "ur_rtde": ("type", "host", "port"),
+    "csv": ("type", "name"),
+    "bag": ("type", "name", "storage", "msgtype", "topic"),
+}
+
+
+def _resolve(path: str, base: Optional[Path]) -> str:
+    p = Path(path).expanduser()
+    if not p.is_absolute() and base is not None:
+        p = base / p
+    return str(p)
+
+
+def _robot(raw: Mapping, base: Optional[Path]) -> RobotConfig:
+    sec = _section("robot", raw, _fields(RobotConfig))
+    profile = _string("robot.profile", sec.get("profile", RobotConfig.profile))
+    if profile not in _robots.names():
+        path = Path(_resolve(profile, base))
+        if not path.is_file():
+            raise ValueError(f"robot.profile = {profile!r}: expected a bundled profile "
+                             f"({', '.join(_robots.names())}) or an existing profile TOML file")
+        profile = str(path)
+    inertia = _choice("robot.inertia", sec.get("inertia", RobotConfig.inertia), INERTIA_MODELS)
+    return RobotConfig(profile=profile, inertia=inertia)
+
+
+def _safety(raw: Mapping) -> SafetyConfig:
+    sec = _section("safety", raw, _fields(SafetyConfig))
+    d = SafetyConfig()
+    return SafetyConfig(
+        criterion=_choice("safety.criterion", sec.get("criterion", d.criterion), CRITERIA),
+        solver=_choice("safety.solver", sec.get("solver", d.solver), SOLVERS),
+        stop_time=_number("safety.stop_time", sec.get("stop_time", d.stop_time), "s", minimum=0, strict=True),
+        min_distance=_number("safety.min_distance", sec.get("min_distance", d.min_distance), "m", minimum=0),
+        human_speed=_number("safety.human_speed", sec.get("human_speed", d.human_speed), "m/s", minimum=0),
+        actuation_delay=_number("safety.actuation_delay", sec.get("actuation_delay", d.actuation_delay), "s",
+                                minimum=0),
+        allowance=_choice("safety.allowance", sec.get("allowance", d.allowance), ALLOWANCES),
+        human_motion_during_stop=_bool("safety.human_motion_during_stop",
+                                       sec.get("human_motion_during_stop", d.human_motion_during_stop)),
+    )
+
+
+def _contact(raw: Mapping, base: Optional[Path]) -> ContactConfig:
+    sec = _section("contact", raw, ("model", "c_scale", "table", "override"))
+    d = ContactConfig()
+    model = _choice("contact.model", sec.get("model", d.model), CONTACTS)
+    c_scale = _number("contact.c_scale", sec.get("c_scale", d.c_scale), "-", minimum=0, strict=True, maximum=1)
+    table = _string("contact.table", sec.get("table", ""), empty=True)
+    if table:
+        path = _resolve(table, base)
+        try:
+            regions = load_table(path)
+        except ValueError as exc:
+            raise ValueError(f"contact.table = {table!r}: {exc}") from None
+        table = path
+    else:
+        regions = body_regions()
+    override = sec.get("override", {})
+    if not isinstance(override, Mapping):
+        raise ValueError(f"contact.override is a {type(override).__name__}: expected tables [contact.override.<region>]")
+    if override:
+        for name, rec in override.items():
+            if name not in regions:
+                raise ValueError(f"contact.override.{name}: unknown region: expected one of {', '.join(regions)}")
+            if not isinstance(rec, Mapping) or not rec:
+                raise ValueError(f"contact.override.{name} = {rec!r}: expected a table of region fields "
+                                 f"(force_n, spring_constant_n_per_m, effective_mass_kg, ...)")
+        merged = {}
+        for name, reg in regions.items():
+            entry = {"label": reg.label, "force_n": reg.force, "spring_constant_n_per_m": reg.k,
+                     "effective_mass_kg": reg.mass, "transient_factor": reg.transient_factor,
+                     "transient": reg.transient_allowed}
+            if reg.pressure:
+                entry["pressure_pa"] = dict(reg.pressure)
+            entry.update(override.get(name, {}))
+            merged[name] = entry
+        try:
+            regions = parse_table({"regions": merged}, "contact.override", known=region_names())
+        except ValueError as exc:
+            raise ValueError(str(exc).replace("contact.override: regions.", "contact.override.")) from None
+    return ContactConfig(model=model, c_scale=c_scale, table=table,
+                         override={k: dict(v) for k, v in override.items()}, regions=regions)
+
+
+def _watchdog(raw: Mapping) -> WatchdogConfig:
+    sec = _section("watchdog", raw, _fields(WatchdogConfig))
+    d = WatchdogConfig()
+
+    def pos(key):
+        return _number(f"watchdog.{key}", sec.get(key, getattr(d, key)), "s", minimum=0, strict=True)
+
+    return WatchdogConfig(
+        max_joint_age=pos("max_joint_age"), max_cloud_age=pos("max_cloud_age"),
+        max_compute_time=pos("max_compute_time"),
+        clock_tolerance=_number("watchdog.clock_tolerance", sec.get("clock_tolerance", d.clock_tolerance), "s",
+                                minimum=0),
+        ramp_time=_number("watchdog.ramp_time", sec.get("ramp_time", d.ramp_time), "s", minimum=0))
+
+
+def _cycle(raw: Mapping) -> CycleConfig:
+    sec = _section("cycle", raw, _fields(CycleConfig))
+    rate = _number("cycle.rate", sec.get("rate", CycleConfig.rate), "Hz", minimum=0, maximum=10000)
+    on_cloud = _bool("cycle.step_on_cloud", sec.get("step_on_cloud", CycleConfig.step_on_cloud))
+    if rate == 0 and not on_cloud:
+        raise ValueError("cycle.rate = 0 and cycle.step_on_cloud = false: expected a rate > 0 [Hz] or cycles on "
+                         "cloud messages (else the monitor never runs)")
+    return CycleConfig(rate=rate, step_on_cloud=on_cloud)
+
+
+def _inputs(raw: Mapping, table: Mapping[str, BodyRegion]) -> InputConfig:
+    sec = _section("inputs", raw, _fields(InputConfig))
+    d = InputConfig()
+    regions = _names("inputs.regions", sec.get("regions", list(table)))
+    if not regions:
+        raise ValueError("inputs.regions = []: expected the region name of each label code (at least one)")
+    for i, name in enumerate(regions):
+        if name not in table:
+            raise ValueError(f"inputs.regions[{i}] = {name!r}: expected a region of the body-region table "
+                             f"({', '.join(table)})")
+    label_field = _string("inputs.label_field", sec.get("label_field", d.label_field))
+    if label_field in ("x", "y", "z"):
+        raise ValueError(f"inputs.label_field = {label_field!r}: expected a field other than x, y, z")
+    return InputConfig(
+        joint_state_topic=_topic("inputs.joint_state_topic", sec.get("joint_state_topic", d.joint_state_topic)),
+        nominal_topic=_topic("inputs.nominal_topic", sec.get("nominal_topic", d.nominal_topic)),
+        nominal_source=_choice("inputs.nominal_source", sec.get("nominal_source", d.nominal_source), NOMINAL_SOURCES),
+        cloud_topic=_topic("inputs.cloud_topic", sec.get("cloud_topic", d.cloud_topic)),
+        cloud_frame=_string("inputs.cloud_frame", sec.get("cloud_frame", d.cloud_frame), empty=True),
+        label_field=label_field,
+        regions=regions,
+        ignore_joints=_names("inputs.ignore_joints", sec.get("ignore_joints", [])),
+    )
+
+
+def _output(i: int, entry) -> OutputConfig:
+    key = f"outputs[{i}]"
+    if not isinstance(entry, Mapping):
+        raise ValueError(f"{key} is a {type(entry).__name__}: expected a table [[outputs]]")
+    kind = _choice(f"{key}.type", entry.get("type", _MISSING), OUTPUT_TYPES)
+    _known(key, entry, _OUTPUT_KEYS[kind])
+    if kind == "speed_scaling":
+        controller = _string(f"{key}.controller", entry.get("controller", "scaled_joint_trajectory_controller"))
+        if "/" in controller or any(ch.isspace() for ch in controller):
+            raise ValueError(f"{key}.controller = {controller!r}: expected a controller name without '/' or spaces")
+        return OutputConfig(type=kind, controller=controller, topic=f"/{controller}/speed_scaling_input")
+    if kind in ("float64", "override"):
+        default = "/cobotsafe/delta" if kind == "float64" else "/cobotsafe/speed_override"
+        return OutputConfig(type=kind, topic=_topic(f"{key}.topic", entry.get("topic", default)))
+    if kind == "ur_rtde":
+        return OutputConfig(type=kind, host=_string(f"{key}.host", entry.get("host", "127.0.0.1")),
+                            port=_integer(f"{key}.port", entry.get("port", 30004), minimum=1, maximum=65535))
+    if kind == "csv":
+        name = _string(f"{key}.name", entry.get("name", "delta.csv"))
+        return OutputConfig(type=kind, name=_file_name(f"{key}.name", name))
+    name = _file_name(f"{key}.name", _string(f"{key}.name", entry.get("name", "delta_bag")))
+    return OutputConfig(type=kind, name=name,
+                        storage=_choice(f"{key}.storage", entry.get("storage", "mcap"), BAG_STORAGES),
+                        msgtype=_choice(f"{key}.msgtype", entry.get("msgtype", "speed_scaling"), BAG_MSGTYPES),
+                        topic=_topic(f"{key}.topic", entry.get("topic", "/cobotsafe/speed_scaling")))
+
+
+def _file_name(key: str, name: str) -> str:
+    if "/" in name or name in (".", ".."):
+        raise ValueError(f"{key} = {name!r}: expected a plain file name (it is written inside the output folder)")
+    return name
+
+
+def _outputs(raw: Mapping) -> Tuple[OutputConfig, ...]:
+    entries = raw.get("outputs", [{"type": "csv"}, {"type": "bag"}])
+    if not isinstance(entries, list):
+        raise ValueError(f"outputs is a {type(entries).__name__}: expected an array of tables [[outputs]]")
+    out = tuple(_output(i, e) for i, e in enumerate(entries))
+    seen = {}
+    for i, o in enumerate(out):
+        ident = (o.type in ("csv", "bag") and o.name) or o.topic or f"{o.host}:{o.port}"
+        if ident in seen:
+            raise ValueError(f"outputs[{i}] writes to {ident!r}, as outputs[{seen[ident]}] does: expected one "
+                             f"output per destination")
+        seen[ident] = i
+    return out
+
+
+def _ros(raw: Mapping) -> RosConfig:
+    sec = _section("ros", raw, _fields(RosConfig))
+    d = RosConfig()
+    return RosConfig(distro=_choice("ros.distro", sec.get("distro", d.distro), DISTROS),
+                     domain_id=_integer("ros.domain_id", sec.get("domain_id", d.domain_id), minimum=0, maximum=232),
+                     router=_string("ros.router", sec.get("router", d.router)))
+
+
+def _view(raw: Mapping) -> ViewConfig:
+    sec = _section("view", raw, _fields(ViewConfig))
+    d = ViewConfig()
+    return ViewConfig(enabled=_bool("view.enabled", sec.get("enabled", d.enabled)),
+                      host=_string("view.host", sec.get("host", d.host)),
+                      port=_integer("view.port", sec.get("port", d.port), minimum=1, maximum=65535),
+                      per_point=_bool("view.per_point", sec.get("per_point", d.per_point)))
+
+
+def parse_config(raw: Mapping, *, base: Optional[Path] = None, source: Optional[str] = None) -> CellConfig:
+    """A CellConfig from a parsed TOML mapping; relative paths are taken from `base` (the file's folder)."""
+    if not isinstance(raw, Mapping):
+        raise ValueError(f"the cell configuration is a {type(raw).__name__}: expected a table")
+    _known("", raw, _TOP)
+    contact = _contact(raw, base)
+    cfg = CellConfig(
+        name=_string("name", raw.get("name", Path(source).stem if source else "cell")),
+        description=_string("description", raw.get("description", ""), empty=True),
+        robot=_robot(raw, base), safety=_safety(raw), contact=contact, watchdog=_watchdog(raw), cycle=_cycle(raw),
+        inputs=_inputs(raw, contact.regions), outputs=_outputs(raw), ros=_ros(raw), view=_view(raw), source=source)
+    wd = cfg.watchdog
+    if cfg.cycle.rate > 0 and 1.0 / cfg.cycle.rate > wd.max_cloud_age:
+        raise ValueError(f"cycle.rate = {cfg.cycle.rate:g}: a cycle period of {1.0 / cfg.cycle.rate:g} s exceeds "
+                         f"watchdog.max_cloud_age = {wd.max_cloud_age:g} s: expected a rate >= "
+                         f"{1.0 / wd.max_cloud_age:g} Hz (a dropped cloud must stop the robot within one period)")
+    return cfg
+
+
+def load_config(source: Union[str, os.PathLike, Mapping]) -> CellConfig:
+    """A cell configuration from a TOML file or a mapping. Raises ValueError naming the key (and the file)."""
+    if isinstance(source, Mapping):
+        return parse_config(source)
+    path = Path(source)
+    if not path.is_file():
+        raise ValueError(f"cell configuration {path} does not exist")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid TOML: {exc}") from None
+    try:
+        return parse_config(raw, base=path.resolve().parent, source=str(path))
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def cell_names() -> Tuple[str, ...]:
+    """Names of the bundled cells (src/cobotsafe/data/cells/*.toml)."""
+    folder = resources.files("cobotsafe").joinpath("data/cells")
+    return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml")))
+
+
+def cell_path(name: str) -> Path:
+    path = Path(str(resources.files("cobotsafe").joinpath(f"data/cells/{name}.toml")))
+    if not isinstance(name, str) or not path.is_file():
+        raise ValueError(f"cell {name!r}: no such bundled cell (expected one of {', '.join(cell_names())})")
+    return path
+
+
+def load_cell(name: str) -> CellConfig:
+    """A bundled cell configuration by name ("baxter", "panda")."""
+    return load_config(cell_path(name))
+
+
+def resolve_config(source: Union[str, os.PathLike, Mapping, CellConfig]) -> CellConfig:
+    """A CellConfig from a CellConfig, a mapping, a file path or a bundled cell name."""
+    if isinstance(source, CellConfig):
+        return source
+    if isinstance(source, str) and not Path(source).exists() and source in cell_names():
+        return load_cell(source)
+    return load_config(source)

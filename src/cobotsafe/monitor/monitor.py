@@ -1,0 +1,360 @@
+"""The online safety monitor: latest joint state + latest labelled cloud -> delta, every cycle.
+
+    mon = Monitor(robot, cfg)                   # or Monitor.from_config(cfg)
+    mon.joint_state(stamp, q, dq_nominal)       # [s], [rad], [rad/s] (nominal qdot_n of the executed trajectory)
+    mon.cloud(stamp, points, labels)            # [s], (N, 3) [m] robot base frame, (N,) codes into cfg.regions
+    out = mon.step(now)                         # MonitorOutput: delta, ok, reason, limiting pair, ages, timing
+
+Inputs are checked when they arrive (shape, finite values, joint limits, label codes, stamps increasing and
+not in the future); a rejected input is counted in `mon.rejected` and makes its stream unusable until a newer
+valid input arrives (cobotsafe.monitor.watchdog). A cycle computes delta only from usable inputs no older than
+the watchdog's limits, with every capsule radius inflated by the latency allowance (docs/monitor.md §4), and
+emits delta = 0 with the reason otherwise, and when the compute time exceeds its bound.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable, Dict, Optional
+
+import numpy as np
+
+from ..kernel import scale
+from . import watchdog as wd
+from .config import CellConfig, resolve_config
+
+
+@dataclass(frozen=True)
+class MonitorOutput:
+    """One cycle's result (SI units). Limiting-pair fields are -1 / nan / None when nothing limits or
+    when the cycle stopped before computing."""
+
+    stamp: float                 # [s] the cycle's time (`now`)
+    delta: float                 # [-] emitted scaling in [0, 1]: min(kernel_delta, ramp_limit), 0 when not ok
+    ok: bool                     # delta was computed from fresh valid inputs within the compute bound
+    reason: str                  # "" when ok, else one of cobotsafe.monitor.watchdog.REASONS
+    detail: str                  # human-readable reason ("" when ok)
+    kernel_delta: float          # [-] kernel delta for the current inputs with the allowance (nan if not computed)
+    ramp_limit: float            # [-] the recovery ramp's cap at this cycle (1 when not ramping)
+    segment: int                 # [-] limiting segment (-1: none)
+    segment_name: str            # "" when none
+    point: int                   # [-] limiting human point (-1: none)
+    s: float                     # [-] position of the limiting axis point (0 at a, 1 at b)
+    distance: float              # [m] distance from the point to the INFLATED capsule (what the kernel used)
+    surface_distance: float      # [m] distance to the capsule itself: distance + allowance[segment]
+    approach_speed: float        # [m/s] nominal approach speed of the limiting pair
+    c: float                     # [sqrt(N*m)] c of the limiting point
+    region: Optional[str]        # body region of the limiting point
+    joint_age: float             # [s] now - joint state stamp (nan if none)
+    cloud_age: float             # [s] now - cloud stamp (nan if none)
+    compute_time: float          # [s] measured compute time of this cycle
+    joint_stamp: float           # [s] stamp of the joint state used (nan if none)
+    cloud_stamp: float           # [s] stamp of the cloud used (nan if none)
+    points: int                  # [-] human points in the cloud used
+    human_allowance: float       # [m] e_h: how far a human point may have moved (nan if not computed)
+    allowance: Optional[np.ndarray] = None    # (L,) [m] radius inflation per segment (None if not computed)
+    q: Optional[np.ndarray] = None            # (nq,) [rad] joint positions used
+    point_delta: Optional[np.ndarray] = None  # (N,) [-] per-point kernel delta, when requested
+
+    def row(self) -> Dict[str, object]:
+        """The scalar fields, for CSV and logs."""
+        return {k: getattr(self, k) for k in CSV_FIELDS}
+
+
+CSV_FIELDS = ("stamp", "delta", "ok", "reason", "kernel_delta", "ramp_limit", "segment", "segment_name", "point",
+              "s", "distance", "surface_distance", "approach_speed", "c", "region", "joint_age", "cloud_age",
+              "compute_time", "joint_stamp", "cloud_stamp", "points", "human_allowance")
+
+_NAN = float("nan")
+
+
+def allowance_radii(radius, va, vb, maa, mbb, *, human_allowance: float, robot_time: float, criterion: str,
+                    mode: str, stop_time: float, c_max: float, h_max: float, out=None) -> np.ndarray:
+    """(L,) [m] the radius inflation E_k of docs/monitor.md §4.
+
+    e_k = human_allowance + v_k * robot_time, v_k = max(|va_k|, |vb_k|) [m/s] (bounds every point of segment
+    k under delta <= 1). mode "distance": E_k = e_k (covers the change of distance only). mode "certified":
+    E_k = max(2 e_k, e_k + (sqrt(rho_k^2 + 4 e_k (a_k + b_k)) - rho_k) / 2) with a_k = T_s v_k and, for
+    "mixed", b_k = T_s c_max sqrt(lambda_k + h_max), lambda_k = max(tr maa_k, tr mbb_k) >= the largest
+    eigenvalue of M(s) on the segment; it also covers the change of the approach direction and of the
+    reflected mass along it. criterion "pfl" does not use distance: E = 0.
+    """
+    L = len(radius)
+    out = np.empty(L) if out is None else out
+    if criterion == "pfl":
+        out[:] = 0.0
+        return out
+    speed = np.maximum(np.sqrt(np.einsum("ij,ij->i", va, va)), np.sqrt(np.einsum("ij,ij->i", vb, vb)))  # v_k
+    e = speed * robot_time
+    e += human_allowance
+    if mode == "distance":
+        out[:] = e
+        return out
+    ab = stop_time * speed                                         # a_k [m]
+    if criterion == "mixed":
+        lam = np.maximum(np.trace(maa, axis1=1, axis2=2), np.trace(mbb, axis1=1, axis2=2))
+        ab += stop_time * c_max * np.sqrt(lam + h_max)             # + b_k [m]
+    np.multiply(e, 4.0 * ab, out=out)
+    out += radius * radius
+    np.sqrt(out, out=out)
+    out -= radius
+    out *= 0.5
+    out += e
+    np.maximum(out, 2.0 * e, out=out)
+    return out
+
+
+class Monitor:
+    """The safety monitor of one cell. Not thread-safe: feed and step it from one thread.
+
+    clock: optional callable -> [s] on the stamps' time base, used to reject inputs stamped in the future
+    when they arrive (they are also checked against each cycle's `now`). timer: callable -> [s] measuring
+    compute time (default time.perf_counter); compute_hook: called inside the timed section (tests use
+    both to inject slow cycles).
+    """
+
+    def __init__(self, robot, config, *, clock: Optional[Callable[[], float]] = None,
+                 timer: Callable[[], float] = time.perf_counter, compute_hook: Optional[Callable[[], None]] = None):
+        cfg: CellConfig = resolve_config(config)
+        self.config = cfg
+        self.robot = robot
+        self._clock = clock
+        self._timer = timer
+        self._hook = compute_hook
+        self.watchdog = wd.Watchdog(cfg.watchdog)
+        safety = cfg.safety
+        self._criterion, self._solver = safety.criterion, safety.solver
+        self._stop_time, self._min_distance = safety.stop_time, safety.min_distance
+        self._mode = safety.allowance
+        # [s] time over which the allowance must hold beyond the inputs' ages: compute bound + actuation delay
+        self._latency = cfg.watchdog.max_compute_time + safety.actuation_delay + cfg.watchdog.clock_tolerance
+        self._human_speed = safety.human_speed
+        self._human_extra = safety.human_speed * safety.stop_time if safety.human_motion_during_stop else 0.0
+        # per label code: c [sqrt(N*m)] and 1/m_H [1/kg] (np.take tables)
+        model = cfg.contact_model()
+        self._c_table, self._h_table = model.coefficients(cfg.regions)
+        self._regions = cfg.regions
+        self._quasi_static = not self._h_table.any()   # all 1/m_H = 0: the kernel's default, no per-point array
+        self._c_max = float(self._c_table.max())
+        self._h_max = float(self._h_table.max())
+        self._lower = np.asarray(robot.lower, dtype=np.float64)
+        self._upper = np.asarray(robot.upper, dtype=np.float64)
+        self._nq = robot.nq
+        self._radius = np.asarray(robot.radius, dtype=np.float64)
+        self._inflated = np.empty(len(self._radius))
+        self._extra = np.empty(len(self._radius))
+        # inputs (the latest accepted of each stream)
+        self._q = self._dq = None
+        self._new_q = self._new_dq = None
+        self._capacity = 0
+        self._points = np.empty((0, 3))
+        self._labels = np.empty(0, dtype=np.int32)
+        self._c = np.empty(0)
+        self._h = np.empty(0)
+        self._n = 0
+        self._last_now = -math.inf
+        self.cycles = 0
+
+    @classmethod
+    def from_config(cls, config, **kwargs) -> "Monitor":
+        cfg = resolve_config(config)
+        return cls(cfg.load_robot(), cfg, **kwargs)
+
+    # -- bookkeeping ---------------------------------------------------------------------------
+    @property
+    def rejected(self) -> Dict[str, int]:
+        """"<stream>.<reason>" -> number of inputs rejected (e.g. "cloud.non_finite", "joint_state.out_of_order")."""
+        return dict(self.watchdog.rejected)
+
+    @property
+    def stops(self) -> Dict[str, int]:
+        """reason -> number of cycles that emitted delta = 0 for it."""
+        return dict(self.watchdog.stops)
+
+    def reject(self, kind: str, reason: str, detail: str) -> None:
+        """Count an input an adapter could not even decode (kind "joint_state" or "cloud"); poisons the stream."""
+        stream = {"joint_state": self.watchdog.joint, "cloud": self.watchdog.cloud}.get(kind)
+        if stream is None:
+            raise ValueError(f"kind = {kind!r}: expected 'joint_state' or 'cloud'")
+        self.watchdog.reject(stream, reason, detail)
+
+    def latest_cloud(self):
+        """(stamp [s], points (N, 3) [m], labels (N,)) copies of the usable cloud, or None."""
+        st = self.watchdog.cloud
+        if not st.valid:
+            return None
+        return st.stamp, self._points[: self._n].copy(), self._labels[: self._n].copy()
+
+    # -- inputs --------------------------------------------------------------------------------
+    def _received(self, received: Optional[float]) -> Optional[float]:
+        if received is not None:
+            return float(received)
+        return None if self._clock is None else float(self._clock())
+
+    def joint_state(self, stamp: float, q, dq_nominal, *, received: Optional[float] = None) -> bool:
+        """Offer a joint state: stamp [s] (sensor time), q [rad|m] measured, dq_nominal [rad/s|m/s] the nominal
+        velocity of the trajectory being executed. Returns True when accepted; a rejected one is counted."""
+        dog, stream = self.watchdog, self.watchdog.joint
+        bad = dog.check_stamp(stream, stamp, self._received(received))
+        if bad is None:
+            bad = self._check_joints(q, dq_nominal)
+        if bad is not None:
+            dog.reject(stream, *bad)
+            return False
+        self._q, self._dq = self._new_q, self._new_dq
+        stream.accept(float(stamp))
+        return True
+
+    def _check_joints(self, q, dq):
+        names = self.robot.joint_names
+        try:
+            q = np.array(q, dtype=np.float64)
+            dq = np.array(dq, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            return "shape", f"joint state could not be read as arrays of floats: {exc}"
+        for label, arr in (("q", q), ("dq_nominal", dq)):
+            if arr.shape != (self._nq,):
+                return "shape", f"{label} has shape {arr.shape}: expected ({self._nq},), one per joint"
+            finite = np.isfinite(arr)
+            if not finite.all():
+                i = int(np.flatnonzero(~finite)[0])
+                return "non_finite", f"{label}[{i}] ({names[i]}) = {arr[i]}: expected a finite value"
+        outside = (q < self._lower) | (q > self._upper)
+        if outside.any():
+            i = int(np.flatnonzero(outside)[0])
+            return "limits", (f"q[{i}] ({names[i]}) = {q[i]:.6g} is outside the joint limits "
+                              f"[{self._lower[i]:.6g}, {self._upper[i]:.6g}]")
+        self._new_q, self._new_dq = q, dq
+        return None
+
+    def cloud(self, stamp: float, points, labels, *, received: Optional[float] = None) -> bool:
+        """Offer a labelled cloud: stamp [s] (capture time), points (N, 3) [m] in the robot base frame (any float
+        dtype, strided views welcome: converted once into the monitor's buffer), labels (N,) integer codes into
+        cfg.regions (integral floats accepted). Returns True when accepted; a rejected one is counted."""
+        dog, stream = self.watchdog, self.watchdog.cloud
+        bad = dog.check_stamp(stream, stamp, self._received(received))
+        if bad is None:
+            bad = self._load_cloud(points, labels)
+        if bad is not None:
+            dog.reject(stream, *bad)
+            return False
+        stream.accept(float(stamp))
+        return True
+
+    def _reserve(self, n: int) -> None:
+        if n <= self._capacity:
+            return
+        cap = max(n, int(self._capacity * 1.5), 1024)
+        self._points = np.empty((cap, 3))
+        self._labels = np.empty(cap, dtype=np.int32)
+        self._c = np.empty(cap)
+        self._h = np.empty(cap)
+        self._capacity = cap
+
+    def _load_cloud(self, points, labels):
+        pts = points if isinstance(points, np.ndarray) else np.asarray(points)
+        lab = labels if isinstance(labels, np.ndarray) else np.asarray(labels)
+        if pts.ndim != 2 or pts.shape[1] != 3 or pts.dtype.kind not in "fiu":
+            return "shape", f"points have shape {pts.shape} and dtype {pts.dtype}: expected (N, 3) numbers [m]"
+        n = pts.shape[0]
+        if lab.shape != (n,) or lab.dtype.kind not in "fiu":
+            return "shape", f"labels have shape {lab.shape} and dtype {lab.dtype}: expected ({n},) region codes"
+        self._n = 0  # the buffers are overwritten now: the previous cloud is gone (never reused)
+        self._reserve(n)
+        P = self._points[:n]
+        np.copyto(P, pts, casting="unsafe")          # float32 -> float64 once, into the preallocated buffer
+        total = float(np.add.reduce(P, axis=None)) if n else 0.0
+        if not math.isfinite(total):                 # NaN/inf somewhere (or an overflowing sum: check exactly)
+            finite = np.isfinite(P).all(axis=1)
+            if not finite.all():
+                i = int(np.flatnonzero(~finite)[0])
+                return "non_finite", f"point {i} = {P[i].tolist()}: expected finite coordinates [m]"
+        codes = self._labels[:n]
+        np.copyto(codes, lab, casting="unsafe")
+        if lab.dtype.kind == "f" or lab.dtype.itemsize > 4:
+            wrong = codes != lab                     # not integral, NaN, or beyond int32
+            if wrong.any():
+                i = int(np.flatnonzero(wrong)[0])
+                return "label", f"point {i} has label {lab[i]!r}: expected an integer region code"
+        if n:
+            lo, hi = int(codes.min()), int(codes.max())
+            if lo < 0 or hi >= len(self._regions):
+                i = int(np.flatnonzero((codes < 0) | (codes >= len(self._regions)))[0])
+                return "label", (f"point {i} has label {int(codes[i])}: expected a code in 0..{len(self._regions) - 1} "
+                                 f"(inputs.regions: {', '.join(self._regions)})")
+        np.take(self._c_table, codes, out=self._c[:n])
+        if not self._quasi_static:
+            np.take(self._h_table, codes, out=self._h[:n])
+        self._n = n
+        return None
+
+    # -- cycles --------------------------------------------------------------------------------
+    def _stop(self, now: float, reason: str, detail: str, *, compute: float, joint_age: float = _NAN,
+              cloud_age: float = _NAN, kernel_delta: float = _NAN) -> MonitorOutput:
+        self.watchdog.stopped(reason)
+        dog = self.watchdog
+        return MonitorOutput(
+            stamp=now, delta=0.0, ok=False, reason=reason, detail=detail, kernel_delta=kernel_delta, ramp_limit=0.0,
+            segment=-1, segment_name="", point=-1, s=_NAN, distance=_NAN, surface_distance=_NAN,
+            approach_speed=_NAN, c=_NAN, region=None, joint_age=joint_age, cloud_age=cloud_age, compute_time=compute,
+            joint_stamp=_NAN if dog.joint.stamp is None else dog.joint.stamp,
+            cloud_stamp=_NAN if dog.cloud.stamp is None else dog.cloud.stamp,
+            points=self._n if dog.cloud.valid else 0, human_allowance=_NAN)
+
+    def step(self, now: float, *, per_point: Optional[bool] = None) -> MonitorOutput:
+        """One cycle at time `now` [s] (the stamps' time base). per_point: also return the per-point delta
+        (default: cfg.view.enabled and cfg.view.per_point)."""
+        timer = self._timer
+        t0 = timer()
+        self.cycles += 1
+        now = float(now)
+        if not now >= self._last_now:    # also catches NaN
+            return self._stop(now, wd.CLOCK_BACKWARDS, f"cycle time {now!r} s is before the previous "
+                                                       f"{self._last_now!r} s", compute=timer() - t0)
+        self._last_now = now
+        reason, detail, joint_age, cloud_age = self.watchdog.check(now)
+        if reason:
+            return self._stop(now, reason, detail, compute=timer() - t0, joint_age=joint_age, cloud_age=cloud_age)
+        if per_point is None:
+            per_point = self.config.view.enabled and self.config.view.per_point
+        tol = self.config.watchdog.clock_tolerance
+        robot = self.robot
+        n = self._n
+        try:
+            seg = robot.segments(self._q, self._dq, validate=False)
+            # every age is increased by the clock tolerance (a stamp may be that much late on our clock)
+            e_h = self._human_speed * (max(cloud_age, 0.0) + self._latency) + self._human_extra
+            allowance_radii(self._radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=e_h,
+                            robot_time=max(joint_age, 0.0) + self._latency, criterion=self._criterion,
+                            mode=self._mode, stop_time=self._stop_time, c_max=self._c_max, h_max=self._h_max,
+                            out=self._extra)
+            np.add(self._radius, self._extra, out=self._inflated)
+            seg.radius = self._inflated          # the kernel validates the segments (radius >= 0, finite) in C++
+            if self._hook is not None:
+                self._hook()
+            res = scale(seg, self._points[:n], self._c[:n], stop_time=self._stop_time,
+                        min_distance=self._min_distance, criterion=self._criterion, solver=self._solver,
+                        inv_human_mass=None if self._quasi_static else self._h[:n], per_point=per_point)
+        except ValueError as exc:
+            return self._stop(now, wd.KERNEL_ERROR, str(exc), compute=timer() - t0, joint_age=joint_age,
+                              cloud_age=cloud_age)
+        compute = timer() - t0
+        if compute > self.config.watchdog.max_compute_time:
+            return self._stop(now, wd.OVERRUN, f"compute time {compute:.6f} s > watchdog.max_compute_time = "
+                                               f"{self.config.watchdog.max_compute_time:g} s", compute=compute,
+                              joint_age=joint_age, cloud_age=cloud_age, kernel_delta=res.delta)
+        cap = self.watchdog.ramp(now)
+        k = res.segment
+        allowance = self._extra.copy()
+        region = self._regions[int(self._labels[res.point])] if res.point >= 0 else None
+        return MonitorOutput(
+            stamp=now, delta=min(res.delta, cap), ok=True, reason="", detail="", kernel_delta=res.delta,
+            ramp_limit=cap, segment=k, segment_name=robot.segment_names[k] if k >= 0 else "", point=res.point,
+            s=res.s if k >= 0 else _NAN, distance=res.distance if k >= 0 else _NAN,
+            surface_distance=res.distance + allowance[k] if k >= 0 else _NAN,
+            approach_speed=res.approach_speed if k >= 0 else _NAN, c=res.c if k >= 0 else _NAN, region=region,
+            joint_age=joint_age, cloud_age=cloud_age, compute_time=compute, joint_stamp=self.watchdog.joint.stamp,
+            cloud_stamp=self.watchdog.cloud.stamp, points=n, human_allowance=e_h, allowance=allowance, q=self._q,
+            point_delta=res.point_delta)
