@@ -403,6 +403,32 @@ class _SdkErrorCounter(logging.Handler):
             self._node._reject(m.group(1), "undecodable CDR payload")
 
 
+@dataclass(frozen=True)
+class Endpoint:
+    """One publisher ('MP') or subscription ('MS') as its rmw_zenoh liveliness token announces it."""
+
+    kind: str          # "MP" publisher, "MS" subscription
+    node: str
+    topic: str
+    dds_type: str
+    type_hash: str
+    qos: str           # rmw_zenoh's compact QoS: reliability:durability:history,depth:deadline:lifespan:liveliness
+
+    @classmethod
+    def from_token(cls, key: str) -> Optional["Endpoint"]:
+        # @ros2_lv/<domain>/<zid>/<node id>/<entity id>/<kind>/<enclave>/<ns>/<node>/<topic>/<type>/<hash>/<qos>
+        parts = key.split("/")
+        if len(parts) < 13 or parts[5] not in ("MP", "MS"):
+            return None
+        topic = "/" + parts[9].replace("%", "/").lstrip("/")
+        return cls(parts[5], parts[8], topic, parts[10], parts[11], "/".join(parts[12:]))
+
+    @property
+    def durability(self) -> str:
+        fields = self.qos.split(":")
+        return "transient_local" if len(fields) > 1 and fields[1] == "1" else "volatile"
+
+
 class Publisher:
     """A ROS 2 publisher of one shipped type on one topic (see :meth:`RosNode.publisher`)."""
 
@@ -631,6 +657,21 @@ class RosNode:
             callback(stamp_seconds(f["header"]["stamp"]), list(f["name"]), position, velocity)
 
         self.subscribe(topic, "sensor_msgs/msg/JointState", on_joint_state)
+
+    # -- the ROS graph (what `ros2 topic info -v` shows under rmw_zenoh)
+
+    def endpoints(self, topic: Optional[str] = None, timeout: float = 2.0) -> List["Endpoint"]:
+        """Publishers and subscriptions the router knows of (rmw_zenoh liveliness tokens), optionally of one topic."""
+        wanted = None if topic is None else _topic(topic)
+        found: Dict[str, Endpoint] = {}  # by token: a token can be answered both locally and by the router
+        for reply in self._session.liveliness.get(f"@ros2_lv/{self.domain_id}/**", timeout=timeout):
+            if reply.ok is None:
+                continue
+            key = str(reply.ok.key_expr)
+            ep = Endpoint.from_token(key)
+            if ep is not None and (wanted is None or ep.topic == wanted):
+                found[key] = ep
+        return list(found.values())
 
     # -- lifetime
 
