@@ -1,0 +1,288 @@
+"""Offline replay: a ROS 2 bag through the Monitor, the delta series out as CSV and as a bag topic.
+
+    cobotsafe replay BAG --config cell.toml [--out DIR] [--rate HZ] [--no-progress]
+    result = replay(bag, config, out)          # ReplayResult; result.summary() is what the command prints
+
+Messages are read in log-time order; each is offered to the Monitor at its log time (its receipt time, the
+monitor's clock). The monitor cycles after each cloud message (cycle.step_on_cloud) and at cycle.rate between
+messages (the watchdog's cycles: a dropped cloud stops the robot within one period even when nothing arrives).
+Outputs in DIR: the CSV (outputs type "csv", default delta.csv; columns cobotsafe.monitor.CSV_FIELDS) and a
+rosbag2 folder (outputs type "bag", default delta_bag, MCAP, control_msgs/SpeedScalingFactor on
+/cobotsafe/speed_scaling) with one message per cycle at the cycle's time. Live outputs of the config
+(speed_scaling, float64, override, ur_rtde) are for `cobotsafe monitor` and are listed, not used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional
+
+import numpy as np
+
+from .bag import BagError, BagReader, BagWriter
+from .config import CellConfig, OutputConfig, resolve_config
+from .monitor import CSV_FIELDS, Monitor, MonitorOutput
+from .ros_msgs import MSGTYPES, MessageFeeder, delta_msg, seconds_to_ns
+
+
+@dataclass
+class ReplayResult:
+    bag: str
+    out: Optional[str]
+    csv_path: Optional[str]
+    bag_path: Optional[str]
+    messages: Dict[str, int]                 # topic -> messages offered to the monitor
+    unused_topics: Dict[str, int]            # topic -> messages in the bag on topics the config does not read
+    accepted: Dict[str, int]                 # "cloud" / "joint_state" -> inputs the monitor accepted
+    rejected: Dict[str, int]                 # "<stream>.<reason>" -> inputs rejected
+    stops: Dict[str, int]                    # reason -> cycles with delta = 0 for it
+    frames: int                              # [-] cloud messages read
+    cycles: int                              # [-] monitor cycles run
+    delta: np.ndarray                        # (cycles,) [-] emitted delta per cycle
+    stamps: np.ndarray                       # (cycles,) [s] cycle times
+    ok: np.ndarray                           # (cycles,) bool
+    reasons: List[str]                       # (cycles,) reason per cycle ("" when ok)
+    compute_time: np.ndarray                 # (cycles,) [s]
+    cloud_cycles: np.ndarray                 # (frames accepted,) indices of the cycles run right after a cloud
+    outputs: List[MonitorOutput] = field(default_factory=list, repr=False)  # every cycle (keep_outputs=True)
+    damage: Optional[str] = None             # why the bag could not be read to its end (None: read entirely)
+    lost: Optional[int] = None               # [-] messages the metadata lists that could not be read
+    unused_outputs: List[str] = field(default_factory=list)   # live outputs of the config, not used by replay
+
+    def summary(self) -> str:
+        d = self.delta
+        lines = [f"replay of {self.bag}: {self.frames} cloud frames, {self.cycles} monitor cycles"]
+        lines.append("  messages: " + (", ".join(f"{t} {n}" for t, n in sorted(self.messages.items())) or "none"))
+        if self.unused_topics:
+            lines.append("  not read (topics the config does not map): " +
+                         ", ".join(f"{t} {n}" for t, n in sorted(self.unused_topics.items())))
+        lines.append("  accepted: " + (", ".join(f"{k} {v}" for k, v in sorted(self.accepted.items())) or "none"))
+        lines.append("  rejected: " + (", ".join(f"{k} {v}" for k, v in sorted(self.rejected.items())) or "none"))
+        lines.append("  stopped cycles (delta = 0): " +
+                     (", ".join(f"{k} {v}" for k, v in sorted(self.stops.items())) or "none"))
+        if len(d):
+            ok = self.ok
+            lines.append(f"  delta: min {d.min():.4f}, mean {d.mean():.4f}, median {np.median(d):.4f}, max {d.max():.4f}; "
+                         f"{100.0 * (d == 0).mean():.1f} % of cycles at 0, {100.0 * ok.mean():.1f} % ok")
+            ct = self.compute_time[ok] * 1e3 if ok.any() else self.compute_time * 1e3
+            lines.append(f"  compute time [ms]: p50 {np.percentile(ct, 50):.3f}, p99 {np.percentile(ct, 99):.3f}, "
+                         f"worst {ct.max():.3f}")
+        if self.unused_outputs:
+            lines.append("  live outputs not used by replay: " + ", ".join(self.unused_outputs))
+        if self.csv_path:
+            lines.append(f"  wrote {self.csv_path}")
+        if self.bag_path:
+            lines.append(f"  wrote {self.bag_path}")
+        if self.damage:
+            lines.append(f"  BAG DAMAGED: {self.damage}")
+        return "\n".join(lines)
+
+
+class BagDamaged(BagError):
+    """The bag could not be read to its end; `result` holds what was replayed (its outputs were written)."""
+
+    def __init__(self, message: str, result: ReplayResult):
+        super().__init__(message, read=0, expected=None)
+        self.result = result
+
+
+def _fmt(value) -> object:
+    if isinstance(value, (bool, np.bool_)):
+        return int(value)
+    if value is None:
+        return ""
+    return value
+
+
+class _Sinks:
+    """The CSV file and the output bag of one replay."""
+
+    def __init__(self, cfg: CellConfig, out: Optional[Path]):
+        self.csv_path = self.bag_path = None
+        self._csv = self._file = self._bag = None
+        if out is None:
+            return
+        out.mkdir(parents=True, exist_ok=True)
+        csv_cfg = next((o for o in cfg.outputs if o.type == "csv"), OutputConfig(type="csv", name="delta.csv"))
+        bag_cfg = next((o for o in cfg.outputs if o.type == "bag"),
+                       OutputConfig(type="bag", name="delta_bag", topic="/cobotsafe/speed_scaling"))
+        self.csv_path = out / csv_cfg.name
+        self.bag_path = out / bag_cfg.name
+        for p in (self.csv_path, self.bag_path):
+            if p.exists():
+                raise ValueError(f"output {p} exists already: expected a new --out folder (or remove it)")
+        self._file = self.csv_path.open("w", newline="")
+        self._csv = csv.writer(self._file)
+        self._csv.writerow(CSV_FIELDS)
+        self._bag = BagWriter(self.bag_path, storage=bag_cfg.storage, distro=cfg.ros.distro)
+        self._bag.__enter__()
+        self._topic, self._msgtype = bag_cfg.topic, bag_cfg.msgtype
+        self._bag.add_topic(self._topic, MSGTYPES[self._msgtype])
+
+    def write(self, out: MonitorOutput) -> None:
+        if self._csv is None:
+            return
+        row = out.row()
+        self._csv.writerow([_fmt(row[k]) for k in CSV_FIELDS])
+        self._bag.write(self._topic, seconds_to_ns(out.stamp), delta_msg(self._bag.store, self._msgtype, out.delta))
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+        if self._bag is not None:
+            self._bag.__exit__(None, None, None)
+
+
+def replay(bag, config, out=None, *, rate: Optional[float] = None, progress: bool = False, monitor: Optional[Monitor] = None,
+           keep_outputs: bool = True, strict: bool = True) -> ReplayResult:
+    """Replay `bag` (a rosbag2 folder) through the Monitor of `config` (a CellConfig, mapping, TOML path or
+    bundled cell name); write the CSV and the delta bag into `out` (None: write nothing). rate [Hz] overrides
+    cycle.rate (0: cycle on clouds only). A bag that cannot be read to its end raises BagDamaged after the
+    outputs of what was read are written (strict=False: returns the result with `damage` set instead)."""
+    cfg = resolve_config(config)
+    mon = monitor if monitor is not None else Monitor.from_config(cfg)
+    feeder = MessageFeeder(mon, cfg)
+    rate = cfg.cycle.rate if rate is None else float(rate)
+    if not (math.isfinite(rate) and rate >= 0):
+        raise ValueError(f"rate = {rate!r}: expected a number >= 0 [Hz]")
+    if rate == 0 and not cfg.cycle.step_on_cloud:
+        raise ValueError("rate = 0 with cycle.step_on_cloud = false: the monitor would never cycle")
+    period = 1.0 / rate if rate > 0 else math.inf
+    out_dir = None if out is None else Path(out)
+    live = [f"{o.type} {o.topic or f'{o.host}:{o.port}'}" for o in cfg.outputs if o.type not in ("csv", "bag")]
+    messages: Counter = Counter()
+    accepted: Counter = Counter()
+    outputs: List[MonitorOutput] = []
+    stamps, deltas, oks, reasons, computes, cloud_cycles = [], [], [], [], [], []
+    frames = 0
+    damage = lost = None
+    sinks = None
+
+    def cycle(now: float) -> None:
+        o = mon.step(now)
+        sinks.write(o)
+        stamps.append(o.stamp)
+        deltas.append(o.delta)
+        oks.append(o.ok)
+        reasons.append(o.reason)
+        computes.append(o.compute_time)
+        if keep_outputs:
+            outputs.append(o)
+
+    with BagReader(bag, distro=cfg.ros.distro) as reader:
+        counts = reader.counts()
+        unused = {t: n for t, n in counts.items() if t not in feeder.topics}
+        sinks = _Sinks(cfg, out_dir)
+        bar = None
+        try:
+            if progress:
+                from tqdm import tqdm
+
+                total = sum(n for t, n in counts.items() if t in feeder.topics)
+                bar = tqdm(total=total, unit="msg", desc="replay", file=sys.stderr, mininterval=0.5)
+            next_tick = None
+            last_delta = float("nan")
+            try:
+                for m in reader.messages(topics=feeder.topics):
+                    now = m.time_ns * 1e-9
+                    if next_tick is None:
+                        next_tick = now + period
+                    while next_tick <= now:          # the watchdog's cycles between messages
+                        cycle(next_tick)
+                        next_tick += period
+                    messages[m.topic] += 1
+                    kind = feeder.handle(m.topic, m.msg, now)
+                    if kind is not None:
+                        accepted[kind] += 1
+                    if m.topic == cfg.inputs.cloud_topic:
+                        frames += 1
+                        if cfg.cycle.step_on_cloud:
+                            cycle(now)
+                            if kind == "cloud":
+                                cloud_cycles.append(len(stamps) - 1)
+                    if bar is not None:
+                        bar.update(1)
+                        if deltas and deltas[-1] != last_delta:
+                            last_delta = deltas[-1]
+                            bar.set_postfix_str(f"frames {frames} delta {last_delta:.3f} "
+                                                f"rejected {sum(mon.watchdog.rejected.values())}", refresh=False)
+            except BagError as exc:
+                damage, lost = str(exc), exc.lost
+        finally:
+            if bar is not None:
+                bar.close()
+            sinks.close()
+    result = ReplayResult(
+        bag=str(bag), out=None if out_dir is None else str(out_dir),
+        csv_path=None if sinks.csv_path is None else str(sinks.csv_path),
+        bag_path=None if sinks.bag_path is None else str(sinks.bag_path),
+        messages=dict(messages), unused_topics=unused, accepted=dict(accepted), rejected=mon.rejected,
+        stops=mon.stops, frames=frames, cycles=len(stamps), delta=np.array(deltas), stamps=np.array(stamps),
+        ok=np.array(oks, dtype=bool), reasons=reasons, compute_time=np.array(computes),
+        cloud_cycles=np.array(cloud_cycles, dtype=int), outputs=outputs, damage=damage, lost=lost,
+        unused_outputs=live)
+    if damage is not None and strict:
+        raise BagDamaged(damage, result)
+    return result
+
+
+def read_csv(path) -> Dict[str, np.ndarray]:
+    """The replay CSV as columns (numbers as float, ok as bool, text columns as str arrays)."""
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], rows[1:]
+    out: Dict[str, np.ndarray] = {}
+    for j, name in enumerate(header):
+        col = [r[j] for r in body]
+        if name in ("reason", "segment_name", "region"):
+            out[name] = np.array(col, dtype=object)
+        elif name == "ok":
+            out[name] = np.array([c == "1" for c in col], dtype=bool)
+        else:
+            out[name] = np.array([float(c) if c != "" else math.nan for c in col])
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------------------------
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("bag", help="rosbag2 folder (sqlite3 or MCAP)")
+    parser.add_argument("--config", required=True, help="cell configuration TOML (or a bundled cell: baxter, panda)")
+    parser.add_argument("--out", default=None, help="output folder for delta.csv and the delta bag "
+                                                    "(default: <bag>_replay beside the bag)")
+    parser.add_argument("--rate", type=float, default=None, help="monitor cycles per second between messages "
+                                                                 "(default: cycle.rate of the config; 0: on clouds only)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress line")
+
+
+def run_from_args(args) -> int:
+    bag = Path(args.bag)
+    out = Path(args.out) if args.out else bag.parent / f"{bag.name}_replay"
+    try:
+        result = replay(bag, args.config, out, rate=args.rate, progress=not args.no_progress, strict=False)
+    except ValueError as exc:    # config, bag that cannot be opened, existing outputs
+        print(f"cobotsafe replay: {exc}", file=sys.stderr)
+        return 1
+    print(result.summary())
+    if result.damage is not None:
+        print(f"cobotsafe replay: the bag could not be read to its end ({result.lost} messages lost); "
+              f"the outputs cover what was read", file=sys.stderr)
+        return 2
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="cobotsafe replay", description=__doc__.split("\n\n")[0])
+    add_arguments(parser)
+    return run_from_args(parser.parse_args(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
