@@ -17,7 +17,14 @@ pytest.importorskip("zenoh")
 pytest.importorskip("zenoh_ros2_sdk")
 rosbags_typesys = pytest.importorskip("rosbags.typesys")
 
+from cobotsafe.monitor import ros_msgs  # noqa: E402
 from cobotsafe.monitor import zenoh_io as z  # noqa: E402
+
+STORE = ros_msgs.typestore("jazzy")
+
+
+def _cloud(t, points, labels, **kw):
+    return ros_msgs.cloud_msg(STORE, ros_msgs.seconds_to_ns(t), points, labels, **kw)
 
 # RIHS01 hashes seen in key expressions of real rmw_zenoh (Jazzy) systems, e.g.
 # "0/velodyne_points/sensor_msgs::msg::dds_::PointCloud2_/RIHS01_9198cabf..." and
@@ -100,52 +107,6 @@ def test_bad_names_raise():
     assert z.parse_endpoint("tcp/127.0.0.1:7447") == ("127.0.0.1", 7447)
     with pytest.raises(ValueError, match="topic is 'a b'"):
         z.key_expression("a b", "std_msgs/msg/Float64")
-    with pytest.raises(ValueError, match="stamp is nan"):
-        z.time_fields(float("nan"))
-
-
-# ------------------------------------------------------------------ PointCloud2 <-> NumPy
-
-def test_cloud_round_trip_and_time():
-    rng = np.random.default_rng(3)
-    points = rng.normal(size=(1000, 3))
-    labels = rng.integers(0, 29, size=1000)
-    fields = z.cloud_fields(1234.5678901234, points, labels, frame_id="base")
-    p, lab = z.cloud_arrays(fields)
-    np.testing.assert_array_equal(p, points.astype(np.float32).astype(np.float64))
-    np.testing.assert_array_equal(lab, labels)
-    assert abs(z.stamp_seconds(fields["header"]["stamp"]) - 1234.5678901234) < 1e-9
-    assert z.time_fields(-0.25) == {"sec": -1, "nanosec": 750_000_000}
-
-
-def test_cloud_arrays_reads_padded_rows_big_endian_and_uint8_labels():
-    # 2 rows of 3 points, 4 padding bytes per row, big-endian float64 xyz and a uint8 label at offset 24.
-    dtype = np.dtype({"names": ["x", "y", "z", "label"], "formats": [">f8", ">f8", ">f8", "u1"],
-                      "offsets": [0, 8, 16, 24], "itemsize": 32})
-    rec = np.zeros(6, dtype=dtype)
-    rec["x"], rec["y"], rec["z"], rec["label"] = np.arange(6), 10 + np.arange(6), -np.arange(6), [1, 2, 3, 4, 5, 6]
-    rows = rec.view(np.uint8).reshape(2, 96)
-    data = np.concatenate([rows, np.full((2, 4), 255, np.uint8)], axis=1).ravel()
-    cloud = {"height": 2, "width": 3, "point_step": 32, "row_step": 100, "is_bigendian": True, "data": data,
-             "fields": [{"name": n, "offset": o, "datatype": d, "count": 1}
-                        for n, o, d in (("x", 0, 8), ("y", 8, 8), ("z", 16, 8), ("label", 24, 2))]}
-    p, lab = z.cloud_arrays(cloud)
-    np.testing.assert_array_equal(p[:, 0], np.arange(6))
-    np.testing.assert_array_equal(p[:, 2], -np.arange(6))
-    np.testing.assert_array_equal(lab, [1, 2, 3, 4, 5, 6])
-
-
-def test_cloud_arrays_rejects_layouts_it_cannot_read():
-    good = z.cloud_fields(0.0, np.zeros((4, 3)), np.zeros(4, int))
-    no_label = dict(good, fields=[f for f in good["fields"] if f["name"] != "label"])
-    with pytest.raises(ValueError, match="field 'label' is missing"):
-        z.cloud_arrays(no_label)
-    int_x = dict(good, fields=[dict(f, datatype=5) if f["name"] == "x" else f for f in good["fields"]])
-    with pytest.raises(ValueError, match="field 'x' has datatype 5"):
-        z.cloud_arrays(int_x)
-    short = dict(good, data=good["data"][:-1])
-    with pytest.raises(ValueError, match="63 data bytes"):
-        z.cloud_arrays(short)
 
 
 # ------------------------------------------------------------------ router and nodes
@@ -194,9 +155,11 @@ def test_unusable_messages_are_counted_not_dropped_silently():
         node.subscribe_cloud("/cloud", lambda *a: clouds.append(a))
         pub = node.publisher("/cloud", "sensor_msgs/msg/PointCloud2")
         time.sleep(0.3)
-        good = z.cloud_fields(1.0, np.ones((5, 3)), np.arange(5))
-        pub.publish(**good)
-        pub.publish(**dict(good, fields=good["fields"][:3]))  # no label channel
+        good = _cloud(1.0, np.ones((5, 3)), np.arange(5))
+        pub.publish_message(good)
+        no_label = z._plain(good)
+        no_label["fields"] = no_label["fields"][:3]
+        pub.publish(**no_label)
         # Bytes that are not a PointCloud2 on the cloud's key expression (a broken publisher).
         conf = zenoh.Config()
         conf.insert_json5("mode", '"client"')
@@ -208,8 +171,19 @@ def test_unusable_messages_are_counted_not_dropped_silently():
                 time.sleep(0.01)
         assert len(clouds) == 1 and clouds[0][0] == 1.0 and clouds[0][1].shape == (5, 3)
         rejected = node.rejected
-        assert rejected[("/cloud", "undecodable CDR payload")] == 1
-        assert rejected[("/cloud", "PointCloud2 field 'label' is missing: the cloud has ['x', 'y', 'z']")] == 1
+        assert rejected == {("/cloud", "undecodable"): 1, ("/cloud", "fields"): 1}
+        assert "no field 'label'" in node.last_error[("/cloud", "fields")]
+
+
+def test_congestion_control_follows_rmw_zenoh():
+    with z.Router(z.free_port()) as router, z.RosNode(router.endpoint, mode="client") as node:
+        assert node.publisher("/a", "std_msgs/msg/Float64").congestion_control == "drop"
+        assert node.publisher("/b", "std_msgs/msg/Float64", history="keep_all").congestion_control == "block"
+        assert node.publisher("/c", "std_msgs/msg/Float64", history="keep_all",
+                              reliability="best_effort").congestion_control == "drop"
+        assert node.publisher("/d", "std_msgs/msg/Float64", durability="transient_local").congestion_control == "drop"
+        with pytest.raises(ValueError, match="history is 'all'"):
+            node.publisher("/e", "std_msgs/msg/Float64", history="all")
 
 
 def test_graph_shows_transient_local_publisher():
@@ -230,18 +204,21 @@ def test_graph_shows_transient_local_publisher():
 
 def _publish_stream(endpoint: str, count: int, rate: float, points: int, ready, go) -> None:
     """Child process: publish `count` clouds of `points` points at `rate` Hz, stamped with the send time."""
+    from cobotsafe.monitor import ros_msgs as rm
     from cobotsafe.monitor import zenoh_io as zc
 
+    store = rm.typestore("jazzy")
     rng = np.random.default_rng(0)
     pts, lab = rng.normal(size=(points, 3)), rng.integers(0, 10, points)
     with zc.RosNode(endpoint, mode="client", node_name="camera") as node:
-        pub = node.publisher("/cloud", "sensor_msgs/msg/PointCloud2")
+        # keep_all: congestion control BLOCK, as rmw_zenoh maps it, so that no sample is dropped
+        pub = node.publisher("/cloud", "sensor_msgs/msg/PointCloud2", history="keep_all")
         ready.set()
         go.wait(30)
         start = time.perf_counter()
         for i in range(count):
             lab[0] = i  # the sequence number rides in the first label
-            pub.publish(**zc.cloud_fields(time.time(), pts, lab))
+            pub.publish_message(rm.cloud_msg(store, time.time_ns(), pts, lab))
             delay = start + (i + 1) / rate - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
@@ -253,8 +230,8 @@ def test_loopback_between_processes_counts_every_message(capsys):
     ctx = multiprocessing.get_context("spawn")
     with z.RouterProcess() as router, z.RosNode(router.endpoint, mode="client") as node:
         got = []
-        node.subscribe_cloud("/cloud", lambda stamp, p, lab, frame: got.append((time.time() - stamp, int(lab[0]),
-                                                                                 p.shape)))
+        node.subscribe_cloud("/cloud", lambda stamp, p, lab, frame, received: got.append(
+            (received - stamp, int(lab[0]), p.shape)))
         ready, go = ctx.Event(), ctx.Event()
         proc = ctx.Process(target=_publish_stream, args=(router.endpoint, count, rate, points, ready, go))
         proc.start()
@@ -268,7 +245,7 @@ def test_loopback_between_processes_counts_every_message(capsys):
         finally:
             proc.join(30)
         assert proc.exitcode == 0
-        assert sorted(seq for _, seq, _ in got) == list(range(count)), "messages lost or duplicated"
+        assert sorted(seq for _, seq, _ in got) == list(range(count)), f"lost or duplicated; rejected {node.last_error}"
         assert all(shape == (points, 3) for _, _, shape in got)
         assert node.rejected == {}
         lat = np.array([lat for lat, _, _ in got]) * 1e3

@@ -13,9 +13,12 @@ override           a configured topic (CNR: ``/speed_ovr``)    std_msgs/msg/Int1
 ur_rtde            the controller's RTDE port 30004            ``setSpeedSlider(δ)``
 =================  ==========================================  ==========================================
 
-The joint_trajectory_controller's subscription is transient_local, so a late subscriber expects the
-last value from the publisher's history; the SDK's publisher keeps none, so every output is
-republished every cycle (a late controller has the value within one cycle period).
+The joint_trajectory_controller's subscription is transient_local: a controller that starts late
+asks the publishers for their last sample. The speed-scaling (and Float64) publishers are
+transient_local with a history of one sample (a zenoh-ext AdvancedPublisher cache, as rmw_zenoh
+declares them), and every output is republished every cycle anyway: the controller keeps the last
+factor it received, so a fresh one must arrive every cycle, and a lost sample (keep_last publishers
+drop under congestion, as rmw_zenoh's do) is replaced one cycle later.
 
 The 0-100 override is ``floor(100 δ)`` (with a 1e-9 percent-point floating-point allowance), never rounded up: the override a controller applies is then
 never above the monitor's δ (δ = 0.999 gives 99, not 100). CNR's ssm_safety assigns ``100 * ovr``

@@ -12,9 +12,9 @@ of it. What it offers:
   Jazzy's RIHS01 hash of the shipped definition (``distro="jazzy"``) or Humble's constant
   ``TypeHashNotSupported`` (``distro="humble"``; rmw_zenoh on Humble has no type hashes,
   ros2/rmw_zenoh#388).
-- Decoded inputs: :meth:`RosNode.subscribe_cloud` (PointCloud2 -> points (N,3) [m], labels (N,)),
-  :meth:`RosNode.subscribe_joint_state` (JointState -> names, position [rad], velocity [rad/s]),
-  :meth:`RosNode.subscribe` (any shipped type -> a dict of its fields).
+- Decoded inputs: :meth:`RosNode.subscribe_cloud` (PointCloud2 -> points (N,3) [m], labels (N,), through
+  cobotsafe.monitor.ros_msgs), :meth:`RosNode.subscribe_joint_state` (JointState -> names, position [rad],
+  velocity [rad/s]), :meth:`RosNode.subscribe` (any shipped type -> a dict of its fields).
 
 The SDK fetches message definitions from GitHub when it is not given them; every definition here
 comes from the shipped ``msgs/`` tree, so nothing is fetched at run time. The SDK computes no hash
@@ -22,7 +22,8 @@ here either: we pass the hash (computed by the SDK's RIHS01 function over the sh
 and their dependencies, which the SDK would otherwise look up on the network).
 
 Received messages that cannot be used are counted, never dropped silently: ``RosNode.rejected``
-maps ``(topic, reason)`` to a count (undecodable CDR, a callback's ValueError, ...).
+maps ``(topic, reason)`` to a count ('undecodable' CDR, a layout the decoder refuses, a callback's
+ValueError, ...) and ``RosNode.last_error`` keeps the latest message of each.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ MSGS_DIR = Path(__file__).resolve().parent / "msgs"
 DISTROS = ("jazzy", "humble")
 HUMBLE_TYPE_HASH = "TypeHashNotSupported"  # rmw_zenoh on Humble (no type hashes there)
 MODES = ("peer", "client")
+HEARTBEAT_PERIOD = 1.0  # [s] sample-miss heartbeat of reliable transient_local publishers (sporadic)
 
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
                "uint32", "int64", "uint64", "string", "wstring"}
@@ -289,102 +291,6 @@ def _plain(value):
     return value
 
 
-def stamp_seconds(stamp: Mapping[str, int]) -> float:
-    """builtin_interfaces/Time -> seconds [s]."""
-    return float(stamp["sec"]) + 1e-9 * float(stamp["nanosec"])
-
-
-def time_fields(seconds: float) -> Dict[str, int]:
-    """Seconds [s] -> builtin_interfaces/Time fields (floor to the nanosecond, nanosec in [0, 1e9))."""
-    if not np.isfinite(seconds):
-        raise ValueError(f"stamp is {seconds}: expected a finite time [s]")
-    ns = int(round(seconds * 1e9))
-    sec, nanosec = divmod(ns, 1_000_000_000)
-    if not -2**31 <= sec < 2**31:
-        raise ValueError(f"stamp is {seconds} s: outside builtin_interfaces/Time's int32 seconds")
-    return {"sec": sec, "nanosec": nanosec}
-
-
-_POINTFIELD_DTYPES = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
-
-
-def cloud_arrays(cloud: Mapping[str, Any], *, label_field: str = "label") -> Tuple[np.ndarray, np.ndarray]:
-    """PointCloud2 fields (as :class:`Received` gives them) -> points (N,3) float64 [m], labels (N,) int64.
-
-    One ``frombuffer`` with a structured dtype built from the message's PointField list (names,
-    offsets, datatypes, point_step, byte order). ValueError naming the field if the layout is not
-    one we can read: missing x/y/z/label, a non-float coordinate, a non-integer label, counts != 1,
-    or a data length that disagrees with height * row_step.
-    """
-    height, width = int(cloud["height"]), int(cloud["width"])
-    point_step, row_step = int(cloud["point_step"]), int(cloud["row_step"])
-    data = np.asarray(cloud["data"], dtype=np.uint8)
-    order = ">" if cloud["is_bigendian"] else "<"
-    by_name = {f["name"]: f for f in cloud["fields"]}
-    for name in ("x", "y", "z", label_field):
-        if name not in by_name:
-            raise ValueError(f"PointCloud2 field {name!r} is missing: the cloud has {sorted(by_name)}")
-    names, formats, offsets = [], [], []
-    for name in ("x", "y", "z", label_field):
-        f = by_name[name]
-        code = _POINTFIELD_DTYPES.get(int(f["datatype"]))
-        if code is None or int(f["count"]) != 1:
-            raise ValueError(f"PointCloud2 field {name!r} has datatype {f['datatype']} and count {f['count']}: "
-                             f"expected a PointField datatype in 1..8 and count 1")
-        if name != label_field and code[0] != "f":
-            raise ValueError(f"PointCloud2 field {name!r} has datatype {f['datatype']}: expected FLOAT32 (7) or "
-                             f"FLOAT64 (8) [m]")
-        if name == label_field and code[0] == "f":
-            raise ValueError(f"PointCloud2 field {name!r} has datatype {f['datatype']}: expected an integer "
-                             f"region code (datatype 1..6)")
-        names.append(name)
-        formats.append(order + code)
-        offsets.append(int(f["offset"]))
-    dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
-    if point_step < dtype.itemsize or row_step < width * point_step or data.size != height * row_step:
-        raise ValueError(f"PointCloud2 layout: {data.size} data bytes, height {height}, width {width}, point_step "
-                         f"{point_step}, row_step {row_step}: expected height * row_step bytes with row_step >= "
-                         f"width * point_step >= the fields' extent {dtype.itemsize}")
-    if row_step == width * point_step:
-        rec = np.frombuffer(data, dtype=dtype, count=height * width)
-    else:  # padded rows: read each row's width points
-        rows = data.reshape(height, row_step)[:, :width * point_step]
-        rec = np.frombuffer(np.ascontiguousarray(rows), dtype=dtype, count=height * width)
-    points = np.empty((rec.size, 3), dtype=np.float64)
-    points[:, 0], points[:, 1], points[:, 2] = rec["x"], rec["y"], rec["z"]
-    return points, rec[label_field].astype(np.int64)
-
-
-def cloud_fields(stamp: float, points: np.ndarray, labels: np.ndarray, *, frame_id: str = "world",
-                 label_field: str = "label") -> Dict[str, Any]:
-    """points (N,3) [m] and labels (N,) -> PointCloud2 fields: x, y, z FLOAT32 and an INT32 label, 16 bytes a point."""
-    points = np.asarray(points)
-    labels = np.asarray(labels)
-    if points.ndim != 2 or points.shape[1] != 3:
-        raise ValueError(f"points have shape {points.shape}: expected (N, 3) [m]")
-    if labels.shape != (points.shape[0],):
-        raise ValueError(f"labels have shape {labels.shape}: expected ({points.shape[0]},) (one per point)")
-    rec = np.empty(points.shape[0], dtype=np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), (label_field, "<i4")]))
-    rec["x"], rec["y"], rec["z"] = points[:, 0], points[:, 1], points[:, 2]
-    rec[label_field] = labels
-    n = int(points.shape[0])
-    return {
-        "header": {"stamp": time_fields(stamp), "frame_id": frame_id},
-        "height": 1, "width": n,
-        "fields": [{"name": name, "offset": 4 * i, "datatype": 7 if i < 3 else 5, "count": 1}
-                   for i, name in enumerate(("x", "y", "z", label_field))],
-        "is_bigendian": False, "point_step": 16, "row_step": 16 * n,
-        "data": rec.view(np.uint8), "is_dense": bool(np.isfinite(points).all()),
-    }
-
-
-def joint_state_fields(stamp: float, names: Sequence[str], position, velocity, effort=()) -> Dict[str, Any]:
-    """A JointState's fields: names, position [rad|m], velocity [rad/s|m/s], effort [N*m|N]."""
-    return {"header": {"stamp": time_fields(stamp), "frame_id": ""}, "name": [str(n) for n in names],
-            "position": np.asarray(position, dtype=np.float64), "velocity": np.asarray(velocity, dtype=np.float64),
-            "effort": np.asarray(effort, dtype=np.float64)}
-
-
 # --------------------------------------------------------------------------- the node
 
 
@@ -400,7 +306,7 @@ class _SdkErrorCounter(logging.Handler):
     def emit(self, record: logging.LogRecord) -> None:
         m = self._PATTERN.search(record.getMessage())
         if m is not None:
-            self._node._reject(m.group(1), "undecodable CDR payload")
+            self._node._reject(m.group(1), "undecodable", record.getMessage())
 
 
 @dataclass(frozen=True)
@@ -429,6 +335,37 @@ class Endpoint:
         return "transient_local" if len(fields) > 1 and fields[1] == "1" else "volatile"
 
 
+def _sdk_subscriber_class():
+    """The SDK's subscriber with its late-joiner discovery fixed for namespaced topics.
+
+    For a transient_local subscription the SDK looks for the topic's publishers through their liveliness
+    tokens, then queries their caches. zenoh-ros2-sdk 0.1.8 writes the topic into that liveliness pattern
+    with only its first '/' mangled ('%jtc/speed_scaling_input' instead of rmw_zenoh's
+    '%jtc%speed_scaling_input'), so it finds no publisher of a namespaced topic; this subclass builds the
+    pattern with every '/' mangled, as the tokens are written.
+    """
+    global _FixedSubscriber
+    if _FixedSubscriber is None:
+        from zenoh_ros2_sdk import ROS2Subscriber
+        from zenoh_ros2_sdk.utils import mangle_name
+
+        class FixedSubscriber(ROS2Subscriber):
+            def _discover_publishers(self):
+                pattern = (f"@ros2_lv/{self.domain_id}/*/*/*/MP/*/*/*/{mangle_name(self.topic)}/"
+                           f"{self.dds_type_name}/{self.type_hash}/*")
+                found = set()
+                for reply in self.session_mgr.liveliness.get(pattern, timeout=2.0):
+                    if reply.ok is not None:
+                        found.add(str(reply.ok.key_expr).split("/")[2])  # the publisher's Zenoh id
+                return list(found)
+
+        _FixedSubscriber = FixedSubscriber
+    return _FixedSubscriber
+
+
+_FixedSubscriber = None
+
+
 class Publisher:
     """A ROS 2 publisher of one shipped type on one topic (see :meth:`RosNode.publisher`)."""
 
@@ -445,6 +382,15 @@ class Publisher:
         values = self._node._build_fields(self.type_name, fields)
         self._pub.publish(**values)
         self.published += 1
+
+    @property
+    def congestion_control(self) -> str:
+        """'block' or 'drop': what a congested link does with this publisher's samples."""
+        return "block" if self._pub.pub.congestion_control == zenoh.CongestionControl.BLOCK else "drop"
+
+    def publish_message(self, message: Any) -> None:
+        """Publish a message object of this type (e.g. one built by cobotsafe.monitor.ros_msgs)."""
+        self.publish(**_plain(message))
 
     def close(self) -> None:
         self._pub.close()
@@ -477,6 +423,7 @@ class RosNode:
         self._definitions = message_definitions()
         self._hashes: Dict[str, str] = {}
         self._rejected: Counter = Counter()
+        self.last_error: Dict[Tuple[str, str], str] = {}
         self._lock = threading.Lock()
         self._entities: List[Any] = []
         with RosNode._open_lock:
@@ -532,25 +479,29 @@ class RosNode:
             raise ValueError(f"message type is {type_name!r}: expected one of the shipped types "
                              f"{sorted(self._definitions)}")
 
-    def _qos(self, durability: str, reliability: str, depth: int):
-        from zenoh_ros2_sdk.qos import QosDurability, QosProfile, QosReliability
+    def _qos(self, durability: str, reliability: str, history: str, depth: int):
+        from zenoh_ros2_sdk.qos import QosDurability, QosHistoryKind, QosProfile, QosReliability
 
         if durability not in ("volatile", "transient_local"):
             raise ValueError(f"durability is {durability!r}: expected 'volatile' or 'transient_local'")
         if reliability not in ("reliable", "best_effort"):
             raise ValueError(f"reliability is {reliability!r}: expected 'reliable' or 'best_effort'")
+        if history not in ("keep_last", "keep_all"):
+            raise ValueError(f"history is {history!r}: expected 'keep_last' or 'keep_all'")
         if not isinstance(depth, int) or depth < 1:
             raise ValueError(f"history depth is {depth!r}: expected an integer >= 1")
         return QosProfile(
             reliability=QosReliability.RELIABLE if reliability == "reliable" else QosReliability.BEST_EFFORT,
             durability=QosDurability.TRANSIENT_LOCAL if durability == "transient_local" else QosDurability.VOLATILE,
+            history_kind=QosHistoryKind.KEEP_ALL if history == "keep_all" else QosHistoryKind.KEEP_LAST,
             history_depth=depth)
 
     # -- rejected inputs
 
-    def _reject(self, topic: str, reason: str) -> None:
+    def _reject(self, topic: str, reason: str, detail: str = "") -> None:
         with self._lock:
             self._rejected[(topic, reason)] += 1
+            self.last_error[(topic, reason)] = detail or reason
 
     @property
     def rejected(self) -> Dict[Tuple[str, str], int]:
@@ -561,14 +512,45 @@ class RosNode:
     # -- publishers
 
     def publisher(self, topic: str, type_name: str, *, durability: str = "volatile",
-                  reliability: str = "reliable", depth: int = 1) -> Publisher:
+                  reliability: str = "reliable", history: str = "keep_last", depth: int = 1) -> Publisher:
+        """A publisher of a shipped type on ``topic``; QoS as rmw_zenoh maps it.
+
+        Zenoh congestion control as rmw_zenoh sets it: BLOCK for reliable keep_all publishers (no sample
+        is dropped; a slow link slows the publisher down), DROP otherwise (a congested link drops the
+        oldest samples, like a keep_last queue). Samples are sent at once (express, no batching).
+        """
         topic = _topic(topic)
         self._check_type(type_name)
         from zenoh_ros2_sdk import ROS2Publisher
 
-        pub = ROS2Publisher(topic, type_name, msg_definition=self._definitions[type_name], node_name=self.node_name, domain_id=self.domain_id, router_ip=self.router_ip,
-                            router_port=self.router_port, type_hash=self.type_hash(type_name),
-                            qos=self._qos(durability, reliability, depth))
+        pub = ROS2Publisher(topic, type_name, msg_definition=self._definitions[type_name], node_name=self.node_name,
+                            domain_id=self.domain_id, router_ip=self.router_ip, router_port=self.router_port,
+                            type_hash=self.type_hash(type_name),
+                            qos=self._qos(durability, reliability, history, depth))
+        # zenoh-ros2-sdk 0.1.8 looks for zenoh.qos.CongestionControl, which zenoh-python 1.x does not have,
+        # so every SDK publisher gets zenoh's default (DROP) whatever its QoS: declare the data publisher
+        # again on the same key expression with rmw_zenoh's mapping (the liveliness tokens stay the SDK's).
+        # As rmw_zenoh does, a transient_local publisher is a zenoh-ext AdvancedPublisher with a cache of
+        # `depth` samples and publisher detection (late transient_local subscriptions query the cache),
+        # plus sample-miss heartbeats when it is reliable.
+        block = reliability == "reliable" and history == "keep_all"
+        options = dict(
+            congestion_control=zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP,
+            reliability=zenoh.Reliability.RELIABLE if reliability == "reliable" else zenoh.Reliability.BEST_EFFORT,
+            express=True)
+        pub.pub.undeclare()
+        if durability == "transient_local":
+            from zenoh import ext as zenoh_ext
+
+            if reliability == "reliable":
+                options["sample_miss_detection"] = zenoh_ext.MissDetectionConfig(
+                    sporadic_heartbeat=HEARTBEAT_PERIOD)
+            pub.pub = zenoh_ext.declare_advanced_publisher(
+                self._session.session, pub.keyexpr, cache=zenoh_ext.CacheConfig(depth), publisher_detection=True,
+                **options)
+        else:
+            pub.pub = self._session.session.declare_publisher(pub.keyexpr, **options)
+        pub._put_extra_kwargs = {}
         wrapped = Publisher(self, topic, type_name, pub)
         self._entities.append(wrapped)
         return wrapped
@@ -607,56 +589,63 @@ class RosNode:
 
     # -- subscriptions
 
-    def subscribe(self, topic: str, type_name: str, callback: Callable[[Received], None]) -> None:
+    def subscribe(self, topic: str, type_name: str, callback: Callable[[Received], None], *,
+                  durability: str = "volatile") -> None:
         """Call ``callback(Received)`` for every message on ``topic`` (from a Zenoh thread).
 
-        A ValueError raised by the callback counts the message as rejected with the error's text;
-        any other exception is counted too (as 'callback error: <type>') and never reaches Zenoh.
+        A ValueError raised by the callback counts the message as rejected (reason: the error's
+        ``reason`` attribute if it has one, else its text); any other exception is counted too (as
+        'callback error') and never reaches Zenoh. :attr:`last_error` keeps the latest text per key.
         """
+        self._subscribe_message(topic, type_name,
+                                lambda msg: callback(Received(topic, type_name, _plain(msg), time.time())),
+                                durability=durability)
+
+    def _subscribe_message(self, topic: str, type_name: str, on_message: Callable[[Any], None], *,
+                           durability: str = "volatile") -> None:
         topic = _topic(topic)
         self._check_type(type_name)
-
-        def on_message(msg) -> None:
+        def guarded(msg) -> None:
             try:
-                callback(Received(topic, type_name, _plain(msg), time.time()))
+                on_message(msg)
             except ValueError as exc:
-                self._reject(topic, str(exc))
+                self._reject(topic, getattr(exc, "reason", None) or str(exc), str(exc))
             except Exception as exc:  # a bug in a callback must not kill the input thread silently
-                self._reject(topic, f"callback error: {type(exc).__name__}: {exc}")
+                self._reject(topic, "callback error", f"{type(exc).__name__}: {exc}")
 
-        self._subscribe_raw(topic, type_name, on_message)
-
-    def _subscribe_raw(self, topic: str, type_name: str, on_message: Callable[[Any], None]) -> None:
-        from zenoh_ros2_sdk import ROS2Subscriber
-
-        sub = ROS2Subscriber(topic, type_name, on_message, msg_definition=self._definitions[type_name],
+        # transient_local: the SDK queries the publishers' caches for their history when it subscribes
+        sub = _sdk_subscriber_class()(topic, type_name, guarded, msg_definition=self._definitions[type_name],
                              node_name=self.node_name, domain_id=self.domain_id, router_ip=self.router_ip,
-                             router_port=self.router_port, type_hash=self.type_hash(type_name))
+                             router_port=self.router_port, type_hash=self.type_hash(type_name),
+                             qos=self._qos(durability, "reliable", "keep_last", 10))
         self._entities.append(sub)
 
     def subscribe_cloud(self, topic: str, callback: Callable[..., None], *, label_field: str = "label") -> None:
-        """PointCloud2 on ``topic`` -> ``callback(stamp [s], points (N,3) float64 [m], labels (N,) int64, frame_id)``.
+        """PointCloud2 on ``topic`` -> ``callback(stamp [s], points (N,3) [m], labels (N,), frame_id, receive_time [s])``.
 
-        The cloud must have float x, y, z channels and an integer ``label_field`` channel; anything else
-        counts as rejected (with the reason) and does not reach the callback.
+        points and labels are views into the received message (cobotsafe.monitor.ros_msgs.cloud_arrays:
+        one frombuffer with the dtype the message's fields describe). A cloud without float x, y, z or
+        the label field is counted as rejected (reason 'fields', 'size') and does not reach the callback.
         """
-        def on_cloud(received: Received) -> None:
-            f = received.fields
-            points, labels = cloud_arrays(f, label_field=label_field)
-            callback(stamp_seconds(f["header"]["stamp"]), points, labels, f["header"]["frame_id"])
+        from . import ros_msgs
 
-        self.subscribe(topic, "sensor_msgs/msg/PointCloud2", on_cloud)
+        def on_cloud(msg) -> None:
+            received = time.time()
+            points, labels = ros_msgs.cloud_arrays(msg, label_field)
+            callback(ros_msgs.stamp_seconds(msg.header), points, labels, msg.header.frame_id, received)
+
+        self._subscribe_message(topic, "sensor_msgs/msg/PointCloud2", on_cloud)
 
     def subscribe_joint_state(self, topic: str, callback: Callable[..., None]) -> None:
-        """JointState on ``topic`` -> ``callback(stamp [s], names, position [rad|m], velocity [rad/s|m/s])``."""
+        """JointState on ``topic`` -> ``callback(stamp [s], names, position [rad|m], velocity [rad/s|m/s], receive_time [s])``."""
+        from . import ros_msgs
 
-        def on_joint_state(received: Received) -> None:
-            f = received.fields
-            position = np.asarray(f["position"], dtype=np.float64)
-            velocity = np.asarray(f["velocity"], dtype=np.float64)
-            callback(stamp_seconds(f["header"]["stamp"]), list(f["name"]), position, velocity)
+        def on_joint_state(msg) -> None:
+            received = time.time()
+            callback(ros_msgs.stamp_seconds(msg.header), tuple(msg.name), np.asarray(msg.position, dtype=np.float64),
+                     np.asarray(msg.velocity, dtype=np.float64), received)
 
-        self.subscribe(topic, "sensor_msgs/msg/JointState", on_joint_state)
+        self._subscribe_message(topic, "sensor_msgs/msg/JointState", on_joint_state)
 
     # -- the ROS graph (what `ros2 topic info -v` shows under rmw_zenoh)
 
