@@ -68,7 +68,8 @@ def test_watchdog_stop_reaches_the_slider_as_zero(endpoint):
     from cobotsafe.monitor import Monitor, load_config
     from cobotsafe.monitor.outputs import URSpeedSliderOutput
 
-    cfg = load_config({"robot": {"profile": "panda"}, "watchdog": {"max_joint_age": 0.05, "max_cloud_age": 0.1}})
+    cfg = load_config({"robot": {"profile": "panda"}, "cycle": {"rate": 100.0},
+                       "watchdog": {"max_joint_age": 0.05, "max_cloud_age": 0.1, "ramp_time": 0.0}})
     robot = cfg.load_robot()
     mon = Monitor(robot, cfg)
     q = 0.5 * (robot.lower + robot.upper)
