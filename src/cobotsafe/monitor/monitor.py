@@ -265,7 +265,8 @@ class Monitor:
         self._reserve(n)
         P = self._points[:n]
         np.copyto(P, pts, casting="unsafe")          # float32 -> float64 once, into the preallocated buffer
-        total = float(np.add.reduce(P, axis=None)) if n else 0.0
+        with np.errstate(invalid="ignore", over="ignore"):
+            total = float(np.add.reduce(P, axis=None)) if n else 0.0
         if not math.isfinite(total):                 # NaN/inf somewhere (or an overflowing sum: check exactly)
             finite = np.isfinite(P).all(axis=1)
             if not finite.all():

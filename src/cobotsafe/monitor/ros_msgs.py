@@ -45,6 +45,18 @@ class MessageError(ValueError):
         self.reason = reason
 
 
+def _shipped_msg(msgtype: str, fallback: str) -> str:
+    """The .msg text shipped in cobotsafe/monitor/msgs/<pkg>/msg/<Name>.msg (the live adapters' copy), else
+    `fallback` (the same fields: the type hash depends on the fields only, not on comments)."""
+    from importlib import resources
+
+    path = resources.files("cobotsafe.monitor").joinpath(f"msgs/{msgtype}.msg")
+    try:
+        return path.read_text(encoding="utf-8")
+    except (FileNotFoundError, OSError):
+        return fallback
+
+
 @lru_cache(maxsize=None)
 def typestore(distro: str = "jazzy"):
     """rosbags' typestore for the ROS 2 distribution ("jazzy" or "humble"), control_msgs/SpeedScalingFactor added."""
@@ -54,7 +66,7 @@ def typestore(distro: str = "jazzy"):
     if distro not in stores:
         raise ValueError(f"distro = {distro!r}: expected one of {', '.join(map(repr, stores))}")
     store = get_typestore(stores[distro])
-    store.register(get_types_from_msg(SPEED_SCALING_FACTOR_MSG, SPEED_SCALING_FACTOR))
+    store.register(get_types_from_msg(_shipped_msg(SPEED_SCALING_FACTOR, SPEED_SCALING_FACTOR_MSG), SPEED_SCALING_FACTOR))
     return store
 
 
