@@ -91,26 +91,33 @@ class ViewFrame:
     @staticmethod
     def from_output(output, *, q, points, labels, segments_a, segments_b, radius,
                     regions: Optional[Sequence[str]] = None, nq: int, segments: int) -> "ViewFrame":
-        """A frame from a cobotsafe.monitor.MonitorOutput (delta, ok, reason, stamp, segment, point, s,
-        distance, optional point_delta) and the inputs it was computed from.
+        """A frame from a cobotsafe.monitor.MonitorOutput and the inputs it was computed from.
 
-        A not-ok output (watchdog stop) is shown with delta 0, its reason and no limiting pair."""
-        for field in ("delta", "ok", "stamp"):
+        Shown: the emitted delta (0 when the watchdog stopped the robot: the reason is the status), the
+        limiting pair when there is one (segment >= 0), its distance to the capsule itself
+        (`surface_distance`; `distance` is to the capsule inflated by the latency allowance), and the
+        per-point delta when the monitor computed it.
+        """
+        for field in ("delta", "ok", "stamp", "segment"):
             if not hasattr(output, field):
                 raise ValueError(f"output is a {type(output).__name__} without '{field}': expected a "
                                  f"cobotsafe.monitor.MonitorOutput")
         ok = bool(output.ok)
         limiting = None
-        segment = getattr(output, "segment", -1)
-        if ok and segment is not None and int(segment) >= 0:
-            limiting = dict(segment=int(segment), point=int(output.point), s=float(output.s),
-                            distance=float(output.distance))
-        point_delta = getattr(output, "point_delta", None)
-        status = "" if ok else (str(getattr(output, "reason", "")) or "not ok")
+        surface = getattr(output, "surface_distance", None)
+        if surface is None or not math.isfinite(float(surface)):
+            surface = getattr(output, "distance", math.nan)
+        if int(output.segment) >= 0:
+            limiting = dict(segment=int(output.segment), point=int(output.point), s=float(output.s),
+                            distance=float(surface))
+        if ok:
+            status = ""
+        else:
+            status = str(getattr(output, "detail", "") or getattr(output, "reason", "") or "not ok")
         return ViewFrame.build(q=q, segments_a=segments_a, segments_b=segments_b, radius=radius, points=points,
-                               labels=labels, regions=regions, point_delta=point_delta if ok else None,
-                               delta=float(output.delta) if ok else 0.0, limiting=limiting,
-                               t=float(output.stamp), status=status, nq=nq, segments=segments)
+                               labels=labels, regions=regions, point_delta=getattr(output, "point_delta", None),
+                               delta=float(output.delta), limiting=limiting, t=float(output.stamp), status=status,
+                               nq=nq, segments=segments)
 
 
 # ---------------------------------------------------------------------------------------------

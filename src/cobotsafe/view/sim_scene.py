@@ -35,7 +35,7 @@ def region_codes(names: np.ndarray, regions=None) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     unique, inverse = np.unique(np.asarray(names, dtype=object).astype(str), return_inverse=True)
     code = np.empty(len(unique), dtype=np.int64)
-    for j, name in enumerate(unique):
+    for j, name in enumerate(unique.tolist()):
         if name not in regions:
             raise ValueError(f"region name {name!r}: expected one of {', '.join(regions)}")
         code[j] = regions.index(name)

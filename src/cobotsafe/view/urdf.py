@@ -11,6 +11,7 @@ error naming the file, never a silently missing link.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import List, Optional, Sequence
 
@@ -77,9 +78,12 @@ class RobotMeshes:
                              f"{', '.join(dirs) or 'no package folder'}: {'; '.join(missing[:5])}"
                              + (" ..." if len(missing) > 5 else ""))
         visual = kind == "visual"
-        self.urdf = yourdfpy.URDF.load(str(path), build_scene_graph=visual, load_meshes=visual,
-                                       build_collision_scene_graph=not visual, load_collision_meshes=not visual,
-                                       filename_handler=resolve)
+        with warnings.catch_warnings():
+            # yourdfpy 0.0.60 calls trimesh's deprecated Scene.dump(concatenate=True) once per mesh
+            warnings.filterwarnings("ignore", category=DeprecationWarning, module="yourdfpy")
+            self.urdf = yourdfpy.URDF.load(str(path), build_scene_graph=visual, load_meshes=visual,
+                                           build_collision_scene_graph=not visual, load_collision_meshes=not visual,
+                                           filename_handler=resolve)
         self.path = path
         self.joint_names: List[str] = list(self.urdf.actuated_joint_names)
         names = list(robot.joint_names)

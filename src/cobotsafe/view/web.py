@@ -83,6 +83,7 @@ class WebView:
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
             raise ValueError(f"port = {port!r}: expected an integer in [0, 65535] (0: a free port)")
         self.robot = robot
+        self.regions: Optional[Tuple[str, ...]] = None   # default region names of show_output (None: the 12)
         self._nq, self._L = int(robot.nq), len(robot)
         self._region_overrides = dict(region_colors or {})
         self._history = float(history)
@@ -150,7 +151,7 @@ class WebView:
             self._plot = gui.add_uplot(
                 data=(np.zeros(0), np.zeros(0), np.zeros(0)),
                 series=(uplot.Series(label="t [s]"),
-                        uplot.Series(label="δ", stroke="#1b7837", width=2, scale="delta"),
+                        uplot.Series(label="δ", stroke="#d95f02", width=2, scale="delta"),
                         uplot.Series(label="distance [m]", stroke="#2166ac", width=1.5, scale="m")),
                 scales={"x": uplot.Scale(time=False), "delta": uplot.Scale(auto=False, range=(0.0, 1.05)),
                         "m": uplot.Scale(auto=True)},
@@ -195,6 +196,18 @@ class WebView:
         @self._point_size.on_update
         def _(_event) -> None:
             self._cloud.point_size = float(self._point_size.value)
+
+    @classmethod
+    def for_monitor(cls, monitor, **kwargs) -> "WebView":
+        """A view of a cobotsafe.monitor.Monitor's robot, on the cell's [view] host and port, whose show_output
+        reads labels as codes into the cell's region names (inputs.regions)."""
+        cfg = monitor.config
+        kwargs.setdefault("host", cfg.view.host)
+        kwargs.setdefault("port", cfg.view.port)
+        kwargs.setdefault("title", f"cobotsafe monitor: {cfg.name}")
+        view = cls(monitor.robot, **kwargs)
+        view.regions = tuple(cfg.regions)
+        return view
 
     # -- public API --------------------------------------------------------------------------
     @property
@@ -258,13 +271,25 @@ class WebView:
         self._draw(frame)
         return frame
 
-    def show_output(self, output, q, points, labels, regions: Optional[Sequence[str]] = None) -> ViewFrame:
-        """Draw a cobotsafe.monitor.MonitorOutput with the joint state q and the cloud (points, labels) it was
-        computed from (regions: the cell's region names; default the standard 12). The capsules come from
-        robot.positions(q); a not-ok output shows delta 0, its reason, and no limiting pair."""
+    def show_output(self, output, q=None, points=None, labels=None,
+                    regions: Optional[Sequence[str]] = None) -> ViewFrame:
+        """Draw a cobotsafe.monitor.MonitorOutput with the cloud (points, labels) it was computed from.
+
+        q: the joint state [rad] (default: output.q, the one the monitor used); regions: the cell's region
+        names, mon.config.regions (default: those of for_monitor's cell, else the standard 12). The capsules come from robot.positions(q).
+        The emitted delta is shown; when the monitor stopped the robot (ok False) the status says why and
+        no limiting pair is drawn; the pair's distance is to the capsule itself (surface_distance)."""
+        if q is None:
+            q = getattr(output, "q", None)
+            if q is None:
+                raise ValueError("q is missing: expected the joint state the output was computed from "
+                                 "(output.q is None)")
+        if points is None or labels is None:
+            raise ValueError("points and labels are missing: expected the cloud the output was computed from")
         a, b = self.robot.positions(q)
         frame = ViewFrame.from_output(output, q=q, points=points, labels=labels, segments_a=a, segments_b=b,
-                                      radius=self.robot.radius, regions=regions, nq=self._nq, segments=self._L)
+                                      radius=self.robot.radius, regions=self.regions if regions is None else regions,
+                                      nq=self._nq, segments=self._L)
         palette.region_colors(frame.regions, self._region_overrides)
         self._draw(frame)
         return frame
@@ -387,7 +412,7 @@ class WebView:
             text += (f"  \nlimited by `{names[lim.segment]}` (s = {lim.s:.2f}) and a `{region}` point "
                      f"(#{lim.point}) at {lim.distance:.3f} m")
         elif not frame.status:
-            text += "  \nnothing limits: full speed"
+            text += "  \nnothing limits: full speed" if frame.delta == 1.0 else "  \nno limiting pair given"
         self._status.content = text
 
     def _append_series(self, frame: ViewFrame) -> None:
