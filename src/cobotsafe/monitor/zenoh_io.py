@@ -52,6 +52,8 @@ MSGS_DIR = Path(__file__).resolve().parent / "msgs"
 DISTROS = ("jazzy", "humble")
 HUMBLE_TYPE_HASH = "TypeHashNotSupported"  # rmw_zenoh on Humble (no type hashes there)
 MODES = ("peer", "client")
+RECONNECT_INIT_PERIOD = 0.25  # [s] first retry after a lost router link
+RECONNECT_MAX_PERIOD = 1.0    # [s] retries back off to at most this period
 HEARTBEAT_PERIOD = 1.0  # [s] sample-miss heartbeat of reliable transient_local publishers (sporadic)
 
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
@@ -445,7 +447,9 @@ class RosNode:
         # ZENOH_CONFIG_OVERRIDE variable (the same mechanism as rmw_zenoh): set it for the moment the
         # session opens, then restore the caller's environment.
         previous = os.environ.get("ZENOH_CONFIG_OVERRIDE")
-        override = f'mode="{self.mode}"'
+        # Reconnect to a lost router within RECONNECT_MAX_PERIOD (rmw_zenoh's default backs off to 4 s).
+        override = (f'mode="{self.mode}";connect/retry={{period_init_ms:{int(RECONNECT_INIT_PERIOD * 1000)},'
+                    f'period_max_ms:{int(RECONNECT_MAX_PERIOD * 1000)},period_increase_factor:2}}')
         os.environ["ZENOH_CONFIG_OVERRIDE"] = override if not previous else f"{previous};{override}"
         try:
             return ZenohSession.get_instance(self.router_ip, self.router_port)
@@ -619,6 +623,12 @@ class RosNode:
                              router_port=self.router_port, type_hash=self.type_hash(type_name),
                              qos=self._qos(durability, "reliable", "keep_last", 10))
         self._entities.append(sub)
+
+    def subscribe_messages(self, topic: str, type_name: str, callback: Callable[[Any, float], None]) -> None:
+        """``callback(message, receive_time [s])`` for every message: the decoded message object, its ROS fields
+        as attributes (``msg.header.stamp.sec``, ``msg.data``), which is how cobotsafe.monitor.ros_msgs reads
+        messages from bags too. Errors raised by the callback are counted as for :meth:`subscribe`."""
+        self._subscribe_message(topic, type_name, lambda msg: callback(msg, time.time()))
 
     def subscribe_cloud(self, topic: str, callback: Callable[..., None], *, label_field: str = "label") -> None:
         """PointCloud2 on ``topic`` -> ``callback(stamp [s], points (N,3) [m], labels (N,), frame_id, receive_time [s])``.

@@ -1,0 +1,362 @@
+"""The live monitor: ROS 2 topics over Zenoh in, δ out to the robot every cycle.
+
+    cobotsafe monitor --config cell.toml [--router tcp/127.0.0.1:7447] [--start-router] [--duration S]
+    live = LiveMonitor(cfg); live.run(duration=10.0); live.close()
+
+Data flow (one thread does all the work; Zenoh's threads only queue what arrives):
+
+    Zenoh callbacks --(message, receipt time)--> mailbox --> loop thread:
+        MessageFeeder (cobotsafe.monitor.ros_msgs: decode, map joints by name, pair q with q̇ₙ, reject)
+        -> Monitor.step(now) -> every configured output (SpeedScalingFactor, Float64, Int16 override, UR slider)
+
+The loop cycles at ``cycle.rate`` (the watchdog's cycles: a cloud that stops arriving gives δ = 0 within
+max_cloud_age + one period even when nothing arrives) and, with ``cycle.step_on_cloud``, right after each
+cloud message. ``now`` is the wall clock (time.time()), the time base of ROS stamps: the sensors' clocks
+must agree with this host's to within watchdog.clock_tolerance (a future stamp is rejected).
+
+Clouds that arrive faster than the loop can take them are superseded by the newest one (counted, and
+reported); joint states are all fed in arrival order (the pairing of q and q̇ₙ needs each). Messages
+the adapter could not decode (counted by the Zenoh node) are passed to the Monitor as rejected inputs,
+so they poison their stream exactly as a bad message does in a bag replay.
+
+On stop (duration, Ctrl-C, ``stop()``) every output gets δ = 0 once more: a monitor that is not running
+protects nobody, and the joint_trajectory_controller keeps the last factor it received.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import threading
+import time
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Deque, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .config import CellConfig, resolve_config
+from .monitor import CSV_FIELDS, Monitor, MonitorOutput
+from .outputs import outputs_from_config, publish_all
+from .ros_msgs import MessageFeeder
+
+POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
+JOINT_STATE = "sensor_msgs/msg/JointState"
+MAX_QUEUED_JOINT_STATES = 10_000   # [-] a loop that far behind is stalled: older ones are dropped and counted
+STATUS_PERIOD = 0.5                # [s] between status lines
+
+
+@dataclass
+class LiveStats:
+    """What a live run did (SI units)."""
+
+    cycles: int = 0
+    messages: Counter = field(default_factory=Counter)        # topic -> messages received
+    superseded_clouds: int = 0                                 # clouds replaced by a newer one before feeding
+    dropped_joint_states: int = 0                              # joint states beyond MAX_QUEUED_JOINT_STATES
+    late_cycles: int = 0                                       # periodic cycles that started more than a period late
+    output_errors: Counter = field(default_factory=Counter)    # "output: error" -> count
+    forwarded_rejections: Counter = field(default_factory=Counter)   # (topic, reason) from the Zenoh node
+    cycle_times: List[float] = field(default_factory=list)     # [s] feed + step + publish, per cycle
+    last: Optional[MonitorOutput] = None
+
+    def percentiles(self) -> Tuple[float, float, float]:
+        """[s] p50, p99, worst of the cycle time."""
+        if not self.cycle_times:
+            return (math.nan,) * 3
+        t = np.asarray(self.cycle_times)
+        return float(np.percentile(t, 50)), float(np.percentile(t, 99)), float(t.max())
+
+
+def _ms(seconds: float) -> str:
+    return "-" if not math.isfinite(seconds) else f"{seconds * 1e3:.1f}"
+
+
+class LiveMonitor:
+    """A Monitor fed from ROS 2 topics over Zenoh, publishing δ on the configured outputs every cycle.
+
+    ``config``: CellConfig, mapping, TOML path or bundled cell name. ``router``: Zenoh endpoint
+    (default ros.router of the config). ``mode``: 'peer' (rmw_zenoh's) or 'client' (all traffic through
+    the router). ``on_output(out)`` is called in the loop thread after each cycle's outputs were published.
+    ``node``, ``outputs``, ``monitor``: given ones are used instead of those the config describes.
+    """
+
+    def __init__(self, config, *, router: Optional[str] = None, mode: str = "peer", node=None, outputs=None,
+                 monitor: Optional[Monitor] = None, on_output: Optional[Callable[[MonitorOutput], None]] = None,
+                 clock: Callable[[], float] = time.time, csv_path: Optional[Path] = None):
+        cfg: CellConfig = resolve_config(config)
+        if not cfg.cycle.rate > 0:
+            raise ValueError(f"cycle.rate = {cfg.cycle.rate:g}: the live monitor needs a rate > 0 [Hz] (its watchdog "
+                             f"must cycle when no cloud arrives)")
+        self.config = cfg
+        self.clock = clock
+        self.on_output = on_output
+        self.stats = LiveStats()
+        self.monitor = monitor if monitor is not None else Monitor.from_config(cfg, clock=clock)
+        self.feeder = MessageFeeder(self.monitor, cfg)
+        self._own_node = node is None
+        if node is None:
+            from .zenoh_io import RosNode
+
+            node = RosNode(router or cfg.ros.router, domain_id=cfg.ros.domain_id, distro=cfg.ros.distro, mode=mode)
+        self.node = node
+        try:
+            self.outputs = outputs if outputs is not None else outputs_from_config(cfg.outputs, node)
+        except Exception:
+            if self._own_node:
+                node.close()
+            raise
+        self._lock = threading.Lock()
+        self._wake = threading.Condition(self._lock)
+        self._cloud: Optional[Tuple[object, float]] = None           # newest cloud message and its receipt time
+        self._joints: Deque[Tuple[str, object, float]] = deque()     # (topic, message, receipt time)
+        self._stop = threading.Event()
+        self._node_rejected: Dict[Tuple[str, str], int] = {}
+        self._csv_file = self._csv = None
+        if csv_path is not None:
+            csv_path = Path(csv_path)
+            if csv_path.exists():
+                raise ValueError(f"output {csv_path} exists already: expected a new file")
+            csv_path.parent.mkdir(parents=True, exist_ok=True)
+            self._csv_file = csv_path.open("w", newline="")
+            self._csv = csv.writer(self._csv_file)
+            self._csv.writerow(CSV_FIELDS)
+        inp = cfg.inputs
+        self._input_kind = {inp.cloud_topic: "cloud", inp.joint_state_topic: "joint_state"}
+        node.subscribe_messages(inp.cloud_topic, POINT_CLOUD2, self._on_cloud)
+        node.subscribe_messages(inp.joint_state_topic, JOINT_STATE, self._on_joint(inp.joint_state_topic))
+        if inp.nominal_source == "topic":
+            self._input_kind[inp.nominal_topic] = "joint_state"
+            node.subscribe_messages(inp.nominal_topic, JOINT_STATE, self._on_joint(inp.nominal_topic))
+
+    # -- Zenoh threads: queue only ----------------------------------------------------------------
+
+    def _on_cloud(self, msg, received: float) -> None:
+        with self._wake:
+            self.stats.messages[self.config.inputs.cloud_topic] += 1
+            if self._cloud is not None:
+                self.stats.superseded_clouds += 1
+            self._cloud = (msg, received)
+            self._wake.notify()
+
+    def _on_joint(self, topic: str):
+        def on_joint(msg, received: float) -> None:
+            with self._wake:
+                self.stats.messages[topic] += 1
+                if len(self._joints) >= MAX_QUEUED_JOINT_STATES:
+                    self._joints.popleft()
+                    self.stats.dropped_joint_states += 1
+                self._joints.append((topic, msg, received))
+        return on_joint
+
+    # -- the loop ---------------------------------------------------------------------------------
+
+    def stop(self) -> None:
+        """Ask a running loop to stop (thread-safe); it publishes δ = 0 and returns."""
+        self._stop.set()
+        with self._wake:
+            self._wake.notify()
+
+    def run(self, duration: Optional[float] = None, *, status: Optional[Callable[[str], None]] = None) -> LiveStats:
+        """Cycle until ``duration`` [s] elapsed, :meth:`stop` or KeyboardInterrupt; δ = 0 is published on exit."""
+        cfg = self.config
+        period = 1.0 / cfg.cycle.rate
+        start = self.clock()
+        end = math.inf if duration is None else start + float(duration)
+        next_tick = start + period
+        next_status = start
+        try:
+            while not self._stop.is_set():
+                with self._wake:
+                    while not self._stop.is_set():
+                        if cfg.cycle.step_on_cloud and self._cloud is not None:
+                            break
+                        timeout = min(next_tick, end) - self.clock()
+                        if timeout <= 0:
+                            break
+                        self._wake.wait(timeout)
+                    cloud, self._cloud = self._cloud, None
+                    joints, self._joints = self._joints, deque()
+                if self._stop.is_set() or self.clock() >= end:
+                    break
+                t0 = time.perf_counter()
+                self._forward_node_rejections()
+                for topic, msg, received in joints:
+                    self.feeder.handle(topic, msg, received)
+                if cloud is not None:
+                    self.feeder.handle(cfg.inputs.cloud_topic, cloud[0], cloud[1])
+                now = self.clock()
+                out = self.monitor.step(now)
+                self._publish(out)
+                self.stats.cycle_times.append(time.perf_counter() - t0)
+                self.stats.cycles += 1
+                self.stats.last = out
+                if self._csv is not None:
+                    row = out.row()
+                    self._csv.writerow(["" if row[k] is None else int(row[k]) if isinstance(row[k], (bool, np.bool_))
+                                        else row[k] for k in CSV_FIELDS])
+                if now >= next_tick:
+                    next_tick += period
+                    if next_tick <= now:      # more than a period late: count it, resume the grid from now
+                        self.stats.late_cycles += 1
+                        next_tick = now + period
+                if self.on_output is not None:
+                    self.on_output(out)
+                if status is not None and now >= next_status:
+                    status(self.status_line())
+                    next_status = now + STATUS_PERIOD
+        finally:
+            self._publish(0.0)   # stopped: nobody is protected any more
+        return self.stats
+
+    def _publish(self, out) -> None:
+        for o, result in zip(self.outputs, publish_all(self.outputs, out)):
+            if isinstance(result, Exception):
+                self.stats.output_errors[f"{o.name}: {type(result).__name__}: {result}"] += 1
+
+    def _forward_node_rejections(self) -> None:
+        """Messages the Zenoh node could not decode on an input topic: rejected inputs of the Monitor."""
+        current = self.node.rejected
+        if current == self._node_rejected:
+            return
+        for (topic, reason), count in current.items():
+            new = count - self._node_rejected.get((topic, reason), 0)
+            kind = self._input_kind.get(topic)
+            if new <= 0 or kind is None:
+                continue
+            detail = self.node.last_error.get((topic, reason), reason)
+            for _ in range(new):
+                self.monitor.reject(kind, reason, f"{topic}: {detail}")
+            self.stats.forwarded_rejections[(topic, reason)] += new
+        self._node_rejected = dict(current)
+
+    # -- reporting --------------------------------------------------------------------------------
+
+    def status_line(self) -> str:
+        out = self.stats.last
+        if out is None:
+            return "waiting for the first cycle"
+        p50, p99, worst = self.stats.percentiles()
+        rejected = sum(self.monitor.rejected.values())
+        state = "ok" if out.ok else out.reason
+        return (f"δ {out.delta:.3f} {state} | joint {_ms(out.joint_age)} ms, cloud {_ms(out.cloud_age)} ms old | "
+                f"cycle {_ms(self.stats.cycle_times[-1])} ms (p99 {_ms(p99)}) compute {_ms(out.compute_time)} ms | "
+                f"{self.stats.cycles} cycles | rejected {rejected} | superseded clouds {self.stats.superseded_clouds}")
+
+    def summary(self) -> str:
+        s = self.stats
+        p50, p99, worst = s.percentiles()
+        lines = [f"live monitor: {s.cycles} cycles, cycle time p50 {_ms(p50)} ms, p99 {_ms(p99)} ms, worst {_ms(worst)} ms"]
+        lines.append("  messages: " + (", ".join(f"{t} {n}" for t, n in sorted(s.messages.items())) or "none"))
+        lines.append("  rejected: " + (", ".join(f"{k} {v}" for k, v in sorted(self.monitor.rejected.items())) or "none"))
+        lines.append("  stopped cycles (delta = 0): " +
+                     (", ".join(f"{k} {v}" for k, v in sorted(self.monitor.stops.items())) or "none"))
+        lines.append(f"  superseded clouds {s.superseded_clouds}, dropped joint states {s.dropped_joint_states}, "
+                     f"late cycles {s.late_cycles}")
+        lines.append("  outputs: " + (", ".join(f"{o.name} ({o.count} sent)" for o in self.outputs) or "none"))
+        for err, n in sorted(s.output_errors.items()):
+            lines.append(f"  output error x{n}: {err}")
+        return "\n".join(lines)
+
+    def close(self) -> None:
+        for o in self.outputs:
+            try:
+                o.close()
+            except Exception as exc:  # closing must go on for the others
+                self.stats.output_errors[f"{o.name}: close: {type(exc).__name__}: {exc}"] += 1
+        if self._csv_file is not None:
+            self._csv_file.close()
+            self._csv_file = None
+        if self._own_node:
+            self.node.close()
+
+    def __enter__(self) -> "LiveMonitor":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# -------------------------------------------------------------------------------------------------
+# Command line
+# -------------------------------------------------------------------------------------------------
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", required=True, help="cell configuration TOML (or a bundled cell: baxter, panda)")
+    parser.add_argument("--router", default=None, help="Zenoh router endpoint, e.g. tcp/127.0.0.1:7447 "
+                                                       "(default: ros.router of the config)")
+    parser.add_argument("--start-router", action="store_true",
+                        help="start a Zenoh router on that endpoint in this process (127.0.0.1 only)")
+    parser.add_argument("--mode", choices=("peer", "client"), default="peer",
+                        help="Zenoh session mode: peer (rmw_zenoh's default) or client (all through the router)")
+    parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
+    parser.add_argument("--csv", default=None, help="write every cycle's MonitorOutput row to this new CSV file")
+    parser.add_argument("--no-status", action="store_true", help="no status line")
+
+
+def _status_printer():
+    tty = sys.stderr.isatty()
+
+    def show(line: str) -> None:
+        if tty:
+            sys.stderr.write("\r\x1b[2K" + line)
+        else:
+            sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+    return show
+
+
+def run_from_args(args) -> int:
+    from .zenoh_io import Router, parse_endpoint
+
+    try:
+        cfg = resolve_config(args.config)
+        endpoint = args.router or cfg.ros.router
+        host, port = parse_endpoint(endpoint, "--router")
+        if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+            raise ValueError(f"--duration = {args.duration}: expected a number of seconds > 0")
+        router = None
+        if args.start_router:
+            if host not in ("127.0.0.1", "localhost"):
+                raise ValueError(f"--start-router with --router {endpoint}: expected a 127.0.0.1 endpoint (the "
+                                 f"monitor starts routers on the loopback interface only)")
+            router = Router(port, "127.0.0.1")
+            print(f"cobotsafe monitor: Zenoh router listening on {router.endpoint}", file=sys.stderr)
+    except ValueError as exc:
+        print(f"cobotsafe monitor: {exc}", file=sys.stderr)
+        return 2
+    live = None
+    try:
+        live = LiveMonitor(cfg, router=endpoint, mode=args.mode, csv_path=args.csv)
+        outs = ", ".join(o.name for o in live.outputs) or "none (no speed_scaling/float64/override/ur_rtde output)"
+        print(f"cobotsafe monitor: {cfg.name} ({cfg.robot.profile}), {cfg.cycle.rate:g} Hz, inputs "
+              f"{cfg.inputs.cloud_topic} and {cfg.inputs.joint_state_topic}; outputs: {outs}", file=sys.stderr)
+        try:
+            live.run(args.duration, status=None if args.no_status else _status_printer())
+        except KeyboardInterrupt:
+            pass   # run() published δ = 0 on its way out
+        if not args.no_status and sys.stderr.isatty():
+            sys.stderr.write("\n")
+        print(live.summary())
+        return 0
+    except (ValueError, ConnectionError) as exc:
+        print(f"cobotsafe monitor: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if live is not None:
+            live.close()
+        if router is not None:
+            router.close()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="cobotsafe monitor", description=__doc__.split("\n\n")[0])
+    add_arguments(parser)
+    return run_from_args(parser.parse_args(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
