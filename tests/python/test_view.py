@@ -434,3 +434,81 @@ def test_view_command(capsys):
     assert "--seed -1" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         view_main(["--robot", "ur5"])
+
+
+# ---------------------------------------------------------------------------------------------
+# following a monitor: a replay of a simulator bag, cycle by cycle
+# ---------------------------------------------------------------------------------------------
+def test_follow_a_replay(tmp_path):
+    monitor = pytest.importorskip("cobotsafe.monitor")
+    from cobotsafe.monitor.replay import replay
+    from cobotsafe.monitor.simbag import record_scene, write_bag
+    from cobotsafe.view import watch
+
+    rec = record_scene("panda", seed=1, duration=1.0, cloud_rate=10.0, joint_rate=50.0)
+    bag = tmp_path / "scene"
+    write_bag(rec, bag, storage="mcap")
+    cfg = monitor.load_cell("panda")
+    mon = monitor.Monitor.from_config(cfg)
+    with WebView.for_monitor(mon, port=0, meshes=None) as view:
+        follower = view.follow(mon, max_rate=5.0)
+        drawn_stamps = []
+        seen = []
+
+        def on_output(out):
+            if follower(out):
+                drawn_stamps.append(out.stamp)
+                seen.append((out, mon.latest_cloud()))
+
+        result = replay(bag, cfg, monitor=watch(mon, on_output), rate=50.0)
+        assert result.cycles == follower.drawn + sum(follower.skipped.values())
+        assert follower.drawn >= 5 and follower.skipped["rate"] > 0
+        # drawn frames are >= 1/max_rate apart, except when ok changed
+        oks = {o.stamp: o.ok for o, _ in seen}
+        for t0, t1 in zip(drawn_stamps, drawn_stamps[1:]):
+            assert t1 - t0 >= 0.2 - 1e-9 or oks[t0] != oks[t1]
+        # the frame on screen is the last drawn output with the cloud it was computed from
+        out, cloud = seen[-1]
+        frame = view.frame
+        assert frame.t == out.stamp and frame.delta == out.delta
+        if cloud is not None:
+            np.testing.assert_array_equal(frame.points, cloud[1])
+            np.testing.assert_array_equal(frame.labels, cloud[2])
+        np.testing.assert_allclose(frame.q, out.q if out.q is not None else frame.q)
+        assert view.series()[0].tolist() == drawn_stamps[-len(view.series()[0]):]
+
+
+def test_follow_paces_and_checks(baxter, rng):
+    import dataclasses
+
+    monitor = pytest.importorskip("cobotsafe.monitor")
+    from cobotsafe.view import MonitorFollower
+
+    mon = monitor.Monitor(baxter, monitor.load_cell("baxter"))
+    waits = []
+    now = [100.0]
+    with WebView.for_monitor(mon, port=0, meshes=None) as view:
+        f = MonitorFollower(view, mon, max_rate=10.0, pace=2.0, clock=lambda: now[0], sleep=waits.append)
+        first = mon.step(0.0)                               # no data yet: a stop without q
+        assert not first.ok and first.q is None
+        assert not f(first) and f.skipped["no_joint_state"] == 1
+        q = baxter.random_configuration(rng)
+        points, labels = _scene_near(baxter, q, rng, n=100)
+        points += np.array([0.25, 0.0, 0.0])
+        assert mon.joint_state(0.99, q, 0.3 * baxter.velocity_limit) and mon.cloud(0.95, points, labels)
+        out = mon.step(1.0)
+        assert out.ok and out.segment >= 0
+        assert f(out) and view.frame.t == 1.0 and len(view.frame.points) == len(points)
+        assert not f(dataclasses.replace(out, stamp=1.05)) and f.skipped["rate"] == 1     # within 1/max_rate
+        stop = mon.step(1.06)                               # stale inputs: a stop, drawn at once
+        assert not stop.ok
+        assert f(stop) and view.frame.delta == 0.0 and view.frame.status == stop.detail
+        np.testing.assert_array_equal(view.frame.q, q)      # the last q the monitor used
+        # a pair that indexes another cloud than the monitor's latest is not drawn
+        assert not f(dataclasses.replace(out, stamp=1.5, cloud_stamp=0.5)) and f.skipped["cloud_changed"] == 1
+        # pacing: stamps 0 -> 1.5 s at 2x real time are 0.75 s of wall time after the first output
+        assert waits[-1] == pytest.approx(0.75)
+    with pytest.raises(ValueError, match="max_rate = 0"):
+        MonitorFollower(None, None, max_rate=0)
+    with pytest.raises(ValueError, match="pace = -1"):
+        MonitorFollower(None, None, pace=-1)

@@ -209,6 +209,14 @@ class WebView:
         view.regions = tuple(cfg.regions)
         return view
 
+    def follow(self, monitor, **kwargs):
+        """A callback drawing `monitor`'s outputs here (cobotsafe.view.follow.MonitorFollower; keyword arguments
+        max_rate [Hz], pace): LiveMonitor(..., on_output=view.follow(mon)), or
+        replay(bag, cfg, monitor=cobotsafe.view.watch(mon, view.follow(mon)))."""
+        from .follow import MonitorFollower
+
+        return MonitorFollower(self, monitor, **kwargs)
+
     # -- public API --------------------------------------------------------------------------
     @property
     def url(self) -> str:
