@@ -284,9 +284,11 @@ class WebView:
         """Draw a cobotsafe.monitor.MonitorOutput with the cloud (points, labels) it was computed from.
 
         q: the joint state [rad] (default: output.q, the one the monitor used); regions: the cell's region
-        names, mon.config.regions (default: those of for_monitor's cell, else the standard 12). The capsules come from robot.positions(q).
-        The emitted delta is shown; when the monitor stopped the robot (ok False) the status says why and
-        no limiting pair is drawn; the pair's distance is to the capsule itself (surface_distance)."""
+        names, mon.config.regions (default: those of for_monitor's cell, else the standard 12). The capsules
+        come from robot.positions(q).
+        The emitted delta is shown; when the monitor stopped the robot (ok False) the status says why; the
+        limiting pair is drawn when the output has one (segment >= 0), labelled with its distance to the
+        capsule itself (surface_distance)."""
         if q is None:
             q = getattr(output, "q", None)
             if q is None:
