@@ -266,6 +266,7 @@ class Monitor:
         P = self._points[:n]
         np.copyto(P, pts, casting="unsafe")          # float32 -> float64 once, into the preallocated buffer
         with np.errstate(invalid="ignore", over="ignore"):
+            # one pass, NaN/inf propagate (not np.dot: BLAS may start threads, which on a pinned core only contend)
             total = float(np.add.reduce(P, axis=None)) if n else 0.0
         if not math.isfinite(total):                 # NaN/inf somewhere (or an overflowing sum: check exactly)
             finite = np.isfinite(P).all(axis=1)
@@ -285,9 +286,10 @@ class Monitor:
                 i = int(np.flatnonzero((codes < 0) | (codes >= len(self._regions)))[0])
                 return "label", (f"point {i} has label {int(codes[i])}: expected a code in 0..{len(self._regions) - 1} "
                                  f"(inputs.regions: {', '.join(self._regions)})")
-        np.take(self._c_table, codes, out=self._c[:n])
+        # codes are in range (checked above): "clip" skips numpy's per-element bounds check
+        np.take(self._c_table, codes, out=self._c[:n], mode="clip")
         if not self._quasi_static:
-            np.take(self._h_table, codes, out=self._h[:n])
+            np.take(self._h_table, codes, out=self._h[:n], mode="clip")
         self._n = n
         return None
 

@@ -1,0 +1,184 @@
+"""Message in -> delta out: the online monitor's cycle on a serialised ROS 2 PointCloud2, with the kernel
+alone measured in the same run.
+
+    .venv/bin/python benchmarks/monitor_latency.py [--calls 500] [--rounds 5] [--cpu 0] [--json PATH]
+
+Path timed per call (the bundled Baxter cell, its certified allowance, 14 segments: the longest capsule of
+each of the 14 arm links, as workloads P and F of docs/benchmarks.md):
+  CDR bytes of a sensor_msgs/PointCloud2 (rosbags) -> deserialize_cdr -> cloud_arrays (one frombuffer)
+  -> Monitor.cloud (float32 -> float64 once, label -> c by np.take) -> Monitor.step (robot kinematics,
+  allowance, kernel) -> control_msgs/SpeedScalingFactor serialised (the delta out)
+Rows: "F 217,088" (512 x 424 frame: every pixel a human point, benchmarks/scenes.py's F) and "P 5,000" (the
+paper's workload: 5,000 points of the human model seen by the simulated camera), each with its baseline
+"kernel alone" (cs.scale on the same inflated segments and points, float64 arrays ready) and the monitor's
+overhead = path - kernel. Targets (issue 6): p99 <= 5 ms for F and <= 1 ms for P on one core. Interleaved
+rounds spread bursts of load from other processes over all rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import cobotsafe as cs  # noqa: E402
+from cobotsafe.monitor import Monitor, load_cell  # noqa: E402
+from cobotsafe.monitor.ros_msgs import (POINT_CLOUD2, SPEED_SCALING_FACTOR, cloud_arrays, cloud_msg,  # noqa: E402
+                                        speed_scaling_msg, stamp_seconds, typestore)
+
+
+def machine() -> str:
+    cpu = "unknown CPU"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} logical CPUs, load average {os.getloadavg()[0]:.2f}, {platform.system()} " \
+           f"{platform.release()}"
+
+
+def baxter14():
+    """Baxter with the longest capsule of each arm link (14 segments), from the bundled profile."""
+    from scenes import one_segment_per_link
+
+    full = cs.robots.load("baxter")
+    profile = cs.robots.read("baxter")
+    keep = one_segment_per_link(full)
+    profile["segment"] = [profile["segment"][i] for i in keep]
+    return cs.Robot.from_urdf(cs.robots.urdf_path(profile), profile)
+
+
+def labels_from_c(c: np.ndarray, regions) -> np.ndarray:
+    """Region codes of points given by their c (each standard region has its own c)."""
+    table = np.array([cs.body_regions()[r].c() for r in regions])
+    codes = np.abs(c[:, None] - table[None]).argmin(axis=1)
+    assert np.allclose(table[codes], c)
+    return codes.astype(np.uint16)
+
+
+def workloads(seed: int):
+    """{name: (q, dq, points, labels)}: F (217,088-point frame) and P (5,000 camera points), Baxter's state."""
+    from cobotsafe.samples import full_frame
+
+    rng = np.random.default_rng(seed)
+    scene = cs.human.default_scene("baxter", seed=seed)
+    q, dq = scene.q, scene.dq
+    cloud = scene.capture().cloud
+    keep = np.sort(rng.choice(len(cloud), size=min(5000, len(cloud)), replace=False))
+    regions = cs.region_names()
+    p_labels = np.array([regions.index(cloud.regions[k]) for k in cloud.labels[keep]], dtype=np.uint16)
+    frame, frame_c = full_frame(rng)
+    return {"F 217,088": (q, dq, frame, labels_from_c(frame_c, regions)),
+            "P 5,000": (q, dq, cloud.points[keep], p_labels)}
+
+
+def stats(seconds) -> dict:
+    ms = np.asarray(seconds) * 1e3
+    return {"p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99)), "worst_ms": float(ms.max()),
+            "calls": int(len(ms))}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--calls", type=int, default=500, help="timed calls per row and round... in all (default 500)")
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=2020)
+    parser.add_argument("--cpu", type=int, default=0, help="pin to this CPU (-1: no pinning)")
+    parser.add_argument("--json", type=Path, default=HERE / "results" / "monitor_latency.json")
+    args = parser.parse_args(argv)
+    if args.cpu >= 0:
+        os.sched_setaffinity(0, {args.cpu})
+    cfg = load_cell("baxter")
+    robot = baxter14()
+    store = typestore(cfg.ros.distro)
+    print(f"machine: {machine()}")
+    print(f"python {platform.python_version()}, numpy {np.__version__}, cobotsafe {cs.__version__}; "
+          f"pinned to CPU {args.cpu}" if args.cpu >= 0 else "not pinned")
+    print(f"cell {cfg.name}: {cfg.safety.criterion}, allowance {cfg.safety.allowance}, v_h {cfg.safety.human_speed} m/s, "
+          f"robot {len(robot)} segments")
+    rows = {}
+    for name, (q, dq, points, labels) in workloads(args.seed).items():
+        t_stamp = 1_000_000_000_000
+        # the CDR bytes as rosbags hands them out (a memoryview: deserialize_cdr then makes msg.data a view; from a
+        # `bytes` object it copies the 3.5 MB payload first, ~0.3 ms more)
+        raw = store.serialize_cdr(cloud_msg(store, t_stamp, points, labels, frame_id="base"), POINT_CLOUD2)
+        mon = Monitor(robot, cfg)
+        now = t_stamp * 1e-9 + 0.02          # the cloud is 20 ms old when the cycle runs
+        mon.joint_state(now - 0.005, q, dq)
+        count = [0]
+
+        def path(raw=raw, mon=mon, now=now):
+            msg = store.deserialize_cdr(raw, POINT_CLOUD2)
+            pts, lab = cloud_arrays(msg, cfg.inputs.label_field)
+            count[0] += 1
+            # a fresh stamp each call (the monitor rejects repeated stamps as out of order)
+            mon.cloud(stamp_seconds(msg.header) + count[0] * 1e-6, pts, lab)
+            out = mon.step(now + count[0] * 1e-6)
+            return store.serialize_cdr(speed_scaling_msg(store, out.delta), SPEED_SCALING_FACTOR), out
+
+        _, out = path()
+        assert out.ok, out.detail
+        seg = robot.segments(q, dq)
+        seg.radius = np.asarray(robot.radius) + out.allowance
+        pts64 = np.ascontiguousarray(np.asarray(points, dtype=np.float32), dtype=np.float64)
+        c = cfg.contact_model().coefficients(cfg.regions)[0][labels]
+        kernel_res = cs.scale(seg, pts64, c, stop_time=cfg.safety.stop_time, min_distance=cfg.safety.min_distance,
+                              criterion=cfg.safety.criterion)
+        assert kernel_res.delta == out.kernel_delta, (kernel_res.delta, out.kernel_delta)
+
+        def kernel(seg=seg, pts64=pts64, c=c):
+            return cs.scale(seg, pts64, c, stop_time=cfg.safety.stop_time, min_distance=cfg.safety.min_distance,
+                            criterion=cfg.safety.criterion)
+
+        rows[name] = {"path": (path, []), "kernel alone": (kernel, []), "delta": out.delta,
+                      "kernel_delta": out.kernel_delta, "points": len(points), "bytes": len(raw)}
+    per_round = max(1, args.calls // args.rounds)
+    for fn_name in ("path", "kernel alone"):
+        for r in rows.values():
+            for _ in range(5):
+                r[fn_name][0]()
+    for _ in range(args.rounds):
+        for r in rows.values():
+            for fn_name in ("path", "kernel alone"):
+                fn, times = r[fn_name]
+                for _ in range(per_round):
+                    t0 = time.perf_counter()
+                    fn()
+                    times.append(time.perf_counter() - t0)
+    result = {"machine": machine(), "python": platform.python_version(), "numpy": np.__version__,
+              "cobotsafe": cs.__version__, "cpu": args.cpu, "cell": cfg.name, "segments": len(robot),
+              "allowance": cfg.safety.allowance, "date": time.strftime("%Y-%m-%d %H:%M"), "rows": {}}
+    print(f"\n| workload | row | p50 [ms] | p99 [ms] | worst [ms] | target p99 |")
+    print("|---|---|---|---|---|---|")
+    for name, r in rows.items():
+        target = 5.0 if name.startswith("F") else 1.0
+        s_path, s_kernel = stats(r["path"][1]), stats(r["kernel alone"][1])
+        overhead = {k: s_path[k] - s_kernel[k] for k in ("p50_ms", "p99_ms")}
+        result["rows"][name] = {"path": s_path, "kernel_alone": s_kernel, "overhead_ms": overhead,
+                                "target_p99_ms": target, "met": s_path["p99_ms"] <= target, "points": r["points"],
+                                "message_bytes": r["bytes"], "delta": r["delta"], "kernel_delta": r["kernel_delta"]}
+        print(f"| {name} | message -> delta | {s_path['p50_ms']:.3f} | {s_path['p99_ms']:.3f} | "
+              f"{s_path['worst_ms']:.3f} | {target} ({'met' if s_path['p99_ms'] <= target else 'MISSED'}) |")
+        print(f"| {name} | kernel alone | {s_kernel['p50_ms']:.3f} | {s_kernel['p99_ms']:.3f} | "
+              f"{s_kernel['worst_ms']:.3f} | |")
+        print(f"| {name} | overhead (p50) | {overhead['p50_ms']:.3f} | {overhead['p99_ms']:.3f} | | |")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(result, indent=2))
+    print(f"\nwrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
