@@ -5,6 +5,10 @@
   cobotsafe robots                                        the bundled robot profiles
   cobotsafe robot NAME                                    segments, radii, mass, DOF and limits of one
   cobotsafe iterations [--runs N] [--seed S]              Algorithm 1's iteration histogram vs the paper
+  cobotsafe monitor --config CELL.toml                    the online monitor: live ROS 2 topics over Zenoh -> delta out
+  cobotsafe replay BAG --config CELL.toml [--out DIR]     the monitor on a ROS 2 bag: delta series as CSV and bag
+  cobotsafe simbag --out BAG                              the simulator's scene written as a ROS 2 bag
+  cobotsafe view                                          3-D web view of the simulator's scene (127.0.0.1)
 """
 
 from __future__ import annotations
@@ -13,6 +17,15 @@ import argparse
 import sys
 
 import numpy as np
+
+# Subcommands that live in their own modules: (name, module, help). Each module has add_arguments(parser) and
+# run_from_args(args); importing them is deferred to the command that runs.
+_MODULE_COMMANDS = (
+    ("monitor", "cobotsafe.monitor.live", "the online safety monitor on live ROS 2 topics (Zenoh, rmw_zenoh)"),
+    ("replay", "cobotsafe.monitor.replay", "the monitor on a ROS 2 bag (sqlite3 or MCAP): delta as CSV and bag"),
+    ("simbag", "cobotsafe.monitor.simbag", "write the simulator's scene (robot task and person) as a ROS 2 bag"),
+    ("view", "cobotsafe.view.cli", "3-D web view (viser) of the simulator's scene, bound to 127.0.0.1"),
+)
 
 
 def _demo(args) -> int:
@@ -67,6 +80,10 @@ def main(argv=None) -> int:
     it.add_argument("--runs", type=int, default=100_000, help="random limited pairs")
     it.add_argument("--seed", type=int, default=1)
     it.add_argument("--max-iterations", type=int, default=64)
+    import importlib
+
+    for name, module, text in _MODULE_COMMANDS:
+        importlib.import_module(module).add_arguments(sub.add_parser(name, help=text))
     args = parser.parse_args(argv)
     if args.version:
         from . import __version__
@@ -92,6 +109,9 @@ def main(argv=None) -> int:
             from cobotsafe.sim.reproduce import run_from_args
 
             return run_from_args(args)
+        for name, module, _ in _MODULE_COMMANDS:
+            if args.command == name:
+                return importlib.import_module(module).run_from_args(args)
     except ValueError as exc:
         print(f"cobotsafe: {exc}", file=sys.stderr)
         return 2
