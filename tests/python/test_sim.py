@@ -28,6 +28,8 @@ from cobotsafe.sim.simulate import simulate  # noqa: E402
 from cobotsafe.sim.trajectory import build_task, joint_limits  # noqa: E402
 
 SEED = 7
+# The frozen, wholly seen person is the premise itself: no allowance for motion or for unseen parts.
+STILL = dict(human_speed=0.0, perception_gap=0.0)
 
 
 @pytest.fixture(scope="module")
@@ -144,7 +146,7 @@ def test_plant_matches_euler_integration_and_rate_bounds():
 
 def test_executed_joint_accelerations_within_capability(baxter, task, frozen_reach):
     """Brakes and ramps of the path rate never ask the joints for more than their capability."""
-    params = SimParams(duration=5.0)
+    params = SimParams(duration=5.0, **STILL)
     run = simulate("baxter", "ssm", SEED, params, scene=frozen_reach, trajectory=task)
     _, _, capability = joint_limits(baxter, params)
     plant = PathRatePlant(params.stop_time, params.ramp_up_time)
@@ -228,7 +230,7 @@ def test_impact_audit_catches_a_contact_above_the_limit(baxter):
 
 def test_closed_loop_without_safety_is_caught(task, frozen_reach):
     """A controller that always commands full speed: the sample audit and the impact audit both catch it."""
-    params = SimParams(duration=6.0)
+    params = SimParams(duration=6.0, **STILL)
     run = simulate("baxter", "mixed", SEED, params, scene=frozen_reach, trajectory=task,
                    decide_override=lambda decision: 1.0)
     assert run.violations > 0
@@ -243,7 +245,7 @@ def test_closed_loop_without_safety_is_caught(task, frozen_reach):
 def test_latency_guarantee_with_a_still_person(task, frozen_reach, criterion):
     """With 120 ms latency and the braking bound, the executed speed satisfies the criterion at every
     recorded instant (dense audit at the true state), SSM never touches, and contacts stay within the limit."""
-    params = SimParams(duration=6.0)
+    params = SimParams(duration=6.0, **STILL)
     run = simulate("baxter", criterion, SEED, params, scene=frozen_reach, trajectory=task)
     assert run.violations == 0, run.t[run.violation]
     assert run.impacts_over_limit == 0
@@ -251,6 +253,42 @@ def test_latency_guarantee_with_a_still_person(task, frozen_reach, criterion):
         assert not run.contacts
     assert run.sigma.min() < 1.0                       # the person did slow the robot down
     assert run.tau_end > 0.1 * params.duration         # and the robot did work
+
+
+def test_largest_command_against_a_dense_search():
+    """largest_command is safe for every position the robot can reach, checked densely from the definition:
+    with the kernel's delta(x) piecewise linear between the look-ahead samples (what the sampling resolves), the
+    path rate stays <= sigma_max = max(sigma, delta) over the hold's reach T_c sigma_max and obeys
+    sigma^2 <= delta^2 - 2 (x - reach) / T_s beyond; and no command more than the sampling's resolution
+    larger is safe by the same dense check."""
+    from cobotsafe.sim.scaling import largest_command
+
+    rng = np.random.default_rng(11)
+    T_c, T_s = 0.133, 0.5
+    offsets = np.linspace(0.0, T_c + T_s / 2, 40)
+    x = np.linspace(0.0, offsets[-1], 8001)
+
+    def safe(command, values, sigma):
+        true = np.interp(x, offsets, values)
+        reach = T_c * max(sigma, command)
+        hold = x <= reach
+        ok_hold = (command <= true[hold] * (1 + 1e-9) + 1e-12).all()
+        brake = command ** 2 - 2 * (x[~hold] - reach) / T_s
+        ok_brake = (brake <= true[~hold] ** 2 * (1 + 1e-9) + 1e-12).all()
+        return ok_hold and ok_brake
+
+    loose = 0
+    for case in range(300):
+        values = np.clip(rng.uniform(-0.3, 1.2, len(offsets)), 0.0, 1.0) * rng.uniform(0, 1)
+        if case % 2:          # smooth profiles too, like a kernel's delta along a path
+            values = np.clip(0.5 + 0.4 * np.sin(rng.uniform(2, 30) * offsets + rng.uniform(0, 6)), 0, 1)
+        sigma = 0.0 if case % 3 == 0 else rng.uniform(0, 1)        # the path rate when the command takes effect
+        got = largest_command(offsets, values, T_c, T_s, sigma)
+        assert 0.0 <= got <= 1.0
+        assert safe(got, values, sigma), case
+        if got < 1.0 and safe(got + 0.05, values, sigma):
+            loose += 1
+    assert loose < 30            # conservative only within the sampling's resolution, in few cases
 
 
 class NaiveSafetyFunction(SafetyFunction):
@@ -268,13 +306,14 @@ class NaiveSafetyFunction(SafetyFunction):
 
 def test_ignoring_the_latency_is_caught(task, frozen_reach):
     """The same still person, latency not accounted for: the audit finds violations (the check has teeth)."""
-    params = SimParams(duration=6.0)
+    params = SimParams(duration=6.0, **STILL)
     run = simulate("baxter", "mixed", SEED, params, scene=frozen_reach, trajectory=task,
                    safety_factory=NaiveSafetyFunction)
     assert run.violations > 0
 
 
 def test_human_speed_bound_holds(baxter):
+    """The fast person (the scripts at their own tempo) stays within SPEED_BOUND, the contact search's step bound."""
     scene = make_scene("baxter", SEED, 20.0)
     pts = scene.surface_samples
     fastest = 0.0
@@ -282,6 +321,48 @@ def test_human_speed_bound_holds(baxter):
         cloud = pts.at(scene.pose(float(t)))
         fastest = max(fastest, float(np.linalg.norm(cloud.velocities, axis=1).max()))
     assert 0.3 < fastest <= SPEED_BOUND, fastest
+
+
+def test_slowed_person_within_its_peak_speed(baxter):
+    """The slowed person (the premise of the default allowance): no body surface point moves faster than
+    peak_speed, checked on the true surface samples at 100 Hz (not with the scene's own SpeedBound), and the
+    SpeedBound is an upper bound of the exact maximum over the mesh vertices at every checked pose."""
+    from cobotsafe.sim.human import SpeedBound
+
+    peak = 0.25
+    scene = make_scene("baxter", SEED, 20.0, peak_speed=peak)
+    assert scene.max_point_speed == peak and scene.measured_peak <= peak
+    assert {kind for _, kind, _ in scene.schedule} <= {"reach", "lean_in"}
+    bound = SpeedBound(scene.body)
+    verts = scene.body.triangles.reshape(-1, 3)
+    owner = np.repeat(scene.body.triangle_link, 3)
+    fastest = 0.0
+    for t in np.arange(0.0, 20.0, 0.01):
+        posed = scene.pose(float(t))
+        cloud = scene.surface_samples.at(posed)
+        fastest = max(fastest, float(np.linalg.norm(cloud.velocities, axis=1).max()))
+        if round(t * 100) % 50 == 0:      # every 0.5 s: the bound against the exact vertex maximum
+            world = posed.to_world(owner, verts)            # the triangles are stored in their link frames
+            exact = float(np.linalg.norm(posed.point_velocity(owner, world), axis=1).max())
+            assert bound.at(posed) >= exact * (1 - 1e-9), t
+    assert 0.05 < fastest <= peak * (1 + 1e-6), fastest
+
+
+def test_perception_gap_measures_the_unseen_part():
+    """perception_gap: 0 with no body near, the largest distance from a near surface point to the visible cloud
+    otherwise, checked against a brute-force nearest-neighbour search."""
+    from cobotsafe.sim.simulate import perception_gap
+
+    rng = np.random.default_rng(3)
+    surface = HumanCloud(rng.uniform(-0.2, 0.2, (300, 3)), np.zeros(300, int), np.ones(300), np.zeros(300),
+                         np.zeros((300, 3)))
+    seen = surface.subset(np.arange(0, 300, 3))
+    a, b, radius = np.array([[0.0, 0.0, 0.0]]), np.array([[0.1, 0.0, 0.0]]), np.array([0.05])
+    gap = perception_gap(surface, seen, a, b, radius, reach=0.3)
+    brute = np.linalg.norm(surface.points[:, None] - seen.points[None], axis=2).min(axis=1).max()
+    assert gap == pytest.approx(brute, rel=1e-12)
+    far = np.array([[5.0, 0.0, 0.0]])
+    assert perception_gap(surface, seen, far, far, radius, reach=0.3) == 0.0
 
 
 # ---------------------------------------------------------------------------------------------

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Optional
 
 CRITERIA = ("pfl", "ssm", "mixed", "mixed_constant_mass")
 
@@ -29,7 +30,19 @@ class SimParams:
     accel_per_velocity: float = 6.0  # [1/s] joint acceleration capability = this x velocity limit [rad/s^2]
     dwell: float = 0.3               # [s] (nominal) pause at pick and at place
     # -- the human --------------------------------------------------------------------------
-    human_speed: float = 0.0         # [m/s] allowance for human motion during latency + hold + braking (0: off)
+    human_peak_speed: Optional[float] = 0.25  # [m/s] the person: no body point faster than this (scripts slowed,
+                                     #     docs/simulation.md §4); None: the scripts' own speed (the "fast" person)
+    human_speed: float = 0.25        # [m/s] the controller's allowance for human motion during latency + hold +
+                                     #     braking (0: off, the paper's still person); covers the person when
+                                     #     >= human_peak_speed
+    perception_gap: float = 0.10     # [m] the controller's allowance for body points the cameras do not see: every
+                                     #     body point near the robot is assumed within this of a seen point (the
+                                     #     run measures it, docs/simulation.md §3); added to the motion allowance
+    cameras: int = 2                 # [-] 1: the depth camera behind the robot; 2: and one overhead (merged clouds)
+    allowance_spacing: float = 0.04  # [m] grid spacing of the swept cloud (<= 2 d_min / sqrt(3); the swept volume
+                                     #     reaches 1.5 x spacing x sqrt(3) beyond the allowance, cobotsafe.human.swept)
+    human_distance: Optional[float] = None  # [m] the person's station ahead of the robot base (None: the robot's
+                                     #     default, cobotsafe.sim.human.STATIONS)
     contact: str = "quasi-static"    # "quasi-static" (clamped, 1/m_H = 0, as the paper) or "transient"
     c_scale: float = 1.0             # [-] global factor on c = F/sqrt(k) (the paper used 0.1 on YuMi)
     max_points: int = 5000           # [-] visible human points handed to the kernel at most (seeded subsample)
@@ -46,10 +59,23 @@ class SimParams:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
                 raise ValueError(f"SimParams.{name} = {value!r}: expected a finite number > 0")
-        for name in ("latency", "min_distance", "dwell", "human_speed"):
+        for name in ("latency", "min_distance", "dwell", "human_speed", "perception_gap"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
                 raise ValueError(f"SimParams.{name} = {value!r}: expected a finite number >= 0")
+        v = self.human_peak_speed
+        if v is not None and (not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v <= 0):
+            raise ValueError(f"SimParams.human_peak_speed = {v!r}: expected a finite number > 0 [m/s] or None "
+                             f"(the scripts' own speed)")
+        d = self.human_distance
+        if d is not None and (not isinstance(d, (int, float)) or isinstance(d, bool) or not math.isfinite(d) or d <= 0):
+            raise ValueError(f"SimParams.human_distance = {d!r}: expected a finite number > 0 [m] or None")
+        h = self.allowance_spacing
+        if not isinstance(h, (int, float)) or isinstance(h, bool) or not math.isfinite(h) or h <= 0 or \
+                h * math.sqrt(3.0) / 2.0 > self.min_distance * (1 + 1e-12):
+            raise ValueError(f"SimParams.allowance_spacing = {h!r}: expected a number in (0, 2 min_distance / sqrt(3)] "
+                             f"= (0, {2 * self.min_distance / math.sqrt(3.0):.4f}] m (a robot point inside the swept "
+                             f"volume must be within min_distance of a swept point)")
         if not 0.0 <= self.command_margin < 1.0:
             raise ValueError(f"SimParams.command_margin = {self.command_margin!r}: expected a value in [0, 1)")
         if self.velocity_fraction > 1.0:
@@ -61,6 +87,8 @@ class SimParams:
                 f"velocity_fraction / stop_time = {self.velocity_fraction / self.stop_time:.3g} x the velocity limit "
                 f"per second, but the joints can do accel_per_velocity = {self.accel_per_velocity} 1/s: expected "
                 f"accel_per_velocity > velocity_fraction / stop_time, else the nominal task has no acceleration left")
+        if self.cameras not in (1, 2) or isinstance(self.cameras, bool):
+            raise ValueError(f"SimParams.cameras = {self.cameras!r}: expected 1 or 2")
         if not isinstance(self.processors, int) or isinstance(self.processors, bool) or self.processors < 1:
             raise ValueError(f"SimParams.processors = {self.processors!r}: expected an integer >= 1")
         if not isinstance(self.max_points, int) or isinstance(self.max_points, bool) or self.max_points < 1:
@@ -91,8 +119,20 @@ class SimParams:
         """[s] how long a frame's content must stay valid: latency + one command period + braking."""
         return self.latency + self.cycle_period + self.stop_time
 
+    @property
+    def allowance_radius(self) -> float:
+        """[m] the swept allowance of a frame's cloud: human_speed x allowance_time + perception_gap."""
+        if self.human_speed == 0 and self.perception_gap == 0:
+            return 0.0
+        return self.human_speed * self.allowance_time + self.perception_gap
+
     def with_(self, **changes) -> "SimParams":
         return replace(self, **changes).check()
 
 
-QUICK = dict(duration=15.0)
+# The two people of `cobotsafe reproduce --human`: the premise of the guarantee (slowed to 0.25 m/s, allowance
+# 0.25 m/s) and, beyond it, the scripts at their own speed (hands up to ~1.4 m/s) with the paper's still-person
+# assumption (no allowance): the audits show what happens then.
+HUMANS = {"slow": dict(human_peak_speed=0.25, human_speed=0.25, perception_gap=0.10),
+          "fast": dict(human_peak_speed=None, human_speed=0.0, perception_gap=0.0)}
+

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 from typing import Dict, Optional, Sequence
 
-from .params import CRITERIA, SimParams
+from .params import CRITERIA, HUMANS, SimParams
 
 QUICK_DURATION = 12.0    # [s] simulated per criterion with --quick (<= 60 s wall on 2 cores)
 FULL_DURATION = 200.0    # [s] simulated per criterion otherwise (<= 10 min wall on 2 cores)
@@ -86,11 +86,14 @@ def _pool_map(ctx, processes: int, jobs, bar):
 
 
 def reproduce(robot: str = "baxter", quick: bool = False, seed: int = 2020, out="reproduce-out", *,
-              params: Optional[SimParams] = None, processes: Optional[int] = None, progress: bool = True) -> Dict:
+              human: str = "slow", params: Optional[SimParams] = None, processes: Optional[int] = None,
+              progress: bool = True) -> Dict:
     """Run the four criteria on one scenario, write out/summary.json, out/report.md and the figures.
 
-    Returns the summary dict (the schema of summary.json). params overrides the defaults (its duration
-    wins over quick).
+    human: "slow" (the default: the person slowed to 0.25 m/s, the controller's allowance covering it, the
+    premise of the guarantee) or "fast" (the scripts at their own speed, no allowance: beyond the premise),
+    params.HUMANS. Returns the summary dict (the schema of summary.json). params overrides the defaults (its
+    duration wins over quick, its human fields over human).
     """
     from .figures import write_figures
     from .report import summary_of, write_report
@@ -99,8 +102,10 @@ def reproduce(robot: str = "baxter", quick: bool = False, seed: int = 2020, out=
         raise ValueError(f"robot = {robot!r}: expected one of {', '.join(ROBOTS)}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed = {seed!r}: expected an integer >= 0")
+    if human not in HUMANS:
+        raise ValueError(f"human = {human!r}: expected one of {', '.join(HUMANS)}")
     if params is None:
-        params = SimParams(duration=QUICK_DURATION if quick else FULL_DURATION)
+        params = SimParams(duration=QUICK_DURATION if quick else FULL_DURATION, **HUMANS[human])
     params = params.check()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -114,7 +119,7 @@ def reproduce(robot: str = "baxter", quick: bool = False, seed: int = 2020, out=
 
 
 def main(argv=None) -> int:
-    """cobotsafe reproduce [--robot baxter|panda] [--quick] [--seed N] --out DIR"""
+    """cobotsafe reproduce [--robot baxter|panda] [--human slow|fast] [--quick] [--seed N] --out DIR"""
     parser = argparse.ArgumentParser(prog="cobotsafe reproduce",
                                      description="Reproduce the validation of Lucci et al. 2020 in simulation.")
     add_arguments(parser)
@@ -127,6 +132,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="baxter", choices=ROBOTS, help="robot model (default baxter)")
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_DURATION:.0f} s of simulated time per criterion instead of {FULL_DURATION:.0f} s")
+    parser.add_argument("--human", default="slow", choices=tuple(HUMANS),
+                        help="slow (default): the person moves at most 0.25 m/s and the controller allows for it, "
+                             "the premise of the guarantee; fast: the scripts at their own speed (hands up to "
+                             "~1.4 m/s) with no allowance, beyond the premise (the audits count what happens)")
     parser.add_argument("--seed", type=int, default=2020, help="scenario seed (default 2020)")
     parser.add_argument("--out", required=True, help="output folder for summary.json, report.md and the figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -135,7 +144,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_from_args(args) -> int:
     try:
         summary = reproduce(args.robot, quick=args.quick, seed=args.seed, out=args.out,
-                            progress=not args.no_progress)
+                            human=getattr(args, "human", "slow"), progress=not args.no_progress)
     except ValueError as exc:
         print(f"cobotsafe reproduce: {exc}", file=sys.stderr)
         return 2

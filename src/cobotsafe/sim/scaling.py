@@ -155,6 +155,43 @@ class Decision:
     evaluations: int = 0     # [-] kernel calls along the look-ahead
 
 
+def allowed(offsets: np.ndarray, values: np.ndarray, command: float, hold_time: float, stop_time: float,
+            sigma: float = 1.0) -> np.ndarray:
+    """[-] what each interval between two look-ahead samples allows a command `command` (docs/simulation.md §3).
+
+    sigma is the path rate when the command takes effect. During the hold the path rate never exceeds
+    max(sigma, command), so the robot gets at most reach = hold_time x max(sigma, command) of nominal time ahead;
+    beyond it only a brake from the hold takes it, which at x has shed 2 (x - reach) / T_s of sigma^2. On the
+    interval [x_j, x_j+1] the kernel's delta is taken as the smaller of its two ends (the robot is anywhere in it;
+    what remains between the ends is the curvature the command margin covers) and the brake's credit as at its
+    left end: allowed_j = sqrt(min(delta_j, delta_j+1)^2 + 2 max(0, x_j - reach) / T_s). One sample alone (x = 0)
+    allows its own delta."""
+    reach = hold_time * max(sigma, command)
+    if len(values) == 1:
+        return np.sqrt(values ** 2 + 2.0 * np.maximum(0.0, offsets - reach) / stop_time)
+    low = np.minimum(values[:-1], values[1:])
+    return np.sqrt(low ** 2 + 2.0 * np.maximum(0.0, offsets[:-1] - reach) / stop_time)
+
+
+def largest_command(offsets: np.ndarray, values: np.ndarray, hold_time: float, stop_time: float,
+                    sigma: float = 1.0, upper: float = 1.0, tolerance: float = 1e-12) -> float:
+    """[-] the largest command delta in [0, upper] with delta <= allowed(delta) at every sample.
+
+    allowed(delta) does not increase with delta (a larger command reaches farther and brakes later), so the
+    commands that satisfy it form an interval [0, delta*]; bisection finds delta* from below (the value returned
+    always satisfies it)."""
+    if (allowed(offsets, values, upper, hold_time, stop_time, sigma) >= upper).all():
+        return upper
+    lo, hi = 0.0, upper          # a command of 0 is always allowed (the allowance is >= 0)
+    while hi - lo > tolerance:
+        mid = 0.5 * (lo + hi)
+        if (allowed(offsets, values, mid, hold_time, stop_time, sigma) >= mid).all():
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 class SafetyFunction:
     """Computes the command delta of one safety cycle for a criterion.
 
@@ -209,25 +246,34 @@ class SafetyFunction:
         future = plant.predict(apply_time)
         if len(points) == 0:
             return Decision(frame_time, apply_time, future.tau, future.sigma, 1.0, None, None, 0)
-        T_s = self.params.stop_time
-        best = Decision(frame_time, apply_time, future.tau, future.sigma, 1.0, None, None, int(len(points)))
+        T_s, T_c = self.params.stop_time, self.hold_time
+        sigma_a = float(future.sigma)               # [-] path rate when the command takes effect (predicted exactly)
         last = len(self.offsets) - 1
-        evaluations = 0
+        values = np.empty(len(self.offsets))        # delta(x) of the look-ahead samples evaluated so far
+        results: List[Tuple[cs.ScaleResult, np.ndarray]] = []
+        command = 1.0
         for j, x in enumerate(self.offsets):
-            braking = 2.0 * max(0.0, x - self.hold_time) / T_s       # sigma^2 shed by braking up to x
-            if braking >= best.delta ** 2:
-                break        # even delta(x) = 0 cannot lower the command any more
-            tau = future.tau + x
-            seg, inflation = self.kernel_segments(tau, 0.0 if j == 0 else self.half_gap,
+            # no later interval can lower the command once the previous sample lies beyond where a brake from the
+            # hold ends (the interval ending here still counts: the robot can be anywhere in it)
+            if j > 0 and self.offsets[j - 1] > T_c * max(sigma_a, command) + 0.5 * T_s * command ** 2:
+                break
+            seg, inflation = self.kernel_segments(future.tau + x, 0.0 if j == 0 else self.half_gap,
                                                   0.0 if j == last else self.half_gap)
             res = cs.scale(seg, points, c, stop_time=T_s, min_distance=self.params.min_distance,
                            criterion=self.kernel_criterion, inv_human_mass=inv_mass)
-            evaluations += 1
-            value = float(np.sqrt(res.delta ** 2 + braking))
-            if value < best.delta:
-                best = Decision(frame_time, apply_time, tau, future.sigma, value, res, inflation, int(len(points)))
-            if best.delta == 0.0:
+            values[j] = res.delta
+            results.append((res, inflation))
+            command = largest_command(self.offsets[:j + 1], values[:j + 1], T_c, T_s, sigma_a, upper=command)
+            if command == 0.0:
                 break
-        best.evaluations = evaluations
+        # the sample that sets the command: the lower end of the interval with the smallest allowance
+        n = len(results)
+        bound = allowed(self.offsets[:n], values[:n], command, T_c, T_s, sigma_a)
+        k = int(np.argmin(bound))
+        if n > 1 and values[k + 1] < values[k]:
+            k += 1
+        res, inflation = results[k]
+        best = Decision(frame_time, apply_time, future.tau + float(self.offsets[k]), future.sigma, command, res,
+                        inflation, int(len(points)), evaluations=n)
         best.delta *= 1.0 - self.params.command_margin
         return best

@@ -65,6 +65,9 @@ class Run:
     decision_delta: np.ndarray            # (K,) [-]
     decision_points: np.ndarray           # (K,) [-] points handed to the kernel
     kernel_time: np.ndarray               # (K,) [s] wall time of the kernel call
+    perception_gap: np.ndarray            # (K,) [m] per frame: the largest distance from a true surface point within
+                                          #   GAP_REACH of the robot's capsules to the nearest point the cameras
+                                          #   see (0: no body point that near); the premise of the allowance
     contacts: List[ContactEvent]
     tau_end: float                        # [s]
     wall_time: float                      # [s]
@@ -81,16 +84,33 @@ class Run:
         return int(sum(c.over_limit for c in self.contacts))
 
 
+GAP_REACH = 0.30   # [m] body points this near the robot's capsules count for the measured perception gap
+
+
+def perception_gap(surface: HumanCloud, visible: HumanCloud, a, b, radius, reach: float = GAP_REACH) -> float:
+    """[m] the largest distance from a true surface point within `reach` of the capsules to the nearest visible point
+    (0 when no surface point is that near; inf when some is and nothing is visible)."""
+    D, _ = _audit._axis_distance(surface.points, a, b)
+    near = surface.points[(D - np.asarray(radius)[:, None]).min(axis=0) <= reach]
+    if len(near) == 0:
+        return 0.0
+    if len(visible) == 0:
+        return float("inf")
+    from scipy.spatial import cKDTree
+
+    return float(cKDTree(visible.points).query(near)[0].max())
+
+
 def robot_for(name: str, criterion: str):
     """The robot model a criterion's controller uses (constant inertia for mixed_constant_mass)."""
     return cs.robots.load(name, inertia="constant" if criterion == "mixed_constant_mass" else "exact")
 
 
-def _subsample(cloud: HumanCloud, max_points: int, rng: np.random.Generator) -> HumanCloud:
-    if len(cloud) <= max_points:
-        return cloud
-    keep = np.sort(rng.choice(len(cloud), size=max_points, replace=False))
-    return cloud.subset(keep)
+def _subsample(n: int, max_points: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices of a seeded subsample of at most max_points of n points, in order."""
+    if n <= max_points:
+        return np.arange(n)
+    return np.sort(rng.choice(n, size=max_points, replace=False))
 
 
 def _surface_distance(points: np.ndarray, a, b, radius):
@@ -121,12 +141,16 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
     exact = robot if robot.inertia == "exact" else cs.robots.load(robot_name, inertia="exact")
     traj = trajectory if trajectory is not None else build_task(exact, params)
     scene = scene if scene is not None else make_scene(robot_name, seed, params.duration, params.contact,
-                                                       params.c_scale, params.min_distance)
+                                                       params.c_scale, params.min_distance,
+                                                       peak_speed=params.human_peak_speed,
+                                                       station=None if params.human_distance is None
+                                                       else dict(distance=params.human_distance),
+                                                       spacing=params.allowance_spacing, cameras=params.cameras)
     sf = safety_factory(robot, traj, params, criterion)
     ees = EndEffectors(exact)
     kernel_criterion = sf.kernel_criterion
     plant = PathRatePlant(params.stop_time, params.ramp_up_time)
-    sweep = params.human_speed * params.allowance_time     # [m] allowance radius for human motion
+    sweep = params.allowance_radius                         # [m] allowance radius for human motion and perception
     v_robot = float(sf.hold.vmax.max())                     # [m/s] bound on any robot point's speed
     v_human = float(scene.max_point_speed)
 
@@ -136,7 +160,7 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
     rec = {k: [] for k in ("t", "tau", "sigma", "command", "min_distance", "ee_v", "ee_d", "audit", "viol", "xviol",
                            "stale")}
     recent: List = []          # [(apply time [s], cloud handed to the kernel before the allowance)]
-    dec_t, dec_delta, dec_pts, dec_time = [], [], [], []
+    dec_t, dec_delta, dec_pts, dec_time, dec_gap = [], [], [], [], []
     contacts: List[ContactEvent] = []
     snapshot: Dict = {}
     best_snapshot = np.inf
@@ -209,8 +233,15 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
             visible = scene.visible(t, (a, b, radius))
             visible_at = {t: visible}
             rng = np.random.default_rng([rng_root, frame])
-            seen = _subsample(visible, params.max_points, rng)
-            kc = scene.allowance(seen, sweep)
+            keep = _subsample(len(visible), params.max_points, rng)
+            seen = visible if len(keep) == len(visible) else visible.subset(keep)
+            if sweep > 0 and len(visible):
+                # the whole visible cloud is swept (the points left out of the subsample move too); the kernel
+                # gets the subsample and the swept grid (a swept cloud lists its input points first)
+                sw = scene.allowance(visible, sweep)
+                kc = sw.subset(np.concatenate([keep, np.arange(len(visible), len(sw))]))
+            else:
+                kc = seen
             recent.append((t + params.latency, seen))
             while recent and recent[0][0] < t - params.cycle_period - params.stop_time - params.latency:
                 recent.pop(0)
@@ -222,6 +253,7 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
             dec_t.append(t)
             dec_delta.append(delta)
             dec_pts.append(dec.points)
+            dec_gap.append(perception_gap(scene.surface(t), visible, a, b, radius))
             frame += 1
             continue
         # t == t_sample: record, with the cloud a latency-free camera sees now
@@ -281,5 +313,5 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
         stale_ok=np.array(rec["stale"], dtype=bool),
         exact_violation=np.array(rec["xviol"], dtype=bool) if criterion == "mixed_constant_mass" else None,
         decision_t=np.array(dec_t), decision_delta=np.array(dec_delta), decision_points=np.array(dec_pts),
-        kernel_time=np.array(dec_time), contacts=contacts, tau_end=plant.tau,
+        kernel_time=np.array(dec_time), perception_gap=np.array(dec_gap), contacts=contacts, tau_end=plant.tau,
         wall_time=_time.perf_counter() - wall0, snapshot=snapshot, tool_frames=ees.names, human=scene.name)
