@@ -72,7 +72,8 @@ def _publish_cell_inputs(endpoint, names, q, dq, points, labels, cloud_rate, joi
 @pytest.fixture(scope="module")
 def baxter_scene():
     """A Baxter configuration and the simulated camera's cloud of the person whose monitored δ (with the
-    latency allowance of typical ages: cloud 30 ms, joint state 5 ms) is in (0.2, 0.9)."""
+    latency allowance of typical ages: cloud 30 ms, joint state 5 ms) is in (0.2, 0.9), and whose δ
+    without any allowance is below 0.9 too."""
     from cobotsafe.sim.human import make_scene
 
     robot = cs.robots.load("baxter")
@@ -95,7 +96,9 @@ def baxter_scene():
             robot_time=0.005 + latency, criterion=sf.criterion, mode=sf.allowance, stop_time=sf.stop_time,
             c_max=float(c_table.max()), h_max=0.0)
         res = cs.scale(seg, points, c_table[labels], stop_time=sf.stop_time, min_distance=sf.min_distance)
-        if 0.2 < res.delta < 0.9:
+        raw = cs.scale_robot(robot, q, dq, points, c_table[labels], stop_time=sf.stop_time,
+                             min_distance=sf.min_distance)
+        if 0.2 < res.delta < 0.9 and raw.delta < 0.9:   # limited with and without the allowance
             return robot, q, dq, points, labels, c_table
     pytest.fail("no Baxter configuration with a monitored 0.2 < delta < 0.9 near the simulated person")
 

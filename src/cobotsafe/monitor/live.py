@@ -81,12 +81,14 @@ class LiveMonitor:
     ``config``: CellConfig, mapping, TOML path or bundled cell name. ``router``: Zenoh endpoint
     (default ros.router of the config). ``mode``: 'peer' (rmw_zenoh's) or 'client' (all traffic through
     the router). ``on_output(out)`` is called in the loop thread after each cycle's outputs were published.
-    ``node``, ``outputs``, ``monitor``: given ones are used instead of those the config describes.
+    ``on_message(topic, msg, receive_time)`` is called in Zenoh's thread for every input message as it
+    arrives (diagnostics, recording; it must be quick). ``node``, ``outputs``, ``monitor``: given ones
+    are used instead of those the config describes.
     """
 
     def __init__(self, config, *, router: Optional[str] = None, mode: str = "peer", node=None, outputs=None,
                  monitor: Optional[Monitor] = None, on_output: Optional[Callable[[MonitorOutput], None]] = None,
-                 clock: Callable[[], float] = time.time, csv_path: Optional[Path] = None):
+                 on_message: Optional[Callable[[str, object, float], None]] = None, clock: Callable[[], float] = time.time, csv_path: Optional[Path] = None):
         cfg: CellConfig = resolve_config(config)
         if not cfg.cycle.rate > 0:
             raise ValueError(f"cycle.rate = {cfg.cycle.rate:g}: the live monitor needs a rate > 0 [Hz] (its watchdog "
@@ -94,6 +96,7 @@ class LiveMonitor:
         self.config = cfg
         self.clock = clock
         self.on_output = on_output
+        self.on_message = on_message
         self.stats = LiveStats()
         self.monitor = monitor if monitor is not None else Monitor.from_config(cfg, clock=clock)
         self.feeder = MessageFeeder(self.monitor, cfg)
@@ -135,6 +138,8 @@ class LiveMonitor:
     # -- Zenoh threads: queue only ----------------------------------------------------------------
 
     def _on_cloud(self, msg, received: float) -> None:
+        if self.on_message is not None:
+            self.on_message(self.config.inputs.cloud_topic, msg, received)
         with self._wake:
             self.stats.messages[self.config.inputs.cloud_topic] += 1
             if self._cloud is not None:
@@ -144,6 +149,8 @@ class LiveMonitor:
 
     def _on_joint(self, topic: str):
         def on_joint(msg, received: float) -> None:
+            if self.on_message is not None:
+                self.on_message(topic, msg, received)
             with self._wake:
                 self.stats.messages[topic] += 1
                 if len(self._joints) >= MAX_QUEUED_JOINT_STATES:

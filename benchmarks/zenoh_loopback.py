@@ -1,0 +1,367 @@
+"""Zenoh loopback: PointCloud2 latency between two processes, and message in -> δ out through the live monitor.
+
+    .venv/bin/python benchmarks/zenoh_loopback.py [--messages 300] [--big-messages 100] [--quick]
+                                                  [--json benchmarks/results/zenoh_loopback.json]
+
+The script starts a Zenoh router (a child process on a free 127.0.0.1 port); every session is a
+client of it, so every sample crosses two TCP hops (publisher -> router -> subscriber), as with
+rmw_zenoh's router on the same host.
+
+1. transport: a publisher process sends N PointCloud2 of 5,000 and of 217,088 points (x, y, z float32
+   + uint16 label, 16 bytes a point: 80 kB and 3.5 MB) at 30 Hz, keep_all (congestion control BLOCK:
+   none may be lost), stamped just before the publish call; this process subscribes. Latency = receipt
+   (our callback, after CDR decoding and the frombuffer view) - stamp: serialization, two hops,
+   deserialization.
+2. live path: a robot-driver process sends the measured and nominal joint states at 100 Hz; a camera
+   process sends clouds at 30 Hz, the simulated person near the robot (δ < 1) for 3 frames, then the
+   same cloud 10 m away (δ = 1) for 3 frames, and so on, and records every SpeedScalingFactor it
+   receives; this process runs the LiveMonitor (Baxter cell: mixed, exact, 100 Hz + a cycle on each
+   cloud, watchdog.max_compute_time 10 ms: a slower cycle is an overrun and emits δ = 0, which
+   also counts as the reaction to a near frame; the recovery ramp is off).
+   Latency = receipt of the first factor that reflects a change (0 < factor < 1 after the first near
+   frame, = 1 after the first far one) - that frame's stamp: transport in, the monitor's cycle (feed,
+   latency allowance, kernel), the output's publish, transport out.
+
+Figures: p50 / p99 / worst [ms]. Same-host clocks (time.time()) on both sides. Set
+ZENOH_LOOPBACK_DEBUG=1 to print every change of the live path with the factors that followed it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing
+import os
+import platform
+import sys
+import threading
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DEBUG = bool(os.environ.get("ZENOH_LOOPBACK_DEBUG"))
+SIZES = (5_000, 217_088)
+CLOUD_TOPIC = "/cobotsafe/human_cloud"
+CONTROLLER = "joint_trajectory_controller"
+
+
+def _stats(ms) -> dict:
+    ms = np.asarray(ms, dtype=np.float64)
+    if ms.size == 0:
+        return {"n": 0, "p50_ms": None, "p99_ms": None, "worst_ms": None}
+    return {"n": int(ms.size), "p50_ms": round(float(np.percentile(ms, 50)), 3),
+            "p99_ms": round(float(np.percentile(ms, 99)), 3), "worst_ms": round(float(ms.max()), 3)}
+
+
+def _stamp(fields: dict) -> int:
+    """Stamp a message's fields with the time now; returns it [ns]."""
+    ns = time.time_ns()
+    fields["header"]["stamp"] = {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+    return ns
+
+
+# ---------------------------------------------------------------------------------------------- 1. transport
+
+def _transport_publisher(endpoint, points, count, rate, ready, go, done):
+    from cobotsafe.monitor import ros_msgs as rm
+    from cobotsafe.monitor import zenoh_io as z
+
+    store = rm.typestore("jazzy")
+    labels = np.arange(points, dtype=np.int64) % 12
+    pts = np.random.default_rng(points).normal(size=(points, 3))
+    fields = z._plain(rm.cloud_msg(store, 0, pts, labels))
+    with z.RosNode(endpoint, mode="client", node_name="camera") as node:
+        pub = node.publisher("/bench/cloud", "sensor_msgs/msg/PointCloud2", history="keep_all")
+        ready.set()
+        go.wait(60)
+        start = time.perf_counter()
+        for i in range(count):
+            _stamp(fields)
+            pub.publish(**fields)
+            delay = start + (i + 1) / rate - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+        done.wait(60)
+
+
+def transport(endpoint: str, points: int, count: int, rate: float) -> dict:
+    from cobotsafe.monitor import zenoh_io as z
+
+    ctx = multiprocessing.get_context("spawn")
+    got = []
+    with z.RosNode(endpoint, mode="client", node_name="bench_sink") as node:
+        node.subscribe_cloud("/bench/cloud", lambda stamp, p, lab, frame, received: got.append(received - stamp))
+        ready, go, done = ctx.Event(), ctx.Event(), ctx.Event()
+        proc = ctx.Process(target=_transport_publisher, args=(endpoint, points, count, rate, ready, go, done))
+        proc.start()
+        try:
+            if not ready.wait(60):
+                raise RuntimeError("publisher process did not start")
+            time.sleep(0.5)
+            go.set()
+            deadline = time.monotonic() + count / rate + 30
+            while len(got) < count and time.monotonic() < deadline:
+                time.sleep(0.05)
+        finally:
+            done.set()
+            proc.join(60)
+        rejected = node.rejected
+    lat = np.array(got) * 1e3
+    row = {"points": points, "bytes": 16 * points, "sent": count, "received": len(got), "rate_hz": rate,
+           "rejected": {f"{t} {r}": n for (t, r), n in rejected.items()}}
+    row.update(_stats(lat[5:]))  # the first few carry connection warm-up
+    return row
+
+
+# ---------------------------------------------------------------------------------------------- 2. live path
+
+def _cell(endpoint: str, max_cloud_age: float = 0.1):
+    from cobotsafe.monitor import cell_path, load_config
+
+    raw = tomllib.loads(cell_path("baxter").read_text())
+    raw["outputs"] = [{"type": "speed_scaling", "controller": CONTROLLER}]
+    raw["ros"]["router"] = endpoint
+    raw["watchdog"].update(ramp_time=0.0, max_cloud_age=max_cloud_age)
+    raw["cycle"].update(rate=100.0, step_on_cloud=True)
+    return load_config(raw)
+
+
+def near_cloud(points: int, seed: int = 1):
+    """The simulated camera's cloud of the person near Baxter, grown to `points` points (copies with 2 mm
+    jitter), with a Baxter state whose monitored δ is in (0, 1): (q, dq, points (N,3), labels (N,))."""
+    import cobotsafe as cs
+    from cobotsafe.sim.human import make_scene
+
+    from cobotsafe.monitor import allowance_radii
+
+    robot = cs.robots.load("baxter")
+    cfg = _cell("tcp/127.0.0.1:7447")
+    sf, wd = cfg.safety, cfg.watchdog
+    latency = wd.max_compute_time + sf.actuation_delay + wd.clock_tolerance
+    c_table, _ = cfg.contact_model().coefficients(cfg.regions)
+    code = {r: i for i, r in enumerate(cfg.regions)}
+    scene = make_scene("baxter", 3, 3.0)
+    rng = np.random.default_rng(seed)
+    for _ in range(300):
+        q = robot.lower + rng.random(robot.nq) * (robot.upper - robot.lower)
+        dq = robot.velocity_limit * rng.uniform(-0.4, 0.4, robot.nq)
+        seg = robot.segments(q, dq)
+        cloud = scene.visible(2.0, (seg.a, seg.b, robot.radius))
+        labels = np.array([code[r] for r in cloud.regions], dtype=np.int64)
+        # the monitored δ: radii inflated by the latency allowance of typical ages (cloud 30 ms, joints 5 ms)
+        seg.radius = robot.radius + allowance_radii(
+            robot.radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=sf.human_speed * (0.03 + latency),
+            robot_time=0.005 + latency, criterion=sf.criterion, mode=sf.allowance, stop_time=sf.stop_time,
+            c_max=float(c_table.max()), h_max=0.0)
+        res = cs.scale(seg, cloud.points, c_table[labels], stop_time=sf.stop_time, min_distance=sf.min_distance)
+        raw = cs.scale_robot(robot, q, dq, cloud.points, c_table[labels], stop_time=sf.stop_time,
+                             min_distance=sf.min_distance)
+        if 0.2 < res.delta < 0.9 and raw.delta < 0.9:   # limited with and without the allowance
+            idx = rng.integers(0, len(labels), points)
+            idx[: len(labels)] = np.arange(min(points, len(labels)))
+            pts = cloud.points[idx] + rng.normal(scale=0.002, size=(points, 3))
+            return robot, q, dq, pts, labels[idx]
+    raise RuntimeError("no Baxter state with a monitored 0.2 < delta < 0.9 near the simulated person")
+
+
+def _robot_driver(endpoint, names, q, dq, ready, go, stop):
+    """Child process: the robot driver, measured and nominal JointState at 100 Hz until `stop`."""
+    from cobotsafe.monitor import ros_msgs as rm
+    from cobotsafe.monitor import zenoh_io as z
+
+    store = rm.typestore("jazzy")
+    with z.RosNode(endpoint, mode="client", node_name="robot_driver") as node:
+        joints = node.publisher("/joint_states", "sensor_msgs/msg/JointState")
+        nominal = node.publisher("/cobotsafe/nominal_joint_states", "sensor_msgs/msg/JointState")
+        ready.set()
+        go.wait(60)
+        next_joint = time.monotonic()
+        while not stop.is_set():
+            t = time.time_ns()
+            joints.publish_message(rm.joint_state_msg(store, t, names, q, dq))
+            nominal.publish_message(rm.joint_state_msg(store, t, names, q, dq))
+            next_joint += 0.01
+            time.sleep(max(0.0, next_joint - time.monotonic()))
+
+
+def _camera(endpoint, pts, labels, clouds, cloud_rate, hold, ready, go, results):
+    """Child process: the camera (PointCloud2 at cloud_rate, near / far person every `hold` clouds) and a
+    subscriber of the controller's SpeedScalingFactor, in the same process so both use one clock."""
+    from cobotsafe.monitor import ros_msgs as rm
+    from cobotsafe.monitor import zenoh_io as z
+
+    store = rm.typestore("jazzy")
+    near = z._plain(rm.cloud_msg(store, 0, pts, labels))
+    far = z._plain(rm.cloud_msg(store, 0, pts + np.array([10.0, 0.0, 0.0]), labels))
+    factors = []
+    with z.RosNode(endpoint, mode="client", node_name="camera") as node:
+        node.subscribe(f"/{CONTROLLER}/speed_scaling_input", "control_msgs/msg/SpeedScalingFactor",
+                       lambda m: factors.append((m.receive_time, m.fields["factor"])))
+        cloud = node.publisher(CLOUD_TOPIC, "sensor_msgs/msg/PointCloud2")
+        ready.set()
+        go.wait(60)
+        time.sleep(0.5)                 # joint states flow first
+        sends = []
+        start = time.perf_counter()
+        for i in range(clouds):
+            kind = "near" if (i // hold) % 2 == 0 else "far"
+            fields = near if kind == "near" else far
+            sends.append((_stamp(fields), kind, i % hold == 0))
+            cloud.publish(**fields)
+            time.sleep(max(0.0, start + (i + 1) / cloud_rate - time.perf_counter()))
+        time.sleep(0.5)
+        results.put((sends, list(factors)))
+
+
+def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0, hold: int = 3,
+              max_cloud_age: float = 0.1) -> dict:
+    from cobotsafe.monitor.live import LiveMonitor
+
+    robot, q, dq, pts, labels = near_cloud(points)
+    cfg = _cell(endpoint, max_cloud_age)
+    ctx = multiprocessing.get_context("spawn")
+    outs, done_at, receipts = [], [], {}
+
+    def on_output(out):
+        outs.append(out)
+        done_at.append(time.time())   # the cycle's outputs were published
+
+    def on_message(topic, msg, received):   # Zenoh thread: when each cloud reached the monitor
+        if topic == CLOUD_TOPIC:
+            receipts[int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)] = received
+
+    live = LiveMonitor(cfg, mode="client", on_output=on_output, on_message=on_message)
+    results = ctx.Queue()
+    ready_d, ready_c, go, stop = ctx.Event(), ctx.Event(), ctx.Event(), ctx.Event()
+    driver = ctx.Process(target=_robot_driver, args=(endpoint, robot.joint_names, q, dq, ready_d, go, stop))
+    camera = ctx.Process(target=_camera, args=(endpoint, pts, labels, clouds, cloud_rate, hold, ready_c, go, results))
+    driver.start()
+    camera.start()
+    try:
+        if not (ready_d.wait(60) and ready_c.wait(60)):
+            raise RuntimeError("publisher processes did not start")
+        th = threading.Thread(target=live.run, args=(clouds / cloud_rate + 3.0,), daemon=True)
+        th.start()
+        time.sleep(0.3)
+        go.set()
+        sends, factors = results.get(timeout=clouds / cloud_rate + 60)
+        live.stop()
+        th.join(30)
+    finally:
+        stop.set()
+        driver.join(30)
+        camera.join(30)
+        live.close()
+    ftimes = np.array([t for t, _ in factors])
+    fvals = np.array([f for _, f in factors])
+    cloud_stamps = np.array([o.cloud_stamp for o in outs])
+    done = np.array(done_at)
+    split = {kind: {"total": [], "in": [], "monitor": [], "out": []} for kind in ("near", "far")}
+    for t_ns, kind, transition in sends:
+        if not transition:
+            continue
+        t_send = t_ns * 1e-9
+        # A far frame is reflected by the first factor = 1 after it (nothing else gives exactly 1); a near frame
+        # by the first factor < 1 after it (a watchdog stop would also give 0: none occurs mid-stream here).
+        match = (ftimes > t_send) & ((fvals < 1.0) if kind == "near" else (fvals == 1.0))
+        hits = np.flatnonzero(match)
+        if not hits.size:
+            continue
+        rec = split[kind]
+        rec["total"].append((ftimes[hits[0]] - t_send) * 1e3)
+        if DEBUG:
+            used_ = np.flatnonzero(np.abs(cloud_stamps - t_send) < 1e-6)
+            print(kind, "send", 0.0, "recv", (receipts.get(t_ns, np.nan) - t_send) * 1e3,
+                  "first cycle done", (done[used_[0]] - t_send) * 1e3 if used_.size else None,
+                  "delta", outs[used_[0]].delta if used_.size else None,
+                  "factors after:", [(round((ft - t_send) * 1e3, 2), round(fv, 4)) for ft, fv in
+                                     zip(ftimes[ftimes > t_send][:6], fvals[ftimes > t_send][:6])])
+        received = receipts.get(t_ns)
+        used = np.flatnonzero(np.abs(cloud_stamps - t_send) < 1e-6)
+        if received is not None and used.size:
+            rec["in"].append((received - t_send) * 1e3)            # camera -> the monitor's mailbox
+            rec["monitor"].append((done[used[0]] - received) * 1e3)  # mailbox -> outputs published
+            rec["out"].append((ftimes[hits[0]] - done[used[0]]) * 1e3)  # published -> the factor's receipt
+    ok = [o for o in outs if o.ok]
+    compute = {kind: np.array([o.compute_time for o in ok if (o.delta < 1.0) == (kind == "near")]) * 1e3
+               for kind in ("near", "far")}
+    near_delta = [o.delta for o in ok if o.delta < 1.0]
+    row = {"points": points, "clouds_sent": len(sends), "cloud_rate_hz": cloud_rate,
+           "changes": sum(1 for s_ in sends if s_[2]), "cycles": len(outs), "ok_cycles": len(ok),
+           "stops": live.monitor.stops, "rejected": live.monitor.rejected,
+           "superseded_clouds": live.stats.superseded_clouds,
+           "near_delta_range": [round(min(near_delta), 6), round(max(near_delta), 6)] if near_delta else None,
+           "cycle_ms": _stats(np.array(live.stats.cycle_times) * 1e3)}
+    for kind in ("near", "far"):
+        rec = split[kind]
+        row[kind] = {"in_to_out_ms": _stats(rec["total"][1:]), "camera_to_monitor_ms": _stats(rec["in"][1:]),
+                     "monitor_receipt_to_published_ms": _stats(rec["monitor"][1:]),
+                     "published_to_received_ms": _stats(rec["out"][1:]), "compute_ms": _stats(compute[kind])}
+    return row
+
+
+# ---------------------------------------------------------------------------------------------- main
+
+def machine() -> str:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_robot import machine as m
+
+    return m()
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--messages", type=int, default=300, help="5,000-point clouds in the transport test")
+    parser.add_argument("--big-messages", type=int, default=100, help="217,088-point clouds in the transport test")
+    parser.add_argument("--live-clouds", type=int, default=300,
+                        help="clouds through the live monitor (5,000 points; a third of it for 217,088)")
+    parser.add_argument("--quick", action="store_true", help="a tenth of the messages")
+    parser.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "zenoh_loopback.json")
+    args = parser.parse_args(argv)
+    scale = 0.1 if args.quick else 1.0
+    import cobotsafe as cs
+    import zenoh
+    import zenoh_ros2_sdk
+    from cobotsafe.monitor import zenoh_io as z
+
+    record = {"machine": machine(), "python": platform.python_version(), "cobotsafe": cs.__version__,
+              "eclipse_zenoh": getattr(zenoh, "__version__", "1.x"), "zenoh_ros2_sdk": zenoh_ros2_sdk.__version__,
+              "mode": "client sessions through one router on 127.0.0.1", "transport": [], "live": []}
+    print(f"machine: {record['machine']}")
+    with z.RouterProcess() as router:
+        for points, n in zip(SIZES, (args.messages, args.big_messages)):
+            n = max(int(n * scale), 20)
+            row = transport(router.endpoint, points, n, 30.0)
+            record["transport"].append(row)
+            print(f"transport {points:>7} points ({row['bytes'] / 1e6:.2f} MB) x {row['sent']} at 30 Hz: "
+                  f"{row['received']}/{row['sent']} received, latency p50 {row['p50_ms']} ms, p99 {row['p99_ms']} ms, "
+                  f"worst {row['worst_ms']} ms", flush=True)
+        # 217,088 near points take the kernel tens of ms (see the compute figures): 10 Hz frames, held for
+        # 2 frames, and a 250 ms max_cloud_age keep that run from superseding frames and stopping between them.
+        for points, rate, hold, age in ((SIZES[0], 30.0, 3, 0.1), (SIZES[1], 10.0, 2, 0.25)):
+            n = max(int(args.live_clouds * scale * rate / 30.0), 20)
+            row = live_path(router.endpoint, points, n, rate, hold, age)
+            record["live"].append(row)
+            for kind in ("far", "near"):
+                r = row[kind]
+                print(f"live path {points:>7} points, {kind} frames: message in -> δ out p50 {r['in_to_out_ms']['p50_ms']} "
+                      f"ms, p99 {r['in_to_out_ms']['p99_ms']} ms, worst {r['in_to_out_ms']['worst_ms']} ms "
+                      f"({r['in_to_out_ms']['n']} changes; p50 camera -> monitor {r['camera_to_monitor_ms']['p50_ms']} ms, "
+                      f"monitor receipt -> published {r['monitor_receipt_to_published_ms']['p50_ms']} ms (p99 "
+                      f"{r['monitor_receipt_to_published_ms']['p99_ms']}), published -> received "
+                      f"{r['published_to_received_ms']['p50_ms']} ms); compute p50 {r['compute_ms']['p50_ms']} ms, "
+                      f"p99 {r['compute_ms']['p99_ms']} ms", flush=True)
+            print(f"  near δ {row['near_delta_range']}, stops {row['stops']}, superseded {row['superseded_clouds']}",
+                  flush=True)
+    record["load_average_after"] = os.getloadavg()
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(record, indent=2) + "\n")
+    print(f"wrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
