@@ -251,3 +251,15 @@ def test_command_line(bags, tmp_path, capsys):
     bad.write_text("[watchdog]\nmax_cloud_age = -1\n")
     assert main([str(bags["mcap"]), "--config", str(bad), "--out", str(tmp_path / "x"), "--no-progress"]) == 1
     assert "watchdog.max_cloud_age = -1" in capsys.readouterr().err
+
+
+def test_simbag_command(tmp_path, capsys):
+    from cobotsafe.monitor.simbag import main as simbag_main
+
+    out = tmp_path / "scene"
+    assert simbag_main(["--robot", "panda", "--duration", "0.2", "--storage", "sqlite3", "--out", str(out)]) == 0
+    assert "wrote" in capsys.readouterr().out
+    with BagReader(out) as r:
+        assert r.counts() == {"/joint_states": 21, "/cobotsafe/nominal_joint_states": 21, "/cobotsafe/human_cloud": 7}
+    assert simbag_main(["--robot", "panda", "--duration", "0.2", "--out", str(out)]) == 1    # exists already
+    assert "exists already" in capsys.readouterr().err
