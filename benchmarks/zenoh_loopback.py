@@ -286,7 +286,10 @@ def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0,
             rec["monitor"].append((done[used[0]] - received) * 1e3)  # mailbox -> outputs published
             rec["out"].append((ftimes[hits[0]] - done[used[0]]) * 1e3)  # published -> the factor's receipt
     ok = [o for o in outs if o.ok]
-    compute = {kind: np.array([o.compute_time for o in ok if (o.delta < 1.0) == (kind == "near")]) * 1e3
+    # compute time of the cycles that ran the kernel: ok ones, and overruns (stopped because the kernel took longer
+    # than watchdog.max_compute_time); near = limited (δ < 1) or overrun, far = δ = 1
+    ran = [o for o in outs if o.ok or o.reason == "overrun"]
+    compute = {kind: np.array([o.compute_time for o in ran if (not o.ok or o.delta < 1.0) == (kind == "near")]) * 1e3
                for kind in ("near", "far")}
     near_delta = [o.delta for o in ok if o.delta < 1.0]
     row = {"points": points, "clouds_sent": len(sends), "cloud_rate_hz": cloud_rate,
@@ -327,7 +330,7 @@ def main(argv=None) -> int:
     import zenoh_ros2_sdk
     from cobotsafe.monitor import zenoh_io as z
 
-    record = {"machine": machine(), "python": platform.python_version(), "cobotsafe": cs.__version__,
+    record = {"load_average_before": os.getloadavg(), "machine": machine(), "python": platform.python_version(), "cobotsafe": cs.__version__,
               "eclipse_zenoh": getattr(zenoh, "__version__", "1.x"), "zenoh_ros2_sdk": zenoh_ros2_sdk.__version__,
               "mode": "client sessions through one router on 127.0.0.1", "transport": [], "live": []}
     print(f"machine: {record['machine']}")
