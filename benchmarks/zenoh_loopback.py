@@ -29,6 +29,7 @@ ZENOH_LOOPBACK_DEBUG=1 to print every change of the live path with the factors t
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import multiprocessing
 import os
@@ -331,7 +332,7 @@ def main(argv=None) -> int:
     from cobotsafe.monitor import zenoh_io as z
 
     record = {"load_average_before": os.getloadavg(), "machine": machine(), "python": platform.python_version(), "cobotsafe": cs.__version__,
-              "eclipse_zenoh": getattr(zenoh, "__version__", "1.x"), "zenoh_ros2_sdk": zenoh_ros2_sdk.__version__,
+              "eclipse_zenoh": importlib.metadata.version("eclipse-zenoh"), "zenoh_ros2_sdk": zenoh_ros2_sdk.__version__,
               "mode": "client sessions through one router on 127.0.0.1", "transport": [], "live": []}
     print(f"machine: {record['machine']}")
     with z.RouterProcess() as router:
