@@ -327,7 +327,6 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     scale = 0.1 if args.quick else 1.0
     import cobotsafe as cs
-    import zenoh
     import zenoh_ros2_sdk
     from cobotsafe.monitor import zenoh_io as z
 

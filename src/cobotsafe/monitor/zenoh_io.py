@@ -14,7 +14,11 @@ of it. What it offers:
   ros2/rmw_zenoh#388).
 - Decoded inputs: :meth:`RosNode.subscribe_cloud` (PointCloud2 -> points (N,3) [m], labels (N,), through
   cobotsafe.monitor.ros_msgs), :meth:`RosNode.subscribe_joint_state` (JointState -> names, position [rad],
-  velocity [rad/s]), :meth:`RosNode.subscribe` (any shipped type -> a dict of its fields).
+  velocity [rad/s]), :meth:`RosNode.subscribe` (any shipped type -> a dict of its fields),
+  :meth:`RosNode.subscribe_messages` (the decoded message object, as ros_msgs reads bag messages).
+- QoS as rmw_zenoh maps it (congestion control BLOCK only for reliable keep_all; transient_local
+  publishers are zenoh-ext AdvancedPublishers with a cache), with two SDK 0.1.8 defects worked around
+  here (its congestion-control lookup, its late-joiner discovery of namespaced topics): docs/monitor-io.md §2.
 
 The SDK fetches message definitions from GitHub when it is not given them; every definition here
 comes from the shipped ``msgs/`` tree, so nothing is fetched at run time. The SDK computes no hash
