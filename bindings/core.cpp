@@ -38,9 +38,10 @@ SegmentsView segments_view(const Array& a, const Array& b, const Array& va, cons
     return v;
 }
 
-// One workspace per process, grown on demand (setup-time allocation; the kernel call itself never allocates).
+// One workspace per thread, grown on demand (setup-time allocation; the kernel call itself never allocates).
+// Per thread because the kernel runs without the GIL: two Python threads may be in it at once.
 cobotsafe::Workspace& workspace_for(std::size_t segments, std::size_t points) {
-    static std::unique_ptr<cobotsafe::Workspace> ws;
+    thread_local std::unique_ptr<cobotsafe::Workspace> ws;
     if (!ws || ws->max_segments() < segments || ws->max_points() < points)
         ws = std::make_unique<cobotsafe::Workspace>(std::max<std::size_t>(segments, ws ? ws->max_segments() : 0),
                                                     std::max<std::size_t>(points, ws ? ws->max_points() : 0));
@@ -122,7 +123,13 @@ NB_MODULE(_core, m) {
             human.inv_human_mass = inv_human_mass ? inv_human_mass->data() : nullptr;
             cobotsafe::Workspace& ws = workspace_for(seg.count, human.count);
             Result result;
-            const cobotsafe::Status status = cobotsafe::scale(seg, human, params, ws, result);
+            cobotsafe::Status status;
+            {
+                // The kernel reads only the arrays above (kept alive by their ndarray handles) and the thread's
+                // workspace: other Python threads (a monitor's message decoding) run meanwhile.
+                nb::gil_scoped_release unlocked;
+                status = cobotsafe::scale(seg, human, params, ws, result);
+            }
             if (status != cobotsafe::Status::ok) {
                 // scale() ran the checks; the throwing variants of the same checks name the problem.
                 cobotsafe::validate_parameters(params);

@@ -61,6 +61,11 @@ class HumanScene(Protocol):
 # then brings the hand into the shared workspace, where the robot places its parts), floor height in the
 # robot base frame (as cobotsafe.human.scene.PLACEMENT).
 STATIONS = {"baxter": dict(distance=1.45, floor=-0.95), "panda": dict(distance=1.2, floor=-0.8)}
+# [m] the slowed person stands this much farther back than STATIONS (unless the station is given): the certified
+# allowance of its cloud (0.25 m/s x 0.75 s + the 0.10 m perception gap + the swept grid's overshoot, ~0.39 m)
+# would otherwise keep SSM in a protective stop whenever the person is at the station (measured: Baxter 0.75
+# cycles/min at 1.45 m, 5.3 at 1.60 m)
+SLOW_STEP_BACK = 0.15
 DEFAULT_STATION = dict(distance=1.25, floor=-0.8)
 MOTION_WEIGHTS = (("reach", 0.55), ("lean_in", 0.25), ("walk_in_out", 0.20))  # seeded choice of the next motion
 SPEED_BOUND = 2.5     # [m/s] bound on any body point's speed in these scripts (checked in tests/python/test_sim.py)
@@ -152,7 +157,10 @@ class BodyScene:
             raise ValueError(f"cameras = {cameras!r}: expected 1 (behind the robot) or 2 (and one overhead)")
         if peak_speed is not None and not (np.isfinite(peak_speed) and peak_speed > 0):
             raise ValueError(f"peak_speed = {peak_speed!r}: expected a finite number > 0 [m/s] or None")
-        station = dict(STATIONS.get(robot_name, DEFAULT_STATION), **(station or {}))
+        given = dict(station or {})
+        station = dict(STATIONS.get(robot_name, DEFAULT_STATION), **given)
+        if peak_speed is not None and "distance" not in given:
+            station["distance"] += SLOW_STEP_BACK
         self.body = body = HumanBody.load()
         self.model = contact_model
         self.min_distance = float(min_distance)

@@ -165,9 +165,7 @@ def write_report(runs: Dict[str, object], summary: Dict, figures: Dict[str, str]
               "robot state for the cloud a latency-free camera sees at that instant, evaluated independently by dense "
               "sampling (`cobotsafe.sim.audit`, 129 values of s per segment, refined), not by the kernel.",
               "- *explained by the scene changing*: the executed speed does satisfy the criterion for the cloud of a "
-              f"frame in force within T_c + T_s before. The controller assumes, like the paper, that the person is still "
-              f"between frames (human allowance {params.human_speed:g} m/s); the person moves up to about 1 m/s here, "
-              "so the criterion can be broken by the person's own motion during the latency and the braking. "
+              f"frame in force within T_c + T_s before. {_premise(params)} "
               "*unexplained* counts the rest: failures of the control chain itself (expected 0).",
               "- *contacts*: onsets of contact between a capsule and the person's true surface "
               "(the body model's surface sampled at 8,000 points); "
@@ -206,6 +204,41 @@ def write_report(runs: Dict[str, object], summary: Dict, figures: Dict[str, str]
     return path
 
 
+def _premise(params: SimParams) -> str:
+    """The human side of the guarantee as this run sets it (docs/simulation.md §3)."""
+    if params.human_peak_speed is not None and params.human_speed >= params.human_peak_speed:
+        return (f"The person moves at most {params.human_peak_speed:g} m/s (every body surface point, certified) and "
+                f"the controller sweeps each frame's cloud by {params.allowance_radius:.3f} m = "
+                f"{params.human_speed:g} m/s × (latency + T_c + T_s) + a {params.perception_gap:g} m perception gap, "
+                "so the person's own motion cannot explain a violation: every one would be a failure.")
+    return (f"The controller's allowance for the person's motion is {params.human_speed:g} m/s (the paper: the person "
+            "is still between frames) while the person moves faster (the scripts at their own tempo, hands up to "
+            "about 1.4 m/s), so the criterion can be broken by the person's own motion during the latency and the "
+            "braking.")
+
+
+def _window_note(runs, params: SimParams) -> str:
+    """How often each criterion's tool frames are inside r's 400 mm window at all, and how close SSM gets."""
+    share, closest = {}, {}
+    for n in ("pfl", "ssm", "mixed"):
+        d = runs[n].ee_distance.ravel()
+        d = d[np.isfinite(d)]
+        share[n] = float(np.mean(d <= params.r_max_distance)) if len(d) else float("nan")
+        closest[n] = float(np.percentile(d, 1)) if len(d) else float("nan")
+    text = (f"- **Who enters r's window.** Samples with a tool frame within {params.r_max_distance * 1000:.0f} mm of the "
+            f"visible person: PFL {100 * share['pfl']:.1f} %, SSM {100 * share['ssm']:.1f} %, Mixed "
+            f"{100 * share['mixed']:.1f} %; 1st percentile of that distance: PFL {closest['pfl'] * 1000:.0f} mm, "
+            f"SSM {closest['ssm'] * 1000:.0f} mm, Mixed {closest['mixed'] * 1000:.0f} mm.")
+    if params.allowance_radius > 0:
+        text += (f" Under SSM nothing may be inside a capsule, and the cloud the controller uses stands "
+                 f"{params.allowance_radius:.2f} m (plus up to {1.5 * params.allowance_spacing * math.sqrt(3):.2f} m "
+                 "of swept grid) in front of the seen surface: SSM protective-stops before its tool frames reach "
+                 "r's window, so its r and ee-velocity samples are few and its Mann-Whitney tests carry little. The "
+                 "paper's SSM ran without any allowance for the person's motion (`--human fast` does the same, and "
+                 "its audits count what that costs). Mixed keeps moving where SSM stops: below d_min it applies PFL.")
+    return text + "\n"
+
+
 def _selection_note(runs, params: SimParams) -> str:
     """Why r can hide Mixed's gain: r keeps only moving samples, and SSM stops where Mixed keeps moving."""
     stopped = {n: float(np.mean(runs[n].sigma < 0.02)) for n in ("ssm", "mixed")}
@@ -233,10 +266,12 @@ def _differences(runs, summary, params: SimParams):
         "offline); Baxter is a dual-arm analog but far heavier (about 20 kg per arm against YuMi's 0.5 kg payload "
         "class): its reflected masses are several kg, so its PFL speeds are low with the unscaled ISO/TS 15066 limits. "
         f"The paper scaled c to 10 % because YuMi is PFL-safe at full speed; we use c × {params.c_scale:g}.",
-        "- **Human.** A kinematic body model (example-robot-data's human) with scripted, seeded reach / lean-in / "
-        "walk motions and postural sway, not a person; the camera is simulated (Open3D raycasting, robot occlusion, "
-        "no range noise). The person's hand enters the shared workspace on most reaches, so r samples are dominated "
-        "by close approaches.",
+        "- **Human.** A kinematic body model (example-robot-data's human) with scripted, seeded "
+        + ("reach / lean-in motions slowed to at most " + f"{params.human_peak_speed:g} m/s for every body point, "
+           if params.human_peak_speed is not None else "reach / lean-in / walk motions at their own tempo, ")
+        + "and postural sway, not a person; the cameras are simulated (Open3D raycasting, robot occlusion, no range "
+        "noise). The person's hand enters the shared workspace on most reaches. The paper's person was real and "
+        "its controller did not allow for the person's motion; ours does (docs/simulation.md §3).",
         "- **Task and timing.** A scripted pick-and-place cycle time-parametrised with toppra within 80 % of the URDF "
         f"velocity limits; the paper's three experiments were 'similar, yet not identical'. Here the four runs share "
         f"the scenario and the seed exactly, so the differences between them come only from the criterion (and from "
@@ -249,12 +284,16 @@ def _differences(runs, summary, params: SimParams):
         "- **Metric.** r uses each tool frame's distance to its closest visible human point, as the paper's "
         "camera-based r; pooled over both grippers for Baxter. ee velocity uses the same samples (positive approach "
         "velocity, distance ≤ 400 mm).",
-        f"- **Outcome.** Mean r: PFL {_f(mean['pfl'], 3)}, SSM {_f(mean['ssm'], 3)}, Mixed {_f(mean['mixed'], 3)} 1/s "
+        f"- **Outcome.** Throughput: PFL {crit['pfl']['throughput_cycles_per_min']:.2f}, SSM "
+        f"{crit['ssm']['throughput_cycles_per_min']:.2f}, Mixed {crit['mixed']['throughput_cycles_per_min']:.2f} "
+        f"cycles/min. Mean r: PFL {_f(mean['pfl'], 3)} (n = {crit['pfl']['r']['n']}), SSM {_f(mean['ssm'], 3)} "
+        f"(n = {crit['ssm']['r']['n']}), Mixed {_f(mean['mixed'], 3)} (n = {crit['mixed']['r']['n']}) 1/s "
         f"(paper 0.453 / 0.645 / 1.182); Mixed/SSM = {_f(ratio, 2)} (paper 1.83). Our PFL is far more restrictive "
         "relative to SSM than the paper's because Baxter's reflected masses are large and c is unscaled: PFL caps "
         "every point at a few tenths of a m/s wherever the person is, while SSM and Mixed run at full speed until "
         "the person is close. Small p-values need many samples: the quick run has few, so its p-values are larger "
         "than the full run's.",
+        _window_note(runs, params),
         _selection_note(runs, params),
         "- **Constant mass (M/2).** The ISO/TS 15066 rough model gives each segment the mass of its whole arm chain "
         "over two; where it is lighter than the true reflected mass along the approach direction, Mixed with "
