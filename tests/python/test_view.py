@@ -364,7 +364,8 @@ def test_region_codes():
 def test_sim_scene_frames():
     from cobotsafe.sim.params import SimParams
 
-    scene = SimScene("baxter", seed=1, duration=6.0, params=SimParams(duration=6.0))
+    # the person at the robot's base station (1.45 m), not stepped back: the hand comes near within 6 s
+    scene = SimScene("baxter", seed=1, duration=6.0, params=SimParams(duration=6.0, human_distance=1.45))
     radius = np.asarray(scene.robot.radius)
     deltas = []
     for t in (0.0, 5.25, 5.3, 6.0):
