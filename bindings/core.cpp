@@ -5,6 +5,7 @@
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 
+#include <cstdint>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -54,6 +55,57 @@ nb::ndarray<nb::numpy, T> to_numpy(const T* data, std::size_t n) {
     std::copy(data, data + n, copy);
     nb::capsule owner(copy, [](void* p) noexcept { delete[] static_cast<T*>(p); });
     return nb::ndarray<nb::numpy, T>(copy, {n}, owner);
+}
+
+// load_cloud(xyz (N,3) any strides, labels (N,) any stride, table_c, table_inv_mass|None, points_out (>=N,3),
+// c_out, inv_mass_out|None, codes_out (int32)) -> (issue, index): cobotsafe::load_labelled_cloud on NumPy views of a message's
+// buffer. Each (coordinate, label) dtype pair is its own overload, taken without conversion (noconvert), so
+// an unsupported dtype is a TypeError for the caller to fall back on, never a silent copy.
+using Out = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+using OptOut = std::optional<Out>;
+
+template <class Coord, class Label>
+void def_load_cloud(nb::module_& m) {
+    m.def(
+        "load_cloud",
+        [](nb::ndarray<const Coord, nb::ndim<2>, nb::device::cpu> xyz,
+           nb::ndarray<const Label, nb::ndim<1>, nb::device::cpu> labels, const Array& table_c,
+           const OptArray& table_inv_mass, Out points_out, Out c_out, const OptOut& inv_mass_out,
+           nb::ndarray<std::int32_t, nb::c_contig, nb::device::cpu> codes_out) {
+            const std::size_t n = xyz.shape(0);
+            if (xyz.shape(1) != 3 || labels.shape(0) != n || points_out.shape(0) < n || c_out.shape(0) < n ||
+                codes_out.shape(0) < n || (inv_mass_out && inv_mass_out->shape(0) < n) || (table_inv_mass && table_inv_mass->shape(0) != table_c.shape(0)))
+                throw std::invalid_argument("load_cloud: inconsistent shapes");
+            cobotsafe::Strided<Coord> coords{reinterpret_cast<const unsigned char*>(xyz.data()),
+                                             static_cast<std::ptrdiff_t>(xyz.stride(0) * sizeof(Coord)),
+                                             static_cast<std::ptrdiff_t>(xyz.stride(1) * sizeof(Coord))};
+            cobotsafe::Strided<Label> codes{reinterpret_cast<const unsigned char*>(labels.data()),
+                                            static_cast<std::ptrdiff_t>(labels.stride(0) * sizeof(Label)), 0};
+            cobotsafe::CloudCheck check;
+            {
+                nb::gil_scoped_release unlocked;
+                check = cobotsafe::load_labelled_cloud(n, coords, codes, table_c.data(),
+                                                       table_inv_mass ? table_inv_mass->data() : nullptr,
+                                                       table_c.shape(0), points_out.data(), c_out.data(),
+                                                       inv_mass_out ? inv_mass_out->data() : nullptr,
+                                                       codes_out.data());
+            }
+            return nb::make_tuple(static_cast<int>(check.issue), check.index);
+        },
+        "xyz"_a.noconvert(), "labels"_a.noconvert(), "table_c"_a, "table_inv_mass"_a.none(), "points_out"_a,
+        "c_out"_a, "inv_mass_out"_a.none(), "codes_out"_a);
+}
+
+template <class Coord>
+void def_load_cloud_labels(nb::module_& m) {
+    def_load_cloud<Coord, std::uint8_t>(m);
+    def_load_cloud<Coord, std::uint16_t>(m);
+    def_load_cloud<Coord, std::uint32_t>(m);
+    def_load_cloud<Coord, std::int8_t>(m);
+    def_load_cloud<Coord, std::int16_t>(m);
+    def_load_cloud<Coord, std::int32_t>(m);
+    def_load_cloud<Coord, float>(m);
+    def_load_cloud<Coord, double>(m);
 }
 
 }  // namespace
@@ -145,4 +197,7 @@ NB_MODULE(_core, m) {
         },
         "a"_a, "b"_a, "va"_a, "vb"_a, "maa"_a, "mab"_a, "mbb"_a, "radius"_a.none(), "points"_a, "c"_a,
         "inv_human_mass"_a.none(), "params"_a);
+
+    def_load_cloud_labels<float>(m);
+    def_load_cloud_labels<double>(m);
 }

@@ -21,6 +21,7 @@ from typing import Callable, Dict, Optional
 
 import numpy as np
 
+from .. import _core
 from ..kernel import scale
 from . import watchdog as wd
 from .config import CellConfig, resolve_config
@@ -263,6 +264,10 @@ class Monitor:
             return "shape", f"labels have shape {lab.shape} and dtype {lab.dtype}: expected ({n},) region codes"
         self._n = 0  # the buffers are overwritten now: the previous cloud is gone (never reused)
         self._reserve(n)
+        if n and pts.dtype.isnative and lab.dtype.isnative:
+            bad = self._load_cloud_fused(pts, lab, n)
+            if bad is not False:
+                return bad
         P = self._points[:n]
         np.copyto(P, pts, casting="unsafe")          # float32 -> float64 once, into the preallocated buffer
         with np.errstate(invalid="ignore", over="ignore"):
@@ -292,6 +297,26 @@ class Monitor:
             np.take(self._h_table, codes, out=self._h[:n], mode="clip")
         self._n = n
         return None
+
+    def _load_cloud_fused(self, pts, lab, n):
+        """The one-pass C++ conversion (cobotsafe/cloud.hpp) of the same checks as the NumPy path below, on the
+        message's strided views: None when loaded, a (reason, detail) rejection, or False when the dtypes or
+        strides are not ones it takes (the NumPy path then runs)."""
+        h_table = None if self._quasi_static else self._h_table
+        h_out = None if self._quasi_static else self._h
+        try:
+            issue, i = _core.load_cloud(pts, lab, self._c_table, h_table, self._points, self._c, h_out, self._labels)
+        except TypeError:
+            return False
+        if issue == 0:
+            self._n = n
+            return None
+        if issue == 1:
+            return "non_finite", f"point {i} = {np.asarray(pts[i], float).tolist()}: expected finite coordinates [m]"
+        if issue == 3:
+            return "label", f"point {i} has label {lab[i]!r}: expected an integer region code"
+        return "label", (f"point {i} has label {lab[i]!r}: expected a code in 0..{len(self._regions) - 1} "
+                         f"(inputs.regions: {', '.join(self._regions)})")
 
     # -- cycles --------------------------------------------------------------------------------
     def _stop(self, now: float, reason: str, detail: str, *, compute: float, joint_age: float = _NAN,

@@ -1,0 +1,107 @@
+// From a sensor's labelled cloud to the kernel's HumanView arrays in one pass.
+//
+// A depth camera's cloud arrives as interleaved records (a ROS 2 sensor_msgs/PointCloud2: x, y, z as
+// float32 and an integer or float label field at fixed byte offsets, point_step bytes per point). The
+// kernel wants float64 positions and c (and 1/m_H) per point. load_labelled_cloud converts them in a
+// single pass, checks every coordinate is finite and every label is an integral code of a region in the
+// table, and reports the first offending point: a monitor rejects such a cloud as a whole (a point cannot
+// be dropped silently). Records are read with memcpy, so any alignment and any stride is fine; the data
+// must be in the machine's byte order.
+#pragma once
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <cstring>
+#include <type_traits>
+
+namespace cobotsafe {
+
+enum class CloudIssue : int {
+    none = 0,
+    non_finite = 1,          // a coordinate is NaN or inf
+    label_out_of_range = 2,  // a label is not a code 0..regions-1
+    label_not_integral = 3,  // a floating-point label with a fractional part (or NaN)
+};
+
+struct CloudCheck {
+    CloudIssue issue = CloudIssue::none;
+    std::size_t index = 0;   // the first offending point (when issue != none)
+};
+
+// A strided array of records: element i starts at data + i * stride (bytes).
+template <class T>
+struct Strided {
+    const unsigned char* data = nullptr;
+    std::ptrdiff_t stride = sizeof(T);         // [bytes] between consecutive points
+    std::ptrdiff_t component = sizeof(T);      // [bytes] between x, y and z of one point (coordinates only)
+
+    T at(std::size_t i, std::size_t k = 0) const noexcept {
+        T value;
+        std::memcpy(&value, data + static_cast<std::ptrdiff_t>(i) * stride + static_cast<std::ptrdiff_t>(k) * component,
+                    sizeof(T));
+        return value;
+    }
+};
+
+// Converts count points: xyz -> points (count x 3, float64, C order) [m]; label -> c[i] = table_c[label]
+// [sqrt(N*m)] and, when table_inv_mass and inv_mass are not null, inv_mass[i] = table_inv_mass[label]
+// [1/kg]; when codes is not null, codes[i] = the label as an integer (to name the region of a point later).
+// regions is the table's length. Stops at the first offending point and reports it (the outputs are then
+// partly written: do not use them). noexcept, allocates nothing.
+template <class Coord, class Label>
+CloudCheck load_labelled_cloud(std::size_t count, Strided<Coord> xyz, Strided<Label> label, const double* table_c,
+                               const double* table_inv_mass, std::size_t regions, double* points, double* c,
+                               double* inv_mass, std::int32_t* codes = nullptr) noexcept {
+    CloudCheck check;
+    const bool with_mass = table_inv_mass != nullptr && inv_mass != nullptr;
+    for (std::size_t i = 0; i < count; ++i) {
+        const double x = static_cast<double>(xyz.at(i, 0));
+        const double y = static_cast<double>(xyz.at(i, 1));
+        const double z = static_cast<double>(xyz.at(i, 2));
+        // x - x is 0 for finite x and NaN for NaN or inf: one test for all three coordinates
+        if (!((x - x) + (y - y) + (z - z) == 0.0)) {
+            check.issue = CloudIssue::non_finite;
+            check.index = i;
+            return check;
+        }
+        points[3 * i] = x;
+        points[3 * i + 1] = y;
+        points[3 * i + 2] = z;
+        const Label raw = label.at(i);
+        std::size_t code;
+        if constexpr (std::is_floating_point_v<Label>) {
+            if (!(raw == std::floor(raw))) {
+                check.issue = CloudIssue::label_not_integral;
+                check.index = i;
+                return check;
+            }
+            if (!(raw >= 0 && raw < static_cast<Label>(regions))) {
+                check.issue = CloudIssue::label_out_of_range;
+                check.index = i;
+                return check;
+            }
+            code = static_cast<std::size_t>(raw);
+        } else {
+            if constexpr (std::is_signed_v<Label>) {
+                if (raw < 0) {
+                    check.issue = CloudIssue::label_out_of_range;
+                    check.index = i;
+                    return check;
+                }
+            }
+            code = static_cast<std::size_t>(raw);
+            if (code >= regions) {
+                check.issue = CloudIssue::label_out_of_range;
+                check.index = i;
+                return check;
+            }
+        }
+        c[i] = table_c[code];
+        if (codes != nullptr) codes[i] = static_cast<std::int32_t>(code);
+        if (with_mass) inv_mass[i] = table_inv_mass[code];
+    }
+    return check;
+}
+
+}  // namespace cobotsafe
