@@ -37,14 +37,16 @@ inline RatioPoint evaluate(const RatioProblem& p, double s) {
     RatioPoint out;
     // D^2 = m2 + d2 (s - s_line)^2 about the closest point of the axis line: no cancellation near it.
     const double e = s - p.s_line;
-    const double D2 = p.m2 + p.d2 * e * e;
-    const double E1 = 2.0 * p.d2 * e;
-    double G = D2, G1 = E1, G2 = 2.0 * p.d2;
+    const double de = p.d2 * e;
+    const double D2 = p.m2 + de * e;
+    double G = D2, G1 = 2.0 * de, G2 = 2.0 * p.d2;
     if (p.rho > 0.0) {
         const double D = std::sqrt(D2);
         if (D > 0.0) {
-            const double D1 = E1 / (2.0 * D);
-            const double Dss = (p.d2 - D1 * D1) / D;
+            // One division: D' = d2 e / D, D'' = (d2 - D'^2) / D.
+            const double inv_D = 1.0 / D;
+            const double D1 = de * inv_D;
+            const double Dss = (p.d2 - D1 * D1) * inv_D;
             G -= p.rho * D;
             G1 -= p.rho * D1;
             G2 -= p.rho * Dss;
@@ -58,8 +60,9 @@ inline RatioPoint evaluate(const RatioProblem& p, double s) {
         const double Q = std::max(p.Q0 + u * (p.Q1 + u * p.Q2), 0.0);
         const double S = std::sqrt(Q);
         if (S > p.eps) {
-            const double S1 = (p.Q1 + 2.0 * p.Q2 * u) / (2.0 * S);
-            const double S2 = std::max((p.Q2 - S1 * S1) / S, 0.0);
+            const double inv_S = 1.0 / S;  // one division: S' = Q'/(2S), S'' = (Q2 - S'^2)/S
+            const double S1 = (0.5 * p.Q1 + p.Q2 * u) * inv_S;
+            const double S2 = std::max((p.Q2 - S1 * S1) * inv_S, 0.0);
             out.A += p.c * (S - p.eps);
             out.A1 += p.c * S1;
             out.A2 += p.c * S2;
@@ -235,6 +238,16 @@ inline double ratio_at(const RatioPoint& v) {
     return v.A > 0.0 ? infinity : 0.0;
 }
 
+// Whether a Newton step f/df on a minimised value `value` with curvature `curvature` is below
+// relative_step_tolerance(value, curvature): |f| <= df * sqrt(2e-16 |value| / curvature), squared so
+// that it needs no square root or division. An underflowing right side never accepts (the caller
+// then goes on bisecting), so this never stops earlier than the form with the square root.
+inline bool newton_step_converged(double f, double df, double value, double curvature) {
+    if (!(df > 0.0) || !(curvature > 0.0)) return false;
+    const double rhs = 2e-16 * std::max(std::abs(value), 1e-300) * df * df;
+    return rhs > 0.0 && f * f * curvature <= rhs;
+}
+
 // Exact global minimum of A/L over {s in [0,1] : L(s) > 0}.
 inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     double lo, hi;
@@ -245,17 +258,29 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     const RatioPoint vhi = evaluate(p, hi);
     const double phi_hi = vhi.A1 * vhi.L - vhi.A * p.l1;
     if (phi_hi <= 0.0) return {ratio_at(vhi), hi};
-    double s;
-    const bool converged = monotone_root(
-        [&p](double x, double* f, double* df, double* tolerance) {
-            const RatioPoint v = evaluate(p, x);
-            *f = v.A1 * v.L - v.A * p.l1;
-            *df = v.A2 * v.L;  // phi' = A''L since L'' = 0
-            *tolerance = relative_step_tolerance(v.A, v.A2);  // (A/L)'' = A''/L at the minimum
-        },
-        &lo, &hi, &s);
-    if (!converged) return {bracket_lower_bound(p, lo, hi), s};  // never an unchecked value
-    return {ratio_at(evaluate(p, s)), s};
+    // The sign change of the nondecreasing phi = A'L - A L' (phi' = A''L since L'' = 0): safeguarded
+    // Newton as in monotone_root, keeping the last evaluation so the converged value is not recomputed.
+    double s = 0.5 * (lo + hi);
+    double last_step = hi - lo;
+    for (int it = 0; it < 100; ++it) {
+        const RatioPoint v = evaluate(p, s);
+        const double f = v.A1 * v.L - v.A * p.l1;
+        const double df = v.A2 * v.L;
+        if (f == 0.0) return {ratio_at(v), s};
+        if (f < 0.0)
+            lo = s;
+        else
+            hi = s;
+        // Converged when the Newton step is below relative_step_tolerance(A, A'') ((A/L)'' = A''/L at
+        // the minimum); tested before the bracket, which rounding could fail below the spacing of doubles.
+        if (newton_step_converged(f, df, v.A, v.A2)) return {ratio_at(v), s};
+        double next = (df > 0.0) ? s - f / df : 0.5 * (lo + hi);
+        if (!(next > lo && next < hi) || std::abs(next - s) > 0.5 * last_step) next = 0.5 * (lo + hi);
+        last_step = std::abs(next - s);
+        s = next;
+        if (hi - lo <= 1e-15) return {ratio_at(evaluate(p, s)), s};
+    }
+    return {bracket_lower_bound(p, lo, hi), s};  // never an unchecked value
 }
 
 // Whether delta satisfies A(s) - delta*L(s) >= 0 for all s in [0,1] (convex in s), up to rounding.
