@@ -289,7 +289,8 @@ def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0,
     ok = [o for o in outs if o.ok]
     # compute time of the cycles that ran the kernel: ok ones, and overruns (stopped because the kernel took longer
     # than watchdog.max_compute_time); near = limited (δ < 1) or overrun, far = δ = 1
-    ran = [o for o in outs if o.ok or o.reason == "overrun"]
+    # (a periodic cycle on a cloud that overran stops without a kernel call: kernel_delta NaN, not counted)
+    ran = [o for o in outs if o.ok or (o.reason == "overrun" and np.isfinite(o.kernel_delta))]
     compute = {kind: np.array([o.compute_time for o in ran if (not o.ok or o.delta < 1.0) == (kind == "near")]) * 1e3
                for kind in ("near", "far")}
     near_delta = [o.delta for o in ok if o.delta < 1.0]

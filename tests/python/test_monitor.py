@@ -445,6 +445,36 @@ def test_overrun_is_not_emitted_and_recovers_through_the_ramp(panda, rng):
     assert mon.stops == {"overrun": 1}
 
 
+
+def test_overran_cloud_is_not_rerun_when_asked(panda, rng):
+    """rerun_overrun=False (the live loop): later cycles on the cloud that overran stop without a kernel call;
+    a new cloud is computed again, and the default re-runs as before."""
+    cfg = make_config(max_compute_time=0.005, ramp_time=0.0)
+    clock = Clock()
+    calls = []
+
+    def hook():
+        calls.append(1)
+        clock.hook()
+
+    mon, (q, dq, points, labels) = fed(panda, cfg, rng, t=1.0, timer=clock, compute_hook=hook)
+    clock.slow = 0.006
+    assert mon.step(1.0, rerun_overrun=False).reason == "overrun" and len(calls) == 1
+    clock.slow = 0.0
+    assert mon.joint_state(1.01, q, dq)                     # a new joint state, the same cloud
+    out = mon.step(1.01, rerun_overrun=False)
+    assert (out.ok, out.delta, out.reason) == (False, 0.0, "overrun") and len(calls) == 1
+    assert "not run again" in out.detail and math.isnan(out.kernel_delta)
+    assert mon.step(1.015).ok and len(calls) == 2           # the default re-runs it
+    clock.slow = 0.006
+    assert mon.step(1.02, rerun_overrun=False).reason == "overrun" and len(calls) == 3
+    clock.slow = 0.0
+    assert mon.cloud(1.03, points, labels)                  # a new cloud: computed again
+    out = mon.step(1.03, rerun_overrun=False)
+    assert out.ok and out.delta == out.kernel_delta and len(calls) == 4
+    assert mon.step(1.035, rerun_overrun=False).ok and len(calls) == 5
+    assert mon.stops == {"overrun": 3}
+
 def test_recovery_without_ramp_is_a_step(panda, rng):
     mon, (q, dq, points, labels) = fed(panda, make_config(ramp_time=0.0), rng, t=1.0)
     out = mon.step(1.0)

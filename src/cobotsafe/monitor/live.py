@@ -14,6 +14,11 @@ max_cloud_age + one period even when nothing arrives) and, with ``cycle.step_on_
 cloud message. ``now`` is the wall clock (time.time()), the time base of ROS stamps: the sensors' clocks
 must agree with this host's to within watchdog.clock_tolerance (a future stamp is rejected).
 
+A cloud whose kernel call overran watchdog.max_compute_time (δ = 0) is not run again by the periodic cycles
+that follow: they stop with 'overrun' without calling the kernel, until a new cloud arrives. The kernel
+cannot be interrupted, and re-running it on the same cloud (which overruns again: its cost is mostly the
+cloud's) kept this one thread busy while the newer cloud that could lift the stop waited (docs/monitor-io.md).
+
 Clouds that arrive faster than the loop can take them are superseded by the newest one (counted, and
 reported); joint states are all fed in arrival order (the pairing of q and q̇ₙ needs each). Messages
 the adapter could not decode (counted by the Zenoh node) are passed to the Monitor as rejected inputs,
@@ -196,7 +201,9 @@ class LiveMonitor:
                 if cloud is not None:
                     self.feeder.handle(cfg.inputs.cloud_topic, cloud[0], cloud[1])
                 now = self.clock()
-                out = self.monitor.step(now)
+                # A cloud whose kernel call overran is not run again by the periodic cycles (they stop with
+                # 'overrun'): re-running it held this thread for the whole call while a newer cloud waited.
+                out = self.monitor.step(now, rerun_overrun=False)
                 self._publish(out)
                 self.stats.cycle_times.append(time.perf_counter() - t0)
                 self.stats.cycles += 1

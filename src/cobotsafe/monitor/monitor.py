@@ -157,6 +157,8 @@ class Monitor:
         self._n = 0
         self._last_now = -math.inf
         self.cycles = 0
+        self._clouds_loaded = 0        # accepted clouds so far (identifies the cloud a cycle uses)
+        self._overran_cloud = -1       # the accepted cloud whose latest kernel call overran (-1: none)
 
     @classmethod
     def from_config(cls, config, **kwargs) -> "Monitor":
@@ -242,6 +244,7 @@ class Monitor:
             dog.reject(stream, *bad)
             return False
         stream.accept(float(stamp))
+        self._clouds_loaded += 1
         return True
 
     def _reserve(self, n: int) -> None:
@@ -331,9 +334,11 @@ class Monitor:
             cloud_stamp=_NAN if dog.cloud.stamp is None else dog.cloud.stamp,
             points=self._n if dog.cloud.valid else 0, human_allowance=_NAN)
 
-    def step(self, now: float, *, per_point: Optional[bool] = None) -> MonitorOutput:
+    def step(self, now: float, *, per_point: Optional[bool] = None, rerun_overrun: bool = True) -> MonitorOutput:
         """One cycle at time `now` [s] (the stamps' time base). per_point: also return the per-point delta
-        (default: cfg.view.enabled and cfg.view.per_point)."""
+        (default: cfg.view.enabled and cfg.view.per_point). rerun_overrun=False: a cycle on the same cloud as
+        a cycle whose kernel call overran stops with 'overrun' at once, without calling the kernel again (the
+        live monitor: see cobotsafe.monitor.live)."""
         timer = self._timer
         t0 = timer()
         self.cycles += 1
@@ -345,6 +350,13 @@ class Monitor:
         reason, detail, joint_age, cloud_age = self.watchdog.check(now)
         if reason:
             return self._stop(now, reason, detail, compute=timer() - t0, joint_age=joint_age, cloud_age=cloud_age)
+        if not rerun_overrun and self._overran_cloud == self._clouds_loaded:
+            # The cost of a call is mostly the cloud's: a cloud that overran once overruns again, so its δ would be
+            # 0 anyway, and the call would hold the one cycle thread while a newer cloud waits (docs/monitor-io.md).
+            return self._stop(now, wd.OVERRUN, f"the kernel overran on this cloud (stamp "
+                                               f"{self.watchdog.cloud.stamp!r} s) before: not run again until a new "
+                                               f"cloud arrives", compute=timer() - t0, joint_age=joint_age,
+                              cloud_age=cloud_age)
         if per_point is None:
             per_point = self.config.view.enabled and self.config.view.per_point
         tol = self.config.watchdog.clock_tolerance
@@ -370,9 +382,11 @@ class Monitor:
                               cloud_age=cloud_age)
         compute = timer() - t0
         if compute > self.config.watchdog.max_compute_time:
+            self._overran_cloud = self._clouds_loaded
             return self._stop(now, wd.OVERRUN, f"compute time {compute:.6f} s > watchdog.max_compute_time = "
                                                f"{self.config.watchdog.max_compute_time:g} s", compute=compute,
                               joint_age=joint_age, cloud_age=cloud_age, kernel_delta=res.delta)
+        self._overran_cloud = -1
         cap = self.watchdog.ramp(now)
         k = res.segment
         allowance = self._extra.copy()
