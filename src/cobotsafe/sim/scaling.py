@@ -199,17 +199,15 @@ class SafetyFunction:
     m_R = M/2 + payload, robot built with inertia="constant").
 
     Look-ahead along the path (docs/simulation.md §3). The command takes effect at t_a = capture time +
-    latency, at the predicted path position tau_a, and holds for one command period T_c, during which the
-    robot covers at most T_c of nominal time (sigma <= 1); if the next command is lower, the robot then
-    brakes at 1/T_s, so that sigma^2 falls by 2/T_s per second of nominal time. The kernel's delta(x) is
-    evaluated at path positions tau_a + x, x = 0, h, 2h, ... up to T_c + T_s/2 (where a brake from sigma = 1
-    ends), each with the radii inflated by how far the segment moves within h/2 of it, and the command is
-
-        min over x of  delta(x)                          for x <= T_c  (the hold),
-                       sqrt(delta(x)^2 + 2 (x - T_c)/T_s)  for x > T_c   (the brake that may follow),
-
-    so every state the robot can reach before the next command can slow it further satisfies the
-    criterion for the cloud of this frame.
+    latency, at the predicted path position tau_a and rate sigma_a, and holds for one command period T_c,
+    during which the path rate stays <= max(sigma_a, delta), so the robot covers at most
+    T_c x max(sigma_a, delta) of nominal time; if the next command is lower, the robot then brakes at 1/T_s,
+    so that sigma^2 falls by 2/T_s per second of nominal time. The kernel's delta(x) is evaluated at path
+    positions tau_a + x, x = 0, h, 2h, ... up to T_c + T_s/2 (where a brake from sigma = 1 ends), each with
+    the radii inflated by how far the segment moves within h/2 of it, and the command is the largest delta
+    that every interval between two samples allows (`allowed`, `largest_command`), so every state the robot
+    can reach before the next command can slow it further satisfies the criterion for the cloud of this
+    frame.
     """
 
     def __init__(self, robot, trajectory, params: SimParams, criterion: str, spacing: float = 0.01):
