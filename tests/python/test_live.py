@@ -267,6 +267,20 @@ def test_command_line_runs_starts_a_router_and_writes_csv(tmp_path, capsys):
     assert all(r.split(",")[1] == "0.0" and r.split(",")[3] == "no_joint_state" for r in rows[1:])
 
 
+def test_command_line_with_the_view(tmp_path, capsys):
+    """`cobotsafe monitor --view` opens the web view on 127.0.0.1 beside the live loop and closes it at the end."""
+    pytest.importorskip("viser")
+    port = z.free_port()
+    toml = tmp_path / "cell.toml"
+    toml.write_text(cell_path("baxter").read_text().replace('router = "tcp/127.0.0.1:7447"',
+                                                            f'router = "tcp/127.0.0.1:{port}"'))
+    rc = lv.main(["--config", str(toml), "--start-router", "--duration", "0.4", "--no-status", "--view",
+                  "--view-port", "0"])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    assert "view at http://127.0.0.1:" in captured.err and "live monitor:" in captured.out
+
+
 def test_command_line_errors_name_the_problem(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[watchdog]\nmax_cloud_age = -1\n")

@@ -263,3 +263,23 @@ def test_simbag_command(tmp_path, capsys):
         assert r.counts() == {"/joint_states": 21, "/cobotsafe/nominal_joint_states": 21, "/cobotsafe/human_cloud": 7}
     assert simbag_main(["--robot", "panda", "--duration", "0.2", "--out", str(out)]) == 1    # exists already
     assert "exists already" in capsys.readouterr().err
+
+
+def test_command_line_with_the_view(bags, tmp_path, capsys):
+    """`cobotsafe replay --view` draws the replay in the web view (on a free port of 127.0.0.1) and says how many
+    outputs it drew; the δ series written is the one without the view."""
+    pytest.importorskip("viser")
+    cfg_file = tmp_path / "cell.toml"
+    cfg_file.write_text(cell_path("baxter").read_text().replace("human_speed = 1.6 ", "human_speed = 0.25"))
+    plain, viewed = tmp_path / "plain", tmp_path / "viewed"
+    assert main([str(bags["mcap"]), "--config", str(cfg_file), "--out", str(plain), "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main([str(bags["mcap"]), "--config", str(cfg_file), "--out", str(viewed), "--no-progress", "--view",
+                 "--view-port", "0"]) == 0
+    captured = capsys.readouterr()
+    assert "view at http://127.0.0.1:" in captured.err
+    drawn = [line for line in captured.out.splitlines() if "outputs drawn" in line]
+    assert drawn and int(drawn[0].split("view:")[1].split()[0]) > 0, captured.out
+    assert (plain / "delta.csv").read_text() != "" and \
+        [r.split(",")[1] for r in (plain / "delta.csv").read_text().splitlines()] == \
+        [r.split(",")[1] for r in (viewed / "delta.csv").read_text().splitlines()]

@@ -309,6 +309,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
     parser.add_argument("--csv", default=None, help="write every cycle's MonitorOutput row to this new CSV file")
     parser.add_argument("--no-status", action="store_true", help="no status line")
+    parser.add_argument("--view", action="store_true",
+                        help="show the monitor live in the 3-D web view (also when the config's view.enabled is true)")
+    parser.add_argument("--view-port", type=int, default=None, help="the view's port (default view.port; 0: free)")
 
 
 def _status_printer():
@@ -342,9 +345,18 @@ def run_from_args(args) -> int:
     except ValueError as exc:
         print(f"cobotsafe monitor: {exc}", file=sys.stderr)
         return 2
-    live = None
+    live = view = None
     try:
-        live = LiveMonitor(cfg, router=endpoint, mode=args.mode, csv_path=args.csv)
+        monitor = on_output = None
+        if args.view or cfg.view.enabled:
+            from ..view import WebView
+
+            monitor = Monitor.from_config(cfg, clock=time.time)
+            view = WebView.for_monitor(monitor, **({} if args.view_port is None else {"port": args.view_port}))
+            on_output = view.follow(monitor)
+            print(f"cobotsafe monitor: view at {view.url}", file=sys.stderr)
+        live = LiveMonitor(cfg, router=endpoint, mode=args.mode, csv_path=args.csv, monitor=monitor,
+                           on_output=on_output)
         outs = ", ".join(o.name for o in live.outputs) or "none (no speed_scaling/float64/override/ur_rtde output)"
         print(f"cobotsafe monitor: {cfg.name} ({cfg.robot.profile}), {cfg.cycle.rate:g} Hz, inputs "
               f"{cfg.inputs.cloud_topic} and {cfg.inputs.joint_state_topic}; outputs: {outs}", file=sys.stderr)
@@ -362,6 +374,8 @@ def run_from_args(args) -> int:
     finally:
         if live is not None:
             live.close()
+        if view is not None:
+            view.close()
         if router is not None:
             router.close()
 

@@ -260,17 +260,40 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=None, help="monitor cycles per second between messages "
                                                                  "(default: cycle.rate of the config; 0: on clouds only)")
     parser.add_argument("--no-progress", action="store_true", help="no progress line")
+    parser.add_argument("--view", action="store_true",
+                        help="show the replay in the 3-D web view (also when the config's view.enabled is true)")
+    parser.add_argument("--view-port", type=int, default=None, help="the view's port (default view.port; 0: free)")
+    parser.add_argument("--pace", type=float, default=None,
+                        help="with the view: seconds of bag time per wall second (1: real time; default: as fast "
+                             "as it goes)")
 
 
 def run_from_args(args) -> int:
     bag = Path(args.bag)
     out = Path(args.out) if args.out else bag.parent / f"{bag.name}_replay"
+    view = follower = None
     try:
-        result = replay(bag, args.config, out, rate=args.rate, progress=not args.no_progress, strict=False)
+        cfg = resolve_config(args.config)
+        monitor = None
+        if args.view or cfg.view.enabled:
+            from ..view import WebView, watch
+
+            mon = Monitor.from_config(cfg)
+            view = WebView.for_monitor(mon, **({} if args.view_port is None else {"port": args.view_port}))
+            follower = view.follow(mon, pace=args.pace)
+            monitor = watch(mon, follower)
+            print(f"cobotsafe replay: view at {view.url}", file=sys.stderr)
+        result = replay(bag, cfg, out, rate=args.rate, progress=not args.no_progress, strict=False, monitor=monitor)
     except ValueError as exc:    # config, bag that cannot be opened, existing outputs
         print(f"cobotsafe replay: {exc}", file=sys.stderr)
         return 1
+    finally:
+        if view is not None:
+            view.close()
     print(result.summary())
+    if follower is not None:
+        skipped = ", ".join(f"{k} {v}" for k, v in sorted(follower.skipped.items())) or "none"
+        print(f"  view: {follower.drawn} outputs drawn, skipped: {skipped}")
     if result.damage is not None:
         print(f"cobotsafe replay: the bag could not be read to its end ({result.lost} messages lost); "
               f"the outputs cover what was read", file=sys.stderr)
