@@ -55,7 +55,8 @@ if(COBOTSAFE_BUILD_TESTS)
     tests/cpp/test_vectors.cpp
     tests/cpp/test_validation.cpp
     tests/cpp/test_allocation.cpp
-    tests/cpp/test_cloud.cpp)
+    tests/cpp/test_cloud.cpp
+    tests/cpp/test_budget.cpp)
   # Only the public headers: the tests must not lean on the kernel's internals (src/core).
   target_include_directories(cobotsafe_tests PRIVATE tests/cpp)
   if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")

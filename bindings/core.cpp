@@ -134,7 +134,8 @@ NB_MODULE(_core, m) {
         .def_rw("solver", &Parameters::solver)
         .def_rw("paper_max_iterations", &Parameters::paper_max_iterations)
         .def_rw("prune", &Parameters::prune)
-        .def_rw("per_point", &Parameters::per_point);
+        .def_rw("per_point", &Parameters::per_point)
+        .def_rw("time_budget", &Parameters::time_budget);
 
     nb::class_<cobotsafe::LimitingPair>(m, "LimitingPair")
         .def_ro("segment", &cobotsafe::LimitingPair::segment)
@@ -182,7 +183,7 @@ NB_MODULE(_core, m) {
                 nb::gil_scoped_release unlocked;
                 status = cobotsafe::scale(seg, human, params, ws, result);
             }
-            if (status != cobotsafe::Status::ok) {
+            if (status != cobotsafe::Status::ok && status != cobotsafe::Status::stopped_time_budget) {
                 // scale() ran the checks; the throwing variants of the same checks name the problem.
                 cobotsafe::validate_parameters(params);
                 cobotsafe::validate_segments(seg);

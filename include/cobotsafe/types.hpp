@@ -23,6 +23,7 @@ enum class Solver : int {
 // Result of a call. Every value other than ok means delta = 0 (protective stop).
 enum class Status : int {
     ok = 0,
+    stopped_time_budget = 1,           // the call ran out of Parameters::time_budget: delta = 0 (not an input error)
     error_null_pointer = -100,         // a required array pointer is null
     error_capacity = -101,             // more segments or points than the workspace holds
     error_non_finite = -102,           // NaN or inf in an input array or parameter
@@ -37,6 +38,7 @@ enum class Status : int {
     error_unknown_criterion = -111,    // criterion outside the enum
     error_unknown_solver = -112,       // solver outside the enum
     error_iterations = -113,           // paper_max_iterations outside [1, max_paper_iterations]
+    error_time_budget = -114,          // time_budget < 0 or not finite
 };
 
 // Largest k_max accepted for Algorithm 1; also the size of the iteration histogram minus one.
@@ -72,6 +74,10 @@ struct Parameters {
     int paper_max_iterations = 10;          // [-] k_max of Algorithm 1, 1..max_paper_iterations
     bool prune = true;                      // skip pairs whose certified lower bound cannot limit (exact solver)
     bool per_point = false;                 // also compute the delta of every human point (slower)
+    // [s] >= 0: when the call has run this long it stops with Status::stopped_time_budget and delta = 0,
+    // so a monitor's protective stop goes out on time instead of after a slow cycle; 0: no budget. Checked
+    // between groups of pairs, so the call may overrun the budget by a few microseconds.
+    double time_budget = 0.0;
 };
 
 // The pair that sets delta.

@@ -97,10 +97,16 @@ class ScaleResult:
     paper_fallbacks: int    # [-] pairs whose Algorithm 1 delta failed verification and was replaced
     criterion: str
     solver: str
+    status: str = "ok"      # "ok", or "stopped_time_budget": the call ran out of time_budget, delta = 0
 
     @property
     def limited(self) -> bool:
         return self.segment >= 0
+
+    @property
+    def timed_out(self) -> bool:
+        """The call stopped at its time budget: delta = 0 proves nothing about the scene, it is a stop."""
+        return self.status == "stopped_time_budget"
 
 
 def _per_point(name: str, value, count: int, allow_none: bool) -> Optional[np.ndarray]:
@@ -132,13 +138,15 @@ def scale(
     per_point: bool = False,
     paper_max_iterations: int = 10,
     prune: bool = True,
+    time_budget: Optional[float] = None,
 ) -> ScaleResult:
     """Largest delta in [0, 1] such that delta * qdot_n is safe for every segment and human point.
 
     points : (N, 3) [m] labelled human cloud; c : (N,) or scalar [sqrt(N*m)], F_max/sqrt(k) per point;
     inv_human_mass : None (clamped, 0), scalar or (N,) [1/kg]; stop_time T_s [s]; min_distance [m]:
     closer pairs follow pure PFL under "mixed". criterion: "mixed", "ssm" or "pfl"; solver: "exact"
-    (global optimum) or "paper" (Algorithm 1, verified). See docs/design.md.
+    (global optimum) or "paper" (Algorithm 1, verified). time_budget [s]: when the call has run this long
+    it stops with delta = 0 and status "stopped_time_budget" (None: no budget). See docs/design.md.
     """
     if not isinstance(segments, Segments):
         raise ValueError(f"segments is a {type(segments).__name__}: expected cobotsafe.Segments")
@@ -157,6 +165,12 @@ def scale(
     params.solver = getattr(_core.Solver, _choice("solver", solver, SOLVERS))
     params.prune = bool(prune)
     params.per_point = bool(per_point)
+    if time_budget is not None:
+        budget = float(time_budget) if isinstance(time_budget, (int, float)) and not isinstance(time_budget, bool) \
+            else float("nan")
+        if not (np.isfinite(budget) and budget > 0):
+            raise ValueError(f"time_budget = {time_budget!r}: expected a number of seconds > 0 or None (no budget)")
+        params.time_budget = budget
     result, segment_delta, point_delta, histogram = _core.scale(
         *segments._arrays(), pts, c_arr, h_arr, params
     )
@@ -177,4 +191,5 @@ def scale(
         paper_fallbacks=result.paper_fallbacks,
         criterion=criterion,
         solver=solver,
+        status=result.status,
     )

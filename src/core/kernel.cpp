@@ -1,5 +1,6 @@
 // The scaling kernel: validation, per-segment setup, bound-pruned pair loop, limiting pair.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 
 #include "cobotsafe/scale.hpp"
@@ -80,6 +81,20 @@ struct Kernel {
     double inv_T;
     std::size_t block_count = 0;
     std::size_t cell_count = 0;
+    // Parameters::time_budget: the clock is read every time_check_period-th check (steady_clock::now() costs
+    // tens of nanoseconds; a check comes before every segment, point block or 64 unpruned points).
+    bool budgeted = false;
+    std::chrono::steady_clock::time_point deadline{};
+    bool out_of_time = false;
+    std::uint32_t checks = 0;
+    static constexpr std::uint32_t time_check_period = 16;
+
+    bool time_is_up() noexcept {
+        if (!budgeted || out_of_time) return out_of_time;
+        if (checks++ % time_check_period != 0) return false;  // the first check reads the clock
+        out_of_time = std::chrono::steady_clock::now() >= deadline;
+        return out_of_time;
+    }
 
     double h_of(std::size_t i) const { return human.inv_human_mass ? human.inv_human_mass[i] : 0.0; }
 
@@ -142,6 +157,7 @@ struct Kernel {
 
     void scan_points(std::size_t k, std::size_t begin, std::size_t end, bool prune) {
         for (std::size_t i = begin; i < end; ++i) {
+            if ((i - begin) % 64 == 0 && time_is_up()) return;
             const double threshold = params.per_point ? std::max(best[k].delta, point_delta[i]) : best[k].delta;
             consider(k, i, pair(k, i, threshold, prune));
         }
@@ -343,6 +359,7 @@ struct Kernel {
         const bool prune = pruning();  // build_blocks() already ran (it validated the cloud)
         for (std::size_t k = 0; k < segments.count; ++k) {
             best[k] = {1.0, -1, 0.0, false};
+            if (time_is_up()) return;
             if (!prune) {
                 scan_points(k, 0, human.count, false);
                 continue;
@@ -364,6 +381,7 @@ struct Kernel {
                 const std::size_t g = (step == 0) ? first : (step <= first ? step - 1 : step);
                 if (sphere_bound_reaches(setup[k], cells[g], params.per_point ? 1.0 : best[k].delta)) continue;
                 for (std::size_t m = cells[g].begin; m < cells[g].end; ++m) {
+                    if (time_is_up()) return;
                     const PointBlock& blk = blocks[block_order[m]];
                     if (sphere_bound_reaches(setup[k], blk, params.per_point ? 1.0 : best[k].delta)) continue;
                     scan_block(k, blk);
@@ -435,6 +453,8 @@ struct Kernel {
 struct KernelAccess {
     static Status run(const SegmentsView& segments, const HumanView& human, const Parameters& params, Workspace& ws,
                       Result& result) noexcept {
+        const auto start = params.time_budget > 0.0 ? std::chrono::steady_clock::now()
+                                                    : std::chrono::steady_clock::time_point{};
         result = Result{};
         result.delta = 0.0;
         InputIssue found;
@@ -477,6 +497,11 @@ struct KernelAccess {
             for (std::size_t k = 0; k < std::min(segments.count, ws.max_segments_); ++k) ws.segment_delta_[k] = 0.0;
             return found.status;
         }
+        if (params.time_budget > 0.0) {
+            kernel.budgeted = true;
+            kernel.deadline = start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                          std::chrono::duration<double>(std::min(params.time_budget, 1e6)));
+        }
         ws.histogram_.fill(0);
         if (params.per_point)
             for (std::size_t i = 0; i < human.count; ++i) ws.point_delta_[i] = 1.0;
@@ -487,6 +512,16 @@ struct KernelAccess {
             kernel.run_pfl();
         } else {
             kernel.run_pairs();
+        }
+        if (kernel.out_of_time) {
+            // An unfinished scan proves nothing: the protective stop, as for invalid input.
+            result = Result{};
+            result.delta = 0.0;
+            result.status = Status::stopped_time_budget;
+            for (std::size_t k = 0; k < segments.count; ++k) ws.segment_delta_[k] = 0.0;
+            if (params.per_point)
+                for (std::size_t i = 0; i < human.count; ++i) ws.point_delta_[i] = 0.0;
+            return result.status;
         }
         kernel.finish();
         result.status = Status::ok;

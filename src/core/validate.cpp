@@ -211,12 +211,15 @@ InputIssue check_parameters(const Parameters& p) noexcept {
     if (p.paper_max_iterations < 1 || p.paper_max_iterations > max_paper_iterations)
         return issue(Status::error_iterations, "paper_max_iterations", -1, p.paper_max_iterations,
                      max_paper_iterations);
+    if (!std::isfinite(p.time_budget) || p.time_budget < 0.0)
+        return issue(Status::error_time_budget, "time_budget", -1, p.time_budget);
     return {};
 }
 
 const char* status_name(Status status) noexcept {
     switch (status) {
         case Status::ok: return "ok";
+        case Status::stopped_time_budget: return "stopped_time_budget";
         case Status::error_null_pointer: return "error_null_pointer";
         case Status::error_capacity: return "error_capacity";
         case Status::error_non_finite: return "error_non_finite";
@@ -231,6 +234,7 @@ const char* status_name(Status status) noexcept {
         case Status::error_unknown_criterion: return "error_unknown_criterion";
         case Status::error_unknown_solver: return "error_unknown_solver";
         case Status::error_iterations: return "error_iterations";
+        case Status::error_time_budget: return "error_time_budget";
     }
     return "unknown status";
 }
@@ -242,6 +246,11 @@ std::string describe(const InputIssue& is) {
     const char* w = where.c_str();
     switch (is.status) {
         case Status::ok: return "ok";
+        case Status::stopped_time_budget: return "the call ran out of its time budget";
+        case Status::error_time_budget:
+            std::snprintf(buf, sizeof buf, "time_budget = %g s: expected a finite number >= 0 (0: no budget)",
+                          is.value);
+            break;
         case Status::error_null_pointer:
             std::snprintf(buf, sizeof buf, "%s is null but %.0f entries were announced: expected an array", is.quantity,
                           is.value);

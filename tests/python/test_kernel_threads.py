@@ -91,3 +91,29 @@ def test_the_kernel_releases_the_gil():
     inner = stamps[(stamps > start + 0.2 * span) & (stamps < end - 0.2 * span)]
     # with the GIL held the ticker would be frozen for the whole call (or run one 5 ms switch interval at most)
     assert len(inner) > 1000 and np.diff(inner).max() < 0.5 * span, (len(inner), span)
+
+
+def test_time_budget_stops_the_call_with_a_protective_stop():
+    """time_budget [s]: a call that runs out of it returns delta = 0 with status 'stopped_time_budget' (never a
+    partial minimum); an ample budget returns exactly the unbudgeted result; a bad budget is a ValueError."""
+    import pytest
+
+    rng = np.random.default_rng(4)
+    robot = cs.robots.load("baxter")
+    q, dq = samples.robot_state(robot, rng)
+    seg = robot.segments(q, dq)
+    a = seg.a[rng.integers(0, len(seg), 100_000)]
+    points = a + rng.normal(0.0, 0.05, a.shape)
+    c = np.full(len(points), 0.5)
+    cut = cs.scale(seg, points, c, stop_time=0.5, criterion="ssm", time_budget=1e-4, per_point=True)
+    assert cut.timed_out and cut.delta == 0.0 and cut.segment == -1
+    assert not cut.segment_delta.any() and not cut.point_delta.any()
+    few = points[:300]
+    plain = cs.scale(seg, few, c[:300], stop_time=0.5, per_point=True)
+    ample = cs.scale(seg, few, c[:300], stop_time=0.5, per_point=True, time_budget=10.0)
+    assert not ample.timed_out and ample.status == "ok"
+    assert (ample.delta, ample.segment, ample.point) == (plain.delta, plain.segment, plain.point)
+    assert np.array_equal(ample.point_delta, plain.point_delta)
+    for bad in (0.0, -1.0, float("nan"), float("inf"), "1", True):
+        with pytest.raises(ValueError, match="time_budget"):
+            cs.scale(seg, few, c[:300], stop_time=0.5, time_budget=bad)

@@ -4,6 +4,7 @@ and the watchdog under injected faults (docs/monitor.md)."""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -431,7 +432,8 @@ def test_overrun_is_not_emitted_and_recovers_through_the_ramp(panda, rng):
     clock.slow = 0.006
     out = mon.step(1.045)
     assert (out.ok, out.delta, out.reason) == (False, 0.0, "overrun")
-    assert out.compute_time == pytest.approx(0.006) and out.kernel_delta == pytest.approx(good.kernel_delta, rel=0.5)
+    # the compute bound was spent before the kernel: it is not called at all (its δ would not be emitted)
+    assert out.compute_time == pytest.approx(0.006) and math.isnan(out.kernel_delta)
     clock.slow = 0.0
     seq = []
     for i in range(8):
@@ -444,6 +446,38 @@ def test_overrun_is_not_emitted_and_recovers_through_the_ramp(panda, rng):
         assert o.delta == pytest.approx(min(o.kernel_delta, o.ramp_limit)) and o.delta <= o.kernel_delta
     assert mon.stops == {"overrun": 1}
 
+
+
+def test_the_kernel_stops_at_the_compute_bound(rng):
+    """A cloud every point of which is near the inflated capsules makes the kernel slow (tens of ms here): with
+    the real clock the cycle stops at watchdog.max_compute_time, not after the call, and emits δ = 0 with
+    'overrun'; a bound that leaves the kernel enough time gives the kernel's own δ (checked by a direct call)."""
+    baxter = cs.robots.load("baxter")
+    q = np.clip(np.zeros(baxter.nq), baxter.lower, baxter.upper)
+    dq = 0.5 * baxter.velocity_limit
+    seg = baxter.segments(q, dq)
+    near = seg.a[rng.integers(0, len(seg), 150_000)] + rng.normal(0.0, 0.05, (150_000, 3))
+    labels = np.full(len(near), 7)                              # upper_arm
+    t0 = time.perf_counter()
+    cs.scale(seg, near, np.full(len(near), 1.0), stop_time=0.5)
+    unbounded = time.perf_counter() - t0
+    assert unbounded > 0.02, unbounded                          # the case is slow enough to show the budget
+    budget = 0.004
+    mon = Monitor(baxter, make_config("baxter", max_compute_time=budget))
+    mon.joint_state(1.0, q, dq)
+    assert mon.cloud(1.0, near, labels)
+    out = mon.step(1.001)
+    assert (out.ok, out.delta, out.reason) == (False, 0.0, "overrun")
+    assert budget <= out.compute_time < budget + 0.5 * (unbounded - budget), (out.compute_time, unbounded)
+    far = near + np.array([5.0, 0.0, 0.0])                      # nothing near: fast
+    relaxed = Monitor(baxter, make_config("baxter", max_compute_time=1.0))
+    relaxed.joint_state(1.0, q, dq)
+    assert relaxed.cloud(1.0, far, labels)
+    ok = relaxed.step(1.001)
+    inflated = baxter.segments(q, dq)
+    inflated.radius = np.asarray(baxter.radius) + ok.allowance
+    want = cs.scale(inflated, far, np.full(len(far), cs.body_regions()["upper_arm"].c()), stop_time=0.5)
+    assert ok.ok and ok.kernel_delta == want.delta
 
 
 def test_overran_cloud_is_not_rerun_when_asked(panda, rng):

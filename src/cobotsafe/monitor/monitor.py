@@ -374,13 +374,24 @@ class Monitor:
             seg.radius = self._inflated          # the kernel validates the segments (radius >= 0, finite) in C++
             if self._hook is not None:
                 self._hook()
-            res = scale(seg, self._points[:n], self._c[:n], stop_time=self._stop_time,
-                        min_distance=self._min_distance, criterion=self._criterion, solver=self._solver,
-                        inv_human_mass=None if self._quasi_static else self._h[:n], per_point=per_point)
+            # the kernel stops itself when the cycle's compute bound is spent, so the protective stop of an
+            # overrunning cycle goes out on time rather than after the slow call (it would be δ = 0 anyway)
+            budget = self.config.watchdog.max_compute_time - (timer() - t0)
+            res = None
+            if budget > 0:
+                res = scale(seg, self._points[:n], self._c[:n], stop_time=self._stop_time,
+                            min_distance=self._min_distance, criterion=self._criterion, solver=self._solver,
+                            inv_human_mass=None if self._quasi_static else self._h[:n], per_point=per_point,
+                            time_budget=budget)
         except ValueError as exc:
             return self._stop(now, wd.KERNEL_ERROR, str(exc), compute=timer() - t0, joint_age=joint_age,
                               cloud_age=cloud_age)
         compute = timer() - t0
+        if res is None or res.timed_out:
+            self._overran_cloud = self._clouds_loaded
+            return self._stop(now, wd.OVERRUN, f"compute time {compute:.6f} s: the kernel stopped at its budget of "
+                                               f"watchdog.max_compute_time = {self.config.watchdog.max_compute_time:g} s",
+                              compute=compute, joint_age=joint_age, cloud_age=cloud_age)
         if compute > self.config.watchdog.max_compute_time:
             self._overran_cloud = self._clouds_loaded
             return self._stop(now, wd.OVERRUN, f"compute time {compute:.6f} s > watchdog.max_compute_time = "
