@@ -63,6 +63,17 @@ bool ratio_bound_reaches(double D, double rho, double inv_T, double cs, double c
     return D * ((D - rho) * inv_T + cs) - c_eps2 > threshold * denom;
 }
 
+// Runtime dispatch of the hottest loop: beside the portable baseline build, an AVX2 clone (four doubles a
+// lane instead of two) that the loader picks on CPUs that have it (GCC/Clang target_clones, an ELF ifunc),
+// so the default flags stay portable. AVX2 without FMA: no multiply-add is contracted, every operation
+// rounds as in the baseline, and the results are bit-identical. Define COBOTSAFE_NO_CLONES to build one.
+#if defined(__x86_64__) && defined(__ELF__) && (defined(__GNUC__) || defined(__clang__)) && \
+    !defined(COBOTSAFE_NO_CLONES)
+#define COBOTSAFE_HOT_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define COBOTSAFE_HOT_CLONES
+#endif
+
 struct Kernel {
     const SegmentsView& segments;
     const HumanView& human;
@@ -165,9 +176,10 @@ struct Kernel {
 
     // The pair bound of docs/design.md §8 for one block of at most block_size points, as one
     // branch-free loop the compiler vectorises (loop-invariant choices are template parameters);
-    // keep[i] != 0 marks the points it cannot rule out.
+    // keep[i] != 0 marks the points it cannot rule out. The hottest loop of a large cloud: built twice
+    // (COBOTSAFE_HOT_CLONES), for the baseline and for AVX2.
     template <bool HasH, bool PerPoint>
-    void block_filter(const SegmentSetup& seg, const PointBlock& blk, double c_scale, double zone2,
+    COBOTSAFE_HOT_CLONES void block_filter(const SegmentSetup& seg, const PointBlock& blk, double c_scale, double zone2,
                       double block_threshold, double* keep) const {
         const std::size_t n = blk.end - blk.begin;
         const double* pts = human.points + 3 * blk.begin;
