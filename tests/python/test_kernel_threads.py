@@ -56,17 +56,23 @@ def test_concurrent_calls_equal_sequential_ones():
             assert np.array_equal(res.point_delta, want.point_delta)
 
 
-def test_the_kernel_releases_the_gil():
-    """While one thread is inside a long kernel call, another Python thread keeps running."""
-    rng = np.random.default_rng(9)
+def _slow_case(seed: int, count: int):
+    """Baxter's segments and `count` points all within a few cm of their axes: nothing prunes, so one kernel
+    call takes tens of milliseconds."""
+    rng = np.random.default_rng(seed)
     robot = cs.robots.load("baxter")
     q, dq = samples.robot_state(robot, rng)
     seg = robot.segments(q, dq)
-    # every point near the robot: nothing prunes, one call takes tens of milliseconds
-    a = seg.a[rng.integers(0, len(seg), 200_000)]
+    a = seg.a[rng.integers(0, len(seg), count)]
     points = a + rng.normal(0.0, 0.05, a.shape)
-    c = np.full(len(points), 0.5)
+    return seg, points, np.full(len(points), 0.5)
+
+
+def test_the_kernel_releases_the_gil():
+    """While one thread is inside a long kernel call, another Python thread keeps running."""
     import time
+
+    seg, points, c = _slow_case(9, 200_000)
 
     ticks = []
     done = threading.Event()
@@ -98,13 +104,7 @@ def test_time_budget_stops_the_call_with_a_protective_stop():
     partial minimum); an ample budget returns exactly the unbudgeted result; a bad budget is a ValueError."""
     import pytest
 
-    rng = np.random.default_rng(4)
-    robot = cs.robots.load("baxter")
-    q, dq = samples.robot_state(robot, rng)
-    seg = robot.segments(q, dq)
-    a = seg.a[rng.integers(0, len(seg), 100_000)]
-    points = a + rng.normal(0.0, 0.05, a.shape)
-    c = np.full(len(points), 0.5)
+    seg, points, c = _slow_case(4, 100_000)
     cut = cs.scale(seg, points, c, stop_time=0.5, criterion="ssm", time_budget=1e-4, per_point=True)
     assert cut.timed_out and cut.delta == 0.0 and cut.segment == -1
     assert not cut.segment_delta.any() and not cut.point_delta.any()
