@@ -40,6 +40,8 @@ private:
     std::vector<double> point_delta_;
     std::vector<detail::PointBlock> blocks_;
     std::vector<detail::PointBlock> cells_;        // non-empty grid cells of blocks
+    detail::SphereArrays block_spheres_;           // the blocks' spheres, in block order
+    detail::SphereArrays cell_spheres_;            // the cells' spheres
     std::vector<std::size_t> block_order_;         // blocks sorted by cell
     std::vector<std::uint32_t> block_cell_;        // cell of each block
     std::vector<std::size_t> cell_start_;          // counting-sort offsets, grid_side^3 + 1

@@ -25,29 +25,60 @@ inline Extent point_extent(const double* points, const double* c, const double* 
     constexpr double inf = std::numeric_limits<double>::infinity();
     Extent e;
 #if defined(__SSE2__)
+    // Two points a step, each with its own accumulators: min, max and the validity flag are loop-carried
+    // chains, and one chain per point would leave the loop waiting on their latency. The flag is the
+    // bitwise OR of x*0 over every value: +-0 while all are finite, NaN as soon as one is NaN or inf.
     const __m128d zero = _mm_setzero_pd();
-    __m128d lo_xy = _mm_set1_pd(inf), hi_xy = _mm_set1_pd(-inf);
-    __m128d lo_zc = _mm_set1_pd(inf), hi_zc = _mm_set1_pd(-inf);  // lanes: z, c
-    __m128d poison = zero;  // stays 0 unless some value is NaN or inf (x*0 is NaN exactly then)
-    for (std::size_t i = begin; i < end; ++i) {
+    __m128d lo_xy[2], hi_xy[2], lo_zc[2], hi_zc[2], flag[2];  // lanes of zc: z, c
+    for (int j = 0; j < 2; ++j) {
+        lo_xy[j] = lo_zc[j] = _mm_set1_pd(inf);
+        hi_xy[j] = hi_zc[j] = _mm_set1_pd(-inf);
+        flag[j] = zero;
+    }
+    __m128d lo_h = _mm_set1_pd(h != nullptr ? inf : 0.0);
+    std::size_t i = begin;
+    for (; i + 2 <= end; i += 2) {
+        for (int j = 0; j < 2; ++j) {
+            const __m128d xy = _mm_loadu_pd(points + 3 * (i + j));
+            const __m128d zc = _mm_loadh_pd(_mm_load_sd(points + 3 * (i + j) + 2), c + i + j);
+            lo_xy[j] = _mm_min_pd(lo_xy[j], xy);
+            hi_xy[j] = _mm_max_pd(hi_xy[j], xy);
+            lo_zc[j] = _mm_min_pd(lo_zc[j], zc);
+            hi_zc[j] = _mm_max_pd(hi_zc[j], zc);
+            flag[j] = _mm_or_pd(flag[j], _mm_or_pd(_mm_mul_pd(xy, zero), _mm_mul_pd(zc, zero)));
+        }
+        if (h != nullptr) {
+            const __m128d hh = _mm_loadu_pd(h + i);
+            lo_h = _mm_min_pd(lo_h, hh);
+            flag[0] = _mm_or_pd(flag[0], _mm_mul_pd(hh, zero));
+        }
+    }
+    if (i < end) {  // an odd count: the last point
         const __m128d xy = _mm_loadu_pd(points + 3 * i);
         const __m128d zc = _mm_loadh_pd(_mm_load_sd(points + 3 * i + 2), c + i);
-        lo_xy = _mm_min_pd(lo_xy, xy);
-        hi_xy = _mm_max_pd(hi_xy, xy);
-        lo_zc = _mm_min_pd(lo_zc, zc);
-        hi_zc = _mm_max_pd(hi_zc, zc);
-        poison = _mm_add_pd(poison, _mm_add_pd(_mm_mul_pd(xy, zero), _mm_mul_pd(zc, zero)));
+        lo_xy[0] = _mm_min_pd(lo_xy[0], xy);
+        hi_xy[0] = _mm_max_pd(hi_xy[0], xy);
+        lo_zc[0] = _mm_min_pd(lo_zc[0], zc);
+        hi_zc[0] = _mm_max_pd(hi_zc[0], zc);
+        flag[0] = _mm_or_pd(flag[0], _mm_or_pd(_mm_mul_pd(xy, zero), _mm_mul_pd(zc, zero)));
+        if (h != nullptr) {
+            const __m128d hh = _mm_load_sd(h + i);  // upper lane 0
+            lo_h = _mm_min_pd(lo_h, _mm_move_sd(_mm_set1_pd(inf), hh));
+            flag[0] = _mm_or_pd(flag[0], _mm_mul_pd(hh, zero));
+        }
     }
-    double lxy[2], hxy[2], lzc[2], hzc[2], pz[2];
-    _mm_storeu_pd(lxy, lo_xy);
-    _mm_storeu_pd(hxy, hi_xy);
-    _mm_storeu_pd(lzc, lo_zc);
-    _mm_storeu_pd(hzc, hi_zc);
-    _mm_storeu_pd(pz, poison);
+    double lxy[2], hxy[2], lzc[2], hzc[2], lh[2], pz[2];
+    _mm_storeu_pd(lxy, _mm_min_pd(lo_xy[0], lo_xy[1]));
+    _mm_storeu_pd(hxy, _mm_max_pd(hi_xy[0], hi_xy[1]));
+    _mm_storeu_pd(lzc, _mm_min_pd(lo_zc[0], lo_zc[1]));
+    _mm_storeu_pd(hzc, _mm_max_pd(hi_zc[0], hi_zc[1]));
+    _mm_storeu_pd(lh, lo_h);
+    _mm_storeu_pd(pz, _mm_or_pd(flag[0], flag[1]));
     e.lo[0] = lxy[0], e.lo[1] = lxy[1], e.lo[2] = lzc[0];
     e.hi[0] = hxy[0], e.hi[1] = hxy[1], e.hi[2] = hzc[0];
     e.c_min = lzc[1], e.c_max = hzc[1];
-    double poison_sum = pz[0] + pz[1];
+    e.h_min = std::min(lh[0], lh[1]);
+    const double poison_sum = pz[0] + pz[1];  // +-0 + +-0 is +-0; NaN stays NaN
 #else
     double poison_sum = 0.0;
     for (int a = 0; a < 3; ++a) e.lo[a] = inf, e.hi[a] = -inf;
@@ -63,7 +94,6 @@ inline Extent point_extent(const double* points, const double* c, const double* 
         e.c_max = std::max(e.c_max, c[i]);
         poison_sum += c[i] * 0.0;
     }
-#endif
     e.h_min = 0.0;
     if (h != nullptr) {
         e.h_min = inf;
@@ -72,6 +102,7 @@ inline Extent point_extent(const double* points, const double* c, const double* 
             poison_sum += h[i] * 0.0;
         }
     }
+#endif
     e.valid = (poison_sum == 0.0) && e.c_min >= 0.0 && e.h_min >= 0.0;
     return e;
 }

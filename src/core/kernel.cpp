@@ -21,6 +21,8 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       point_delta_(max_points),
       blocks_((max_points + detail::block_size - 1) / detail::block_size),
       cells_(std::min(blocks_.size(), detail::grid_side * detail::grid_side * detail::grid_side)),
+      block_spheres_(blocks_.size()),
+      cell_spheres_(cells_.size()),
       block_order_(blocks_.size()),
       block_cell_(blocks_.size()),
       cell_start_(detail::grid_side * detail::grid_side * detail::grid_side + 1) {}
@@ -74,6 +76,72 @@ bool ratio_bound_reaches(double D, double rho, double inv_T, double cs, double c
 #define COBOTSAFE_HOT_CLONES
 #endif
 
+// The segment's constants of sphere_bound_reaches(), as values (loads through a reference that the
+// loop's stores could alias would keep it scalar).
+struct SphereTest {
+    double ax, ay, az, bx, by, bz, inv_rba2;        // axis start [m], b - a [m], 1/|b - a|^2 [1/m^2]
+    double vax, vay, vaz, vbx, vby, vbz;            // [m/s] endpoint velocities
+    double abs_va[3], abs_vb[3];                    // [m/s] their absolute components
+    double l1_const, l_slack, vmax, mu, eps, rho;   // as in SegmentSetup
+    double dmin, inv_T, threshold;                  // [m], [1/s], [-]
+
+    SphereTest(const SegmentSetup& seg, double min_distance, double inv_stop_time, double threshold_)
+        : ax(seg.a[0]), ay(seg.a[1]), az(seg.a[2]), bx(seg.rba[0]), by(seg.rba[1]), bz(seg.rba[2]),
+          inv_rba2(seg.inv_rba2), vax(seg.va[0]), vay(seg.va[1]), vaz(seg.va[2]), vbx(seg.va[0] + seg.dv[0]),
+          vby(seg.va[1] + seg.dv[1]), vbz(seg.va[2] + seg.dv[2]), abs_va{std::abs(vax), std::abs(vay), std::abs(vaz)},
+          abs_vb{std::abs(vbx), std::abs(vby), std::abs(vbz)}, l1_const(seg.l1_const), l_slack(seg.l_slack),
+          vmax(seg.vmax), mu(seg.mu), eps(seg.eps), rho(seg.radius), dmin(min_distance), inv_T(inv_stop_time),
+          threshold(threshold_) {}
+};
+
+// The bound of Kernel::sphere_bound_reaches() for n spheres as one branch-free loop the compiler
+// vectorises (bitwise, not logical, operators; built twice like the block filter). A cell or block
+// sphere is pruned where the bound reaches the threshold; distance is from the axis to the sphere.
+template <bool Ssm>
+COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest k, std::size_t n, const double* __restrict x,
+                                             const double* __restrict y, const double* __restrict z,
+                                             const double* __restrict radius, const double* __restrict hx,
+                                             const double* __restrict hy, const double* __restrict hz,
+                                             const double* __restrict c_min, const double* __restrict c_max,
+                                             const double* __restrict h_min, double* __restrict pruned,
+                                             double* __restrict distance) {
+    for (std::size_t i = 0; i < n; ++i) {
+        const double rx = x[i] - k.ax, ry = y[i] - k.ay, rz = z[i] - k.az;
+        const double proj = (rx * k.bx + ry * k.by + rz * k.bz) * k.inv_rba2;
+        const double t = proj < 0.0 ? 0.0 : (proj > 1.0 ? 1.0 : proj);
+        const double wx = rx - t * k.bx, wy = ry - t * k.by, wz = rz - t * k.bz;
+        const double gap = std::sqrt(wx * wx + wy * wy + wz * wz) - radius[i];
+        distance[i] = gap;
+        const double D = gap > 0.0 ? gap : 0.0;
+        // L's affine majorant at s = 0 and 1, maximised over the box.
+        const double l_a = k.vax * rx + k.vay * ry + k.vaz * rz + k.abs_va[0] * hx[i] + k.abs_va[1] * hy[i] +
+                           k.abs_va[2] * hz[i];
+        const double l_b = k.l1_const + k.vbx * rx + k.vby * ry + k.vbz * rz + k.abs_vb[0] * hx[i] +
+                           k.abs_vb[1] * hy[i] + k.abs_vb[2] * hz[i];
+        const double l_max = l_a > l_b ? l_a : l_b;
+        double Dp, cs, c_eps2;
+        bool extra;
+        if (Ssm) {
+            Dp = D, cs = 0.0, c_eps2 = 0.0;
+            extra = D > k.rho;  // may hold a point inside the capsule (delta 0)
+        } else {
+            cs = c_min[i] * std::sqrt(k.mu + h_min[i]);
+            c_eps2 = 2.0 * c_max[i] * k.eps;
+            // Some points may be in the pure-PFL zone (any direction), the others beyond it.
+            const bool near = (D - k.rho < k.dmin) | (D - k.rho <= 0.0);
+            Dp = D > k.rho + k.dmin ? D : k.rho + k.dmin;
+            extra = !near | (cs > k.threshold * k.vmax);
+        }
+        // ratio_bound_reaches(Dp, ...)
+        const double reach = Dp * k.vmax + k.l_slack;
+        const double denom = reach < l_max ? reach : l_max;
+        const double bound = Dp * ((Dp - k.rho) * k.inv_T + cs) - c_eps2;
+        const bool reaches = (l_max <= 0.0) | ((denom > 0.0) & (bound > k.threshold * denom));
+        pruned[i] = (reaches & extra) ? 1.0 : 0.0;
+    }
+}
+
+
 struct Kernel {
     const SegmentsView& segments;
     const HumanView& human;
@@ -84,6 +152,8 @@ struct Kernel {
     double* point_delta;
     PointBlock* blocks;
     PointBlock* cells;
+    SphereArrays& block_spheres;
+    SphereArrays& cell_spheres;
     std::size_t* block_order;
     std::uint32_t* block_cell;
     std::size_t* cell_start;
@@ -178,13 +248,13 @@ struct Kernel {
     // branch-free loop the compiler vectorises (loop-invariant choices are template parameters);
     // keep[i] != 0 marks the points it cannot rule out. The hottest loop of a large cloud: built twice
     // (COBOTSAFE_HOT_CLONES), for the baseline and for AVX2.
-    template <bool HasH, bool PerPoint>
-    COBOTSAFE_HOT_CLONES void block_filter(const SegmentSetup& seg, const PointBlock& blk, double c_scale, double zone2,
-                      double block_threshold, double* keep) const {
+    // `root` = sqrt(mu + the block's smallest 1/m_H) bounds every point's sqrt(mu + h) from below.
+    template <bool PerPoint>
+    COBOTSAFE_HOT_CLONES void block_filter(const SegmentSetup& seg, const PointBlock& blk, double c_scale, double root,
+                                           double zone2, double block_threshold, double* keep) const {
         const std::size_t n = blk.end - blk.begin;
         const double* pts = human.points + 3 * blk.begin;
         const double* cs = human.c + blk.begin;
-        const double* hs = HasH ? human.inv_human_mass + blk.begin : nullptr;
         const double* pd = point_delta + blk.begin;
         const double rho = seg.radius;
         for (std::size_t i = 0; i < n; ++i) {
@@ -198,7 +268,6 @@ struct Kernel {
             const double l_max = l1 > 0.0 ? l0 + l1 : l0;
             const double D = std::sqrt(D2);
             const double c = c_scale * cs[i];
-            const double root = HasH ? std::sqrt(seg.mu + hs[i]) : seg.sqrt_mu;
             const double reach = D * seg.vmax + seg.l_slack;
             const double denom = reach < l_max ? reach : l_max;
             const double num = D * ((D - rho) * inv_T + c * root) - 2.0 * c * seg.eps;
@@ -216,15 +285,12 @@ struct Kernel {
         const double zone = ssm ? seg.radius : seg.radius + params.min_distance;
         const double c_scale = ssm ? 0.0 : 1.0;
         double keep[block_size];
-        const bool has_h = human.inv_human_mass != nullptr;
-        if (has_h && params.per_point)
-            block_filter<true, true>(seg, blk, c_scale, zone * zone, best[k].delta, keep);
-        else if (has_h)
-            block_filter<true, false>(seg, blk, c_scale, zone * zone, best[k].delta, keep);
-        else if (params.per_point)
-            block_filter<false, true>(seg, blk, c_scale, zone * zone, best[k].delta, keep);
+        // One square root a block instead of one a point (blk.h_min is 0 without 1/m_H).
+        const double root = blk.h_min > 0.0 ? std::sqrt(seg.mu + blk.h_min) : seg.sqrt_mu;
+        if (params.per_point)
+            block_filter<true>(seg, blk, c_scale, root, zone * zone, best[k].delta, keep);
         else
-            block_filter<false, false>(seg, blk, c_scale, zone * zone, best[k].delta, keep);
+            block_filter<false>(seg, blk, c_scale, root, zone * zone, best[k].delta, keep);
         for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
             if (keep[i] != 0.0) {
                 const std::size_t idx = blk.begin + i;
@@ -256,7 +322,7 @@ struct Kernel {
         b.h_min = infinity;
     }
 
-    // Blocks of 32 consecutive points, each with a bounding sphere, grouped by a coarse grid of their
+    // Blocks of block_size (16) consecutive points, each with a bounding sphere, grouped by a coarse grid of their
     // centres (counting sort, so the order of the input does not matter) into cells with spheres too.
     // Returns false if a point, c or 1/m_H is invalid (found in the same pass; the caller reports it).
     bool build_blocks() {
@@ -323,7 +389,9 @@ struct Kernel {
                 cell.h_min = std::min(cell.h_min, blk.h_min);
             }
             finish_sphere(cell);
+            cell_spheres.set(g, cell);
         }
+        for (std::size_t m = 0; m < block_count; ++m) block_spheres.set(m, blocks[block_order[m]]);
         return true;
     }
 
@@ -361,6 +429,26 @@ struct Kernel {
         return ratio_bound_reaches(D, rho, inv_T, cs, c_eps2, seg.vmax, seg.l_slack, l_max, threshold);
     }
 
+    // sphere_bound_reaches() for spheres [begin, end) of `sp`: sp.pruned[i] = 1 where the bound reaches
+    // `threshold`, sp.distance[i] = distance from the axis to the sphere (for the scan order).
+    template <bool Ssm>
+    void sphere_filter(const SegmentSetup& seg, SphereArrays& sp, std::size_t begin, std::size_t end,
+                       double threshold) const {
+        const SphereTest test{seg, params.min_distance, inv_T, threshold};
+        sphere_filter_loop<Ssm>(test, end - begin, sp.x.data() + begin, sp.y.data() + begin, sp.z.data() + begin,
+                                sp.radius.data() + begin, sp.hx.data() + begin, sp.hy.data() + begin,
+                                sp.hz.data() + begin, sp.c_min.data() + begin, sp.c_max.data() + begin,
+                                sp.h_min.data() + begin, sp.pruned.data() + begin, sp.distance.data() + begin);
+    }
+
+    void filter_spheres(const SegmentSetup& seg, SphereArrays& sp, std::size_t begin, std::size_t end,
+                        double threshold) const {
+        if (params.criterion == Criterion::ssm)
+            sphere_filter<true>(seg, sp, begin, end, threshold);
+        else
+            sphere_filter<false>(seg, sp, begin, end, threshold);
+    }
+
     bool pruning() const {
         // Null arrays are left to check_human(), which reports them.
         return params.prune && params.solver == Solver::exact && params.criterion != Criterion::pfl &&
@@ -377,25 +465,28 @@ struct Kernel {
                 continue;
             }
             // A cell that may limit is scanned block by block, its blocks that may limit point by point.
-            // The cell nearest the segment goes first, so its delta prunes the rest early.
+            // The cell nearest the segment goes first, so its delta prunes the rest early. The spheres are
+            // tested in vectorised passes at the threshold of the moment, and again one by one once the
+            // threshold has fallen (a lower threshold prunes more).
+            const SegmentSetup& seg = setup[k];
+            if (params.criterion != Criterion::ssm && seg.vmax <= 0.0) continue;  // a still segment hurts no one
+            const auto threshold = [&] { return params.per_point ? 1.0 : best[k].delta; };
+            const double cell_threshold = threshold();
+            filter_spheres(seg, cell_spheres, 0, cell_count, cell_threshold);
             std::size_t first = 0;
-            double nearest = infinity;
-            for (std::size_t g = 0; g < cell_count; ++g) {
-                double r[3], t;
-                sub3(cells[g].center, setup[k].a, r);
-                const double d = std::sqrt(axis_distance2(setup[k], r, &t)) - cells[g].radius;
-                if (d < nearest) {
-                    nearest = d;
-                    first = g;
-                }
-            }
+            for (std::size_t g = 1; g < cell_count; ++g)
+                if (cell_spheres.distance[g] < cell_spheres.distance[first]) first = g;
             for (std::size_t step = 0; step < cell_count; ++step) {
                 const std::size_t g = (step == 0) ? first : (step <= first ? step - 1 : step);
-                if (sphere_bound_reaches(setup[k], cells[g], params.per_point ? 1.0 : best[k].delta)) continue;
+                if (cell_spheres.pruned[g] != 0.0) continue;
+                if (threshold() < cell_threshold && sphere_bound_reaches(seg, cells[g], threshold())) continue;
+                const double block_threshold = threshold();
+                filter_spheres(seg, block_spheres, cells[g].begin, cells[g].end, block_threshold);
                 for (std::size_t m = cells[g].begin; m < cells[g].end; ++m) {
+                    if (block_spheres.pruned[m] != 0.0) continue;
                     if (time_is_up()) return;
                     const PointBlock& blk = blocks[block_order[m]];
-                    if (sphere_bound_reaches(setup[k], blk, params.per_point ? 1.0 : best[k].delta)) continue;
+                    if (threshold() < block_threshold && sphere_bound_reaches(seg, blk, threshold())) continue;
                     scan_block(k, blk);
                 }
             }
@@ -489,6 +580,8 @@ struct KernelAccess {
                       ws.point_delta_.data(),
                       ws.blocks_.data(),
                       ws.cells_.data(),
+                      ws.block_spheres_,
+                      ws.cell_spheres_,
                       ws.block_order_.data(),
                       ws.block_cell_.data(),
                       ws.cell_start_.data(),

@@ -76,11 +76,13 @@ double piece_bound(const double* Q0, const double* Q1, const double* Q2, double 
 }  // namespace
 
 double reflected_inverse_mass_bound(const double* Q0, const double* Q1, const double* Q2) noexcept {
-    double bound = infinity, centre;
+    // Per call and segment: keep it cheap (no end tangents, and no estimate at the centres, which only the
+    // refinement uses).
+    double bound = infinity;
     for (int piece = 0; piece < mass_bound_pieces; ++piece)
         bound = std::min(bound, piece_bound(Q0, Q1, Q2, static_cast<double>(piece) / mass_bound_pieces,
-                                            static_cast<double>(piece + 1) / mass_bound_pieces, &centre,
-                                            /*end_tangents=*/false));  // per call and segment: keep it cheap
+                                            static_cast<double>(piece + 1) / mass_bound_pieces, nullptr,
+                                            /*end_tangents=*/false));
     return std::max(bound, 0.0);
 }
 

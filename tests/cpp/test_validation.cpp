@@ -270,6 +270,37 @@ TEST(Validation, NonFiniteInEveryArray) {
             }
 }
 
+// Clouds of other sizes: the kernel validates points in blocks, two points a step, with an odd tail.
+// A bad value at any position of any block, including the last point of an odd-sized cloud, is caught.
+TEST(Validation, NonFiniteAtEveryPositionOfLargerClouds) {
+    for (const std::size_t count : {std::size_t{1}, std::size_t{3}, std::size_t{16}, std::size_t{17}, std::size_t{35}})
+        for (std::size_t i = 0; i < count; ++i)
+            for (int field = 0; field < 5; ++field)  // x, y, z, c, 1/m_H
+                for (const double bad : {kNaN, kInf, -kInf}) {
+                    const char* name = field < 3 ? "points" : (field == 3 ? "c" : "inv_human_mass");
+                    auto mutate = [count, i, field, bad](Scene& s, Parameters&) {
+                        s.points.clear();
+                        s.c.clear();
+                        s.inv_human_mass.clear();
+                        for (std::size_t j = 0; j < count; ++j) {
+                            s.points.insert(s.points.end(), {0.5 - 0.03 * double(j), 0.2 + 0.01 * double(j % 5), 0.1});
+                            s.c.push_back(0.4 + 0.01 * double(j % 7));
+                            s.inv_human_mass.push_back(0.05 * double(j % 3));
+                        }
+                        if (field < 3)
+                            s.points[3 * i + field] = bad;
+                        else if (field == 3)
+                            s.c[i] = bad;
+                        else
+                            s.inv_human_mass[i] = bad;
+                    };
+                    ExpectRejected({"cloud of " + std::to_string(count) + ", point " + std::to_string(i) + " field " +
+                                        std::to_string(field) + " = " + std::to_string(bad),
+                                    mutate, Status::error_non_finite, Check::human, name, static_cast<long>(i)},
+                                   0, count + 4);
+                }
+}
+
 TEST(Validation, NonFiniteParameters) {
     for (const double bad : {kNaN, kInf, -kInf}) {
         ExpectRejected({"stop_time " + std::to_string(bad), [bad](Scene&, Parameters& p) { p.stop_time = bad; },

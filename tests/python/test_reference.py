@@ -100,7 +100,7 @@ def test_per_point_does_not_change_delta(criterion, seed, ci_cases):
 
 def clustered_cloud_case(rng, criterion, n_points, min_distance=None):
     """A case with a large, spatially coherent cloud (runs of neighbours, like a depth image), so
-    that the kernel's 32-point blocks are pruned whole and singly. Some runs have c = 0 (bounds
+    that the kernel's 16-point blocks are pruned whole and singly (each run fills two). Some runs have c = 0 (bounds
     that vanish), some segments radius 0, some runs sit on a segment (bounding spheres that reach
     the axis)."""
     case = random_case(rng, criterion=criterion, n_segments=(1, 4), n_points=(1, 1))

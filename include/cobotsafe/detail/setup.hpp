@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstddef>
+#include <vector>
 
 namespace cobotsafe::detail {
 
@@ -40,6 +41,29 @@ struct PointBlock {
     double h_min;            // [1/kg]
 };
 
+// The bounding spheres of blocks or cells as a structure of arrays, so that the bound of docs/design.md §8
+// is tested for many spheres in one vectorised loop.
+struct SphereArrays {
+    std::vector<double> x, y, z;     // [m] centre
+    std::vector<double> radius;      // [m]
+    std::vector<double> hx, hy, hz;  // [m] half extents of the bounding box
+    std::vector<double> c_min;       // [sqrt(N*m)]
+    std::vector<double> c_max;       // [sqrt(N*m)]
+    std::vector<double> h_min;       // [1/kg]
+    std::vector<double> pruned;      // [-] output of the test: 1 where the bound rules the sphere out
+    std::vector<double> distance;    // [m] output: distance from the axis to the sphere (may be negative)
+
+    explicit SphereArrays(std::size_t n)
+        : x(n), y(n), z(n), radius(n), hx(n), hy(n), hz(n), c_min(n), c_max(n), h_min(n), pruned(n), distance(n) {}
+
+    void set(std::size_t i, const PointBlock& b) {
+        x[i] = b.center[0], y[i] = b.center[1], z[i] = b.center[2];
+        radius[i] = b.radius;
+        hx[i] = 0.5 * (b.hi[0] - b.lo[0]), hy[i] = 0.5 * (b.hi[1] - b.lo[1]), hz[i] = 0.5 * (b.hi[2] - b.lo[2]);
+        c_min[i] = b.c_min, c_max[i] = b.c_max, h_min[i] = b.h_min;
+    }
+};
+
 // Best pair found so far for one segment.
 struct SegmentBest {
     double delta;     // [-]
@@ -48,7 +72,7 @@ struct SegmentBest {
     bool full_speed;  // the rule bounds |v_s| (pure PFL) rather than the approach speed
 };
 
-constexpr std::size_t block_size = 16;    // points per pruning block
+constexpr std::size_t block_size = 16;     // points per pruning block
 constexpr std::size_t grid_side = 16;      // blocks are grouped in a grid of at most 16^3 cells ...
 constexpr double grid_min_cell = 0.15;     // [m] ... no smaller than this
 
