@@ -31,7 +31,8 @@ target_compile_features(cobotsafe PUBLIC cxx_std_17)
 set_target_properties(cobotsafe PROPERTIES POSITION_INDEPENDENT_CODE ON)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # No errno and no FP traps let GCC vectorise sqrt and selects; IEEE results are unchanged (no fast-math).
-  target_compile_options(cobotsafe PRIVATE -Wall -Wextra -Wpedantic -fno-math-errno -fno-trapping-math)
+  # No contracted multiply-adds: every build and every runtime clone (src/core/kernel.cpp) rounds alike.
+  target_compile_options(cobotsafe PRIVATE -Wall -Wextra -Wpedantic -fno-math-errno -fno-trapping-math -ffp-contract=off)
   if(COBOTSAFE_NATIVE)
     target_compile_options(cobotsafe PRIVATE -march=native)
   endif()
@@ -75,7 +76,7 @@ if(COBOTSAFE_BUILD_BENCHMARKS)
   target_link_libraries(cobotsafe_bench PRIVATE cobotsafe)
   # The flags the kernel library was compiled with, printed beside every timing.
   string(TOUPPER "${CMAKE_BUILD_TYPE}" _bt)
-  set(_flags "${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${_bt}} -fno-math-errno -fno-trapping-math")
+  set(_flags "${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${_bt}} -fno-math-errno -fno-trapping-math -ffp-contract=off")
   if(COBOTSAFE_NATIVE)
     string(APPEND _flags " -march=native")
   endif()

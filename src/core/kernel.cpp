@@ -65,13 +65,14 @@ bool ratio_bound_reaches(double D, double rho, double inv_T, double cs, double c
     return D * ((D - rho) * inv_T + cs) - c_eps2 > threshold * denom;
 }
 
-// Runtime dispatch of the hottest loop: beside the portable baseline build, an AVX2 clone (four doubles a
-// lane instead of two) that the loader picks on CPUs that have it (GCC/Clang target_clones, an ELF ifunc),
-// so the default flags stay portable. AVX2 without FMA: no multiply-add is contracted, every operation
-// rounds as in the baseline, and the results are bit-identical. Define COBOTSAFE_NO_CLONES to build one.
+// Runtime dispatch of the hottest loops: beside the portable baseline build (two doubles a lane), an AVX2
+// clone (four) and an AVX-512F clone (eight) that the loader picks on CPUs that have them (GCC/Clang
+// target_clones, an ELF ifunc), so the default flags stay portable. The library is compiled with
+// -ffp-contract=off: no multiply-add is ever contracted, every operation rounds as in the baseline, and the
+// results are bit-identical whichever clone runs. Define COBOTSAFE_NO_CLONES to build one.
 #if defined(__x86_64__) && defined(__ELF__) && (defined(__GNUC__) || defined(__clang__)) && \
     !defined(COBOTSAFE_NO_CLONES)
-#define COBOTSAFE_HOT_CLONES __attribute__((target_clones("avx2", "default")))
+#define COBOTSAFE_HOT_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
 #else
 #define COBOTSAFE_HOT_CLONES
 #endif
