@@ -97,6 +97,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=2020)
     parser.add_argument("--cpu", type=int, default=0, help="pin to this CPU (-1: no pinning)")
     parser.add_argument("--json", type=Path, default=HERE / "results" / "monitor_latency.json")
+    parser.add_argument("--mix-workloads", action="store_true",
+                        help="alternate the workloads' rounds (each round starts with the other's data in cache)")
     args = parser.parse_args(argv)
     if args.cpu >= 0:
         os.sched_setaffinity(0, {args.cpu})
@@ -145,21 +147,33 @@ def main(argv=None) -> int:
         rows[name] = {"path": (path, []), "kernel alone": (kernel, []), "delta": out.delta,
                       "kernel_delta": out.kernel_delta, "points": len(points), "bytes": len(raw)}
     per_round = max(1, args.calls // args.rounds)
-    for fn_name in ("path", "kernel alone"):
+
+    def timed_rounds(group):
+        for fn_name in ("path", "kernel alone"):
+            for r in group:
+                for _ in range(5):
+                    r[fn_name][0]()
+        for _ in range(args.rounds):
+            for r in group:
+                for fn_name in ("path", "kernel alone"):
+                    fn, times = r[fn_name]
+                    for _ in range(per_round):
+                        t0 = time.perf_counter()
+                        fn()
+                        times.append(time.perf_counter() - t0)
+
+    # A monitor serves one camera: by default each workload is timed on its own (its rounds interleave the path
+    # and the kernel alone). --mix-workloads alternates the workloads too, so that every round of one starts
+    # with the caches full of the other's data (the protocol of the figures before 2026-12-16 18:00).
+    if args.mix_workloads:
+        timed_rounds(list(rows.values()))
+    else:
         for r in rows.values():
-            for _ in range(5):
-                r[fn_name][0]()
-    for _ in range(args.rounds):
-        for r in rows.values():
-            for fn_name in ("path", "kernel alone"):
-                fn, times = r[fn_name]
-                for _ in range(per_round):
-                    t0 = time.perf_counter()
-                    fn()
-                    times.append(time.perf_counter() - t0)
+            timed_rounds([r])
     result = {"machine": machine(), "python": platform.python_version(), "numpy": np.__version__,
               "cobotsafe": cs.__version__, "cpu": args.cpu, "cell": cfg.name, "segments": len(robot),
-              "allowance": cfg.safety.allowance, "date": time.strftime("%Y-%m-%d %H:%M"), "rows": {}}
+              "allowance": cfg.safety.allowance, "date": time.strftime("%Y-%m-%d %H:%M"),
+              "mix_workloads": args.mix_workloads, "rows": {}}
     print(f"\n| workload | row | p50 [ms] | p99 [ms] | worst [ms] | target p99 |")
     print("|---|---|---|---|---|---|")
     for name, r in rows.items():
