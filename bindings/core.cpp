@@ -151,7 +151,8 @@ NB_MODULE(_core, m) {
         .def_ro("limiting", &Result::limiting)
         .def_ro("paper_iterations", &Result::paper_iterations)
         .def_ro("pairs_solved", &Result::pairs_solved)
-        .def_ro("paper_fallbacks", &Result::paper_fallbacks);
+        .def_ro("paper_fallbacks", &Result::paper_fallbacks)
+        .def_ro("reordered", &Result::reordered);
 
     m.def(
         "validate_segments",

@@ -98,6 +98,7 @@ class ScaleResult:
     criterion: str
     solver: str
     status: str = "ok"      # "ok", or "stopped_time_budget": the call ran out of time_budget, delta = 0
+    reordered: bool = False  # the cloud came in no spatial order and was re-ordered first (same result, more time)
 
     @property
     def limited(self) -> bool:
@@ -192,4 +193,5 @@ def scale(
         criterion=criterion,
         solver=solver,
         status=result.status,
+        reordered=result.reordered,
     )

@@ -25,7 +25,17 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       cell_spheres_(cells_.size()),
       block_order_(blocks_.size()),
       block_cell_(blocks_.size()),
-      cell_start_(detail::grid_side * detail::grid_side * detail::grid_side + 1) {}
+      cell_start_(detail::grid_side * detail::grid_side * detail::grid_side + 1),
+      sorted_points_(3 * max_points),
+      sorted_c_(max_points),
+      sorted_h_(max_points),
+      sorted_point_delta_(max_points),
+      point_index_(max_points),
+      identity_index_(max_points),
+      point_cell_(max_points),
+      sort_start_(detail::sort_side * detail::sort_side * detail::sort_side + 1) {
+    for (std::size_t i = 0; i < max_points; ++i) identity_index_[i] = static_cast<double>(i);
+}
 
 namespace {
 
@@ -85,27 +95,29 @@ struct SphereTest {
     double abs_va[3], abs_vb[3];                    // [m/s] their absolute components
     double l1_const, l_slack, vmax, mu, eps, rho;   // as in SegmentSetup
     double dmin, inv_T, threshold;                  // [m], [1/s], [-]
+    double best_point;                              // [-] index of the best point so far, -1 if none
 
-    SphereTest(const SegmentSetup& seg, double min_distance, double inv_stop_time, double threshold_)
+    SphereTest(const SegmentSetup& seg, double min_distance, double inv_stop_time, double threshold_,
+               double best_point_)
         : ax(seg.a[0]), ay(seg.a[1]), az(seg.a[2]), bx(seg.rba[0]), by(seg.rba[1]), bz(seg.rba[2]),
           inv_rba2(seg.inv_rba2), vax(seg.va[0]), vay(seg.va[1]), vaz(seg.va[2]), vbx(seg.va[0] + seg.dv[0]),
           vby(seg.va[1] + seg.dv[1]), vbz(seg.va[2] + seg.dv[2]), abs_va{std::abs(vax), std::abs(vay), std::abs(vaz)},
           abs_vb{std::abs(vbx), std::abs(vby), std::abs(vbz)}, l1_const(seg.l1_const), l_slack(seg.l_slack),
           vmax(seg.vmax), mu(seg.mu), eps(seg.eps), rho(seg.radius), dmin(min_distance), inv_T(inv_stop_time),
-          threshold(threshold_) {}
+          threshold(threshold_), best_point(best_point_) {}
 };
 
 // The bound of Kernel::sphere_bound_reaches() for n spheres as one branch-free loop the compiler
-// vectorises (bitwise, not logical, operators; built twice like the block filter). A cell or block
-// sphere is pruned where the bound reaches the threshold; distance is from the axis to the sphere.
+// vectorises (bitwise, not logical, operators; built like the block filter). A cell or block sphere is
+// pruned where the bound reaches the threshold; distance is from the axis to the sphere.
 template <bool Ssm>
 COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest k, std::size_t n, const double* __restrict x,
                                              const double* __restrict y, const double* __restrict z,
                                              const double* __restrict radius, const double* __restrict hx,
                                              const double* __restrict hy, const double* __restrict hz,
                                              const double* __restrict c_min, const double* __restrict c_max,
-                                             const double* __restrict h_min, double* __restrict pruned,
-                                             double* __restrict distance) {
+                                             const double* __restrict h_min, const double* __restrict first,
+                                             double* __restrict pruned, double* __restrict distance) {
     for (std::size_t i = 0; i < n; ++i) {
         const double rx = x[i] - k.ax, ry = y[i] - k.ay, rz = z[i] - k.az;
         const double proj = (rx * k.bx + ry * k.by + rz * k.bz) * k.inv_rba2;
@@ -120,32 +132,39 @@ COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest k, std::size_t n, 
         const double l_b = k.l1_const + k.vbx * rx + k.vby * ry + k.vbz * rz + k.abs_vb[0] * hx[i] +
                            k.abs_vb[1] * hy[i] + k.abs_vb[2] * hz[i];
         const double l_max = l_a > l_b ? l_a : l_b;
+        // A pair equal to the threshold cannot take the lead from a best point of lower index (consider()).
+        const bool ties_lose = (k.best_point < 0.0) | (first[i] > k.best_point);
         double Dp, cs, c_eps2;
         bool extra;
         if (Ssm) {
             Dp = D, cs = 0.0, c_eps2 = 0.0;
             extra = D > k.rho;  // may hold a point inside the capsule (delta 0)
         } else {
-            cs = c_min[i] * std::sqrt(k.mu + h_min[i]);
+            const double root = std::sqrt(k.mu + h_min[i]);
+            cs = c_min[i] * root;
             c_eps2 = 2.0 * c_max[i] * k.eps;
-            // Some points may be in the pure-PFL zone (any direction), the others beyond it.
+            // Some points may be in the pure-PFL zone (any direction), the others beyond it. Theirs is
+            // c sqrt(mu + h) / vmax, at least this (the block filter's formula: monotone rounding).
             const bool near = (D - k.rho < k.dmin) | (D - k.rho <= 0.0);
+            const double zone_value = cs / k.vmax;
             Dp = D > k.rho + k.dmin ? D : k.rho + k.dmin;
-            extra = !near | (cs > k.threshold * k.vmax);
+            extra = !near | (zone_value > k.threshold) | ((zone_value == k.threshold) & ties_lose);
         }
         // ratio_bound_reaches(Dp, ...)
         const double reach = Dp * k.vmax + k.l_slack;
         const double denom = reach < l_max ? reach : l_max;
         const double bound = Dp * ((Dp - k.rho) * k.inv_T + cs) - c_eps2;
         const bool reaches = (l_max <= 0.0) | ((denom > 0.0) & (bound > k.threshold * denom));
-        pruned[i] = (reaches & extra) ? 1.0 : 0.0;
+        // Every pair is >= 0: at a threshold of 0 only a tie of lower index could still matter.
+        const bool zero_tie = (k.threshold == 0.0) & ties_lose;
+        pruned[i] = ((reaches & extra) | zero_tie) ? 1.0 : 0.0;
     }
 }
 
 
 struct Kernel {
     const SegmentsView& segments;
-    const HumanView& human;
+    const HumanView& input;
     const Parameters& params;
     SegmentSetup* setup;
     SegmentBest* best;
@@ -161,6 +180,13 @@ struct Kernel {
     std::uint64_t* histogram;
     Result& result;
     double inv_T;
+    // The points the pair loop reads: the input, or its copy in grid order (sort_spatially()), whose position
+    // j holds input point index[j]. Indices reported, compared for ties and kept in SegmentBest are the
+    // input's; point_delta is by position (scattered back at the end).
+    HumanView human = input;
+    double* point_delta_out = point_delta;  // the caller's per-point deltas, by input index
+    const double* index = nullptr;
+    bool sorted = false;
     std::size_t block_count = 0;
     std::size_t cell_count = 0;
     // Parameters::time_budget: the clock is read every time_check_period-th check (steady_clock::now() costs
@@ -232,8 +258,9 @@ struct Kernel {
         }
         SegmentBest& b = best[k];
         // Ties go to the lowest point index, so the limiting pair does not depend on the scan order.
-        if (value < b.delta || (value == b.delta && b.point >= 0 && static_cast<int>(i) < b.point))
-            b = {value, static_cast<int>(i), v.s, v.full_speed};
+        const int point = static_cast<int>(index[i]);
+        if (value < b.delta || (value == b.delta && b.point >= 0 && point < b.point))
+            b = {value, point, v.s, v.full_speed};
         if (params.per_point && value < point_delta[i]) point_delta[i] = value;
     }
 
@@ -250,14 +277,32 @@ struct Kernel {
     // keep[i] != 0 marks the points it cannot rule out. The hottest loop of a large cloud: built twice
     // (COBOTSAFE_HOT_CLONES), for the baseline and for AVX2.
     // `root` = sqrt(mu + the block's smallest 1/m_H) bounds every point's sqrt(mu + h) from below.
-    template <bool PerPoint>
-    COBOTSAFE_HOT_CLONES void block_filter(const SegmentSetup& seg, const PointBlock& blk, double c_scale, double root,
-                                           double zone2, double block_threshold, double* keep) const {
+    // The pure-PFL (mixed) or inside-the-capsule (ssm) points are kept only when their pair value could
+    // limit: it does not depend on where such a point is, c * sqrt(mu + h) / vmax (0 for ssm), and `root`
+    // (the block's) and the current mu can only make it smaller, so the value computed here is a lower bound
+    // of pair()'s (correctly rounded operations are monotone). Above the threshold it cannot limit; equal to
+    // it, it cannot win the tie against the best point found so far when its index is higher (consider()).
+    // Without this every point within d_min of a capsule went to pair(): a person at the robot made a full
+    // depth frame cost tens of milliseconds. Points in a thin shell at the zone's edge are just kept: there
+    // pair() may take the other branch.
+    // Sorted: the cloud was re-ordered (sort_spatially()), so a point's input index is read from `index`;
+    // otherwise it is its position (no load: the loop is limited by memory traffic on a large cloud).
+    template <bool PerPoint, bool Ssm, bool Sorted>
+    COBOTSAFE_HOT_CLONES void block_filter(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2,
+                                           double block_threshold, double best_point, double* keep) const {
+        static_assert(block_size == 16, "lane[] lists the offsets of a block's points");
+        static constexpr double lane[block_size] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
         const std::size_t n = blk.end - blk.begin;
+        const double* idx = index + blk.begin;
+        const double first = static_cast<double>(blk.begin);
         const double* pts = human.points + 3 * blk.begin;
         const double* cs = human.c + blk.begin;
         const double* pd = point_delta + blk.begin;
         const double rho = seg.radius;
+        const double rho2 = rho * rho;
+        const double shell = 1.0 - 1e-9;  // the zone's edge, kept whatever the value
+        const double sure_zone2 = Ssm ? rho2 * shell : zone2 * shell, sure_inside2 = rho2 * shell;
+        const bool ties_lose = !PerPoint;  // with per-point deltas every point's own value is wanted
         for (std::size_t i = 0; i < n; ++i) {
             const double rx = pts[3 * i] - seg.a[0], ry = pts[3 * i + 1] - seg.a[1], rz = pts[3 * i + 2] - seg.a[2];
             const double proj = (rx * seg.rba[0] + ry * seg.rba[1] + rz * seg.rba[2]) * seg.inv_rba2;
@@ -268,7 +313,7 @@ struct Kernel {
             const double l1 = seg.dv[0] * rx + seg.dv[1] * ry + seg.dv[2] * rz + seg.l1_const;
             const double l_max = l1 > 0.0 ? l0 + l1 : l0;
             const double D = std::sqrt(D2);
-            const double c = c_scale * cs[i];
+            const double c = Ssm ? 0.0 : cs[i];
             const double reach = D * seg.vmax + seg.l_slack;
             const double denom = reach < l_max ? reach : l_max;
             const double num = D * ((D - rho) * inv_T + c * root) - 2.0 * c * seg.eps;
@@ -276,7 +321,13 @@ struct Kernel {
             // Bitwise, not logical, operators keep the loop free of branches.
             const bool special = D2 <= zone2;  // inside (ssm) or pure PFL (mixed): handled in pair()
             const bool may_limit = (denom > 0.0) & (num <= threshold * denom);
-            keep[i] = (special | may_limit) ? 1.0 : 0.0;
+            const double zone_value = Ssm ? 0.0 : c * root / seg.vmax;
+            const bool sure_zone = Ssm ? (D2 <= sure_zone2) : ((D2 < sure_zone2) | (D2 <= sure_inside2));
+            const double input_index = Sorted ? idx[i] : first + lane[i];
+            const bool tie_loses = ties_lose & ((best_point < 0.0) | (input_index > best_point));
+            const bool zone_cannot_limit =
+                sure_zone & ((zone_value > threshold) | ((zone_value == threshold) & tie_loses));
+            keep[i] = ((special & !zone_cannot_limit) | (!special & may_limit)) ? 1.0 : 0.0;
         }
     }
 
@@ -284,20 +335,36 @@ struct Kernel {
         const SegmentSetup& seg = setup[k];
         const bool ssm = params.criterion == Criterion::ssm;
         const double zone = ssm ? seg.radius : seg.radius + params.min_distance;
-        const double c_scale = ssm ? 0.0 : 1.0;
         double keep[block_size];
         // One square root a block instead of one a point (blk.h_min is 0 without 1/m_H).
         const double root = blk.h_min > 0.0 ? std::sqrt(seg.mu + blk.h_min) : seg.sqrt_mu;
-        if (params.per_point)
-            block_filter<true>(seg, blk, c_scale, root, zone * zone, best[k].delta, keep);
-        else
-            block_filter<false>(seg, blk, c_scale, root, zone * zone, best[k].delta, keep);
+        const double threshold = best[k].delta, best_point = static_cast<double>(best[k].point);
+        const double zone2 = zone * zone;
+        if (sorted) {
+            if (params.per_point && ssm)
+                block_filter<true, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
+            else if (params.per_point)
+                block_filter<true, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
+            else if (ssm)
+                block_filter<false, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
+            else
+                block_filter<false, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
+        } else {
+            if (params.per_point && ssm)
+                block_filter<true, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
+            else if (params.per_point)
+                block_filter<true, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
+            else if (ssm)
+                block_filter<false, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
+            else
+                block_filter<false, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
+        }
         for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
             if (keep[i] != 0.0) {
                 const std::size_t idx = blk.begin + i;
-                const double threshold =
+                const double point_threshold =
                     params.per_point ? std::max(best[k].delta, point_delta[idx]) : best[k].delta;
-                consider(k, idx, pair(k, idx, threshold, true));
+                consider(k, idx, pair(k, idx, point_threshold, true));
             }
     }
 
@@ -321,6 +388,7 @@ struct Kernel {
         b.c_min = infinity;
         b.c_max = 0.0;
         b.h_min = infinity;
+        b.first = infinity;
     }
 
     // Blocks of block_size (16) consecutive points, each with a bounding sphere, grouped by a coarse grid of their
@@ -344,6 +412,9 @@ struct Kernel {
             blk.c_min = e.c_min;
             blk.c_max = e.c_max;
             blk.h_min = e.h_min;
+            blk.first = sorted ? infinity : static_cast<double>(blk.begin);
+            if (sorted)
+                for (std::size_t i = blk.begin; i < blk.end; ++i) blk.first = std::min(blk.first, index[i]);
             finish_sphere(blk);
             for (int a = 0; a < 3; ++a) {
                 lo[a] = std::min(lo[a], blk.center[a]);
@@ -388,6 +459,7 @@ struct Kernel {
                 cell.c_min = std::min(cell.c_min, blk.c_min);
                 cell.c_max = std::max(cell.c_max, blk.c_max);
                 cell.h_min = std::min(cell.h_min, blk.h_min);
+                cell.first = std::min(cell.first, blk.first);
             }
             finish_sphere(cell);
             cell_spheres.set(g, cell);
@@ -397,8 +469,13 @@ struct Kernel {
     }
 
     // Whether a certified lower bound of delta_pair over all points of a sphere reaches `threshold`.
-    bool sphere_bound_reaches(const SegmentSetup& seg, const PointBlock& blk, double threshold) const {
+    // best_point: index of the segment's best point so far (-1 if none, and -1 with per-point deltas, whose
+    // threshold of 1 no tie can change).
+    bool sphere_bound_reaches(const SegmentSetup& seg, const PointBlock& blk, double threshold,
+                              double best_point) const {
         const bool ssm = params.criterion == Criterion::ssm;
+        const bool ties_lose = best_point < 0.0 || blk.first > best_point;
+        if (threshold == 0.0 && ties_lose) return true;  // every pair is >= 0
         double r[3], t;
         sub3(blk.center, seg.a, r);
         const double D = std::max(0.0, std::sqrt(axis_distance2(seg, r, &t)) - blk.radius);
@@ -422,8 +499,10 @@ struct Kernel {
         const double cs = blk.c_min * std::sqrt(seg.mu + blk.h_min);
         const double c_eps2 = 2.0 * blk.c_max * seg.eps;
         if (D - rho < params.min_distance || D - rho <= 0.0) {
-            // Some points may be in the pure-PFL zone (any direction), the others beyond it.
-            if (cs <= threshold * seg.vmax) return false;
+            // Some points may be in the pure-PFL zone (any direction), the others beyond it: see
+            // sphere_filter_loop().
+            const double zone_value = cs / seg.vmax;
+            if (!(zone_value > threshold || (zone_value == threshold && ties_lose))) return false;
             return ratio_bound_reaches(std::max(D, rho + params.min_distance), rho, inv_T, cs, c_eps2, seg.vmax,
                                        seg.l_slack, l_max, threshold);
         }
@@ -434,20 +513,84 @@ struct Kernel {
     // `threshold`, sp.distance[i] = distance from the axis to the sphere (for the scan order).
     template <bool Ssm>
     void sphere_filter(const SegmentSetup& seg, SphereArrays& sp, std::size_t begin, std::size_t end,
-                       double threshold) const {
-        const SphereTest test{seg, params.min_distance, inv_T, threshold};
+                       double threshold, double best_point) const {
+        const SphereTest test{seg, params.min_distance, inv_T, threshold, best_point};
         sphere_filter_loop<Ssm>(test, end - begin, sp.x.data() + begin, sp.y.data() + begin, sp.z.data() + begin,
                                 sp.radius.data() + begin, sp.hx.data() + begin, sp.hy.data() + begin,
                                 sp.hz.data() + begin, sp.c_min.data() + begin, sp.c_max.data() + begin,
-                                sp.h_min.data() + begin, sp.pruned.data() + begin, sp.distance.data() + begin);
+                                sp.h_min.data() + begin, sp.first.data() + begin, sp.pruned.data() + begin,
+                                sp.distance.data() + begin);
     }
 
     void filter_spheres(const SegmentSetup& seg, SphereArrays& sp, std::size_t begin, std::size_t end,
-                        double threshold) const {
+                        double threshold, double best_point) const {
         if (params.criterion == Criterion::ssm)
-            sphere_filter<true>(seg, sp, begin, end, threshold);
+            sphere_filter<true>(seg, sp, begin, end, threshold, best_point);
         else
-            sphere_filter<false>(seg, sp, begin, end, threshold);
+            sphere_filter<false>(seg, sp, begin, end, threshold, best_point);
+    }
+
+    // Whether the blocks built in input order are spatially incoherent (their points come in no spatial order,
+    // as in a cloud fused or shuffled upstream): then a block's sphere spans much of the cloud, bounds nothing,
+    // and every point of every block reached the per-point bound (a shuffled 217,088-point frame beside the
+    // robot: 26 ms instead of 0.9 ms in grid order).
+    bool incoherent() const {
+        if (block_count < 8) return false;
+        double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity}, radii = 0.0;
+        for (std::size_t j = 0; j < block_count; ++j) {
+            for (int a = 0; a < 3; ++a) {
+                lo[a] = std::min(lo[a], blocks[j].lo[a]);
+                hi[a] = std::max(hi[a], blocks[j].hi[a]);
+            }
+            radii += blocks[j].radius;
+        }
+        double half[3];
+        for (int a = 0; a < 3; ++a) half[a] = 0.5 * (hi[a] - lo[a]);
+        return radii / static_cast<double>(block_count) > incoherent_ratio * norm3(half);
+    }
+
+    // Copies the (validated) cloud in the order of a grid of cells of at least sort_min_cell (counting sort:
+    // stable, O(N), no allocation) and makes the copy the cloud the pair loop reads.
+    void sort_spatially(double* points, double* c, double* h, double* original, std::uint32_t* cell_of,
+                        std::size_t* start) {
+        const std::size_t N = input.count;
+        double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity};
+        for (std::size_t j = 0; j < block_count; ++j)
+            for (int a = 0; a < 3; ++a) {
+                lo[a] = std::min(lo[a], blocks[j].lo[a]);
+                hi[a] = std::max(hi[a], blocks[j].hi[a]);
+            }
+        std::size_t dims[3];
+        double inv_cell[3];
+        for (int a = 0; a < 3; ++a) {
+            const double extent = hi[a] - lo[a];
+            const double wanted = std::ceil(extent / sort_min_cell);
+            dims[a] = static_cast<std::size_t>(std::clamp(wanted, 1.0, static_cast<double>(sort_side)));
+            inv_cell[a] = extent > 0.0 ? static_cast<double>(dims[a]) / extent : 0.0;
+        }
+        const std::size_t total = dims[0] * dims[1] * dims[2];
+        for (std::size_t g = 0; g <= total; ++g) start[g] = 0;
+        for (std::size_t i = 0; i < N; ++i) {
+            std::size_t cell[3];
+            for (int a = 0; a < 3; ++a)
+                cell[a] = std::min(dims[a] - 1, static_cast<std::size_t>((input.points[3 * i + a] - lo[a]) * inv_cell[a]));
+            cell_of[i] = static_cast<std::uint32_t>((cell[2] * dims[1] + cell[1]) * dims[0] + cell[0]);
+            ++start[cell_of[i] + 1];
+        }
+        for (std::size_t g = 0; g < total; ++g) start[g + 1] += start[g];
+        const double* in_h = input.inv_human_mass;
+        for (std::size_t i = 0; i < N; ++i) {
+            const std::size_t j = start[cell_of[i]]++;
+            for (int a = 0; a < 3; ++a) points[3 * j + a] = input.points[3 * i + a];
+            c[j] = input.c[i];
+            if (in_h) h[j] = in_h[i];
+            original[j] = static_cast<double>(i);
+        }
+        human.points = points;
+        human.c = c;
+        human.inv_human_mass = in_h ? h : nullptr;
+        index = original;
+        sorted = true;
     }
 
     bool pruning() const {
@@ -471,23 +614,29 @@ struct Kernel {
             // threshold has fallen (a lower threshold prunes more).
             const SegmentSetup& seg = setup[k];
             if (params.criterion != Criterion::ssm && seg.vmax <= 0.0) continue;  // a still segment hurts no one
+            // With per-point deltas the threshold is 1, which no tie can change: no best point to beat.
             const auto threshold = [&] { return params.per_point ? 1.0 : best[k].delta; };
-            const double cell_threshold = threshold();
-            filter_spheres(seg, cell_spheres, 0, cell_count, cell_threshold);
+            const auto best_point = [&] { return params.per_point ? -1.0 : static_cast<double>(best[k].point); };
+            const double cell_threshold = threshold(), cell_best = best_point();
+            filter_spheres(seg, cell_spheres, 0, cell_count, cell_threshold, cell_best);
             std::size_t first = 0;
             for (std::size_t g = 1; g < cell_count; ++g)
                 if (cell_spheres.distance[g] < cell_spheres.distance[first]) first = g;
             for (std::size_t step = 0; step < cell_count; ++step) {
                 const std::size_t g = (step == 0) ? first : (step <= first ? step - 1 : step);
                 if (cell_spheres.pruned[g] != 0.0) continue;
-                if (threshold() < cell_threshold && sphere_bound_reaches(seg, cells[g], threshold())) continue;
-                const double block_threshold = threshold();
-                filter_spheres(seg, block_spheres, cells[g].begin, cells[g].end, block_threshold);
+                if ((threshold() != cell_threshold || best_point() != cell_best) &&
+                    sphere_bound_reaches(seg, cells[g], threshold(), best_point()))
+                    continue;
+                const double block_threshold = threshold(), block_best = best_point();
+                filter_spheres(seg, block_spheres, cells[g].begin, cells[g].end, block_threshold, block_best);
                 for (std::size_t m = cells[g].begin; m < cells[g].end; ++m) {
                     if (block_spheres.pruned[m] != 0.0) continue;
                     if (time_is_up()) return;
                     const PointBlock& blk = blocks[block_order[m]];
-                    if (threshold() < block_threshold && sphere_bound_reaches(seg, blk, threshold())) continue;
+                    if ((threshold() != block_threshold || best_point() != block_best) &&
+                        sphere_bound_reaches(seg, blk, threshold(), best_point()))
+                        continue;
                     scan_block(k, blk);
                 }
             }
@@ -527,7 +676,8 @@ struct Kernel {
             }
         }
         if (params.per_point)
-            for (std::size_t i = 0; i < human.count; ++i) point_delta[i] = std::min(point_delta[i], 1.0);
+            for (std::size_t i = 0; i < human.count; ++i)
+                point_delta_out[sorted ? static_cast<std::size_t>(index[i]) : i] = std::min(point_delta[i], 1.0);
         if (winner < 0) return;
         const SegmentSetup& seg = setup[winner];
         const SegmentBest& b = best[winner];
@@ -535,13 +685,13 @@ struct Kernel {
         lp.segment = winner;
         lp.point = b.point;
         lp.s = b.s;
-        lp.c = human.c[b.point];
+        lp.c = input.c[b.point];
         double rs[3], w[3], vs[3];
         for (int i = 0; i < 3; ++i) {
             rs[i] = seg.a[i] + b.s * seg.rba[i];
             vs[i] = seg.va[i] + b.s * seg.dv[i];
         }
-        sub3(human.points + 3 * b.point, rs, w);
+        sub3(input.points + 3 * b.point, rs, w);
         const double D = norm3(w);
         lp.distance = D - seg.radius;
         // Pure-PFL pairs bound the largest speed of the segment, pfl the speed at s, the rest the approach.
@@ -592,10 +742,16 @@ struct KernelAccess {
         if (found.status == Status::ok) {
             // With pruning, the cloud is validated in the pass that builds the blocks; check_human() then
             // only names the problem. Without, it is the check.
+            kernel.index = ws.identity_index_.data();
             if (!kernel.pruning() || !kernel.build_blocks()) {
                 found = check_human(human);
                 if (found.status == Status::ok && kernel.pruning())  // cannot happen: same conditions
                     found = {Status::error_non_finite, "points", -1, 0.0, 0.0};
+            } else if (kernel.incoherent()) {
+                kernel.sort_spatially(ws.sorted_points_.data(), ws.sorted_c_.data(), ws.sorted_h_.data(),
+                                      ws.point_index_.data(), ws.point_cell_.data(), ws.sort_start_.data());
+                kernel.point_delta = ws.sorted_point_delta_.data();
+                kernel.build_blocks();  // valid: the same values
             }
         }
         if (found.status != Status::ok) {
@@ -610,7 +766,7 @@ struct KernelAccess {
         }
         ws.histogram_.fill(0);
         if (params.per_point)
-            for (std::size_t i = 0; i < human.count; ++i) ws.point_delta_[i] = 1.0;
+            for (std::size_t i = 0; i < human.count; ++i) kernel.point_delta[i] = 1.0;
         for (std::size_t k = 0; k < segments.count; ++k) setup_segment(segments, k, ws.setup_[k]);
         if (human.count == 0) {
             for (std::size_t k = 0; k < segments.count; ++k) ws.best_[k] = {1.0, -1, 0.0, false};
@@ -630,6 +786,7 @@ struct KernelAccess {
             return result.status;
         }
         kernel.finish();
+        result.reordered = kernel.sorted;
         result.status = Status::ok;
         return Status::ok;
     }

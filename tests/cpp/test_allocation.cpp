@@ -122,7 +122,7 @@ TEST(Allocation, ScaleAllocatesNothingAfterSetup) {
     constexpr std::size_t max_segments = 14, max_points = 300;
     cobotsafe::Workspace ws(max_segments, max_points);
     cobotsafe::Result result;
-    int calls = 0;
+    int calls = 0, reordered = 0;
     for (std::uint64_t n = 0; n < 12; ++n) {
         std::mt19937_64 rng(support::case_seed(900, n));
         reference::GeneratorOptions opt;
@@ -144,6 +144,7 @@ TEST(Allocation, ScaleAllocatesNothingAfterSetup) {
                         params.paper_max_iterations = (n % 2) ? 3 : 64;
                         const Counts c = counted_call(sv, hv, params, ws, result);
                         ++calls;
+                        reordered += result.reordered;
                         ASSERT_EQ(c.status, Status::ok);
                         EXPECT_EQ(c.allocations, 0) << support::name(criterion) << " solver " << int(solver)
                                                     << " per_point " << per_point << " prune " << prune;
@@ -151,6 +152,7 @@ TEST(Allocation, ScaleAllocatesNothingAfterSetup) {
                     }
     }
     EXPECT_EQ(calls, 12 * 24);
+    EXPECT_GT(reordered, 0) << "no call took the re-ordering path (random clouds of over 128 points do)";
 }
 
 // The error paths (including the failed PSD test, which computes an eigenvalue for the message) do not

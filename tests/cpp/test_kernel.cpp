@@ -245,15 +245,18 @@ TEST_P(RandomScenes, AgreeWithReference) {
     EXPECT_GE(strictly_inside, cases / 3);
 }
 
-// Pruning skips only pairs whose certified lower bound cannot limit, so it changes nothing: delta, the
-// segment deltas and the point deltas are the same with and without it (to rounding).
+// Pruning skips only pairs whose certified lower bound cannot limit, or that tie with the best pair and have
+// a higher index, so it changes nothing: delta, the segment deltas, the point deltas and the limiting pair
+// are bit-identical with and without it. The larger clouds come in random order, so the kernel re-orders
+// them first (Result::reordered); that changes nothing either.
 TEST_P(RandomScenes, PruningChangesNothing) {
     const Criterion criterion = GetParam().criterion;
+    std::size_t reordered = 0, large = 0;
     for (std::size_t n = 0; n < invariant_cases() && !CaseGuard::too_many(); ++n) {
         const std::uint64_t seed = support::case_seed(stream() + 1000, n);
         std::mt19937_64 rng(seed);
         reference::GeneratorOptions opt = options();
-        // Several blocks of 32 points, so block pruning takes part; every tenth case a cloud of up to 1200
+        // Several blocks of 16 points, so block pruning takes part; every tenth case a cloud of up to 1200
         // points, so that larger groupings of blocks do too.
         opt.max_points = n % 10 == 9 ? 1200 : 100;
         const Scene sc = reference::random_scene(rng, opt);
@@ -268,14 +271,28 @@ TEST_P(RandomScenes, PruningChangesNothing) {
             const support::Run full = support::run(sc, params);
             ASSERT_EQ(pruned.status, Status::ok);
             ASSERT_EQ(full.status, Status::ok);
-            EXPECT_TRUE(RelativelyEqual(pruned.result.delta, full.result.delta)) << "per_point " << per_point;
+            EXPECT_EQ(pruned.result.delta, full.result.delta) << "per_point " << per_point;
             EXPECT_TRUE(InUnitInterval(pruned.result.delta));
+            EXPECT_EQ(pruned.result.limiting.segment, full.result.limiting.segment);
+            EXPECT_EQ(pruned.result.limiting.point, full.result.limiting.point);
+            EXPECT_EQ(pruned.result.limiting.s, full.result.limiting.s);
             for (std::size_t k = 0; k < sc.segment_count(); ++k)
-                EXPECT_TRUE(RelativelyEqual(pruned.segment_delta[k], full.segment_delta[k])) << "segment " << k;
+                EXPECT_EQ(pruned.segment_delta[k], full.segment_delta[k]) << "segment " << k;
             for (std::size_t i = 0; i < pruned.point_delta.size(); ++i)
-                EXPECT_TRUE(RelativelyEqual(pruned.point_delta[i], full.point_delta[i])) << "point " << i;
+                EXPECT_EQ(pruned.point_delta[i], full.point_delta[i]) << "point " << i;
             EXPECT_LE(pruned.result.pairs_solved, full.result.pairs_solved);
+            EXPECT_FALSE(full.result.reordered);  // the unpruned path reads the cloud as given
+            if (sc.point_count() > 8 * cobotsafe::detail::block_size) {
+                ++large;
+                reordered += pruned.result.reordered;
+            }
         }
+    }
+    // Random points are in no spatial order: the large clouds must have taken the re-ordering path (pfl has
+    // no pairs to prune, so no blocks).
+    if (criterion != Criterion::pfl) {
+        EXPECT_GE(reordered, large / 2) << reordered << " of " << large << " large clouds re-ordered";
+        EXPECT_GT(large, 0u);
     }
 }
 

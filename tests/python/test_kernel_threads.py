@@ -57,8 +57,9 @@ def test_concurrent_calls_equal_sequential_ones():
 
 
 def _slow_case(seed: int, count: int):
-    """Baxter's segments and `count` points all within a few cm of their axes: nothing prunes, so one kernel
-    call takes tens of milliseconds."""
+    """Baxter's segments and `count` points all within a few cm of their axes. With prune=False (every pair
+    evaluated) or per_point=True (every point's own delta) one kernel call takes tens of milliseconds; pruned
+    and without per-point deltas, the ties of the pure-PFL zone let the kernel skip most of it."""
     rng = np.random.default_rng(seed)
     robot = cs.robots.load("baxter")
     q, dq = samples.robot_state(robot, rng)
@@ -86,7 +87,7 @@ def test_the_kernel_releases_the_gil():
     try:
         time.sleep(0.01)
         start = time.perf_counter()
-        cs.scale(seg, points, c, stop_time=0.5, criterion="mixed")
+        cs.scale(seg, points, c, stop_time=0.5, criterion="mixed", prune=False)
         end = time.perf_counter()
     finally:
         done.set()

@@ -449,9 +449,10 @@ def test_overrun_is_not_emitted_and_recovers_through_the_ramp(panda, rng):
 
 
 def test_the_kernel_stops_at_the_compute_bound(rng):
-    """A cloud every point of which is near the inflated capsules makes the kernel slow (tens of ms here): with
-    the real clock the cycle stops at watchdog.max_compute_time, not after the call, and emits δ = 0 with
-    'overrun'; a bound that leaves the kernel enough time gives the kernel's own δ (checked by a direct call)."""
+    """A cloud every point of which is near the inflated capsules, with per-point deltas (each point's own δ:
+    nothing prunes), makes the kernel slow (tens of ms here): with the real clock the cycle stops at
+    watchdog.max_compute_time, not after the call, and emits δ = 0 with 'overrun'; a bound that leaves the
+    kernel enough time gives the kernel's own δ (checked by a direct call)."""
     baxter = cs.robots.load("baxter")
     q = np.clip(np.zeros(baxter.nq), baxter.lower, baxter.upper)
     dq = 0.5 * baxter.velocity_limit
@@ -459,14 +460,14 @@ def test_the_kernel_stops_at_the_compute_bound(rng):
     near = seg.a[rng.integers(0, len(seg), 150_000)] + rng.normal(0.0, 0.05, (150_000, 3))
     labels = np.full(len(near), 7)                              # upper_arm
     t0 = time.perf_counter()
-    cs.scale(seg, near, np.full(len(near), 1.0), stop_time=0.5)
+    cs.scale(seg, near, np.full(len(near), 1.0), stop_time=0.5, per_point=True)
     unbounded = time.perf_counter() - t0
     assert unbounded > 0.02, unbounded                          # the case is slow enough to show the budget
     budget = 0.004
     mon = Monitor(baxter, make_config("baxter", max_compute_time=budget))
     mon.joint_state(1.0, q, dq)
     assert mon.cloud(1.0, near, labels)
-    out = mon.step(1.001)
+    out = mon.step(1.001, per_point=True)
     assert (out.ok, out.delta, out.reason) == (False, 0.0, "overrun")
     assert budget <= out.compute_time < budget + 0.5 * (unbounded - budget), (out.compute_time, unbounded)
     far = near + np.array([5.0, 0.0, 0.0])                      # nothing near: fast

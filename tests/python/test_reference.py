@@ -141,6 +141,87 @@ def test_pruning_never_changes_the_result(criterion, per_point, min_distance, rn
     assert_no_failures(failures)
 
 
+def shuffled_cloud_case(rng, criterion, n_points, min_distance):
+    """A clustered cloud in random order, so that the kernel's blocks of consecutive points are spatially
+    incoherent and it re-orders the cloud first (design §8), with few distinct c: many points in the pure-PFL
+    zone share one pair value, and under ssm many sit inside a capsule (delta 0), so that ties decide the
+    limiting point."""
+    case = clustered_cloud_case(rng, criterion, n_points, min_distance)
+    levels = rng.choice([0.2, 0.45, 0.9], size=3, replace=False)[: int(rng.integers(1, 4))]
+    c = np.where(case.c == 0.0, 0.0, rng.choice(levels, size=len(case.c)))
+    order = rng.permutation(len(case.points))
+    h = None if case.inv_human_mass is None else case.inv_human_mass[order]
+    return case.with_(points=case.points[order], c=c[order], inv_human_mass=h)
+
+
+def result_differences(a, b, per_point):
+    """Every output of two kernel results that differs, bit for bit (limiting pair included)."""
+    problems = []
+    for name in ("delta", "segment", "point", "s", "distance", "approach_speed", "c"):
+        x, y = getattr(a, name), getattr(b, name)
+        if not (x == y or (np.isnan(x) and np.isnan(y))):
+            problems.append(f"{name} {x!r} vs {y!r}")
+    if not np.array_equal(a.segment_delta, b.segment_delta):
+        problems.append(f"segment_delta {a.segment_delta} vs {b.segment_delta}")
+    if per_point and not np.array_equal(a.point_delta, b.point_delta):
+        worst = int(np.argmax(np.abs(a.point_delta - b.point_delta)))
+        problems.append(f"point_delta[{worst}] {a.point_delta[worst]!r} vs {b.point_delta[worst]!r}")
+    return problems
+
+
+@pytest.mark.parametrize("criterion", ("mixed", "ssm"))
+@pytest.mark.parametrize("per_point", (False, True))
+@pytest.mark.parametrize("min_distance", (0.0, 0.05))
+def test_reordering_an_incoherent_cloud_never_changes_the_result(criterion, per_point, min_distance, rng, ci_cases):
+    """A shuffled cloud is re-ordered before pruning: the result, limiting pair and per-point deltas included,
+    is bit-identical to the unpruned run's, which evaluates every pair in input order (ties to the lowest
+    input index in both)."""
+    failures, reordered = [], 0
+    for j in range(max(ci_cases // 2, 20)):
+        case = shuffled_cloud_case(rng, criterion, int(rng.integers(150, 700)), min_distance)
+        case.index = j
+        pruned = run(case, prune=True, per_point=per_point)
+        full = run(case, prune=False, per_point=per_point)
+        reordered += pruned.reordered
+        problems = result_differences(pruned, full, per_point)
+        if problems:
+            failures.append((case, problems))
+    assert_no_failures(failures)
+    assert reordered >= max(ci_cases // 2, 20) // 2, f"only {reordered} runs re-ordered the cloud: the test is void"
+
+
+@pytest.mark.parametrize("criterion", ("mixed", "ssm"))
+def test_pruning_keeps_the_lowest_index_among_ties(criterion, rng, ci_cases):
+    """Clustered clouds in input order (not re-ordered) with few distinct c: the pruned run skips pairs that
+    tie with the best one only when they have a higher index, so the limiting pair is the unpruned run's."""
+    failures = []
+    for j in range(max(ci_cases // 2, 20)):
+        case = shuffled_cloud_case(rng, criterion, int(rng.integers(33, 400)), 0.05)
+        key = np.floor((case.points - case.points.min(axis=0)) / 0.05).astype(np.int64)
+        order = np.lexsort((key[:, 0], key[:, 1], key[:, 2]))  # coherent again, ties kept
+        h = None if case.inv_human_mass is None else case.inv_human_mass[order]
+        case = case.with_(points=case.points[order], c=case.c[order], inv_human_mass=h)
+        case.index = j
+        problems = result_differences(run(case, prune=True), run(case, prune=False), False)
+        if problems:
+            failures.append((case, problems))
+    assert_no_failures(failures)
+
+
+@pytest.mark.parametrize("criterion", ("mixed", "ssm"))
+def test_a_shuffled_cloud_gives_the_same_deltas(criterion, rng):
+    """The order of the points changes no delta: the same cloud in grid order and shuffled, pruned both."""
+    for _ in range(20):
+        case = shuffled_cloud_case(rng, criterion, int(rng.integers(150, 700)), 0.05)
+        order = rng.permutation(len(case.points))
+        h = None if case.inv_human_mass is None else case.inv_human_mass[order]
+        other = case.with_(points=case.points[order], c=case.c[order], inv_human_mass=h)
+        a, b = run(case, per_point=True), run(other, per_point=True)
+        assert a.delta == b.delta
+        assert np.array_equal(a.segment_delta, b.segment_delta)
+        assert np.array_equal(a.point_delta[order], b.point_delta)
+
+
 @pytest.mark.parametrize("c", (0.0, 0.3))
 @pytest.mark.parametrize("criterion", ("mixed", "ssm"))
 def test_pruning_with_a_block_reaching_the_axis(criterion, c):

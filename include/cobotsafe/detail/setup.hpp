@@ -39,6 +39,7 @@ struct PointBlock {
     double c_min;            // [sqrt(N*m)]
     double c_max;            // [sqrt(N*m)]
     double h_min;            // [1/kg]
+    double first;            // [-] smallest point index inside, as a double (ties go to the lowest index)
 };
 
 // The bounding spheres of blocks or cells as a structure of arrays, so that the bound of docs/design.md §8
@@ -50,17 +51,19 @@ struct SphereArrays {
     std::vector<double> c_min;       // [sqrt(N*m)]
     std::vector<double> c_max;       // [sqrt(N*m)]
     std::vector<double> h_min;       // [1/kg]
+    std::vector<double> first;       // [-] smallest point index inside
     std::vector<double> pruned;      // [-] output of the test: 1 where the bound rules the sphere out
     std::vector<double> distance;    // [m] output: distance from the axis to the sphere (may be negative)
 
     explicit SphereArrays(std::size_t n)
-        : x(n), y(n), z(n), radius(n), hx(n), hy(n), hz(n), c_min(n), c_max(n), h_min(n), pruned(n), distance(n) {}
+        : x(n), y(n), z(n), radius(n), hx(n), hy(n), hz(n), c_min(n), c_max(n), h_min(n), first(n), pruned(n),
+          distance(n) {}
 
     void set(std::size_t i, const PointBlock& b) {
         x[i] = b.center[0], y[i] = b.center[1], z[i] = b.center[2];
         radius[i] = b.radius;
         hx[i] = 0.5 * (b.hi[0] - b.lo[0]), hy[i] = 0.5 * (b.hi[1] - b.lo[1]), hz[i] = 0.5 * (b.hi[2] - b.lo[2]);
-        c_min[i] = b.c_min, c_max[i] = b.c_max, h_min[i] = b.h_min;
+        c_min[i] = b.c_min, c_max[i] = b.c_max, h_min[i] = b.h_min, first[i] = b.first;
     }
 };
 
@@ -73,6 +76,9 @@ struct SegmentBest {
 };
 
 constexpr std::size_t block_size = 16;     // points per pruning block
+constexpr std::size_t sort_side = 32;      // an incoherent cloud is re-ordered through a grid of at most 32^3 cells ...
+constexpr double sort_min_cell = 0.1;      // [m] ... no smaller than this
+constexpr double incoherent_ratio = 0.5;   // [-] ... when its blocks' mean radius exceeds this share of the cloud's
 constexpr std::size_t grid_side = 16;      // blocks are grouped in a grid of at most 16^3 cells ...
 constexpr double grid_min_cell = 0.15;     // [m] ... no smaller than this
 
