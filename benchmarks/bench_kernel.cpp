@@ -123,11 +123,11 @@ int main(int argc, char** argv) {
     std::printf(
         "{\"scene\": \"%s\", \"segments\": %llu, \"points\": %llu, \"repetitions\": %d, \"criterion\": %d, "
         "\"prune\": %d, \"p50_us\": %.3f, \"p99_us\": %.3f, \"worst_us\": %.3f, \"pairs_per_s_p50\": %.4g, "
-        "\"delta\": %.17g, \"segment\": %d, \"point\": %d, \"pairs_solved\": %zu, \"status\": \"%s\", "
+        "\"delta\": %.17g, \"segment\": %d, \"point\": %d, \"pairs_solved\": %zu, \"reordered\": %d, \"status\": \"%s\", "
         "\"cpu\": \"%s\", \"compiler\": \"%s\", \"flags\": \"%s\"}\n",
         argv[1], static_cast<unsigned long long>(scene.segments), static_cast<unsigned long long>(scene.points), reps,
         static_cast<int>(params.criterion), params.prune ? 1 : 0, pct(0.5), pct(0.99), sorted.back(),
         pairs / (pct(0.5) * 1e-6), result.delta, result.limiting.segment, result.limiting.point, result.pairs_solved,
-        cobotsafe::status_name(result.status), cpu_model().c_str(), __VERSION__, COBOTSAFE_BENCH_FLAGS);
+        result.reordered ? 1 : 0, cobotsafe::status_name(result.status), cpu_model().c_str(), __VERSION__, COBOTSAFE_BENCH_FLAGS);
     return result.status == cobotsafe::Status::ok ? 0 : 1;
 }

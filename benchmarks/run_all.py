@@ -83,12 +83,14 @@ def main() -> int:
     for scene, crit, prune, n in [("P", "mixed", True, reps), ("P", "ssm", True, reps), ("P", "pfl", True, reps),
                                   ("P22", "mixed", True, reps), ("F", "mixed", True, max(reps // 10, 50)),
                                   ("F", "ssm", True, max(reps // 10, 50)), ("W", "mixed", True, reps),
-                                  ("W", "mixed", False, max(reps // 10, 50)), ("P", "mixed", False, max(reps // 10, 50))]:
+                                  ("W", "mixed", False, max(reps // 10, 50)), ("P", "mixed", False, max(reps // 10, 50)),
+                                  ("N", "mixed", True, max(reps // 20, 30)), ("N", "ssm", True, max(reps // 20, 30))]:
         r = run_cpp(args.bench, paths[scene], n, crit, prune)
         add(f"C++ {scene} {crit}{'' if prune else ' (no pruning)'}", scene=scene, criterion=crit, prune=prune,
             segments=r["segments"], points=r["points"], p50_us=r["p50_us"], p99_us=r["p99_us"],
             worst_us=r["worst_us"], pairs_per_s=r["pairs_per_s_p50"], delta=r["delta"],
-            pairs_solved=r["pairs_solved"], compiler=r["compiler"], flags=r["flags"])
+            pairs_solved=r["pairs_solved"], reordered=bool(r.get("reordered", 0)), compiler=r["compiler"],
+            flags=r["flags"])
 
     # Python call and the NumPy baseline of the same solve, measured in this run on the same scene.
     seg, pts, c = inputs["P"]

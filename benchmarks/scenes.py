@@ -78,11 +78,30 @@ def hugging_cloud(seg: cs.Segments, n, rng, min_distance=0.05):
     return pts[np.argsort(keys)], np.full(n, cs.body_regions()["upper_arm"].c())
 
 
+def near_frame():
+    """N: the online monitor's near frame (benchmarks/zenoh_loopback.py): the simulated person at Baxter, grown
+    to a depth frame's 217,088 points in random order (copies with 2 mm jitter), against the 22 capsules of
+    the bundled cell inflated by its certified latency allowance (cloud 20 ms, joints 5 ms old). The order is
+    incoherent, so the kernel re-orders the cloud first."""
+    import zenoh_loopback
+    from cobotsafe.monitor.monitor import Monitor
+
+    robot, q, dq, points, labels = zenoh_loopback.near_cloud(217_088)
+    cfg = zenoh_loopback._cell("tcp/127.0.0.1:7447")
+    mon = Monitor(robot, cfg)
+    mon.joint_state(999.995, q, dq)
+    mon.cloud(999.98, points, labels)
+    mon.step(1000.0)  # computes the allowance (kept in mon._extra) before its kernel call
+    seg = robot.segments(q, dq)
+    seg.radius = np.asarray(robot.radius) + mon._extra
+    return seg, mon._points[: mon._n].copy(), mon._c[: mon._n].copy()
+
+
 def build(out_dir: Path, seed: int = 2020):
     """Write the scenes to out_dir; returns their paths and inputs {name: (segments, points, c)}.
 
     P, F, W use the 14 arm-link segments of Baxter (the paper's two 7-link arms); P22 is P with the full
-    22-segment Baxter profile (links covered by several capsules).
+    22-segment Baxter profile (links covered by several capsules); N the monitor's near frame (near_frame).
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
@@ -98,8 +117,9 @@ def build(out_dir: Path, seed: int = 2020):
     person_c = cloud.coefficients()[0][keep]
     frame, frame_c = full_frame(rng)
     close, close_c = hugging_cloud(seg14, 5000, rng)
+    near_seg, near_pts, near_c = near_frame()
     scenes = {"P": (seg14, person, person_c), "P22": (full, person, person_c), "F": (seg14, frame, frame_c),
-              "W": (seg14, close, close_c)}
+              "W": (seg14, close, close_c), "N": (near_seg, near_pts, near_c)}
     paths = {}
     for name, (seg, pts, c) in scenes.items():
         paths[name] = out_dir / f"scene_{name}.bin"

@@ -549,6 +549,18 @@ struct Kernel {
         return radii / static_cast<double>(block_count) > incoherent_ratio * norm3(half);
     }
 
+    // Whether some cell may limit some segment at the start of its scan (threshold 1, no best point yet).
+    bool some_cell_may_limit() {
+        for (std::size_t k = 0; k < segments.count; ++k) {
+            const SegmentSetup& seg = setup[k];
+            if (params.criterion != Criterion::ssm && seg.vmax <= 0.0) continue;  // as in run_pairs()
+            filter_spheres(seg, cell_spheres, 0, cell_count, 1.0, -1.0);
+            for (std::size_t g = 0; g < cell_count; ++g)
+                if (cell_spheres.pruned[g] == 0.0) return true;
+        }
+        return false;
+    }
+
     // Copies the (validated) cloud in the order of a grid of cells of at least sort_min_cell (counting sort:
     // stable, O(N), no allocation) and makes the copy the cloud the pair loop reads.
     void sort_spatially(double* points, double* c, double* h, double* original, std::uint32_t* cell_of,
@@ -747,11 +759,6 @@ struct KernelAccess {
                 found = check_human(human);
                 if (found.status == Status::ok && kernel.pruning())  // cannot happen: same conditions
                     found = {Status::error_non_finite, "points", -1, 0.0, 0.0};
-            } else if (kernel.incoherent()) {
-                kernel.sort_spatially(ws.sorted_points_.data(), ws.sorted_c_.data(), ws.sorted_h_.data(),
-                                      ws.point_index_.data(), ws.point_cell_.data(), ws.sort_start_.data());
-                kernel.point_delta = ws.sorted_point_delta_.data();
-                kernel.build_blocks();  // valid: the same values
             }
         }
         if (found.status != Status::ok) {
@@ -765,9 +772,17 @@ struct KernelAccess {
                                           std::chrono::duration<double>(std::min(params.time_budget, 1e6)));
         }
         ws.histogram_.fill(0);
+        for (std::size_t k = 0; k < segments.count; ++k) setup_segment(segments, k, ws.setup_[k]);
+        // An incoherent cloud is re-ordered only if some of it may limit: one far away is ruled out whole by
+        // the cell tests, in any order.
+        if (kernel.pruning() && kernel.incoherent() && kernel.some_cell_may_limit()) {
+            kernel.sort_spatially(ws.sorted_points_.data(), ws.sorted_c_.data(), ws.sorted_h_.data(),
+                                  ws.point_index_.data(), ws.point_cell_.data(), ws.sort_start_.data());
+            kernel.point_delta = ws.sorted_point_delta_.data();
+            kernel.build_blocks();  // valid: the same values
+        }
         if (params.per_point)
             for (std::size_t i = 0; i < human.count; ++i) kernel.point_delta[i] = 1.0;
-        for (std::size_t k = 0; k < segments.count; ++k) setup_segment(segments, k, ws.setup_[k]);
         if (human.count == 0) {
             for (std::size_t k = 0; k < segments.count; ++k) ws.best_[k] = {1.0, -1, 0.0, false};
         } else if (params.criterion == Criterion::pfl) {

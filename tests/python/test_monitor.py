@@ -457,7 +457,7 @@ def test_the_kernel_stops_at_the_compute_bound(rng):
     q = np.clip(np.zeros(baxter.nq), baxter.lower, baxter.upper)
     dq = 0.5 * baxter.velocity_limit
     seg = baxter.segments(q, dq)
-    near = seg.a[rng.integers(0, len(seg), 150_000)] + rng.normal(0.0, 0.05, (150_000, 3))
+    near = seg.a[rng.integers(0, len(seg), 300_000)] + rng.normal(0.0, 0.05, (300_000, 3))
     labels = np.full(len(near), 7)                              # upper_arm
     t0 = time.perf_counter()
     cs.scale(seg, near, np.full(len(near), 1.0), stop_time=0.5, per_point=True)
