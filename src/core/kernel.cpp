@@ -87,8 +87,8 @@ bool ratio_bound_reaches(double D, double rho, double inv_T, double cs, double c
 #define COBOTSAFE_HOT_CLONES
 #endif
 
-// The segment's constants of sphere_bound_reaches(), as values (loads through a reference that the
-// loop's stores could alias would keep it scalar).
+// The segment's constants of the sphere bound, as values (loads through a reference that the loop's stores
+// could alias would keep it scalar).
 struct SphereTest {
     double ax, ay, az, bx, by, bz, inv_rba2;        // axis start [m], b - a [m], 1/|b - a|^2 [1/m^2]
     double vax, vay, vaz, vbx, vby, vbz;            // [m/s] endpoint velocities
@@ -107,9 +107,10 @@ struct SphereTest {
           threshold(threshold_), best_point(best_point_) {}
 };
 
-// The bound of Kernel::sphere_bound_reaches() for n spheres as one branch-free loop the compiler
-// vectorises (bitwise, not logical, operators; built like the block filter). A cell or block sphere is
-// pruned where the bound reaches the threshold; distance is from the axis to the sphere.
+// The bound of docs/design.md §8 for n cell or block spheres as one branch-free loop the compiler vectorises
+// (bitwise, not logical, operators; built like the block filter). For a sphere of radius R at axis distance
+// D_c the point bound is evaluated at D = D_c - R, with L's affine majorant maximised over the sphere's box;
+// a sphere is pruned where the bound reaches the threshold; distance is from the axis to the sphere.
 template <bool Ssm>
 COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest k, std::size_t n, const double* __restrict x,
                                              const double* __restrict y, const double* __restrict z,
@@ -469,48 +470,10 @@ struct Kernel {
     }
 
     // Whether a certified lower bound of delta_pair over all points of a sphere reaches `threshold`.
-    // best_point: index of the segment's best point so far (-1 if none, and -1 with per-point deltas, whose
-    // threshold of 1 no tie can change).
-    bool sphere_bound_reaches(const SegmentSetup& seg, const PointBlock& blk, double threshold,
-                              double best_point) const {
-        const bool ssm = params.criterion == Criterion::ssm;
-        const bool ties_lose = best_point < 0.0 || blk.first > best_point;
-        if (threshold == 0.0 && ties_lose) return true;  // every pair is >= 0
-        double r[3], t;
-        sub3(blk.center, seg.a, r);
-        const double D = std::max(0.0, std::sqrt(axis_distance2(seg, r, &t)) - blk.radius);
-        const double rho = seg.radius;
-        // L's affine majorant at s = 0 and 1, maximised over the box: v.(centre - a) + sum |v_i| half_i.
-        double spread_a = 0.0, spread_b = 0.0, l_a = 0.0, l_b = seg.l1_const;
-        for (int i = 0; i < 3; ++i) {
-            const double half = 0.5 * (blk.hi[i] - blk.lo[i]);
-            const double vb = seg.va[i] + seg.dv[i];
-            l_a += seg.va[i] * r[i];
-            l_b += vb * r[i];
-            spread_a += std::abs(seg.va[i]) * half;
-            spread_b += std::abs(vb) * half;
-        }
-        const double l_max = std::max(l_a + spread_a, l_b + spread_b);
-        if (ssm) {
-            if (D <= rho) return false;  // may hold a point inside the capsule (delta 0)
-            return ratio_bound_reaches(D, rho, inv_T, 0.0, 0.0, seg.vmax, seg.l_slack, l_max, threshold);
-        }
-        if (seg.vmax <= 0.0) return true;
-        const double cs = blk.c_min * std::sqrt(seg.mu + blk.h_min);
-        const double c_eps2 = 2.0 * blk.c_max * seg.eps;
-        if (D - rho < params.min_distance || D - rho <= 0.0) {
-            // Some points may be in the pure-PFL zone (any direction), the others beyond it: see
-            // sphere_filter_loop().
-            const double zone_value = cs / seg.vmax;
-            if (!(zone_value > threshold || (zone_value == threshold && ties_lose))) return false;
-            return ratio_bound_reaches(std::max(D, rho + params.min_distance), rho, inv_T, cs, c_eps2, seg.vmax,
-                                       seg.l_slack, l_max, threshold);
-        }
-        return ratio_bound_reaches(D, rho, inv_T, cs, c_eps2, seg.vmax, seg.l_slack, l_max, threshold);
-    }
-
-    // sphere_bound_reaches() for spheres [begin, end) of `sp`: sp.pruned[i] = 1 where the bound reaches
-    // `threshold`, sp.distance[i] = distance from the axis to the sphere (for the scan order).
+    // The bound of docs/design.md §8 for spheres [begin, end) of `sp` (cells or blocks): sp.pruned[i] = 1 where
+    // it reaches `threshold` (or the tie rule rules the sphere out), sp.distance[i] = distance from the axis to
+    // the sphere (for the scan order). best_point: index of the segment's best point so far (-1 if none, and
+    // -1 with per-point deltas, whose threshold of 1 no tie can change).
     template <bool Ssm>
     void sphere_filter(const SegmentSetup& seg, SphereArrays& sp, std::size_t begin, std::size_t end,
                        double threshold, double best_point) const {
@@ -637,18 +600,20 @@ struct Kernel {
             for (std::size_t step = 0; step < cell_count; ++step) {
                 const std::size_t g = (step == 0) ? first : (step <= first ? step - 1 : step);
                 if (cell_spheres.pruned[g] != 0.0) continue;
-                if ((threshold() != cell_threshold || best_point() != cell_best) &&
-                    sphere_bound_reaches(seg, cells[g], threshold(), best_point()))
-                    continue;
+                if (threshold() != cell_threshold || best_point() != cell_best) {
+                    filter_spheres(seg, cell_spheres, g, g + 1, threshold(), best_point());
+                    if (cell_spheres.pruned[g] != 0.0) continue;
+                }
                 const double block_threshold = threshold(), block_best = best_point();
                 filter_spheres(seg, block_spheres, cells[g].begin, cells[g].end, block_threshold, block_best);
                 for (std::size_t m = cells[g].begin; m < cells[g].end; ++m) {
                     if (block_spheres.pruned[m] != 0.0) continue;
                     if (time_is_up()) return;
                     const PointBlock& blk = blocks[block_order[m]];
-                    if ((threshold() != block_threshold || best_point() != block_best) &&
-                        sphere_bound_reaches(seg, blk, threshold(), best_point()))
-                        continue;
+                    if (threshold() != block_threshold || best_point() != block_best) {
+                        filter_spheres(seg, block_spheres, m, m + 1, threshold(), best_point());
+                        if (block_spheres.pruned[m] != 0.0) continue;
+                    }
                     scan_block(k, blk);
                 }
             }
