@@ -191,6 +191,20 @@ def test_reordering_an_incoherent_cloud_never_changes_the_result(criterion, per_
 
 
 @pytest.mark.parametrize("criterion", ("mixed", "ssm"))
+def test_reordered_clouds_match_the_reference(criterion, rng):
+    """The re-ordering path against the brute-force reference (dense sampling over s, design-independent),
+    per-point deltas included."""
+    cases = []
+    for j in range(12):
+        case = shuffled_cloud_case(rng, criterion, int(rng.integers(150, 400)), 0.05)
+        case.index = j
+        cases.append(case)
+    assert sum(run(case).reordered for case in cases) >= 6, "the cases do not take the re-ordering path"
+    failures, _ = check_against_reference(cases, per_point=True)
+    assert_no_failures(failures)
+
+
+@pytest.mark.parametrize("criterion", ("mixed", "ssm"))
 def test_pruning_keeps_the_lowest_index_among_ties(criterion, rng, ci_cases):
     """Clustered clouds in input order (not re-ordered) with few distinct c: the pruned run skips pairs that
     tie with the best one only when they have a higher index, so the limiting pair is the unpruned run's."""
