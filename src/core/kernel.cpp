@@ -190,6 +190,8 @@ struct Kernel {
     bool sorted = false;
     std::size_t block_count = 0;
     std::size_t cell_count = 0;
+    double cloud_lo[3] = {0, 0, 0}, cloud_hi[3] = {0, 0, 0};  // [m] the cloud's bounding box (build_blocks)
+    double block_radii = 0.0;                                 // [m] sum of the blocks' sphere radii
     // Parameters::time_budget: the clock is read every time_check_period-th check (steady_clock::now() costs
     // tens of nanoseconds; a check comes before every segment, point block or 64 unpruned points).
     bool budgeted = false;
@@ -399,6 +401,8 @@ struct Kernel {
         const std::size_t N = human.count;
         block_count = (N + block_size - 1) / block_size;
         double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity};
+        for (int a = 0; a < 3; ++a) cloud_lo[a] = infinity, cloud_hi[a] = -infinity;
+        block_radii = 0.0;
         bool valid = true;
         for (std::size_t j = 0; j < block_count; ++j) {
             PointBlock& blk = blocks[j];
@@ -420,7 +424,10 @@ struct Kernel {
             for (int a = 0; a < 3; ++a) {
                 lo[a] = std::min(lo[a], blk.center[a]);
                 hi[a] = std::max(hi[a], blk.center[a]);
+                cloud_lo[a] = std::min(cloud_lo[a], blk.lo[a]);
+                cloud_hi[a] = std::max(cloud_hi[a], blk.hi[a]);
             }
+            block_radii += blk.radius;
         }
         if (!valid) return false;
         std::size_t dims[3];
@@ -499,17 +506,9 @@ struct Kernel {
     // robot: 26 ms instead of 0.9 ms in grid order).
     bool incoherent() const {
         if (block_count < 8) return false;
-        double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity}, radii = 0.0;
-        for (std::size_t j = 0; j < block_count; ++j) {
-            for (int a = 0; a < 3; ++a) {
-                lo[a] = std::min(lo[a], blocks[j].lo[a]);
-                hi[a] = std::max(hi[a], blocks[j].hi[a]);
-            }
-            radii += blocks[j].radius;
-        }
         double half[3];
-        for (int a = 0; a < 3; ++a) half[a] = 0.5 * (hi[a] - lo[a]);
-        return radii / static_cast<double>(block_count) > incoherent_ratio * norm3(half);
+        for (int a = 0; a < 3; ++a) half[a] = 0.5 * (cloud_hi[a] - cloud_lo[a]);
+        return block_radii / static_cast<double>(block_count) > incoherent_ratio * norm3(half);
     }
 
     // Whether some cell may limit some segment at the start of its scan (threshold 1, no best point yet).
@@ -529,12 +528,8 @@ struct Kernel {
     void sort_spatially(double* points, double* c, double* h, double* original, std::uint32_t* cell_of,
                         std::size_t* start) {
         const std::size_t N = input.count;
-        double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity};
-        for (std::size_t j = 0; j < block_count; ++j)
-            for (int a = 0; a < 3; ++a) {
-                lo[a] = std::min(lo[a], blocks[j].lo[a]);
-                hi[a] = std::max(hi[a], blocks[j].hi[a]);
-            }
+        const double* lo = cloud_lo;
+        const double* hi = cloud_hi;
         std::size_t dims[3];
         double inv_cell[3];
         for (int a = 0; a < 3; ++a) {
