@@ -51,7 +51,6 @@ private:
     std::vector<double> sorted_h_;                 // [1/kg]
     std::vector<double> sorted_point_delta_;       // per-point delta in sorted order
     std::vector<double> point_index_;              // original index of each sorted position
-    std::vector<double> identity_index_;           // 0, 1, 2, ...: the index of each position when not sorted
     std::vector<std::uint32_t> point_cell_;        // grid cell of each point
     std::vector<std::size_t> sort_start_;          // counting-sort offsets, sort_side^3 + 1
     std::array<std::uint64_t, max_paper_iterations + 2> histogram_{};

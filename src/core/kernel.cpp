@@ -31,11 +31,8 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       sorted_h_(max_points),
       sorted_point_delta_(max_points),
       point_index_(max_points),
-      identity_index_(max_points),
       point_cell_(max_points),
-      sort_start_(detail::sort_side * detail::sort_side * detail::sort_side + 1) {
-    for (std::size_t i = 0; i < max_points; ++i) identity_index_[i] = static_cast<double>(i);
-}
+      sort_start_(detail::sort_side * detail::sort_side * detail::sort_side + 1) {}
 
 namespace {
 
@@ -186,7 +183,7 @@ struct Kernel {
     // input's; point_delta is by position (scattered back at the end).
     HumanView human = input;
     double* point_delta_out = point_delta;  // the caller's per-point deltas, by input index
-    const double* index = nullptr;
+    const double* index = nullptr;  // when sorted: input index of each position
     bool sorted = false;
     std::size_t block_count = 0;
     std::size_t cell_count = 0;
@@ -261,7 +258,7 @@ struct Kernel {
         }
         SegmentBest& b = best[k];
         // Ties go to the lowest point index, so the limiting pair does not depend on the scan order.
-        const int point = static_cast<int>(index[i]);
+        const int point = static_cast<int>(sorted ? static_cast<std::size_t>(index[i]) : i);
         if (value < b.delta || (value == b.delta && b.point >= 0 && point < b.point))
             b = {value, point, v.s, v.full_speed};
         if (params.per_point && value < point_delta[i]) point_delta[i] = value;
@@ -714,7 +711,6 @@ struct KernelAccess {
         if (found.status == Status::ok) {
             // With pruning, the cloud is validated in the pass that builds the blocks; check_human() then
             // only names the problem. Without, it is the check.
-            kernel.index = ws.identity_index_.data();
             if (!kernel.pruning() || !kernel.build_blocks()) {
                 found = check_human(human);
                 if (found.status == Status::ok && kernel.pruning())  // cannot happen: same conditions

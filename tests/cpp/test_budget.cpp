@@ -46,19 +46,25 @@ TEST(TimeBudget, RunningOutGivesAProtectiveStop) {
     }
 }
 
+// Only the calls are timed (the workspace is built before): its setup is not the call's to budget. A scene
+// of thousands of points, so that the call's fixed costs (validation, setup) are small beside the budget.
 TEST(TimeBudget, StopsSoonAfterTheBudget) {
-    const reference::Scene sc = heavy_scene(7);
+    std::uint64_t seed = 7;
+    while (heavy_scene(seed).point_count() < 3000 || heavy_scene(seed).segment_count() < 6) ++seed;
+    const reference::Scene sc = heavy_scene(seed);
     Parameters params = sc.parameters(Criterion::mixed);
     params.prune = false;
+    cobotsafe::Workspace ws(sc.segment_count(), sc.point_count());
+    cobotsafe::Result result;
+    ASSERT_EQ(cobotsafe::scale(sc.segments_view(), sc.human_view(), params, ws, result), Status::ok);  // warm
     const auto t0 = std::chrono::steady_clock::now();
-    const support::Run full = support::run(sc, params);
+    ASSERT_EQ(cobotsafe::scale(sc.segments_view(), sc.human_view(), params, ws, result), Status::ok);
     const double unbounded = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    ASSERT_EQ(full.status, Status::ok);
     params.time_budget = unbounded / 10.0;
     const auto t1 = std::chrono::steady_clock::now();
-    const support::Run cut = support::run(sc, params);
+    const Status cut = cobotsafe::scale(sc.segments_view(), sc.human_view(), params, ws, result);
     const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-    ASSERT_EQ(cut.status, Status::stopped_time_budget);
+    ASSERT_EQ(cut, Status::stopped_time_budget);
     EXPECT_LT(took, 0.6 * unbounded) << "budget " << params.time_budget << " s, unbounded " << unbounded << " s";
 }
 
