@@ -160,6 +160,31 @@ COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest k, std::size_t n, 
 }
 
 
+// A regular grid over a box, the keys of a counting sort: at most max_side cells an axis, none smaller than
+// min_cell, cells numbered x fastest.
+struct CellGrid {
+    double lo[3], inv_cell[3];  // [m], [1/m]
+    std::size_t dims[3];
+
+    CellGrid(const double* box_lo, const double* box_hi, double min_cell, std::size_t max_side) {
+        for (int a = 0; a < 3; ++a) {
+            const double extent = box_hi[a] - box_lo[a];
+            const double wanted = std::ceil(extent / min_cell);
+            lo[a] = box_lo[a];
+            dims[a] = static_cast<std::size_t>(std::clamp(wanted, 1.0, static_cast<double>(max_side)));
+            inv_cell[a] = extent > 0.0 ? static_cast<double>(dims[a]) / extent : 0.0;
+        }
+    }
+
+    std::size_t size() const { return dims[0] * dims[1] * dims[2]; }
+
+    std::uint32_t cell(const double* p) const {
+        std::size_t idx[3];
+        for (int a = 0; a < 3; ++a) idx[a] = std::min(dims[a] - 1, static_cast<std::size_t>((p[a] - lo[a]) * inv_cell[a]));
+        return static_cast<std::uint32_t>((idx[2] * dims[1] + idx[1]) * dims[0] + idx[0]);
+    }
+};
+
 struct Kernel {
     const SegmentsView& segments;
     const HumanView& input;
@@ -427,21 +452,11 @@ struct Kernel {
             block_radii += blk.radius;
         }
         if (!valid) return false;
-        std::size_t dims[3];
-        double inv_cell[3];
-        for (int a = 0; a < 3; ++a) {
-            const double extent = hi[a] - lo[a];
-            const double wanted = std::ceil(extent / grid_min_cell);
-            dims[a] = static_cast<std::size_t>(std::clamp(wanted, 1.0, static_cast<double>(grid_side)));
-            inv_cell[a] = extent > 0.0 ? static_cast<double>(dims[a]) / extent : 0.0;
-        }
-        const std::size_t total = dims[0] * dims[1] * dims[2];
+        const CellGrid grid(lo, hi, grid_min_cell, grid_side);
+        const std::size_t total = grid.size();
         for (std::size_t c = 0; c <= total; ++c) cell_start[c] = 0;
         for (std::size_t j = 0; j < block_count; ++j) {
-            std::size_t idx[3];
-            for (int a = 0; a < 3; ++a)
-                idx[a] = std::min(dims[a] - 1, static_cast<std::size_t>((blocks[j].center[a] - lo[a]) * inv_cell[a]));
-            block_cell[j] = static_cast<std::uint32_t>((idx[2] * dims[1] + idx[1]) * dims[0] + idx[0]);
+            block_cell[j] = grid.cell(blocks[j].center);
             ++cell_start[block_cell[j] + 1];
         }
         for (std::size_t c = 0; c < total; ++c) cell_start[c + 1] += cell_start[c];
@@ -525,23 +540,11 @@ struct Kernel {
     void sort_spatially(double* points, double* c, double* h, double* original, std::uint32_t* cell_of,
                         std::size_t* start) {
         const std::size_t N = input.count;
-        const double* lo = cloud_lo;
-        const double* hi = cloud_hi;
-        std::size_t dims[3];
-        double inv_cell[3];
-        for (int a = 0; a < 3; ++a) {
-            const double extent = hi[a] - lo[a];
-            const double wanted = std::ceil(extent / sort_min_cell);
-            dims[a] = static_cast<std::size_t>(std::clamp(wanted, 1.0, static_cast<double>(sort_side)));
-            inv_cell[a] = extent > 0.0 ? static_cast<double>(dims[a]) / extent : 0.0;
-        }
-        const std::size_t total = dims[0] * dims[1] * dims[2];
+        const CellGrid grid(cloud_lo, cloud_hi, sort_min_cell, sort_side);
+        const std::size_t total = grid.size();
         for (std::size_t g = 0; g <= total; ++g) start[g] = 0;
         for (std::size_t i = 0; i < N; ++i) {
-            std::size_t cell[3];
-            for (int a = 0; a < 3; ++a)
-                cell[a] = std::min(dims[a] - 1, static_cast<std::size_t>((input.points[3 * i + a] - lo[a]) * inv_cell[a]));
-            cell_of[i] = static_cast<std::uint32_t>((cell[2] * dims[1] + cell[1]) * dims[0] + cell[0]);
+            cell_of[i] = grid.cell(input.points + 3 * i);
             ++start[cell_of[i] + 1];
         }
         for (std::size_t g = 0; g < total; ++g) start[g + 1] += start[g];
