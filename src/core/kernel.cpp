@@ -313,8 +313,8 @@ struct Kernel {
     // Sorted: the cloud was re-ordered (sort_spatially()), so a point's input index is read from `index`;
     // otherwise it is its position (no load: the loop is limited by memory traffic on a large cloud).
     template <bool PerPoint, bool Ssm, bool Sorted>
-    COBOTSAFE_HOT_CLONES void block_filter(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2,
-                                           double block_threshold, double best_point, double* keep) const {
+    COBOTSAFE_HOT_CLONES int block_filter(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2,
+                                          double block_threshold, double best_point, double* keep) const {
         static_assert(block_size == 16, "lane[] lists the offsets of a block's points");
         static constexpr double lane[block_size] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
         const std::size_t n = blk.end - blk.begin;
@@ -328,6 +328,7 @@ struct Kernel {
         const double shell = 1.0 - 1e-9;  // the zone's edge, kept whatever the value
         const double sure_zone2 = Ssm ? rho2 * shell : zone2 * shell, sure_inside2 = rho2 * shell;
         const bool ties_lose = !PerPoint;  // with per-point deltas every point's own value is wanted
+        int count = 0;                     // of points kept
         for (std::size_t i = 0; i < n; ++i) {
             const double rx = pts[3 * i] - seg.a[0], ry = pts[3 * i + 1] - seg.a[1], rz = pts[3 * i + 2] - seg.a[2];
             const double proj = (rx * seg.rba[0] + ry * seg.rba[1] + rz * seg.rba[2]) * seg.inv_rba2;
@@ -352,8 +353,11 @@ struct Kernel {
             const bool tie_loses = ties_lose & ((best_point < 0.0) | (input_index > best_point));
             const bool zone_cannot_limit =
                 sure_zone & ((zone_value > threshold) | ((zone_value == threshold) & tie_loses));
-            keep[i] = ((special & !zone_cannot_limit) | (!special & may_limit)) ? 1.0 : 0.0;
+            const bool kept = (special & !zone_cannot_limit) | (!special & may_limit);
+            keep[i] = kept ? 1.0 : 0.0;
+            count += kept ? 1 : 0;
         }
+        return count;
     }
 
     void scan_block(std::size_t k, const PointBlock& blk) {
@@ -365,25 +369,27 @@ struct Kernel {
         const double root = blk.h_min > 0.0 ? std::sqrt(seg.mu + blk.h_min) : seg.sqrt_mu;
         const double threshold = best[k].delta, best_point = static_cast<double>(best[k].point);
         const double zone2 = zone * zone;
+        int kept;
         if (sorted) {
             if (params.per_point && ssm)
-                block_filter<true, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = block_filter<true, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
             else if (params.per_point)
-                block_filter<true, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = block_filter<true, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
             else if (ssm)
-                block_filter<false, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = block_filter<false, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
             else
-                block_filter<false, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = block_filter<false, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
         } else {
             if (params.per_point && ssm)
-                block_filter<true, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = block_filter<true, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
             else if (params.per_point)
-                block_filter<true, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = block_filter<true, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
             else if (ssm)
-                block_filter<false, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = block_filter<false, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
             else
-                block_filter<false, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = block_filter<false, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
         }
+        if (kept == 0) return;  // the usual case: the block costs no scalar pass
         for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
             if (keep[i] != 0.0) {
                 const std::size_t idx = blk.begin + i;
