@@ -347,6 +347,9 @@ struct Kernel {
             // Bitwise, not logical, operators keep the loop free of branches.
             const bool special = D2 <= zone2;  // inside (ssm) or pure PFL (mixed): handled in pair()
             const bool may_limit = (denom > 0.0) & (num <= threshold * denom);
+            // Divided, as pair() does: the tie rule needs this value equal to pair()'s when root is the point's.
+            // A product by a reciprocal rounded down is also a lower bound, but misses the exact ties and sent
+            // thousands of zone points to pair() on scene N (measured, 2026-12-16).
             const double zone_value = Ssm ? 0.0 : c * root / seg.vmax;
             const bool sure_zone = Ssm ? (D2 <= sure_zone2) : ((D2 < sure_zone2) | (D2 <= sure_inside2));
             const double input_index = Sorted ? idx[i] : first + lane[i];
