@@ -18,9 +18,16 @@ void mass_polynomial(const SegmentsView& view, std::size_t k, double* Q0, double
 // Certified lower bound of min over s in [0,1] of lambda_min(M(s)) [1/kg], >= 0: four tangent pieces
 // (cheap; used for pruning) ...
 double reflected_inverse_mass_bound(const double* Q0, const double* Q1, const double* Q2) noexcept;
-// ... and refined by branch and bound to within 1e-8 relative where a budget of 300 splits allows
-// (the value of a pure-PFL pair; docs/design.md §6).
+// ... and refined by branch and bound to within 1e-8 relative where a budget of 300 splits allows, and
+// where it does not, by a second search with the second-order bound too (the value of a pure-PFL pair;
+// docs/design.md §6).
 double reflected_inverse_mass_refined(const double* Q0, const double* Q1, const double* Q2) noexcept;
+
+// Second-order certified lower bound of min over s in [s0, s1] of lambda_min(M(s)) [1/kg] (a Schur
+// complement about the smallest eigenvector at the piece's centre), or -inf where it cannot give one; the
+// refinement uses it where the tangent pieces run out of budget (docs/design.md §6).
+double reflected_inverse_mass_second_order(const double* Q0, const double* Q1, const double* Q2, double s0,
+                                           double s1) noexcept;
 
 // Raises seg.mu to the refined bound (once per call and segment).
 void refine_mass_bound(const SegmentsView& view, std::size_t k, SegmentSetup& seg) noexcept;
