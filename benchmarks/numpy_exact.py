@@ -186,8 +186,135 @@ def _refined_mu(Q0, Q1, Q2, mu):
         lo[rows, n[rows]], hi[rows, n[rows]], low[rows, n[rows]] = mid, b, bound[m:]
         n[rows] += 1
         best[rows] = np.minimum(best[rows], np.minimum(centre[:m], centre[m:]))
-    answer = np.minimum(retired, low.min(axis=1))
-    return np.maximum(mu, np.maximum(answer, 0.0))
+    answer = np.maximum(np.minimum(retired, low.min(axis=1)), 0.0)
+    # Where the budget ran out (the rows that split last, unchecked since, as in the kernel's loop), the second
+    # search with the second-order bound too (reflected_inverse_mass_refined); rare (a flat smallest eigenvalue),
+    # so one segment at a time.
+    for k in rows:
+        answer[k] = max(answer[k], _second_search(Q0[k], Q1[k], Q2[k]))
+    return np.maximum(mu, answer)
+
+
+def _bilinear(S, x, y):
+    """x^T S y for a symmetric 3x3 S, term by term as bilinear() in segment.cpp (packed xx, yy, zz, xy, xz, yz)."""
+    return (S[0][0] * x[0] * y[0] + S[1][1] * x[1] * y[1] + S[2][2] * x[2] * y[2] + S[0][1] * (x[0] * y[1] + x[1] * y[0])
+            + S[0][2] * (x[0] * y[2] + x[2] * y[0]) + S[1][2] * (x[1] * y[2] + x[2] * y[1]))
+
+
+def _second_order_bound(Q0, Q1, Q2, s0, s1):
+    """Second-order lower bound of lambda_min(M) on [s0, s1], scalar floats in the order of
+    reflected_inverse_mass_second_order (segment.cpp; the derivation is in docs/design.md §6)."""
+    import math
+    eps = 2.220446049250313e-16
+    t, h = 0.5 * (s0 + s1), 0.5 * (s1 - s0)
+    A = [[float(Q0[i][j] + t * (Q1[i][j] + t * Q2[i][j])) for j in range(3)] for i in range(3)]
+    B = [[float(Q1[i][j] + 2.0 * t * Q2[i][j]) for j in range(3)] for i in range(3)]
+    C = [[float(Q2[i][j]) for j in range(3)] for i in range(3)]
+    l1 = float(_lambda_min_estimate(np.array(A)[None])[0])
+    rows = [[A[0][0] - l1, A[0][1], A[0][2]], [A[0][1], A[1][1] - l1, A[1][2]], [A[0][2], A[1][2], A[2][2] - l1]]
+    v, best = [0.0, 0.0, 0.0], 0.0
+    for i in range(3):
+        x, y = rows[i], rows[(i + 1) % 3]
+        cr = [x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0]]
+        n2 = cr[0] * cr[0] + cr[1] * cr[1] + cr[2] * cr[2]
+        if n2 > best:
+            best, v = n2, cr
+    if not (best > 0.0) or not math.isfinite(best):
+        return -np.inf
+    inv_v = 1.0 / math.sqrt(best)
+    v = [x * inv_v for x in v]
+    av = [abs(x) for x in v]
+    k = 0 if (av[0] <= av[1] and av[0] <= av[2]) else (1 if av[1] <= av[2] else 2)
+    e = [0.0, 0.0, 0.0]
+    e[k] = 1.0
+    u2 = [v[1] * e[2] - v[2] * e[1], v[2] * e[0] - v[0] * e[2], v[0] * e[1] - v[1] * e[0]]
+    inv_u2 = 1.0 / math.sqrt(u2[0] * u2[0] + u2[1] * u2[1] + u2[2] * u2[2])
+    u2 = [x * inv_u2 for x in u2]
+    u3 = [v[1] * u2[2] - v[2] * u2[1], v[2] * u2[0] - v[0] * u2[2], v[0] * u2[1] - v[1] * u2[0]]
+    a22, a33, a23 = _bilinear(A, u2, u2), _bilinear(A, u3, u3), _bilinear(A, u2, u3)
+    c, sn = 1.0, 0.0
+    if a23 != 0.0:
+        theta = (a33 - a22) / (2.0 * a23)
+        tn = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + math.sqrt(theta * theta + 1.0))
+        c = 1.0 / math.sqrt(tn * tn + 1.0)
+        sn = tn * c
+    w2 = [c * u2[i] - sn * u3[i] for i in range(3)]
+    w3 = [sn * u2[i] + c * u3[i] for i in range(3)]
+    d3 = lambda x, y: x[0] * y[0] + x[1] * y[1] + x[2] * y[2]  # noqa: E731
+    gram = 3.0 * max(abs(d3(v, v) - 1.0), abs(d3(w2, w2) - 1.0), abs(d3(w3, w3) - 1.0), abs(d3(v, w2)),
+                     abs(d3(v, w3)), abs(d3(w2, w3))) + 12.0 * eps
+    w = (w2, w3)
+    p0, p1, p2 = _bilinear(A, v, v), _bilinear(B, v, v), _bilinear(C, v, v)
+    q0 = [_bilinear(A, wj, v) for wj in w]
+    q1 = [_bilinear(B, wj, v) for wj in w]
+    q2 = [_bilinear(C, wj, v) for wj in w]
+    r23 = _bilinear(A, w2, w3)
+    b22, b33, b23 = _bilinear(B, w2, w2), _bilinear(B, w3, w3), _bilinear(B, w2, w3)
+    c22, c33, c23 = _bilinear(C, w2, w2), _bilinear(C, w3, w3), _bilinear(C, w2, w3)
+    r1 = math.sqrt(b22 * b22 + b33 * b33 + 2.0 * b23 * b23) * (1.0 + 8.0 * eps)
+    c_low = 0.5 * (c22 + c33) - math.sqrt(0.25 * (c22 - c33) * (c22 - c33) + c23 * c23)
+    gamma = max(0.0, -c_low) * (1.0 + 8.0 * eps) + 8.0 * eps * (abs(c22) + abs(c33))
+    abs_sum = lambda S: (abs(S[0][0]) + abs(S[1][1]) + abs(S[2][2])  # noqa: E731
+                         + 2.0 * (abs(S[0][1]) + abs(S[0][2]) + abs(S[1][2])))
+    size = abs_sum(A) + h * abs_sum(B) + h * h * abs_sum(C)
+    rounding = 16.0 * eps * size
+    a0, a1, a2, margin = p0, p1, p2, rounding
+    for j in range(2):
+        rjj = _bilinear(A, w[j], w[j])
+        G = rjj - p0 - abs(r23) - h * r1 - h * h * gamma - 4.0 * rounding
+        if not (G > 0.0):
+            return -np.inf
+        c0, c1 = q0[j] * q0[j], 2.0 * q0[j] * q1[j]
+        c2 = q1[j] * q1[j] + 2.0 * q0[j] * q2[j] + 2.0 * h * abs(q1[j] * q2[j]) + h * h * q2[j] * q2[j]
+        a0 -= c0 / G
+        a1 -= c1 / G
+        a2 -= c2 / G
+        q_size = abs(q0[j]) + h * abs(q1[j]) + h * h * abs(q2[j])
+        margin += 16.0 * eps * (abs(c0) + h * abs(c1) + h * h * abs(c2)) / G + 2.0 * (q_size + rounding) * rounding / G
+    f_min = min(a0 - a1 * h + a2 * h * h, a0 + a1 * h + a2 * h * h)
+    if a2 > 0.0 and abs(a1) <= 2.0 * a2 * h * (1.0 + 1e-9):
+        f_min = min(f_min, a0 - a1 * a1 / (4.0 * a2))
+    margin += 16.0 * eps * (abs(a0) + abs(a1) * h + abs(a2) * h * h + abs(f_min))
+    sigma = min(p0, f_min) - margin
+    if not (sigma > 0.0):
+        return -np.inf
+    return sigma / (1.0 + gram)
+
+
+def _second_search(Q0, Q1, Q2):
+    """The kernel's second branch and bound for one segment (branch_and_bound(second_order=true) in
+    segment.cpp): the same search, each piece bounded by the larger of the tangent and second-order bounds."""
+    def bound_of(a, b):
+        tangent, centre = _piece_bound(Q0[None], Q1[None], Q2[None], np.array([a]), np.array([b]))
+        return max(float(tangent[0]), _second_order_bound(Q0, Q1, Q2, a, b)), float(centre[0])
+    pieces = []
+    best = min(float(_lambda_min_estimate(Q0[None])[0]), float(_lambda_min_estimate((Q0 + Q1 + Q2)[None])[0]))
+    for i in range(_PIECES):
+        low, centre = bound_of(i / _PIECES, (i + 1) / _PIECES)
+        pieces.append([i / _PIECES, (i + 1) / _PIECES, low])
+        best = min(best, centre)
+    scale = abs(Q0[0, 0]) + abs(Q0[1, 1]) + abs(Q0[2, 2]) + 1e-300
+    retired = np.inf
+    for _ in range(_REFINE_SPLITS):
+        lowest = min(range(len(pieces)), key=lambda i: (pieces[i][2], i))
+        if pieces[lowest][2] >= best - _REFINE_REL * abs(best) - _REFINE_ABS * scale or best <= 0.0:
+            break
+        if len(pieces) == _REFINE_CAPACITY:
+            highest = max(range(len(pieces)), key=lambda i: (pieces[i][2], -i))
+            retired = min(retired, pieces[highest][2])
+            last = pieces.pop()
+            if highest < len(pieces):
+                pieces[highest] = last
+            if lowest == len(pieces):
+                lowest = highest
+        a, b, _low = pieces[lowest]
+        mid = 0.5 * (a + b)
+        low0, c0 = bound_of(a, mid)
+        low1, c1 = bound_of(mid, b)
+        pieces[lowest] = [a, mid, low0]
+        pieces.append([mid, b, low1])
+        best = min(best, c0, c1)
+    return max(min([retired] + [p[2] for p in pieces]), 0.0)
 
 
 def segment_setup(a, b, va, vb, maa, mab, mbb, radius):

@@ -101,8 +101,9 @@ def compare_exact(case: Case, res, ref: RefResult, check_point_delta: bool = Fal
         problems.append(f"indices ({res.segment}, {res.point}) with delta {res.delta!r}")
     if ref.unambiguous and ref.delta < 1.0 - 1e-6:
         if (res.segment, res.point) != (k, i):
-            problems.append(f"limiting pair ({res.segment}, {res.point}), reference ({k}, {i}) "
-                        f"(runner-up {ref.runner_up!r} vs {ref.delta!r})")
+            if not _also_limiting(case, res, ref):
+                problems.append(f"limiting pair ({res.segment}, {res.point}), reference ({k}, {i}) "
+                                f"(runner-up {ref.runner_up!r} vs {ref.delta!r})")
         else:
             problems.extend(_limiting_details(case, res, ref))
     for kk in range(case.n_segments):
@@ -123,6 +124,18 @@ def compare_exact(case: Case, res, ref: RefResult, check_point_delta: bool = Fal
                 if msg:
                     problems.append(f"point_delta[{ii}] {msg}")
     return problems
+
+
+def _also_limiting(case: Case, res, ref: RefResult) -> bool:
+    """Whether the kernel's limiting pair, not the reference's, still limits within the documented resolution:
+    a pure-PFL pair whose value agrees with the kernel's delta up to the mass floor (mu known to
+    MU_FLOOR * lambda_max(M) only: where M(s) is singular the kernel's bound of mu is 0 and the values are
+    ~1e-9, so the order of two such pairs is not determined)."""
+    kk, ii = res.segment, res.point
+    if kk < 0 or ii < 0 or ref.pair_zone[kk, ii] != PFL_ZONE:
+        return False
+    own = min(float(ref.pair_delta[kk, ii]), 1.0)
+    return value_problem(res.delta, own, above_tolerance(case, kk, ii), mass_floor(case, ref, kk, ii)) is None
 
 
 def _limiting_details(case: Case, res, ref: RefResult) -> List[str]:

@@ -17,7 +17,8 @@ import pytest
 import cobotsafe as cs
 
 from helpers import assert_no_failures, compare_exact, run
-from reference import PFL_ZONE, Case, random_case, random_cases, random_segment, reference_many, reference_scale
+from reference import (PFL_ZONE, Case, random_case, random_case_at, random_cases, random_segment, reference_many,
+                       reference_scale)
 
 CRITERIA = ("mixed", "ssm", "pfl")
 VARIANTS = list(itertools.product(CRITERIA, (False, True), (False, True)))
@@ -67,6 +68,17 @@ def test_exact_matches_reference(criterion, radius, human_mass, seed, ci_cases):
     # The draw must exercise the criterion: most cases limited, not all stopped.
     deltas = np.array([r.delta for r in refs])
     assert np.mean((deltas > 0.0) & (deltas < 1.0)) > 0.4, "random cases rarely limit: generator out of range"
+
+
+@pytest.mark.parametrize("index", [534, 2184])
+def test_singular_mass_cases_found_by_a_long_run(index):
+    """Two cases that `--cases 4000` found (seed 2163235149, mixed, no radius, clamped contacts). 534:
+    lambda_min(M(s)) flat about its minimum, where the tangent pieces ran out of budget and mu came out 1.7e-3
+    low (docs/design.md §6, the second-order bound). 2184: M(s) singular, mu bounded by 0, so two pure-PFL pairs of
+    ~1e-9 tie at 0 and the kernel reports the lower index (within the mass floor, either pair limits)."""
+    case = random_case_at(2163235149, index, criterion="mixed", radius=False, human_mass=False)
+    failures, _ = check_against_reference([case])
+    assert_no_failures(failures)
 
 
 @pytest.mark.parametrize("criterion", CRITERIA)
