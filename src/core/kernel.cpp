@@ -312,12 +312,13 @@ struct Kernel {
     // pair() may take the other branch.
     // Sorted: the cloud was re-ordered (sort_spatially()), so a point's input index is read from `index`;
     // otherwise it is its position (no load: the loop is limited by memory traffic on a large cloud).
-    template <bool PerPoint, bool Ssm, bool Sorted>
+    // Full: the block has block_size points, a count known at compile time (no remainder loop).
+    template <bool PerPoint, bool Ssm, bool Sorted, bool Full>
     COBOTSAFE_HOT_CLONES int block_filter(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2,
-                                          double block_threshold, double best_point, double* keep) const {
+                                          double block_threshold, double best_point, double* __restrict keep) const {
         static_assert(block_size == 16, "lane[] lists the offsets of a block's points");
         static constexpr double lane[block_size] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
-        const std::size_t n = blk.end - blk.begin;
+        const std::size_t n = Full ? block_size : blk.end - blk.begin;
         const double* idx = index + blk.begin;
         const double first = static_cast<double>(blk.begin);
         const double* pts = human.points + 3 * blk.begin;
@@ -363,6 +364,14 @@ struct Kernel {
         return count;
     }
 
+    template <bool PerPoint, bool Ssm, bool Sorted>
+    int filter_block(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2, double threshold,
+                     double best_point, double* keep) const {
+        if (blk.end - blk.begin == block_size)
+            return block_filter<PerPoint, Ssm, Sorted, true>(seg, blk, root, zone2, threshold, best_point, keep);
+        return block_filter<PerPoint, Ssm, Sorted, false>(seg, blk, root, zone2, threshold, best_point, keep);
+    }
+
     void scan_block(std::size_t k, const PointBlock& blk) {
         const SegmentSetup& seg = setup[k];
         const bool ssm = params.criterion == Criterion::ssm;
@@ -375,22 +384,22 @@ struct Kernel {
         int kept;
         if (sorted) {
             if (params.per_point && ssm)
-                kept = block_filter<true, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = filter_block<true, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
             else if (params.per_point)
-                kept = block_filter<true, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = filter_block<true, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
             else if (ssm)
-                kept = block_filter<false, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = filter_block<false, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
             else
-                kept = block_filter<false, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = filter_block<false, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
         } else {
             if (params.per_point && ssm)
-                kept = block_filter<true, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = filter_block<true, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
             else if (params.per_point)
-                kept = block_filter<true, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = filter_block<true, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
             else if (ssm)
-                kept = block_filter<false, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = filter_block<false, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
             else
-                kept = block_filter<false, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
+                kept = filter_block<false, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
         }
         if (kept == 0) return;  // the usual case: the block costs no scalar pass
         for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
