@@ -541,14 +541,28 @@ struct Kernel {
         return block_radii / static_cast<double>(block_count) > incoherent_ratio * norm3(half);
     }
 
+    // Filters all cells for segment k (cell_spheres.pruned); whether one may limit. The bound of mu is computed
+    // only if one may limit without it (mu = 0 is a lower bound, so the tests hold with it, only weaker).
+    bool cells_may_limit(std::size_t k, double threshold, double best_point) {
+        const auto any_left = [&] {
+            for (std::size_t g = 0; g < cell_count; ++g)
+                if (cell_spheres.pruned[g] == 0.0) return true;
+            return false;
+        };
+        filter_spheres(setup[k], cell_spheres, 0, cell_count, threshold, best_point);
+        if (!any_left()) return false;
+        if (setup[k].mu_known || params.criterion == Criterion::ssm) return true;  // ssm has no mass term
+        ensure_mass_bound(segments, k, setup[k]);
+        filter_spheres(setup[k], cell_spheres, 0, cell_count, threshold, best_point);
+        return any_left();
+    }
+
     // Whether some cell may limit some segment at the start of its scan (threshold 1, no best point yet).
     bool some_cell_may_limit() {
         for (std::size_t k = 0; k < segments.count; ++k) {
             const SegmentSetup& seg = setup[k];
             if (params.criterion != Criterion::ssm && seg.vmax <= 0.0) continue;  // as in run_pairs()
-            filter_spheres(seg, cell_spheres, 0, cell_count, 1.0, -1.0);
-            for (std::size_t g = 0; g < cell_count; ++g)
-                if (cell_spheres.pruned[g] == 0.0) return true;
+            if (cells_may_limit(k, 1.0, -1.0)) return true;
         }
         return false;
     }
@@ -606,7 +620,7 @@ struct Kernel {
             const auto threshold = [&] { return params.per_point ? 1.0 : best[k].delta; };
             const auto best_point = [&] { return params.per_point ? -1.0 : static_cast<double>(best[k].point); };
             const double cell_threshold = threshold(), cell_best = best_point();
-            filter_spheres(seg, cell_spheres, 0, cell_count, cell_threshold, cell_best);
+            if (!cells_may_limit(k, cell_threshold, cell_best)) continue;
             std::size_t first = 0;
             for (std::size_t g = 1; g < cell_count; ++g)
                 if (cell_spheres.distance[g] < cell_spheres.distance[first]) first = g;

@@ -310,13 +310,26 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
     sub3(mabT_rba, mbb_rba, u2);
     out.nu = std::sqrt(dot3(u1, u1) + dot3(u2, u2));
     out.eps = std::sqrt(std::sqrt(2.0) * std::sqrt(out.rba2) * out.nu);
-    out.mu = reflected_inverse_mass_bound(Q0, Q1, Q2);
-    out.sqrt_mu = std::sqrt(out.mu);
+    // mu's bound (eight 3x3 eigenvalue bounds) waits until a sphere test needs it (ensure_mass_bound): 0 is a
+    // lower bound too, and a segment whose every cell the bound rules out without it never needs it.
+    out.mu = 0.0;
+    out.sqrt_mu = 0.0;
+    out.mu_known = false;
     out.mu_refined = false;
+}
+
+void ensure_mass_bound(const SegmentsView& view, std::size_t k, SegmentSetup& seg) noexcept {
+    if (seg.mu_known) return;
+    double Q0[6], Q1[6], Q2[6];
+    mass_polynomial(view, k, Q0, Q1, Q2);
+    seg.mu = std::max(seg.mu, reflected_inverse_mass_bound(Q0, Q1, Q2));
+    seg.sqrt_mu = std::sqrt(seg.mu);
+    seg.mu_known = true;
 }
 
 void refine_mass_bound(const SegmentsView& view, std::size_t k, SegmentSetup& seg) noexcept {
     if (seg.mu_refined) return;
+    ensure_mass_bound(view, k, seg);  // the answer is the larger of the two bounds
     double Q0[6], Q1[6], Q2[6];
     mass_polynomial(view, k, Q0, Q1, Q2);
     // Both are certified lower bounds, so the larger is too.

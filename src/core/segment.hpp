@@ -29,7 +29,10 @@ double reflected_inverse_mass_refined(const double* Q0, const double* Q1, const 
 double reflected_inverse_mass_second_order(const double* Q0, const double* Q1, const double* Q2, double s0,
                                            double s1) noexcept;
 
-// Raises seg.mu to the refined bound (once per call and segment).
+// Sets seg.mu to the cheap bound if it is not yet known (setup_segment leaves it 0).
+void ensure_mass_bound(const SegmentsView& view, std::size_t k, SegmentSetup& seg) noexcept;
+
+// Raises seg.mu to the refined bound (once per call and segment; the cheap bound first).
 void refine_mass_bound(const SegmentsView& view, std::size_t k, SegmentSetup& seg) noexcept;
 
 struct SegmentPfl {

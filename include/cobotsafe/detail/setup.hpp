@@ -26,7 +26,8 @@ struct SegmentSetup {
     double eps;         // [m/sqrt(kg)] sqrt(sqrt(2)|r_ba| nu) >= sqrt(z^T M6 z): bound on |sqrt(Q~) - sqrt(Q)|
     double mu;          // [1/kg] certified lower bound of lambda_min(M(s)) over s in [0,1]
     double sqrt_mu;     // [1/sqrt(kg)]
-    bool mu_refined;    // mu already refined to 1e-10 relative (done on the first pure-PFL pair)
+    bool mu_known;      // mu holds the cheap bound (computed on demand: 0, also a lower bound, until then)
+    bool mu_refined;    // mu already refined to 1e-8 relative (done on the first pure-PFL pair)
 };
 
 // A run of consecutive human points (or, for a grid cell, of entries of the block order) with a
