@@ -26,6 +26,8 @@ struct RatioProblem {
     double inv_T;       // [1/s]      1/T_s
     double c;           // [sqrt(N*m)] 0 for ssm
     double eps;         // [m/sqrt(kg)] mass-block rigidity slack (0 for exactly rigid blocks)
+    double eta_x, eta_z;  // [m^2/kg] |Q - Q^| <= eta_x u^2 + eta_z u^4 (u = s - s0; 0 for rigid blocks)
+    double q_min;         // [m^2/kg] smallest Q^ on the segment (where eps is eta/sqrt(q_min))
 };
 
 // A and its first two derivatives, and L, at s.
@@ -133,6 +135,7 @@ inline RatioProblem make_problem(const SegmentSetup& seg, const double* pt, doub
     // |Q - Q^| <= 2u^2 |M6 z||x^| + u^4 |z||M6 z| <= eta, so where Q^ >= eta,
     // sqrt(Q) >= sqrt(Q^) - eta/sqrt(Q^_min): a rounding-level slack for real data.
     p.eps = 0.0;
+    p.eta_x = p.eta_z = p.q_min = 0.0;
     if (seg.nu > 0.0) {
         double xa[6], xb[6];
         for (int i = 0; i < 6; ++i) {
@@ -147,6 +150,9 @@ inline RatioProblem make_problem(const SegmentSetup& seg, const double* pt, doub
             if (u > -s0 && u < 1.0 - s0) q_min = std::min(q_min, p.Q0 + u * (p.Q1 + u * p.Q2));
         }
         p.eps = (q_min > eta) ? std::min(seg.eps, eta / std::sqrt(q_min)) : seg.eps;
+        p.eta_x = seg.nu * 2.0 * x_max;
+        p.eta_z = seg.nu * std::sqrt(2.0 * p.d2);
+        p.q_min = q_min;
     }
     return p;
 }
@@ -248,10 +254,13 @@ inline bool newton_step_converged(double f, double df, double value, double curv
     return rhs > 0.0 && f * f * curvature <= rhs;
 }
 
-// Exact global minimum of A/L over {s in [0,1] : L(s) > 0}.
-inline RatioMinimum minimise_ratio(const RatioProblem& p) {
+// Exact global minimum of A/L over {s in [s_lo, s_hi] : L(s) > 0}.
+inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double s_hi) {
     double lo, hi;
     if (!positive_interval(p.l0, p.l1, &lo, &hi)) return {infinity, 0.0};
+    lo = std::max(lo, s_lo);
+    hi = std::min(hi, s_hi);
+    if (!(lo < hi)) return {infinity, 0.0};
     const RatioPoint vlo = evaluate(p, lo);
     const double phi_lo = vlo.A1 * vlo.L - vlo.A * p.l1;
     if (phi_lo >= 0.0) return {ratio_at(vlo), lo};
@@ -281,6 +290,38 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
         if (hi - lo <= 1e-15) return {ratio_at(evaluate(p, s)), s};
     }
     return {bracket_lower_bound(p, lo, hi), s};  // never an unchecked value
+}
+
+// Exact global minimum of A/L over {s in [0,1] : L(s) > 0}, with the rigidity slack tightened near the axis.
+// The uniform slack eps = eta/sqrt(q_min) is largest relative to sqrt(Q^) where Q^ is smallest: for a point
+// next to the axis, at the minimum itself, where it lowered delta by up to 3e-5 relative (0.8 um from the
+// axis, min_distance 0). But |Q - Q^| <= eta_x u^2 + eta_z u^4 vanishes at u = 0, and the minimum lies near
+// s0 there: over a window |s - s0| <= U around it the slack is that of the window, and outside the window the
+// uniform-slack ratio, quasi-convex with its minimum inside, is smallest at the window's edges. Every value
+// taken is a certified lower bound of its part, so their minimum is one of the whole; and so is the larger of
+// it and the uniform answer (docs/design.md §3.2).
+inline RatioMinimum minimise_ratio(const RatioProblem& p) {
+    const RatioMinimum uniform = minimise_ratio_on(p, 0.0, 1.0);
+    if (!(p.eps > 0.0) || !(p.c > 0.0) || !(uniform.delta > 0.0) || !(uniform.delta < infinity)) return uniform;
+    const RatioPoint at = evaluate(p, uniform.s);
+    if (!(p.c * p.eps > 1e-10 * at.A)) return uniform;  // the slack does not show in delta
+    const double U = std::min(1.0, std::max(1e-4, 4.0 * std::abs(uniform.s - p.s0)));
+    const double eta = p.eta_x * U * U + p.eta_z * (U * U) * (U * U);
+    if (!(p.q_min > eta)) return uniform;
+    RatioProblem window = p;
+    window.eps = std::min(p.eps, eta / std::sqrt(p.q_min));
+    const double lo = std::max(0.0, p.s0 - U), hi = std::min(1.0, p.s0 + U);
+    if (!(window.eps < p.eps) || !(uniform.s >= lo && uniform.s <= hi)) return uniform;
+    RatioMinimum best = minimise_ratio_on(window, lo, hi);
+    if (lo > 0.0) {
+        const double edge = ratio_at(evaluate(p, lo));
+        if (edge < best.delta) best = {edge, lo};
+    }
+    if (hi < 1.0) {
+        const double edge = ratio_at(evaluate(p, hi));
+        if (edge < best.delta) best = {edge, hi};
+    }
+    return best.delta > uniform.delta ? best : uniform;
 }
 
 // Whether delta satisfies A(s) - delta*L(s) >= 0 for all s in [0,1] (convex in s), up to rounding.

@@ -70,13 +70,17 @@ def test_exact_matches_reference(criterion, radius, human_mass, seed, ci_cases):
     assert np.mean((deltas > 0.0) & (deltas < 1.0)) > 0.4, "random cases rarely limit: generator out of range"
 
 
-@pytest.mark.parametrize("index", [534, 2184])
-def test_singular_mass_cases_found_by_a_long_run(index):
-    """Two cases that `--cases 4000` found (seed 2163235149, mixed, no radius, clamped contacts). 534:
-    lambda_min(M(s)) flat about its minimum, where the tangent pieces ran out of budget and mu came out 1.7e-3
-    low (docs/design.md §6, the second-order bound). 2184: M(s) singular, mu bounded by 0, so two pure-PFL pairs of
-    ~1e-9 tie at 0 and the kernel reports the lower index (within the mass floor, either pair limits)."""
-    case = random_case_at(2163235149, index, criterion="mixed", radius=False, human_mass=False)
+@pytest.mark.parametrize("seed, index, radius, human_mass", [
+    (2163235149, 534, False, False), (2163235149, 2184, False, False),
+    (2163235149, 18127, False, False), (1422682296, 14405, True, True)])
+def test_cases_found_by_long_runs(seed, index, radius, human_mass):
+    """Cases that `--cases 4000` and `--cases 20000` found (mixed). 534: lambda_min(M(s)) flat about its minimum,
+    where the tangent pieces ran out of budget and mu came out 1.7e-3 low (docs/design.md §6, the second-order
+    bound). 2184: M(s) singular, mu bounded by 0, so two pure-PFL pairs of ~1e-9 tie at 0 and the kernel reports
+    the lower index (within the mass floor, either pair limits). 18127 and 14405: a point 81 um and 0.8 um from
+    the axis (min_distance 0), where the uniform rigidity slack lowered delta by 1.4e-6 and 3.4e-5 relative
+    (design §3.2, the window about the axis point)."""
+    case = random_case_at(seed, index, criterion="mixed", radius=radius, human_mass=human_mass)
     failures, _ = check_against_reference([case])
     assert_no_failures(failures)
 
