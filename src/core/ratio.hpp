@@ -304,7 +304,7 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     const RatioMinimum uniform = minimise_ratio_on(p, 0.0, 1.0);
     if (!(p.eps > 0.0) || !(p.c > 0.0) || !(uniform.delta > 0.0) || !(uniform.delta < infinity)) return uniform;
     const RatioPoint at = evaluate(p, uniform.s);
-    if (!(p.c * p.eps > 1e-10 * at.A)) return uniform;  // the slack does not show in delta
+    if (!(p.c * p.eps > 1e-7 * at.A)) return uniform;  // the slack costs delta less than 1e-7 relative
     const double U = std::min(1.0, std::max(1e-4, 4.0 * std::abs(uniform.s - p.s0)));
     const double eta = p.eta_x * U * U + p.eta_z * (U * U) * (U * U);
     if (!(p.q_min > eta)) return uniform;
