@@ -299,8 +299,8 @@ struct Kernel {
 
     // The pair bound of docs/design.md §8 for one block of at most block_size points, as one
     // branch-free loop the compiler vectorises (loop-invariant choices are template parameters);
-    // keep[i] != 0 marks the points it cannot rule out. The hottest loop of a large cloud: built twice
-    // (COBOTSAFE_HOT_CLONES), for the baseline and for AVX2.
+    // keep[i] != 0 marks the points it cannot rule out, and the count of them is returned. The hottest loop of
+    // a large cloud: built three times (COBOTSAFE_HOT_CLONES), for the baseline, AVX2 and AVX-512F.
     // `root` = sqrt(mu + the block's smallest 1/m_H) bounds every point's sqrt(mu + h) from below.
     // The pure-PFL (mixed) or inside-the-capsule (ssm) points are kept only when their pair value could
     // limit: it does not depend on where such a point is, c * sqrt(mu + h) / vmax (0 for ssm), and `root`

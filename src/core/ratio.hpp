@@ -297,7 +297,7 @@ inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double
 // next to the axis, at the minimum itself, where it lowered delta by up to 3e-5 relative (0.8 um from the
 // axis, min_distance 0). But |Q - Q^| <= eta_x u^2 + eta_z u^4 vanishes at u = 0, and the minimum lies near
 // s0 there: over a window |s - s0| <= U around it the slack is that of the window, and outside the window the
-// uniform-slack ratio, quasi-convex with its minimum inside, is smallest at the window's edges. Every value
+// uniform-slack ratio, quasi-convex and falling toward the window at its edges, is smallest there. Every value
 // taken is a certified lower bound of its part, so their minimum is one of the whole; and so is the larger of
 // it and the uniform answer (docs/design.md §3.2).
 inline RatioMinimum minimise_ratio(const RatioProblem& p) {
@@ -313,14 +313,18 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     const double lo = std::max(0.0, p.s0 - U), hi = std::min(1.0, p.s0 + U);
     if (!(window.eps < p.eps) || !(uniform.s >= lo && uniform.s <= hi)) return uniform;
     RatioMinimum best = minimise_ratio_on(window, lo, hi);
-    if (lo > 0.0) {
-        const double edge = ratio_at(evaluate(p, lo));
-        if (edge < best.delta) best = {edge, lo};
-    }
-    if (hi < 1.0) {
-        const double edge = ratio_at(evaluate(p, hi));
-        if (edge < best.delta) best = {edge, hi};
-    }
+    // An edge bounds its outer side only where the ratio falls toward the window there (phi = A'L - A L' < 0
+    // at lo, > 0 at hi), or where L <= 0 (then L <= 0 on the whole outer side: uniform.s, inside, has L > 0).
+    const auto outer_side = [&](double edge, bool left) {
+        const RatioPoint v = evaluate(p, edge);
+        if (!(v.L > 0.0)) return true;
+        const double phi = v.A1 * v.L - v.A * p.l1;
+        if (left ? !(phi < 0.0) : !(phi > 0.0)) return false;
+        if (ratio_at(v) < best.delta) best = {ratio_at(v), edge};
+        return true;
+    };
+    if (lo > 0.0 && !outer_side(lo, true)) return uniform;
+    if (hi < 1.0 && !outer_side(hi, false)) return uniform;
     return best.delta > uniform.delta ? best : uniform;
 }
 
