@@ -7,8 +7,8 @@ branch-and-bound refinement for pure-PFL pairs), the kernel's tests of a pair on
 the capsule, the pure-PFL zone below min_distance, moving away), and for the pairs left the exact minimum
 of A(s)/L(s): the endpoint tests of phi = A'L - A L' and, where phi changes sign inside S+, safeguarded
 Newton with bisection fallback (phi' = A''L) on all those pairs at once, with the kernel's cap (100) and
-certified fallback (but not the kernel's second look, with a smaller rigidity slack, at a minimum within ~0.1 mm
-of the axis: design.md §3.2). No pruning: every pair is evaluated, as the issue's "vectorised NumPy implementation
+certified fallback (but not the kernel's second look, with smaller rigidity slacks on windows about the axis
+point, at a minimum next to the axis: design.md §3.2). No pruning: every pair is evaluated, as the issue's "vectorised NumPy implementation
 of the same exact solve" asks. Points go in chunks (bounded memory); the pairs needing Newton are pooled
 across chunks so the iteration tail is paid per batch.
 

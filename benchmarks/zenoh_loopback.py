@@ -22,6 +22,10 @@ rmw_zenoh's router on the same host.
    frame, = 1 after the first far one) - that frame's stamp: transport in, the monitor's cycle (feed,
    latency allowance, kernel), the output's publish, transport out.
 
+`--pin-monitor CPU` gives the live monitor one core to itself: this process (its Zenoh threads included) runs
+on CPU, the router and the publisher processes on the other cores (the issue's "on one core"; on the 2-core
+VM of docs/benchmarks.md, without it, all of them share both cores).
+
 Figures: p50 / p99 / worst [ms]. Same-host clocks (time.time()) on both sides. Set
 ZENOH_LOOPBACK_DEBUG=1 to print every change of the live path with the factors that followed it.
 """
@@ -217,14 +221,25 @@ def _camera(endpoint, pts, labels, clouds, cloud_rate, hold, ready, go, results)
         results.put((sends, list(factors)))
 
 
+def _pinned(cpus, target, *args):
+    """Runs target(*args) on `cpus` (a child process pins itself before it opens a session)."""
+    if cpus:
+        os.sched_setaffinity(0, cpus)
+    target(*args)
+
+
 def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0, hold: int = 3,
-              max_cloud_age: float = 0.1) -> dict:
+              max_cloud_age: float = 0.1, monitor_cpu: int = None) -> dict:
     from cobotsafe.monitor.live import LiveMonitor
 
     robot, q, dq, pts, labels = near_cloud(points)
     cfg = _cell(endpoint, max_cloud_age)
     ctx = multiprocessing.get_context("spawn")
     outs, done_at, receipts = [], [], {}
+    before = os.sched_getaffinity(0)
+    others = (before - {monitor_cpu}) or before if monitor_cpu is not None else None
+    if monitor_cpu is not None:
+        os.sched_setaffinity(0, {monitor_cpu})  # threads started from here on (Zenoh's) inherit it
 
     def on_output(out):
         outs.append(out)
@@ -237,8 +252,10 @@ def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0,
     live = LiveMonitor(cfg, mode="client", on_output=on_output, on_message=on_message)
     results = ctx.Queue()
     ready_d, ready_c, go, stop = ctx.Event(), ctx.Event(), ctx.Event(), ctx.Event()
-    driver = ctx.Process(target=_robot_driver, args=(endpoint, robot.joint_names, q, dq, ready_d, go, stop))
-    camera = ctx.Process(target=_camera, args=(endpoint, pts, labels, clouds, cloud_rate, hold, ready_c, go, results))
+    driver = ctx.Process(target=_pinned, args=(others, _robot_driver, endpoint, robot.joint_names, q, dq, ready_d, go,
+                                               stop))
+    camera = ctx.Process(target=_pinned, args=(others, _camera, endpoint, pts, labels, clouds, cloud_rate, hold, ready_c,
+                                               go, results))
     driver.start()
     camera.start()
     try:
@@ -256,6 +273,7 @@ def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0,
         driver.join(30)
         camera.join(30)
         live.close()
+        os.sched_setaffinity(0, before)
     ftimes = np.array([t for t, _ in factors])
     fvals = np.array([f for _, f in factors])
     cloud_stamps = np.array([o.cloud_stamp for o in outs])
@@ -324,6 +342,8 @@ def main(argv=None) -> int:
     parser.add_argument("--live-clouds", type=int, default=300,
                         help="clouds through the live monitor (5,000 points; a third of it for 217,088)")
     parser.add_argument("--quick", action="store_true", help="a tenth of the messages")
+    parser.add_argument("--pin-monitor", type=int, default=None, metavar="CPU",
+                        help="run the live monitor on CPU alone, the router and the publishers on the other cores")
     parser.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "zenoh_loopback.json")
     args = parser.parse_args(argv)
     scale = 0.1 if args.quick else 1.0
@@ -335,6 +355,10 @@ def main(argv=None) -> int:
               "eclipse_zenoh": importlib.metadata.version("eclipse-zenoh"), "zenoh_ros2_sdk": zenoh_ros2_sdk.__version__,
               "mode": "client sessions through one router on 127.0.0.1", "transport": [], "live": []}
     print(f"machine: {record['machine']}")
+    record["monitor_cpu"] = args.pin_monitor
+    everything = os.sched_getaffinity(0)
+    if args.pin_monitor is not None:  # the router (started now) and the transport test keep off the monitor's core
+        os.sched_setaffinity(0, (everything - {args.pin_monitor}) or everything)
     with z.RouterProcess() as router:
         for points, n in zip(SIZES, (args.messages, args.big_messages)):
             n = max(int(n * scale), 20)
@@ -347,7 +371,7 @@ def main(argv=None) -> int:
         # 2 frames, and a 250 ms max_cloud_age keep that run from superseding frames and stopping between them.
         for points, rate, hold, age in ((SIZES[0], 30.0, 3, 0.1), (SIZES[1], 10.0, 2, 0.25)):
             n = max(int(args.live_clouds * scale * rate / 30.0), 20)
-            row = live_path(router.endpoint, points, n, rate, hold, age)
+            row = live_path(router.endpoint, points, n, rate, hold, age, args.pin_monitor)
             record["live"].append(row)
             for kind in ("far", "near"):
                 r = row[kind]

@@ -293,38 +293,41 @@ inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double
 }
 
 // Exact global minimum of A/L over {s in [0,1] : L(s) > 0}, with the rigidity slack tightened near the axis.
-// The uniform slack eps = eta/sqrt(q_min) is largest relative to sqrt(Q^) where Q^ is smallest: for a point
-// next to the axis, at the minimum itself, where it lowered delta by up to 3e-5 relative (0.8 um from the
-// axis, min_distance 0). But |Q - Q^| <= eta_x u^2 + eta_z u^4 vanishes at u = 0, and the minimum lies near
-// s0 there: over a window |s - s0| <= U around it the slack is that of the window, and outside the window the
-// uniform-slack ratio, quasi-convex and falling toward the window at its edges, is smallest there. Every value
-// taken is a certified lower bound of its part, so their minimum is one of the whole; and so is the larger of
-// it and the uniform answer (docs/design.md §3.2).
+// The uniform slack eps = eta/sqrt(q_min) (or sqrt(z^T M6 z)) is largest relative to sqrt(Q^) where Q^ is
+// smallest: next to the axis, at the minimum itself, where it lowered delta by 3.4e-5 relative (a point 0.8 um
+// from the axis, min_distance 0), or by 99 % (a link of one joint, whose Q^ vanishes beside the point). But
+// |Q - Q^| <= eta_x u^2 + eta_z u^4 vanishes at u = 0, and the minimum then lies near s0. So [0, 1] is cut into
+// a window |u| <= U0 about s0 and rings U_(k-1) < |u| <= U_k = 16 U_(k-1) out to the ends, each part minimised
+// with the slack that holds on it; every part's value is a certified lower bound of the ratio there, so their
+// minimum is one of the whole, and so is the larger of it and the uniform answer (docs/design.md §3.2).
 inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     const RatioMinimum uniform = minimise_ratio_on(p, 0.0, 1.0);
     if (!(p.eps > 0.0) || !(p.c > 0.0) || !(uniform.delta > 0.0) || !(uniform.delta < infinity)) return uniform;
     const RatioPoint at = evaluate(p, uniform.s);
     if (!(p.c * p.eps > 1e-7 * at.A)) return uniform;  // the slack costs delta less than 1e-7 relative
-    const double U = std::min(1.0, std::max(1e-4, 4.0 * std::abs(uniform.s - p.s0)));
-    const double eta = p.eta_x * U * U + p.eta_z * (U * U) * (U * U);
-    if (!(p.q_min > eta)) return uniform;
-    RatioProblem window = p;
-    window.eps = std::min(p.eps, eta / std::sqrt(p.q_min));
-    const double lo = std::max(0.0, p.s0 - U), hi = std::min(1.0, p.s0 + U);
-    if (!(window.eps < p.eps) || !(uniform.s >= lo && uniform.s <= hi)) return uniform;
-    RatioMinimum best = minimise_ratio_on(window, lo, hi);
-    // An edge bounds its outer side only where the ratio falls toward the window there (phi = A'L - A L' < 0
-    // at lo, > 0 at hi), or where L <= 0 (then L <= 0 on the whole outer side: uniform.s, inside, has L > 0).
-    const auto outer_side = [&](double edge, bool left) {
-        const RatioPoint v = evaluate(p, edge);
-        if (!(v.L > 0.0)) return true;
-        const double phi = v.A1 * v.L - v.A * p.l1;
-        if (left ? !(phi < 0.0) : !(phi > 0.0)) return false;
-        if (ratio_at(v) < best.delta) best = {ratio_at(v), edge};
-        return true;
+    // |sqrt(Q) - sqrt(Q^)| <= sqrt|Q - Q^| always, and <= eta/sqrt(q_min) where Q^ >= eta (as for eps).
+    const auto slack_within = [&p](double U) {
+        const double eta = p.eta_x * U * U + p.eta_z * (U * U) * (U * U);
+        double slack = std::sqrt(eta);
+        if (p.q_min > eta) slack = std::min(slack, eta / std::sqrt(p.q_min));
+        return std::min(p.eps, slack);
     };
-    if (lo > 0.0 && !outer_side(lo, true)) return uniform;
-    if (hi < 1.0 && !outer_side(hi, false)) return uniform;
+    RatioProblem part = p;
+    double inner = 0.0, U = std::max(1e-9, 4.0 * std::abs(uniform.s - p.s0));
+    RatioMinimum best{infinity, uniform.s};
+    for (;;) {
+        part.eps = slack_within(U);
+        const double sides[2][2] = {{p.s0 - U, p.s0 - inner}, {p.s0 + inner, p.s0 + U}};
+        for (const auto& side : sides) {
+            const double lo = std::max(0.0, side[0]), hi = std::min(1.0, side[1]);
+            if (!(lo < hi)) continue;
+            const RatioMinimum m = minimise_ratio_on(part, lo, hi);
+            if (m.delta < best.delta) best = m;
+        }
+        if (p.s0 - U <= 0.0 && p.s0 + U >= 1.0) break;  // the parts cover [0, 1]
+        inner = U;
+        U *= 16.0;
+    }
     return best.delta > uniform.delta ? best : uniform;
 }
 
