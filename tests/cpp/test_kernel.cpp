@@ -685,26 +685,36 @@ TEST(RankDeficientMass, PurePflZoneUsesTheHumanMassOnly) {
 // residual (docs/design.md §3.2): conservative by up to ~1e-4 relative when A itself is tiny (points
 // a fraction of a millimetre from the axis with min_distance = 0). Never above the reference.
 constexpr double kRankDeficientBelow = 1e-4;
+void check_rank_deficient_case(std::size_t n) {
+    const std::uint64_t seed = support::case_seed(8, n);
+    std::mt19937_64 rng(seed);
+    reference::GeneratorOptions opt;
+    opt.min_joints = 1;
+    opt.max_joints = 2;
+    opt.beyond_min_distance = true;
+    const Scene sc = reference::random_scene(rng, opt);
+    CaseGuard guard(sc, seed, n);
+    SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
+    for (const Criterion criterion : kAllCriteria) {
+        const reference::Solution ref = reference::solve(sc, criterion);
+        const support::Run got = support::run(sc, sc.parameters(criterion));
+        ASSERT_EQ(got.status, Status::ok);
+        EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa, kRankDeficientBelow))
+            << support::name(criterion);
+    }
+}
+
 TEST(RankDeficientMass, AgreesWithReferenceBeyondTheZone) {
     CaseGuard::reset();
-    for (std::size_t n = 0; n < reference_cases() / 2 && !CaseGuard::too_many(); ++n) {
-        const std::uint64_t seed = support::case_seed(8, n);
-        std::mt19937_64 rng(seed);
-        reference::GeneratorOptions opt;
-        opt.min_joints = 1;
-        opt.max_joints = 2;
-        opt.beyond_min_distance = true;
-        const Scene sc = reference::random_scene(rng, opt);
-        CaseGuard guard(sc, seed, n);
-        SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
-        for (const Criterion criterion : kAllCriteria) {
-            const reference::Solution ref = reference::solve(sc, criterion);
-            const support::Run got = support::run(sc, sc.parameters(criterion));
-            ASSERT_EQ(got.status, Status::ok);
-            EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa, kRankDeficientBelow))
-                << support::name(criterion);
-        }
-    }
+    for (std::size_t n = 0; n < reference_cases() / 2 && !CaseGuard::too_many(); ++n) check_rank_deficient_case(n);
+}
+
+// Cases a run of 20,000 found (COBOTSAFE_CASES=20000): a point micrometres from the axis of a one-joint link,
+// where Q^ vanishes beside it and the uniform rigidity slack erased the mass term (delta 0.0026 instead of
+// 0.393 in case 1480; docs/design.md §3.2, the windows about the axis point).
+TEST(RankDeficientMass, CasesFoundByALongRun) {
+    CaseGuard::reset();
+    for (const std::size_t n : {1480u, 2927u, 7365u, 8618u}) check_rank_deficient_case(n);
 }
 
 // ---------------------------------------------------------------------------------------------------
