@@ -305,6 +305,9 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     if (!(p.eps > 0.0) || !(p.c > 0.0) || !(uniform.delta > 0.0) || !(uniform.delta < infinity)) return uniform;
     const RatioPoint at = evaluate(p, uniform.s);
     if (!(p.c * p.eps > 1e-7 * at.A)) return uniform;  // the slack costs delta less than 1e-7 relative
+    // Only a minimum next to the axis point gains (there the parts' slacks are far below eps); elsewhere, as for
+    // blocks rigid only to the validation's 1e-6, up to 20 solves a pair would buy little and cost real time.
+    if (!(std::abs(uniform.s - p.s0) <= 1e-3)) return uniform;
     // |sqrt(Q) - sqrt(Q^)| <= sqrt|Q - Q^| always, and <= eta/sqrt(q_min) where Q^ >= eta (as for eps).
     const auto slack_within = [&p](double U) {
         const double eta = p.eta_x * U * U + p.eta_z * (U * U) * (U * U);
