@@ -372,6 +372,18 @@ struct Kernel {
         return block_filter<PerPoint, Ssm, Sorted, false>(seg, blk, root, zone2, threshold, best_point, keep);
     }
 
+    // The point filter for the call's criterion and per-point choice.
+    template <bool Sorted>
+    int filter_any(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2, double threshold,
+                   double best_point, double* keep) const {
+        const bool ssm = params.criterion == Criterion::ssm;
+        if (params.per_point && ssm)
+            return filter_block<true, true, Sorted>(seg, blk, root, zone2, threshold, best_point, keep);
+        if (params.per_point) return filter_block<true, false, Sorted>(seg, blk, root, zone2, threshold, best_point, keep);
+        if (ssm) return filter_block<false, true, Sorted>(seg, blk, root, zone2, threshold, best_point, keep);
+        return filter_block<false, false, Sorted>(seg, blk, root, zone2, threshold, best_point, keep);
+    }
+
     void scan_block(std::size_t k, const PointBlock& blk) {
         const SegmentSetup& seg = setup[k];
         const bool ssm = params.criterion == Criterion::ssm;
@@ -381,26 +393,8 @@ struct Kernel {
         const double root = blk.h_min > 0.0 ? std::sqrt(seg.mu + blk.h_min) : seg.sqrt_mu;
         const double threshold = best[k].delta, best_point = static_cast<double>(best[k].point);
         const double zone2 = zone * zone;
-        int kept;
-        if (sorted) {
-            if (params.per_point && ssm)
-                kept = filter_block<true, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
-            else if (params.per_point)
-                kept = filter_block<true, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
-            else if (ssm)
-                kept = filter_block<false, true, true>(seg, blk, root, zone2, threshold, best_point, keep);
-            else
-                kept = filter_block<false, false, true>(seg, blk, root, zone2, threshold, best_point, keep);
-        } else {
-            if (params.per_point && ssm)
-                kept = filter_block<true, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
-            else if (params.per_point)
-                kept = filter_block<true, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
-            else if (ssm)
-                kept = filter_block<false, true, false>(seg, blk, root, zone2, threshold, best_point, keep);
-            else
-                kept = filter_block<false, false, false>(seg, blk, root, zone2, threshold, best_point, keep);
-        }
+        const int kept = sorted ? filter_any<true>(seg, blk, root, zone2, threshold, best_point, keep)
+                                : filter_any<false>(seg, blk, root, zone2, threshold, best_point, keep);
         if (kept == 0) return;  // the usual case: the block costs no scalar pass
         for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
             if (keep[i] != 0.0) {
