@@ -303,11 +303,12 @@ inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double
 inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     const RatioMinimum uniform = minimise_ratio_on(p, 0.0, 1.0);
     if (!(p.eps > 0.0) || !(p.c > 0.0) || !(uniform.delta > 0.0) || !(uniform.delta < infinity)) return uniform;
-    const RatioPoint at = evaluate(p, uniform.s);
-    if (!(p.c * p.eps > 1e-7 * at.A)) return uniform;  // the slack costs delta less than 1e-7 relative
     // Only a minimum next to the axis point gains (there the parts' slacks are far below eps); elsewhere, as for
     // blocks rigid only to the validation's 1e-6, up to 20 solves a pair would buy little and cost real time.
     if (!(std::abs(uniform.s - p.s0) <= 1e-3)) return uniform;
+    // A = delta L at the minimum: the slack costs delta less than 1e-7 relative where c eps <= 1e-7 A (no second
+    // evaluation of A on the per-pair path).
+    if (!(p.c * p.eps > 1e-7 * uniform.delta * (p.l0 + p.l1 * uniform.s))) return uniform;
     // |sqrt(Q) - sqrt(Q^)| <= sqrt|Q - Q^| always, and <= eta/sqrt(q_min) where Q^ >= eta (as for eps).
     const auto slack_within = [&p](double U) {
         const double eta = p.eta_x * U * U + p.eta_z * (U * U) * (U * U);
