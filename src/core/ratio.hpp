@@ -18,8 +18,9 @@ constexpr double infinity = std::numeric_limits<double>::infinity();
 struct RatioProblem {
     double d0, d1, d2;  // [m^2]      D^2(s) = |point - r_s|^2 = d0 + d1 s + d2 s^2 (for the paper solver)
     double m2, s_line;  // [m^2], [-] evaluated as m2 + d2 (s - s_line)^2: m2 = squared distance to the line
-    double l0, l1;      // [m^2/s]    L(s) = v_s.(point - r_s) <= l0 + l1 s (exact when rigid)
-    double s0;          // [-]        expansion point of Q: the closest axis point
+    double l0, l1;      // [m^2/s]    L(s) = v_s.(point - r_s) <= l0 + l1 s (exact when rigid; l0 for the paper solver)
+    double s0;          // [-]        expansion point of Q and L: the closest axis point
+    double L0;          // [m^2/s]    the same majorant as L0 + l1 (s - s0), L0 from the short w(s0)
     double Q0, Q1, Q2;  // [m^2/kg]   Q = beta^T B^-1 beta + D^2/m_H = Q0 + Q1 u + Q2 u^2 with u = s - s0
     double q0, q1, q2;  // [m^2/kg]   the same Q as q0 + q1 s + q2 s^2 (for the paper solver)
     double rho;         // [m]        capsule radius
@@ -70,7 +71,7 @@ inline RatioPoint evaluate(const RatioProblem& p, double s) {
             out.A2 += p.c * S2;
         }
     }
-    out.L = p.l0 + p.l1 * s;
+    out.L = p.L0 + p.l1 * (s - p.s0);
     return out;
 }
 
@@ -113,6 +114,15 @@ inline RatioProblem make_problem(const SegmentSetup& seg, const double* pt, doub
     double w0[3];
     for (int i = 0; i < 3; ++i) w0[i] = r[i] - s0 * seg.rba[i];
     const double x0[6] = {(1.0 - s0) * w0[0], (1.0 - s0) * w0[1], (1.0 - s0) * w0[2], s0 * w0[0], s0 * w0[1], s0 * w0[2]};
+    // L's majorant at s0: l0 + l1 s0 = v(s0).w0 + s0^2 (dv.r_ba) + s0 max(0, -dv.r_ba). From the short w0, not
+    // from r = point - a: where v(s0) is nearly perpendicular to w0, v.r cancels (a 0.6 mm pair of a 0.16 m
+    // link came out 2e-12 above the reference from l0 + l1 s).
+    {
+        double v0[3];
+        for (int i = 0; i < 3; ++i) v0[i] = seg.va[i] + s0 * seg.dv[i];
+        const double residual = dot3(seg.dv, seg.rba);
+        p.L0 = dot3(v0, w0) + s0 * s0 * residual + s0 * std::max(0.0, -residual);
+    }
     double x1[6];
     for (int i = 0; i < 3; ++i) {
         x1[i] = (s0 - 1.0) * seg.rba[i] - w0[i];
@@ -157,14 +167,14 @@ inline RatioProblem make_problem(const SegmentSetup& seg, const double* pt, doub
     return p;
 }
 
-// The part of [0,1] where L > 0, as [lo, hi]; false when empty.
-inline bool positive_interval(double l0, double l1, double* lo, double* hi) {
+// The part of [0,1] where L = L0 + l1 (s - s0) > 0, as [lo, hi]; false when empty.
+inline bool positive_interval(double L0, double l1, double s0, double* lo, double* hi) {
     if (l1 == 0.0) {
         *lo = 0.0;
         *hi = 1.0;
-        return l0 > 0.0;
+        return L0 > 0.0;
     }
-    const double root = -l0 / l1;
+    const double root = s0 - L0 / l1;
     if (l1 > 0.0) {
         if (!(root < 1.0)) return false;
         *lo = std::max(0.0, root);
@@ -257,7 +267,7 @@ inline bool newton_step_converged(double f, double df, double value, double curv
 // Exact global minimum of A/L over {s in [s_lo, s_hi] : L(s) > 0}.
 inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double s_hi) {
     double lo, hi;
-    if (!positive_interval(p.l0, p.l1, &lo, &hi)) return {infinity, 0.0};
+    if (!positive_interval(p.L0, p.l1, p.s0, &lo, &hi)) return {infinity, 0.0};
     lo = std::max(lo, s_lo);
     hi = std::min(hi, s_hi);
     if (!(lo < hi)) return {infinity, 0.0};
@@ -308,7 +318,7 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     if (!(std::abs(uniform.s - p.s0) <= 1e-3)) return uniform;
     // A = delta L at the minimum: the slack costs delta less than 1e-7 relative where c eps <= 1e-7 A (no second
     // evaluation of A on the per-pair path).
-    if (!(p.c * p.eps > 1e-7 * uniform.delta * (p.l0 + p.l1 * uniform.s))) return uniform;
+    if (!(p.c * p.eps > 1e-7 * uniform.delta * (p.L0 + p.l1 * (uniform.s - p.s0)))) return uniform;
     // |sqrt(Q) - sqrt(Q^)| <= sqrt|Q - Q^| always, and <= eta/sqrt(q_min) where Q^ >= eta (as for eps).
     const auto slack_within = [&p](double U) {
         const double eta = p.eta_x * U * U + p.eta_z * (U * U) * (U * U);

@@ -250,15 +250,31 @@ inline double pair_distance(const Scene& sc, std::size_t k, std::size_t i) {
 
 // The mixed ratio at s: [d(s)/T_s + c sqrt(n^T M(s) n + h)] / v(s) where v(s) > 0, +inf elsewhere.
 // c = 0 gives the ssm ratio d(s)/(T_s v(s)).
+// The distance and the approach speed are computed in long double (80-bit on x86-64): r_s = a + s r_ba rounds
+// by about eps |r_s|, and where v_s is nearly perpendicular to a short w, v_s.w cancels, so in double that
+// rounding alone made the reference 2.4e-12 relative too low (a 0.64 mm pair of a 0.16 m link moving at 2.5
+// m/s with an approach speed of 0.026 m/s; checked against exact rational arithmetic, 2026-12-16).
 inline double mixed_ratio(const Scene& sc, std::size_t k, std::size_t i, double s, double c) {
-    const Vec3 w = sub(sc.point(i), axis_point(sc, k, s));
-    const double D = norm(w);
+    using Long = long double;
+    const Vec3 p = sc.point(i), a = Scene::vec(sc.a, k), b = Scene::vec(sc.b, k);
+    const Vec3 va = Scene::vec(sc.va, k), vb = Scene::vec(sc.vb, k);
+    Long w[3], vs[3], D2 = 0, vw = 0;
+    for (int j = 0; j < 3; ++j) {
+        w[j] = Long(p[j]) - (Long(a[j]) + Long(s) * (Long(b[j]) - Long(a[j])));
+        vs[j] = Long(va[j]) + Long(s) * (Long(vb[j]) - Long(va[j]));
+        D2 += w[j] * w[j];
+        vw += vs[j] * w[j];
+    }
+    const Long D_long = std::sqrt(D2);
+    const double D = static_cast<double>(D_long);
     if (!(D > 0)) return inf;
-    const Vec3 n = scaled(1.0 / D, w);
-    const double v = dot(axis_velocity(sc, k, s), n);
+    const double v = static_cast<double>(vw / D_long);
     if (!(v > 0)) return inf;
+    const Vec3 n = {static_cast<double>(w[0] / D_long), static_cast<double>(w[1] / D_long),
+                    static_cast<double>(w[2] / D_long)};
     const double mr = c > 0 ? quad(inverse_mass(sc, k, s), n) : 0.0;
-    return ((D - sc.rho(k)) / sc.stop_time + c * std::sqrt(std::max(mr + sc.h(i), 0.0))) / v;
+    const double d = static_cast<double>(D_long - Long(sc.rho(k)));
+    return (d / sc.stop_time + c * std::sqrt(std::max(mr + sc.h(i), 0.0))) / v;
 }
 
 // Sensorless PFL per unit c: sqrt(v_s^T M(s) v_s / |v_s|^2 + h) / |v_s|, +inf where the point is at rest.
@@ -348,7 +364,14 @@ struct PairValue {
     // by one ulp (about eps * |p - a|) changes the distance d, hence delta, by eps * |p - a| / d relative.
     // So no algorithm, this reference included, is accurate to better than a few eps * kappa.
     double kappa = 1.0;
+    // Absolute amount by which a correct kernel may lie below delta for this pair: in the pure-PFL zone the
+    // value rests on mu = min lambda_min(M(s)), which the input blocks (rounded to eps lambda_max(M)) define
+    // only to about mu_floor * lambda_max(M); it matters only where M(s) is nearly singular (docs/design.md §6).
+    double floor = 0.0;
 };
+
+// Resolution of mu relative to lambda_max(M) (1e5 eps), as the Python tests' MU_FLOOR.
+constexpr double mu_floor = 1e-11;
 
 struct Solution {
     cobotsafe::Criterion criterion;
@@ -362,6 +385,10 @@ struct Solution {
     // kappa of the pairs that attain (to 1e-6) delta, each segment's and each point's minimum.
     double kappa = 1.0;
     std::vector<double> segment_kappa, point_kappa;
+    // How far below delta (and each segment's and point's minimum) a kernel value may lie because of the pairs'
+    // mass floors: the capped minimum less the lowest min(1, value) - floor of any pair.
+    double floor = 0.0;
+    std::vector<double> segment_floor, point_floor;
 };
 
 // Fills the kappa fields of a solved Solution.
@@ -378,6 +405,27 @@ inline void attach_kappa(Solution& out, std::size_t L) {
             if (attains(p.delta, out.point[i])) out.point_kappa[i] = std::max(out.point_kappa[i], p.kappa);
             if (attains(p.delta, out.delta)) out.kappa = std::max(out.kappa, p.kappa);
         }
+}
+
+// Fills the floor fields of a solved Solution.
+inline void attach_floor(Solution& out, std::size_t L) {
+    const std::size_t N = out.N;
+    std::vector<double> segment_low(out.segment), point_low(out.point);
+    double low = out.delta;
+    for (std::size_t k = 0; k < L; ++k)
+        for (std::size_t i = 0; i < N; ++i) {
+            const PairValue& p = out.pairs[k * N + i];
+            if (!(p.floor > 0.0)) continue;
+            const double value = std::min(1.0, p.delta) - p.floor;
+            segment_low[k] = std::min(segment_low[k], value);
+            point_low[i] = std::min(point_low[i], value);
+            low = std::min(low, value);
+        }
+    out.segment_floor.assign(L, 0.0);
+    out.point_floor.assign(N, 0.0);
+    for (std::size_t k = 0; k < L; ++k) out.segment_floor[k] = out.segment[k] - segment_low[k];
+    for (std::size_t i = 0; i < N; ++i) out.point_floor[i] = out.point[i] - point_low[i];
+    out.floor = out.delta - low;
 }
 
 inline PairValue solve_pair(const Scene& sc, std::size_t k, std::size_t i, cobotsafe::Criterion criterion,
@@ -398,7 +446,17 @@ inline PairValue solve_pair(const Scene& sc, std::size_t k, std::size_t i, cobot
         const double vmax = std::max(norm(Scene::vec(sc.va, k)), norm(Scene::vec(sc.vb, k)));
         if (!(vmax > 0)) return {inf, 0.0, Rule::none};  // a segment at rest never limits
         if (mu_cache[k] < 0) mu_cache[k] = sampled_mu(sc, k);
-        return {sc.c[i] * std::sqrt(mu_cache[k] + sc.h(i)) / vmax, 0.0, Rule::pure_pfl};
+        const double mu = mu_cache[k], h = sc.h(i);
+        double lambda_max = 0.0;  // on 11 samples, as the Python tests
+        for (int j = 0; j <= 10; ++j) {
+            Mat3 m = inverse_mass(sc, k, j / 10.0);
+            for (double& x : m) x = -x;
+            lambda_max = std::max(lambda_max, -lambda_min_jacobi(m));
+        }
+        const double low = std::max(mu - mu_floor * lambda_max, 0.0);
+        PairValue out{sc.c[i] * std::sqrt(mu + h) / vmax, 0.0, Rule::pure_pfl};
+        out.floor = sc.c[i] * (std::sqrt(mu + h) - std::sqrt(low + h)) / vmax;
+        return out;
     }
     const Minimum m = sampled_minimum([&](double s) { return mixed_ratio(sc, k, i, s, sc.c[i]); });
     return {m.value, m.s, m.value < inf ? Rule::ratio : Rule::none, kappa};
@@ -414,6 +472,8 @@ inline Solution solve(const Scene& sc, cobotsafe::Criterion criterion) {
     out.pairs.assign(L * N, PairValue{});
     out.segment_kappa.assign(L, 1.0);
     out.point_kappa.assign(N, 1.0);
+    out.segment_floor.assign(L, 0.0);
+    out.point_floor.assign(N, 0.0);
     if (N == 0) return out;  // an empty cloud gives 1 under every criterion
     if (criterion == cobotsafe::Criterion::pfl) {
         // c_min and h_min over the cloud bound every contact of every segment point.
@@ -435,6 +495,7 @@ inline Solution solve(const Scene& sc, cobotsafe::Criterion criterion) {
         }
         out.delta = std::min(1.0, out.min_pair);
         attach_kappa(out, L);
+        attach_floor(out, L);
         return out;
     }
     std::vector<double> mu_cache(L, -1.0);
@@ -448,6 +509,7 @@ inline Solution solve(const Scene& sc, cobotsafe::Criterion criterion) {
         }
     out.delta = std::min(1.0, out.min_pair);
     attach_kappa(out, L);
+    attach_floor(out, L);
     return out;
 }
 

@@ -48,8 +48,9 @@ testing::AssertionResult InUnitInterval(double delta) {
 
 // got must satisfy expected*(1 - 1e-6) <= got <= expected*(1 + slack), expected being the reference
 // value capped at 1 (which is sampled, hence never below the true optimum).
+// `floor` (absolute) widens the lower side by the mass floor of pure-PFL pairs (reference::PairValue::floor).
 testing::AssertionResult MatchesReference(double got, double expected, double kappa = 1.0,
-                                          double below_tolerance = kRelTol) {
+                                          double below_tolerance = kRelTol, double floor = 0.0) {
     char buf[256];
     if (!(got >= 0.0 && got <= 1.0)) {
         std::snprintf(buf, sizeof buf, "%.17g is outside [0, 1] (reference %.17g)", got, expected);
@@ -60,9 +61,9 @@ testing::AssertionResult MatchesReference(double got, double expected, double ka
                       got, expected, (got - expected) / expected, kappa);
         return testing::AssertionFailure() << buf;
     }
-    if (got < expected * (1.0 - below_tolerance)) {
-        std::snprintf(buf, sizeof buf, "%.17g is below the reference %.17g by %.3g relative (> %.0e)", got, expected,
-                      (expected - got) / expected, below_tolerance);
+    if (got < expected * (1.0 - below_tolerance) - floor) {
+        std::snprintf(buf, sizeof buf, "%.17g is below the reference %.17g by %.3g relative (> %.0e + mass floor %.3g)",
+                      got, expected, (expected - got) / expected, below_tolerance, floor);
         return testing::AssertionFailure() << buf;
     }
     return testing::AssertionSuccess();
@@ -108,7 +109,7 @@ void ExpectLimitingPairConsistent(const Scene& sc, const reference::Solution& re
     ASSERT_LT(static_cast<std::size_t>(lp.point), N);
     const std::size_t k = static_cast<std::size_t>(lp.segment), i = static_cast<std::size_t>(lp.point);
     const reference::PairValue& pv = ref.pair(k, i);
-    EXPECT_TRUE(MatchesReference(got.result.delta, std::min(1.0, pv.delta), pv.kappa))
+    EXPECT_TRUE(MatchesReference(got.result.delta, std::min(1.0, pv.delta), pv.kappa, kRelTol, pv.floor))
         << "the reported pair (" << k << ", " << i << ") does not attain delta";
     EXPECT_EQ(got.segment_delta[k], got.result.delta) << "delta is the smallest segment delta";
     EXPECT_EQ(lp.c, sc.c[i]);
@@ -206,9 +207,10 @@ TEST_P(RandomScenes, AgreeWithReference) {
             const support::Run got = support::run(sc, params);
             ASSERT_EQ(got.status, Status::ok);
             ASSERT_EQ(got.result.status, Status::ok);
-            EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa));
+            EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa, kRelTol, ref.floor));
             for (std::size_t k = 0; k < sc.segment_count(); ++k)
-                EXPECT_TRUE(MatchesReference(got.segment_delta[k], ref.segment[k], ref.segment_kappa[k]))
+                EXPECT_TRUE(MatchesReference(got.segment_delta[k], ref.segment[k], ref.segment_kappa[k], kRelTol,
+                                             ref.segment_floor[k]))
                     << "segment " << k;
             ExpectLimitingPairConsistent(sc, ref, got);
             EXPECT_EQ(got.result.paper_iterations, 0) << "the exact solver runs no Algorithm 1 iteration";
@@ -219,9 +221,11 @@ TEST_P(RandomScenes, AgreeWithReference) {
             params.per_point = true;
             const support::Run got = support::run(sc, params);
             ASSERT_EQ(got.status, Status::ok);
-            EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa));
+            EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa, kRelTol, ref.floor));
             for (std::size_t i = 0; i < sc.point_count(); ++i)
-                EXPECT_TRUE(MatchesReference(got.point_delta[i], ref.point[i], ref.point_kappa[i])) << "point " << i;
+                EXPECT_TRUE(MatchesReference(got.point_delta[i], ref.point[i], ref.point_kappa[i], kRelTol,
+                                             ref.point_floor[i]))
+                    << "point " << i;
             params.per_point = false;
         }
         {
@@ -608,7 +612,7 @@ TEST(Precision, PointsNearTheAxis) {
                 const reference::Solution ref = reference::solve(sc, criterion);
                 const support::Run got = support::run(sc, sc.parameters(criterion));
                 ASSERT_EQ(got.status, Status::ok);
-                EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa))
+                EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa, kRelTol, ref.floor))
                     << support::name(criterion) << " d = " << d << " foot " << foot;
             }
 }
@@ -642,11 +646,12 @@ TEST(Pruning, CloudAroundTheSegment) {
                         params.per_point = per_point;
                         const support::Run got = support::run(sc, params);
                         ASSERT_EQ(got.status, Status::ok);
-                        EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta))
+                        EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, 1.0, kRelTol, ref.floor))
                             << support::name(criterion) << " min_distance " << min_distance << " length " << length
                             << " prune " << prune << " per_point " << per_point;
                         for (std::size_t i = 0; i < got.point_delta.size(); ++i)
-                            EXPECT_TRUE(MatchesReference(got.point_delta[i], ref.point[i])) << "point " << i;
+                            EXPECT_TRUE(MatchesReference(got.point_delta[i], ref.point[i], 1.0, kRelTol, ref.point_floor[i]))
+                                << "point " << i;
                     }
             }
         }
@@ -699,7 +704,7 @@ void check_rank_deficient_case(std::size_t n) {
         const reference::Solution ref = reference::solve(sc, criterion);
         const support::Run got = support::run(sc, sc.parameters(criterion));
         ASSERT_EQ(got.status, Status::ok);
-        EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa, kRankDeficientBelow))
+        EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa, kRankDeficientBelow, ref.floor))
             << support::name(criterion);
     }
 }
