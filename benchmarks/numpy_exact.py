@@ -373,6 +373,7 @@ def segment_setup(a, b, va, vb, maa, mab, mbb, radius):
     W[:, 7, 6:] = 2.0 * (ka - be - al + ga)
     k_rba = np.stack([np.einsum("li,lij,lj->l", rba, Q, rba) for Q in (Q0, Q1, Q2)], axis=1)  # r_ba^T M(s) r_ba
     return SimpleNamespace(L=L, a=a, rba=rba, rba2=rba2, inv_rba2=inv_rba2, va=va, dv=dv, l1_const=l1_const,
+                           residual=residual,
                            radius=rho, vmax=vmax, W=W, k_rba=k_rba, nu=nu, eps=eps, mu=None,
                            mu_refined=np.zeros(L, dtype=bool), Q0=Q0, Q1=Q1, Q2=Q2)
 
@@ -401,7 +402,7 @@ def _refine(S, which):
 # --------------------------------------------------------------------------------------------
 # The ratio A(s)/L(s) of a pair (ratio.hpp: evaluate, minimise_ratio)
 
-_FIELDS = ("m2", "s_line", "d2", "l0", "l1", "s0", "Q0", "Q1", "Q2", "Q1h", "rho", "c", "eps")  # RatioProblem
+_FIELDS = ("m2", "s_line", "d2", "L0", "l1", "s0", "Q0", "Q1", "Q2", "Q1h", "rho", "c", "eps")  # RatioProblem
 _STATE = ("lo", "hi", "s", "last", "idx")  # safeguarded Newton, per pair
 _ROW = {name: k for k, name in enumerate(_FIELDS + _STATE)}
 
@@ -465,8 +466,9 @@ class _Ratio:
             A1 += c * S1
             if second:
                 A2 = A2 + c * np.maximum((p.Q2 - S1 * S1) / Ss, 0.0)
-        L = p.l1 * s
-        L += p.l0
+        L = s - p.s0  # L0 + l1 (s - s0), re-centred at the closest axis point as in the kernel
+        L *= p.l1
+        L += p.L0
         return A, A1, A2, L
 
 
@@ -494,12 +496,12 @@ def _endpoint_stage(p, ev, shape):
     up = p.l1 > 0.0
     flat = p.l1 == 0.0
     if flat.any():
-        root = -p.l0 / np.where(flat, 1.0, p.l1)
+        root = p.s0 - p.L0 / np.where(flat, 1.0, p.l1)
         lo = np.where(up, np.maximum(0.0, root), 0.0)
         hi = np.where(flat | up, 1.0, np.minimum(1.0, root))
-        ok = np.where(flat, p.l0 > 0.0, np.where(up, root < 1.0, root > 0.0)) & (lo < hi)
+        ok = np.where(flat, p.L0 > 0.0, np.where(up, root < 1.0, root > 0.0)) & (lo < hi)
     else:
-        root = -p.l0 / p.l1
+        root = p.s0 - p.L0 / p.l1
         lo = np.where(up, np.maximum(0.0, root), 0.0)
         hi = np.where(up, 1.0, np.minimum(1.0, root))
         ok = np.where(up, root < 1.0, root > 0.0) & (lo < hi)
@@ -588,8 +590,8 @@ def _chunk_deltas(S, pts, c, h, ssm, ev, min_distance):
     r = np.ascontiguousarray(pts.T)[None, :, :] - S.a[:, :, None]  # (L, 3, n)
     rba = S.rba[:, :, None]
     # The closest point of the axis line, s_line (unclamped), and of the axis, s0, with w0 = p - r_s0, and
-    # L(s) = l0 + l1 s, in the kernel's order of operations (make_problem; axis_distance2 gives D2 = |w0|^2):
-    # w0 and L are small near the axis, and their rounding there is the kernel's only if computed alike.
+    # L(s) = l0 + l1 s, in the kernel's order of operations (make_problem; axis_distance2 gives D2 = |w0|^2;
+    # L for the pairs solved is re-centred at s0 below): w0 and L are small near the axis, and their rounding there is the kernel's only if computed alike.
     s_line = _sum3(r * rba) * S.inv_rba2[:, None]
     s0 = np.clip(s_line, 0.0, 1.0)
     F = np.empty((L, 9, n))  # the features of w0 (segment_setup)
@@ -650,7 +652,15 @@ def _chunk_deltas(S, pts, c, h, ssm, ev, min_distance):
     def flat(x):  # a grid value for each pair
         return np.take(x, idx)
 
-    p = SimpleNamespace(s_line=flat(s_line), s0=flat(s0), l0=flat(l0), l1=flat(l1dot + S.l1_const[:, None]),
+    # L's majorant at s0 from the short w0 (make_problem): v(s0).w0 + s0^2 e + s0 max(0, -e), e = dv.r_ba.
+    s0f = flat(s0)
+    w0f = [np.take(w0[:, j], idx) for j in range(3)]
+    v0w0 = (per_pair(S.va[:, 0]) + s0f * per_pair(S.dv[:, 0])) * w0f[0]
+    v0w0 += (per_pair(S.va[:, 1]) + s0f * per_pair(S.dv[:, 1])) * w0f[1]
+    v0w0 += (per_pair(S.va[:, 2]) + s0f * per_pair(S.dv[:, 2])) * w0f[2]
+    e = per_pair(S.residual)
+    L0 = (v0w0 + s0f * s0f * e) + s0f * np.maximum(0.0, -e)
+    p = SimpleNamespace(s_line=flat(s_line), s0=s0f, L0=L0, l1=flat(l1dot + S.l1_const[:, None]),
                         d2=per_pair(S.rba2), rho=per_pair(S.radius), eps=np.zeros(1), Q0=np.zeros(1), Q1=np.zeros(1),
                         Q2=np.zeros(1), Q1h=np.zeros(1))
     p.c = np.zeros(1) if ssm else np.take(c, idx - per_pair(np.arange(0, L * n, n)))
