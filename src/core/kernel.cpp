@@ -32,7 +32,10 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       sorted_point_delta_(max_points),
       point_index_(max_points),
       point_cell_(max_points),
-      sort_start_(detail::sort_side * detail::sort_side * detail::sort_side + 1) {}
+      sort_start_(detail::sort_side * detail::sort_side * detail::sort_side + 1),
+      sort_spheres_(std::min(max_points, detail::sort_side * detail::sort_side * detail::sort_side)),
+      sort_cells_(sort_spheres_.x.size()),
+      sort_keep_(detail::sort_side * detail::sort_side * detail::sort_side) {}
 
 namespace {
 
@@ -178,10 +181,14 @@ struct CellGrid {
 
     std::size_t size() const { return dims[0] * dims[1] * dims[2]; }
 
+    // In int: (p - lo) * inv_cell lies in [0, dims] (at most 32) for a point of the box, and the conversion of
+    // a double to a 32-bit int is one instruction (to an unsigned 64-bit one, several: pass 1 of the sort of
+    // 217,088 points took 0.75 ms).
     std::uint32_t cell(const double* p) const {
-        std::size_t idx[3];
-        for (int a = 0; a < 3; ++a) idx[a] = std::min(dims[a] - 1, static_cast<std::size_t>((p[a] - lo[a]) * inv_cell[a]));
-        return static_cast<std::uint32_t>((idx[2] * dims[1] + idx[1]) * dims[0] + idx[0]);
+        int idx[3];
+        for (int a = 0; a < 3; ++a)
+            idx[a] = std::min(static_cast<int>(dims[a]) - 1, static_cast<int>((p[a] - lo[a]) * inv_cell[a]));
+        return static_cast<std::uint32_t>((idx[2] * static_cast<int>(dims[1]) + idx[1]) * static_cast<int>(dims[0]) + idx[0]);
     }
 };
 
@@ -201,6 +208,9 @@ struct Kernel {
     std::uint32_t* block_cell;
     std::size_t* cell_start;
     std::uint64_t* histogram;
+    SphereArrays& sort_spheres;
+    std::uint32_t* sort_cells;
+    std::uint8_t* sort_keep;
     Result& result;
     double inv_T;
     // The points the pair loop reads: the input, or its copy in grid order (sort_spatially()), whose position
@@ -561,8 +571,61 @@ struct Kernel {
         return false;
     }
 
+    // Marks in sort_keep the cells of `grid` (counts in start[g + 1]) that may limit some segment at the start of
+    // its scan (threshold 1, no best point yet): a cell's points lie in its box (widened for the rounding of
+    // grid.cell), with c and 1/m_H in the cloud's ranges (from the blocks). A cell ruled out has every pair at 1
+    // or above, so its points can change no delta below 1 (nor a per-point delta, capped at 1).
+    void mark_cells_that_may_limit(const CellGrid& grid, const std::size_t* start) {
+        double c_min = infinity, c_max = 0.0, h_min = infinity;
+        for (std::size_t j = 0; j < block_count; ++j) {
+            c_min = std::min(c_min, blocks[j].c_min);
+            c_max = std::max(c_max, blocks[j].c_max);
+            h_min = std::min(h_min, blocks[j].h_min);
+        }
+        double size[3], half[3], scale = 0.0;
+        for (int a = 0; a < 3; ++a) {
+            size[a] = grid.inv_cell[a] > 0.0 ? 1.0 / grid.inv_cell[a] : 0.0;
+            scale = std::max({scale, std::abs(cloud_lo[a]), std::abs(cloud_hi[a])});
+        }
+        for (int a = 0; a < 3; ++a) half[a] = 0.5 * size[a] * (1.0 + 1e-9) + 1e-9 * scale;
+        const double radius = norm3(half) * (1.0 + 1e-12);
+        std::size_t occupied = 0;
+        for (std::uint32_t g = 0; g < grid.size(); ++g) {
+            sort_keep[g] = 0;
+            if (start[g + 1] == 0) continue;
+            const std::size_t ix = g % grid.dims[0], iy = (g / grid.dims[0]) % grid.dims[1],
+                              iz = g / (grid.dims[0] * grid.dims[1]);
+            const std::size_t idx[3] = {ix, iy, iz};
+            PointBlock box;
+            for (int a = 0; a < 3; ++a) {
+                box.center[a] = grid.lo[a] + (static_cast<double>(idx[a]) + 0.5) * size[a];
+                box.lo[a] = box.center[a] - half[a];
+                box.hi[a] = box.center[a] + half[a];
+            }
+            box.radius = radius;
+            box.c_min = c_min, box.c_max = c_max, box.h_min = h_min, box.first = 0.0;
+            sort_spheres.set(occupied, box);
+            sort_cells[occupied++] = g;
+        }
+        const bool ssm = params.criterion == Criterion::ssm;
+        for (std::size_t k = 0; k < segments.count; ++k) {
+            if (!ssm && setup[k].vmax <= 0.0) continue;  // as in run_pairs()
+            filter_spheres(setup[k], sort_spheres, 0, occupied, 1.0, -1.0);
+            bool any = false;
+            for (std::size_t m = 0; m < occupied && !any; ++m) any = sort_spheres.pruned[m] == 0.0;
+            if (!any) continue;
+            if (!ssm && !setup[k].mu_known) {  // mu = 0 was a lower bound; with mu, fewer cells remain
+                ensure_mass_bound(segments, k, setup[k]);
+                filter_spheres(setup[k], sort_spheres, 0, occupied, 1.0, -1.0);
+            }
+            for (std::size_t m = 0; m < occupied; ++m)
+                if (sort_spheres.pruned[m] == 0.0) sort_keep[sort_cells[m]] = 1;
+        }
+    }
+
     // Copies the (validated) cloud in the order of a grid of cells of at least sort_min_cell (counting sort:
-    // stable, O(N), no allocation) and makes the copy the cloud the pair loop reads.
+    // stable, O(N), no allocation), leaving out the cells that cannot limit (mark_cells_that_may_limit), and
+    // makes the copy the cloud the pair loop reads.
     void sort_spatially(double* points, double* c, double* h, double* original, std::uint32_t* cell_of,
                         std::size_t* start) {
         const std::size_t N = input.count;
@@ -573,15 +636,22 @@ struct Kernel {
             cell_of[i] = grid.cell(input.points + 3 * i);
             ++start[cell_of[i] + 1];
         }
-        for (std::size_t g = 0; g < total; ++g) start[g + 1] += start[g];
+        mark_cells_that_may_limit(grid, start);
+        for (std::size_t g = 0; g < total; ++g) {
+            if (!sort_keep[g]) start[g + 1] = 0;
+            start[g + 1] += start[g];
+        }
+        const std::size_t kept = start[total];
         const double* in_h = input.inv_human_mass;
         for (std::size_t i = 0; i < N; ++i) {
+            if (!sort_keep[cell_of[i]]) continue;
             const std::size_t j = start[cell_of[i]]++;
             for (int a = 0; a < 3; ++a) points[3 * j + a] = input.points[3 * i + a];
             c[j] = input.c[i];
             if (in_h) h[j] = in_h[i];
             original[j] = static_cast<double>(i);
         }
+        human.count = kept;
         human.points = points;
         human.c = c;
         human.inv_human_mass = in_h ? h : nullptr;
@@ -673,9 +743,13 @@ struct Kernel {
                 winner = static_cast<int>(k);
             }
         }
-        if (params.per_point)
+        if (params.per_point) {
+            // The points left out by the sort (cells that cannot limit) keep 1.
+            if (sorted)
+                for (std::size_t i = 0; i < input.count; ++i) point_delta_out[i] = 1.0;
             for (std::size_t i = 0; i < human.count; ++i)
                 point_delta_out[sorted ? static_cast<std::size_t>(index[i]) : i] = std::min(point_delta[i], 1.0);
+        }
         if (winner < 0) return;
         const SegmentSetup& seg = setup[winner];
         const SegmentBest& b = best[winner];
@@ -735,6 +809,9 @@ struct KernelAccess {
                       ws.block_cell_.data(),
                       ws.cell_start_.data(),
                       ws.histogram_.data(),
+                      ws.sort_spheres_,
+                      ws.sort_cells_.data(),
+                      ws.sort_keep_.data(),
                       result,
                       1.0 / params.stop_time};
         if (found.status == Status::ok) {
