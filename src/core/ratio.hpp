@@ -313,9 +313,6 @@ inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double
 inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     const RatioMinimum uniform = minimise_ratio_on(p, 0.0, 1.0);
     if (!(p.eps > 0.0) || !(p.c > 0.0) || !(uniform.delta > 0.0) || !(uniform.delta < infinity)) return uniform;
-    // Only a minimum next to the axis point gains (there the parts' slacks are far below eps); elsewhere, as for
-    // blocks rigid only to the validation's 1e-6, up to 20 solves a pair would buy little and cost real time.
-    if (!(std::abs(uniform.s - p.s0) <= 1e-3)) return uniform;
     // A = delta L at the minimum: the slack costs delta less than 1e-7 relative where c eps <= 1e-7 A (no second
     // evaluation of A on the per-pair path).
     if (!(p.c * p.eps > 1e-7 * uniform.delta * (p.L0 + p.l1 * (uniform.s - p.s0)))) return uniform;
@@ -326,8 +323,13 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
         if (p.q_min > eta) slack = std::min(slack, eta / std::sqrt(p.q_min));
         return std::min(p.eps, slack);
     };
+    // Only where the window about the minimum has a slack well below eps do the parts gain; elsewhere, as for
+    // blocks rigid only to the validation's 1e-6, up to 20 solves a pair would buy little and cost real time.
+    // (A fixed |s* - s0| <= 1e-3 missed a minimum 1.15e-3 from a point 0.8 um from the axis: 2.6e-6 low.)
+    const double U0 = std::max(1e-9, 4.0 * std::abs(uniform.s - p.s0));
+    if (!(slack_within(U0) < 0.5 * p.eps)) return uniform;
     RatioProblem part = p;
-    double inner = 0.0, U = std::max(1e-9, 4.0 * std::abs(uniform.s - p.s0));
+    double inner = 0.0, U = U0;
     RatioMinimum best{infinity, uniform.s};
     for (;;) {
         part.eps = slack_within(U);

@@ -722,6 +722,23 @@ TEST(RankDeficientMass, CasesFoundByALongRun) {
     for (const std::size_t n : {1480u, 2927u, 7365u, 8618u}) check_rank_deficient_case(n);
 }
 
+// A case a run of 100,000 found (COBOTSAFE_CASES=100000; mixed, no radius, human mass, case 50312): a point
+// 0.8 um from the axis whose minimum lies 1.15e-3 from the axis point, just beyond the fixed 1e-3 that then
+// gated the windows about it (docs/design.md §3.2), so the uniform rigidity slack made delta 2.6e-6 low.
+TEST(NearTheAxis, CaseFoundByALongRun) {
+    const std::uint64_t seed = 0xa8623e4be1716d20ULL;  // support::case_seed(101, 50312) with the default base
+    std::mt19937_64 rng(seed);
+    reference::GeneratorOptions opt;
+    opt.radius = false;
+    opt.human_mass = true;
+    const Scene sc = reference::random_scene(rng, opt);
+    const reference::Solution ref = reference::solve(sc, Criterion::mixed);
+    const support::Run got = support::run(sc, sc.parameters(Criterion::mixed));
+    ASSERT_EQ(got.status, Status::ok);
+    EXPECT_TRUE(MatchesReference(got.result.delta, ref.delta, ref.kappa, kRelTol, ref.floor));
+    ExpectLimitingPairConsistent(sc, ref, got);
+}
+
 // ---------------------------------------------------------------------------------------------------
 // The paper's Fig. 1 (ERRATA §7): a point-mass robot, m_R = 14 kg, T_s = 0.5 s, upper arm F = 150 N,
 // k = 30 N/mm (quasi-static, 1/m_H = 0): the PFL limit is 0.2315 m/s and the SSM line d/T_s crosses it
