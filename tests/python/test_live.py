@@ -281,6 +281,30 @@ def test_command_line_with_the_view(tmp_path, capsys):
     assert "view at http://127.0.0.1:" in captured.err and "live monitor:" in captured.out
 
 
+def test_command_line_writes_a_recording(tmp_path, capsys):
+    """`cobotsafe monitor --rrd FILE` records every cycle's δ (here: stops, no joint state arrives) beside the CSV."""
+    pytest.importorskip("rerun")
+    from rerun.chunk import RrdReader
+
+    port = z.free_port()
+    toml = tmp_path / "cell.toml"
+    toml.write_text(cell_path("baxter").read_text().replace('router = "tcp/127.0.0.1:7447"',
+                                                            f'router = "tcp/127.0.0.1:{port}"'))
+    csv_path, rrd = tmp_path / "delta.csv", tmp_path / "live.rrd"
+    rc = lv.main(["--config", str(toml), "--start-router", "--duration", "0.4", "--no-status", "--csv", str(csv_path),
+                  "--rrd", str(rrd)])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    assert f"recording to {rrd}" in captured.err
+    rows = csv_path.read_text().splitlines()[1:]
+    deltas = [v for ch in RrdReader(rrd).stream() if ch.entity_path == "/delta"
+              for v in ch.to_record_batch().column("Scalars:scalars").to_pylist()]
+    assert len(deltas) == len(rows) > 10 and all(d == [0.0] for d in deltas)
+    status = [v for ch in RrdReader(rrd).stream() if ch.entity_path == "/status"
+              for v in ch.to_record_batch().column("TextLog:text").to_pylist()]
+    assert len(status) == 1 and status[0][0].startswith("no_joint_state")
+
+
 def test_command_line_errors_name_the_problem(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[watchdog]\nmax_cloud_age = -1\n")

@@ -312,6 +312,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--view", action="store_true",
                         help="show the monitor live in the 3-D web view (also when the config's view.enabled is true)")
     parser.add_argument("--view-port", type=int, default=None, help="the view's port (default view.port; 0: free)")
+    parser.add_argument("--rrd", default=None, metavar="FILE.rrd",
+                        help="also write a recording for the Rerun viewer (δ, distance, stops; capsules, cloud and "
+                             "limiting pair at up to 30 frames/s): a new .rrd file")
 
 
 def _status_printer():
@@ -345,16 +348,25 @@ def run_from_args(args) -> int:
     except ValueError as exc:
         print(f"cobotsafe monitor: {exc}", file=sys.stderr)
         return 2
-    live = view = None
+    live = view = recorder = None
     try:
         monitor = on_output = None
-        if args.view or cfg.view.enabled:
-            from ..view import WebView
-
+        if args.view or cfg.view.enabled or args.rrd:
             monitor = Monitor.from_config(cfg, clock=time.time)
-            view = WebView.for_monitor(monitor, **({} if args.view_port is None else {"port": args.view_port}))
-            on_output = view.follow(monitor)
-            print(f"cobotsafe monitor: view at {view.url}", file=sys.stderr)
+            callbacks = []
+            if args.rrd:
+                from ..view.recording import RrdRecorder
+
+                recorder = RrdRecorder(args.rrd, monitor)
+                callbacks.append(recorder)
+                print(f"cobotsafe monitor: recording to {recorder.path}", file=sys.stderr)
+            if args.view or cfg.view.enabled:
+                from ..view import WebView
+
+                view = WebView.for_monitor(monitor, **({} if args.view_port is None else {"port": args.view_port}))
+                callbacks.append(view.follow(monitor))
+                print(f"cobotsafe monitor: view at {view.url}", file=sys.stderr)
+            on_output = lambda out: [cb(out) for cb in callbacks]  # noqa: E731
         live = LiveMonitor(cfg, router=endpoint, mode=args.mode, csv_path=args.csv, monitor=monitor,
                            on_output=on_output)
         outs = ", ".join(o.name for o in live.outputs) or "none (no speed_scaling/float64/override/ur_rtde output)"
@@ -376,6 +388,8 @@ def run_from_args(args) -> int:
             live.close()
         if view is not None:
             view.close()
+        if recorder is not None:
+            recorder.close()
         if router is not None:
             router.close()
 

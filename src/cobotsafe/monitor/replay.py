@@ -263,6 +263,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--view", action="store_true",
                         help="show the replay in the 3-D web view (also when the config's view.enabled is true)")
     parser.add_argument("--view-port", type=int, default=None, help="the view's port (default view.port; 0: free)")
+    parser.add_argument("--rrd", default=None, metavar="FILE.rrd",
+                        help="also write a recording for the Rerun viewer (δ, distance, stops; capsules, cloud and "
+                             "limiting pair at up to 30 frames/s): a new .rrd file")
     parser.add_argument("--pace", type=float, default=None,
                         help="with the view: seconds of bag time per wall second (1: real time; default: as fast "
                              "as it goes)")
@@ -271,29 +274,48 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_from_args(args) -> int:
     bag = Path(args.bag)
     out = Path(args.out) if args.out else bag.parent / f"{bag.name}_replay"
-    view = follower = None
+    view = follower = recorder = None
     try:
         cfg = resolve_config(args.config)
         monitor = None
-        if args.view or cfg.view.enabled:
-            from ..view import WebView, watch
+        if args.view or cfg.view.enabled or args.rrd:
+            from ..view import watch
 
             mon = Monitor.from_config(cfg)
-            view = WebView.for_monitor(mon, **({} if args.view_port is None else {"port": args.view_port}))
-            follower = view.follow(mon, pace=args.pace)
-            monitor = watch(mon, follower)
-            print(f"cobotsafe replay: view at {view.url}", file=sys.stderr)
+            callbacks = []
+            if args.rrd:
+                from ..view.recording import RrdRecorder
+
+                recorder = RrdRecorder(args.rrd, mon)
+                callbacks.append(recorder)
+            if args.view or cfg.view.enabled:
+                from ..view import WebView
+
+                view = WebView.for_monitor(mon, **({} if args.view_port is None else {"port": args.view_port}))
+                follower = view.follow(mon, pace=args.pace)
+                callbacks.append(follower)
+                print(f"cobotsafe replay: view at {view.url}", file=sys.stderr)
+            monitor = watch(mon, lambda out: [cb(out) for cb in callbacks])
         result = replay(bag, cfg, out, rate=args.rate, progress=not args.no_progress, strict=False, monitor=monitor)
     except ValueError as exc:    # config, bag that cannot be opened, existing outputs
         print(f"cobotsafe replay: {exc}", file=sys.stderr)
+        if recorder is not None and recorder.outputs == 0:
+            recorder.close()
+            recorder.path.unlink(missing_ok=True)   # nothing was replayed: leave no empty recording behind
         return 1
     finally:
         if view is not None:
             view.close()
+        if recorder is not None:
+            recorder.close()
     print(result.summary())
     if follower is not None:
         skipped = ", ".join(f"{k} {v}" for k, v in sorted(follower.skipped.items())) or "none"
         print(f"  view: {follower.drawn} outputs drawn, skipped: {skipped}")
+    if recorder is not None:
+        skipped = ", ".join(f"{k} {v}" for k, v in sorted(recorder.skipped.items())) or "none"
+        print(f"  recording {recorder.path}: {recorder.outputs} outputs, {recorder.frames} 3-D frames, "
+              f"skipped: {skipped}")
     if result.damage is not None:
         print(f"cobotsafe replay: the bag could not be read to its end ({result.lost} messages lost); "
               f"the outputs cover what was read", file=sys.stderr)
