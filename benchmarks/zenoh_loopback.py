@@ -123,6 +123,9 @@ def transport(endpoint: str, points: int, count: int, rate: float) -> dict:
 
 # ---------------------------------------------------------------------------------------------- 2. live path
 
+CYCLE = {}   # extra [cycle] keys of the live runs (--realtime-priority, --gil-switch-interval)
+
+
 def _cell(endpoint: str, max_cloud_age: float = 0.1):
     from cobotsafe.monitor import cell_path, load_config
 
@@ -130,7 +133,7 @@ def _cell(endpoint: str, max_cloud_age: float = 0.1):
     raw["outputs"] = [{"type": "speed_scaling", "controller": CONTROLLER}]
     raw["ros"]["router"] = endpoint
     raw["watchdog"].update(ramp_time=0.0, max_cloud_age=max_cloud_age)
-    raw["cycle"].update(rate=100.0, step_on_cloud=True)
+    raw["cycle"].update(rate=100.0, step_on_cloud=True, **CYCLE)
     return load_config(raw)
 
 
@@ -344,8 +347,16 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="a tenth of the messages")
     parser.add_argument("--pin-monitor", type=int, default=None, metavar="CPU",
                         help="run the live monitor on CPU alone, the router and the publishers on the other cores")
+    parser.add_argument("--realtime-priority", type=int, default=0, metavar="P",
+                        help="the cell's cycle.realtime_priority: SCHED_FIFO at P for the monitor's loop thread")
+    parser.add_argument("--gil-switch-interval", type=float, default=None, metavar="S",
+                        help="the cell's cycle.gil_switch_interval [s] (default: the cell's, Python's 0.005)")
     parser.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "zenoh_loopback.json")
     args = parser.parse_args(argv)
+    if args.realtime_priority:
+        CYCLE["realtime_priority"] = args.realtime_priority
+    if args.gil_switch_interval is not None:
+        CYCLE["gil_switch_interval"] = args.gil_switch_interval
     scale = 0.1 if args.quick else 1.0
     import cobotsafe as cs
     import zenoh_ros2_sdk
@@ -356,6 +367,7 @@ def main(argv=None) -> int:
               "mode": "client sessions through one router on 127.0.0.1", "transport": [], "live": []}
     print(f"machine: {record['machine']}")
     record["monitor_cpu"] = args.pin_monitor
+    record["cycle"] = dict(CYCLE)
     everything = os.sched_getaffinity(0)
     if args.pin_monitor is not None:  # the router (started now) and the transport test keep off the monitor's core
         os.sched_setaffinity(0, (everything - {args.pin_monitor}) or everything)

@@ -305,6 +305,39 @@ def test_command_line_writes_a_recording(tmp_path, capsys):
     assert len(status) == 1 and status[0][0].startswith("no_joint_state")
 
 
+def test_scheduling_of_the_loop_thread_is_set_and_restored():
+    """cycle.realtime_priority puts the loop thread under SCHED_FIFO and cycle.gil_switch_interval sets Python's
+    switch interval, both while run() runs (seen from on_output, in the loop thread), and both are restored after
+    it; without the privilege the refusal names the key."""
+    import os
+    import sys
+
+    port = z.free_port()
+    seen = []
+
+    def on_output(out):
+        seen.append((os.sched_getscheduler(0), os.sched_getparam(0).sched_priority, sys.getswitchinterval()))
+
+    cfg = _cell(f"tcp/127.0.0.1:{port}", cycle={"realtime_priority": 20, "gil_switch_interval": 0.0005})
+    switch_before = sys.getswitchinterval()
+    with z.Router(port):
+        live = lv.LiveMonitor(cfg, mode="client", outputs=[], on_output=on_output)
+        try:
+            if os.geteuid() != 0:
+                with pytest.raises(ValueError, match=r"cycle\.realtime_priority = 20: SCHED_FIFO refused"):
+                    live.run(0.2)
+                return
+            result = {}
+            th = threading.Thread(target=lambda: result.update(sched=(live.run(0.2), os.sched_getscheduler(0))[1]))
+            th.start()
+            th.join(10)
+        finally:
+            live.close()
+    assert seen and all(s == (os.SCHED_FIFO, 20, 0.0005) for s in seen), seen[:3]
+    assert result["sched"] == os.SCHED_OTHER                 # the thread's own policy again after run()
+    assert sys.getswitchinterval() == switch_before
+
+
 def test_command_line_errors_name_the_problem(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text("[watchdog]\nmax_cloud_age = -1\n")

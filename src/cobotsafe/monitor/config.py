@@ -85,6 +85,11 @@ class CycleConfig:
     rate: float = 100.0                 # [Hz] watchdog / output cycles (live; replay adds them between clouds);
                                         #     0 = cycle only when a cloud arrives (replay only)
     step_on_cloud: bool = True          # also cycle right after each cloud message
+    realtime_priority: int = 0          # [-] live: 1-99 runs the cycle thread under SCHED_FIFO at this priority
+                                        #     (Linux; needs root, CAP_SYS_NICE or an rtprio limit); 0 = normal
+    gil_switch_interval: float = 0.005  # [s] live: Python's thread switch interval while the monitor runs
+                                        #     (sys.setswitchinterval; how long a thread may hold the GIL while
+                                        #     the cycle thread waits for it; 0.005 is Python's default)
 
 
 @dataclass(frozen=True)
@@ -359,7 +364,11 @@ def _cycle(raw: Mapping) -> CycleConfig:
     if rate == 0 and not on_cloud:
         raise ValueError("cycle.rate = 0 and cycle.step_on_cloud = false: expected a rate > 0 [Hz] or cycles on "
                          "cloud messages (else the monitor never runs)")
-    return CycleConfig(rate=rate, step_on_cloud=on_cloud)
+    priority = _integer("cycle.realtime_priority", sec.get("realtime_priority", CycleConfig.realtime_priority),
+                        minimum=0, maximum=99)
+    switch = _number("cycle.gil_switch_interval", sec.get("gil_switch_interval", CycleConfig.gil_switch_interval),
+                     "s", minimum=1e-6, maximum=1.0)
+    return CycleConfig(rate=rate, step_on_cloud=on_cloud, realtime_priority=priority, gil_switch_interval=switch)
 
 
 def _inputs(raw: Mapping, table: Mapping[str, BodyRegion]) -> InputConfig:

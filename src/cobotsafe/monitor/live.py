@@ -24,6 +24,11 @@ reported); joint states are all fed in arrival order (the pairing of q and q̇�
 the adapter could not decode (counted by the Zenoh node) are passed to the Monitor as rejected inputs,
 so they poison their stream exactly as a bad message does in a bag replay.
 
+Scheduling (``[cycle]``): ``realtime_priority`` 1-99 puts the loop thread under SCHED_FIFO (Linux), so that no
+ordinary process or thread delays a cycle that has work; ``gil_switch_interval`` is Python's thread switch
+interval while the loop runs (sys.setswitchinterval, restored afterwards): the longest a Zenoh callback thread
+may keep the interpreter while the loop thread waits for it.
+
 On stop (duration, Ctrl-C, ``stop()``) every output gets δ = 0 once more: a monitor that is not running
 protects nobody, and the joint_trajectory_controller keeps the last factor it received.
 """
@@ -33,6 +38,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import os
 import sys
 import threading
 import time
@@ -180,6 +186,9 @@ class LiveMonitor:
         end = math.inf if duration is None else start + float(duration)
         next_tick = start + period
         next_status = start
+        switch_before = sys.getswitchinterval()
+        scheduling_before = _set_realtime(cfg.cycle.realtime_priority)
+        sys.setswitchinterval(cfg.cycle.gil_switch_interval)
         try:
             while not self._stop.is_set():
                 with self._wake:
@@ -224,6 +233,8 @@ class LiveMonitor:
                     next_status = now + STATUS_PERIOD
         finally:
             self._publish(0.0)   # stopped: nobody is protected any more
+            sys.setswitchinterval(switch_before)
+            _restore_scheduling(scheduling_before)
         return self.stats
 
     def _publish(self, out) -> None:
@@ -297,6 +308,27 @@ class LiveMonitor:
 # -------------------------------------------------------------------------------------------------
 # Command line
 # -------------------------------------------------------------------------------------------------
+
+def _set_realtime(priority: int):
+    """SCHED_FIFO at `priority` for the calling thread (0: leave it); returns what to restore."""
+    if priority <= 0:
+        return None
+    if not hasattr(os, "sched_setscheduler"):
+        raise ValueError(f"cycle.realtime_priority = {priority}: this system has no SCHED_FIFO (Linux only); "
+                         f"expected 0")
+    before = (os.sched_getscheduler(0), os.sched_getparam(0))
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except PermissionError as exc:
+        raise ValueError(f"cycle.realtime_priority = {priority}: SCHED_FIFO refused ({exc.strerror}): expected "
+                         f"root, CAP_SYS_NICE or an rtprio limit of at least {priority} (ulimit -r), or 0") from None
+    return before
+
+
+def _restore_scheduling(before) -> None:
+    if before is not None:
+        os.sched_setscheduler(0, before[0], before[1])
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, help="cell configuration TOML (or a bundled cell: baxter, panda)")
