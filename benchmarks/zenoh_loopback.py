@@ -13,7 +13,9 @@ rmw_zenoh's router on the same host.
    (our callback, after CDR decoding and the frombuffer view) - stamp: serialization, two hops,
    deserialization.
 2. live path: a robot-driver process sends the measured and nominal joint states at 100 Hz; a camera
-   process sends clouds at 30 Hz, the simulated person near the robot (δ < 1) for 3 frames, then the
+   process sends clouds at 30 Hz (5,000 points) or 10 Hz (217,088: the simulated person's points grown by
+   copies in random order, and a depth frame in pixel order, monitor_latency.py's F), the person near the
+   robot (δ < 1) for 3 frames (2 at 10 Hz), then the
    same cloud 10 m away (δ = 1) for 3 frames, and so on, and records every SpeedScalingFactor it
    receives; this process runs the LiveMonitor (Baxter cell: mixed, exact, 100 Hz + a cycle on each
    cloud, watchdog.max_compute_time 10 ms: a slower cycle is an overrun and emits δ = 0, which
@@ -175,6 +177,17 @@ def near_cloud(points: int, seed: int = 1):
     raise RuntimeError("no Baxter state with a monitored 0.2 < delta < 0.9 near the simulated person")
 
 
+def frame_cloud():
+    """A depth camera's 512 x 424 frame in pixel order (benchmarks/monitor_latency.py's F: the capsule person over
+    a table, the floor and the wall, every pixel a human point) with Baxter's state of that workload:
+    (robot, q, dq, points (217088, 3), labels)."""
+    import cobotsafe as cs
+    from monitor_latency import workloads
+
+    q, dq, points, labels = workloads(2020)["F 217,088"]
+    return cs.robots.load("baxter"), q, dq, points, labels
+
+
 def _robot_driver(endpoint, names, q, dq, ready, go, stop):
     """Child process: the robot driver, measured and nominal JointState at 100 Hz until `stop`."""
     from cobotsafe.monitor import ros_msgs as rm
@@ -232,10 +245,13 @@ def _pinned(cpus, target, *args):
 
 
 def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0, hold: int = 3,
-              max_cloud_age: float = 0.1, monitor_cpu: int = None) -> dict:
+              max_cloud_age: float = 0.1, monitor_cpu: int = None, cloud: str = "shuffled") -> dict:
+    """cloud: "shuffled" (near_cloud: the camera's person grown to `points` by copies in random order, which the
+    kernel re-orders) or "frame" (frame_cloud: a 217,088-point depth frame in pixel order)."""
     from cobotsafe.monitor.live import LiveMonitor
 
-    robot, q, dq, pts, labels = near_cloud(points)
+    robot, q, dq, pts, labels = near_cloud(points) if cloud == "shuffled" else frame_cloud()
+    points = len(pts)
     cfg = _cell(endpoint, max_cloud_age)
     ctx = multiprocessing.get_context("spawn")
     outs, done_at, receipts = [], [], {}
@@ -315,7 +331,7 @@ def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0,
     compute = {kind: np.array([o.compute_time for o in ran if (not o.ok or o.delta < 1.0) == (kind == "near")]) * 1e3
                for kind in ("near", "far")}
     near_delta = [o.delta for o in ok if o.delta < 1.0]
-    row = {"points": points, "clouds_sent": len(sends), "cloud_rate_hz": cloud_rate,
+    row = {"points": points, "cloud": cloud, "clouds_sent": len(sends), "cloud_rate_hz": cloud_rate,
            "changes": sum(1 for s_ in sends if s_[2]), "cycles": len(outs), "ok_cycles": len(ok),
            "stops": live.monitor.stops, "rejected": live.monitor.rejected,
            "superseded_clouds": live.stats.superseded_clouds,
@@ -381,13 +397,15 @@ def main(argv=None) -> int:
                   f"worst {row['worst_ms']} ms", flush=True)
         # 217,088 near points take the kernel tens of ms (see the compute figures): 10 Hz frames, held for
         # 2 frames, and a 250 ms max_cloud_age keep that run from superseding frames and stopping between them.
-        for points, rate, hold, age in ((SIZES[0], 30.0, 3, 0.1), (SIZES[1], 10.0, 2, 0.25)):
+        for points, rate, hold, age, cloud in ((SIZES[0], 30.0, 3, 0.1, "shuffled"),
+                                               (SIZES[1], 10.0, 2, 0.25, "shuffled"), (SIZES[1], 10.0, 2, 0.25, "frame")):
             n = max(int(args.live_clouds * scale * rate / 30.0), 20)
-            row = live_path(router.endpoint, points, n, rate, hold, age, args.pin_monitor)
+            row = live_path(router.endpoint, points, n, rate, hold, age, args.pin_monitor, cloud)
             record["live"].append(row)
             for kind in ("far", "near"):
                 r = row[kind]
-                print(f"live path {points:>7} points, {kind} frames: message in -> δ out p50 {r['in_to_out_ms']['p50_ms']} "
+                what = "pixel-order frame" if cloud == "frame" else "points"
+                print(f"live path {points:>7} {what}, {kind} frames: message in -> δ out p50 {r['in_to_out_ms']['p50_ms']} "
                       f"ms, p99 {r['in_to_out_ms']['p99_ms']} ms, worst {r['in_to_out_ms']['worst_ms']} ms "
                       f"({r['in_to_out_ms']['n']} changes; p50 camera -> monitor {r['camera_to_monitor_ms']['p50_ms']} ms, "
                       f"monitor receipt -> published {r['monitor_receipt_to_published_ms']['p50_ms']} ms (p99 "
