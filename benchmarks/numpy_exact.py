@@ -96,11 +96,37 @@ def _lambda_min_estimate(T):
     return np.where(p1 == 0.0, np.minimum(np.minimum(s0, s1), s2), value)
 
 
+def _lambda_min_from_below(T):
+    """Smallest eigenvalue of stacked symmetric 3x3 T by Newton on the characteristic polynomial from below
+    (linalg.hpp: lambda_min_from_below, in its order of operations): each matrix's iteration stops where the
+    kernel's does, and those not converged in 12 steps take the closed form."""
+    s0, s1, s2 = T[..., 0, 0], T[..., 1, 1], T[..., 2, 2]
+    s3, s4, s5 = T[..., 0, 1], T[..., 0, 2], T[..., 1, 2]
+    p1 = s3 * s3 + s4 * s4 + s5 * s5
+    q = (s0 + s1 + s2) / 3.0
+    d0, d1, d2 = s0 - q, s1 - q, s2 - q
+    p = np.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1) / 6.0)
+    det = d0 * (d1 * d2 - s5 * s5) - s3 * (s3 * d2 - s5 * s4) + s4 * (s3 * s5 - d1 * s4)
+    y = -2.0 * p
+    running = np.ones(np.shape(y), dtype=bool)
+    for _ in range(12):
+        f = (3.0 * p * p - y * y) * y + det
+        df = 3.0 * (p * p - y * y)
+        running &= (f > 0.0) & (df < 0.0)
+        if not running.any():
+            break
+        step = np.where(running, -f / np.where(running, df, -1.0), 0.0)
+        y = np.where(running, y + step, y)
+        running &= ~(step <= 1e-12 * p)
+    value = np.where(running, _lambda_min_estimate(T), q + y)   # still running after 12 steps: the closed form
+    return np.where(p1 == 0.0, np.minimum(np.minimum(s0, s1), s2), value)
+
+
 def _lambda_min_lower_bound(T, estimate=None):
     """Certified lower bound of lambda_min of stacked symmetric 3x3 T: the estimate, lowered until T - bound*I
     passes the exact PSD test (as lambda_min_lower_bound in linalg.hpp), Gershgorin as the last resort."""
     if estimate is None:
-        estimate = _lambda_min_estimate(T)
+        estimate = _lambda_min_from_below(T)
     scale = np.abs(T[..., 0, 0]) + np.abs(T[..., 1, 1]) + np.abs(T[..., 2, 2]) + 1e-300
     margin = 8.0 * 2.220446049250313e-16 * scale  # a few ulps of the matrix scale to start
     bound = np.full(estimate.shape, np.nan)
@@ -127,9 +153,8 @@ def _tangent_bound(Q0, Q1, Q2, s0, s1, t, with_value=False):
     Mt = Q0 + tt * (Q1 + tt * Q2)
     dM = Q1 + 2.0 * tt * Q2
     T = np.stack([(s0 - t)[:, None, None] * dM + Mt, (s1 - t)[:, None, None] * dM + Mt] + ([Mt] if with_value else []))
-    estimate = _lambda_min_estimate(T)
-    bound = _lambda_min_lower_bound(T[:2], estimate[:2]).min(axis=0)
-    return bound, (estimate[2] if with_value else None)
+    bound = _lambda_min_lower_bound(T[:2]).min(axis=0)   # from below, as lambda_min_lower_bound
+    return bound, (_lambda_min_estimate(T[2]) if with_value else None)   # the closed form, as value_at_t
 
 
 def _piece_bound(Q0, Q1, Q2, s0, s1):

@@ -77,13 +77,37 @@ inline double lambda_min_estimate(const double* s) {
     return q + 2.0 * p * std::cos(phi + 2.0943951023931954923);  // 2*pi/3
 }
 
+// Smallest eigenvalue of packed symmetric S from below, without trigonometry where it can: Newton on the
+// characteristic polynomial f(x) = det(S - x I) from x = q - 2p, below every eigenvalue. f is convex left of its
+// inflection point q = tr/3 >= lambda_min, and positive left of lambda_min, so the iterates rise monotonically
+// to it. Next to a double smallest eigenvalue Newton is only linear: after 12 steps the closed form is used.
+inline double lambda_min_from_below(const double* s) {
+    const double p1 = s[3] * s[3] + s[4] * s[4] + s[5] * s[5];
+    const double q = (s[0] + s[1] + s[2]) / 3.0;
+    if (p1 == 0.0) return std::min({s[0], s[1], s[2]});
+    const double d0 = s[0] - q, d1 = s[1] - q, d2 = s[2] - q;
+    const double p = std::sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1) / 6.0);
+    // f(q + y) = -y^3 + 3 p^2 y + det(S - q I) in y = x - q (the deviatoric form), f' = -3 y^2 + 3 p^2.
+    const double det = d0 * (d1 * d2 - s[5] * s[5]) - s[3] * (s[3] * d2 - s[5] * s[4]) + s[4] * (s[3] * s[5] - d1 * s[4]);
+    double y = -2.0 * p;
+    for (int it = 0; it < 12; ++it) {
+        const double f = (3.0 * p * p - y * y) * y + det;
+        const double df = 3.0 * (p * p - y * y);  // < 0 left of -p: the smallest root lies in [-2p, -p]
+        if (!(f > 0.0) || !(df < 0.0)) return q + y;  // at the root to rounding
+        const double step = -f / df;
+        y += step;
+        if (step <= 1e-12 * p) return q + y;
+    }
+    return lambda_min_estimate(s);
+}
+
 // A lower bound of the smallest eigenvalue (certified up to the rounding of the LDL^T test): the
-// estimate, lowered until S - bound*I passes the PSD test, so error in the closed form (up to
+// estimate, lowered until S - bound*I passes the PSD test, so error in the estimate (up to
 // ~sqrt(eps) for nearly repeated eigenvalues) can only make the bound smaller.
 inline double lambda_min_lower_bound(const double* s) {
     const double scale = std::abs(s[0]) + std::abs(s[1]) + std::abs(s[2]) + 1e-300;
     double margin = 8.0 * 2.220446049250313e-16 * scale;  // a few ulps of the matrix scale to start
-    const double estimate = lambda_min_estimate(s);
+    const double estimate = lambda_min_from_below(s);
     for (int attempt = 0; attempt < 60; ++attempt) {
         const double bound = estimate - margin;
         if (psd_after_shift(s, bound)) return bound;

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <random>
 
+#include "linalg.hpp"
 #include "reference.hpp"
 #include "segment.hpp"
 
@@ -108,6 +109,59 @@ TEST(MassBound, RefinedBoundIsTightOnRandomLinks) {
         const double scale = matrix_scale(reference::inverse_mass(sc, 0, sampled.s));
         ASSERT_LE(refined, sampled.value + 8.0 * eps * scale) << "trial " << trial;
         ASSERT_GE(refined, sampled.value * (1.0 - 1e-7) - 8e-15 * scale) << "trial " << trial;
+    }
+}
+
+// The 3 x 3 eigenvalue bound under the tangent pieces: Newton on the characteristic polynomial from below
+// (linalg.hpp) against cyclic Jacobi, on random PSD matrices spread over eight decades of scale, nearly singular
+// ones, and ones with a double or triple smallest eigenvalue (where Newton is only linear and hands over to
+// the closed form). The estimate is within 1e-12 of the matrix scale for distinct eigenvalues (the closed form
+// itself is off by up to ~1e-13) and no worse than twice the closed form's error elsewhere, and the certified bound is never above Jacobi's value beyond
+// rounding.
+TEST(MassBound, SmallestEigenvalueFromBelow) {
+    std::mt19937_64 rng(11);
+    std::normal_distribution<double> n(0.0, 1.0);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    for (int trial = 0; trial < 20000; ++trial) {
+        // S = R diag(l) R^T with R a random rotation (Gram-Schmidt) and l chosen by kind.
+        double R[3][3];
+        for (auto& row : R)
+            for (double& x : row) x = n(rng);
+        for (int i = 0; i < 3; ++i) {
+            for (int j = 0; j < i; ++j) {
+                const double d = R[i][0] * R[j][0] + R[i][1] * R[j][1] + R[i][2] * R[j][2];
+                for (int k = 0; k < 3; ++k) R[i][k] -= d * R[j][k];
+            }
+            const double len = std::sqrt(R[i][0] * R[i][0] + R[i][1] * R[i][1] + R[i][2] * R[i][2]);
+            for (int k = 0; k < 3; ++k) R[i][k] /= len;
+        }
+        const double scale = std::pow(10.0, -4.0 + 8.0 * u(rng));
+        double l[3] = {u(rng), u(rng), u(rng)};
+        switch (trial % 4) {
+            case 1: l[0] = 1e-9 * u(rng); break;          // nearly singular
+            case 2: l[1] = l[0]; break;                   // a double eigenvalue (maybe the smallest)
+            case 3: l[1] = l[2] = l[0] * (1.0 + 1e-9 * u(rng)); break;  // nearly triple
+            default: break;
+        }
+        Mat3 M{};
+        for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j)
+                for (int k = 0; k < 3; ++k) M[3 * i + j] += scale * l[k] * R[k][i] * R[k][j];
+        const double packed[6] = {M[0], M[4], M[8], 0.5 * (M[1] + M[3]), 0.5 * (M[2] + M[6]), 0.5 * (M[5] + M[7])};
+        const double jacobi = reference::lambda_min_jacobi(M);
+        const double size = matrix_scale(M);
+        // Next to a repeated eigenvalue f = det(S - x I) is flat, so its rounding moves any root of it by
+        // ~sqrt(eps): there the trigonometric closed form is off as much, and the estimate may be as far.
+        const double closed = cobotsafe::detail::lambda_min_estimate(packed);
+        const double allowed = 1e-13 * size + 2.0 * std::abs(closed - jacobi);
+        const double estimate = cobotsafe::detail::lambda_min_from_below(packed);
+        ASSERT_NEAR(estimate, jacobi, allowed) << "trial " << trial << " closed form " << closed;
+        if (trial % 4 == 0) {  // distinct eigenvalues of one scale
+            ASSERT_NEAR(estimate, jacobi, 1e-12 * size) << "trial " << trial << " closed form " << closed;
+        }
+        const double bound = cobotsafe::detail::lambda_min_lower_bound(packed);
+        ASSERT_LE(bound, jacobi + 8.0 * eps * size) << "trial " << trial;
+        ASSERT_GE(bound, jacobi - allowed - 1e-12 * size) << "trial " << trial;
     }
 }
 
