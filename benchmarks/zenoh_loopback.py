@@ -126,9 +126,10 @@ def transport(endpoint: str, points: int, count: int, rate: float) -> dict:
 # ---------------------------------------------------------------------------------------------- 2. live path
 
 CYCLE = {}   # extra [cycle] keys of the live runs (--realtime-priority, --gil-switch-interval)
+RESERVE = [True]   # inputs.expected_points = the run's cloud size (--no-reserve: 0)
 
 
-def _cell(endpoint: str, max_cloud_age: float = 0.1):
+def _cell(endpoint: str, max_cloud_age: float = 0.1, expected_points: int = 0):
     from cobotsafe.monitor import cell_path, load_config
 
     raw = tomllib.loads(cell_path("baxter").read_text())
@@ -136,6 +137,7 @@ def _cell(endpoint: str, max_cloud_age: float = 0.1):
     raw["ros"]["router"] = endpoint
     raw["watchdog"].update(ramp_time=0.0, max_cloud_age=max_cloud_age)
     raw["cycle"].update(rate=100.0, step_on_cloud=True, **CYCLE)
+    raw["inputs"]["expected_points"] = expected_points
     return load_config(raw)
 
 
@@ -252,7 +254,7 @@ def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0,
 
     robot, q, dq, pts, labels = near_cloud(points) if cloud == "shuffled" else frame_cloud()
     points = len(pts)
-    cfg = _cell(endpoint, max_cloud_age)
+    cfg = _cell(endpoint, max_cloud_age, points if RESERVE[0] else 0)
     ctx = multiprocessing.get_context("spawn")
     outs, done_at, receipts = [], [], {}
     before = os.sched_getaffinity(0)
@@ -367,8 +369,12 @@ def main(argv=None) -> int:
                         help="the cell's cycle.realtime_priority: SCHED_FIFO at P for the monitor's loop thread")
     parser.add_argument("--gil-switch-interval", type=float, default=None, metavar="S",
                         help="the cell's cycle.gil_switch_interval [s] (default: the cell's, Python's 0.005)")
+    parser.add_argument("--no-reserve", action="store_true",
+                        help="inputs.expected_points = 0: the monitor allocates for the first cloud in its first cycle")
     parser.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "zenoh_loopback.json")
     args = parser.parse_args(argv)
+    if args.no_reserve:
+        RESERVE[0] = False
     if args.realtime_priority:
         CYCLE["realtime_priority"] = args.realtime_priority
     if args.gil_switch_interval is not None:
@@ -384,6 +390,7 @@ def main(argv=None) -> int:
     print(f"machine: {record['machine']}")
     record["monitor_cpu"] = args.pin_monitor
     record["cycle"] = dict(CYCLE)
+    record["expected_points"] = "the run's cloud size" if RESERVE[0] else 0
     everything = os.sched_getaffinity(0)
     if args.pin_monitor is not None:  # the router (started now) and the transport test keep off the monitor's core
         os.sched_setaffinity(0, (everything - {args.pin_monitor}) or everything)

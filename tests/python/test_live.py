@@ -318,7 +318,8 @@ def test_scheduling_of_the_loop_thread_is_set_and_restored():
     def on_output(out):
         seen.append((os.sched_getscheduler(0), os.sched_getparam(0).sched_priority, sys.getswitchinterval()))
 
-    cfg = _cell(f"tcp/127.0.0.1:{port}", cycle={"realtime_priority": 20, "gil_switch_interval": 0.0005})
+    cfg = _cell(f"tcp/127.0.0.1:{port}", cycle={"realtime_priority": 20, "gil_switch_interval": 0.0005},
+                inputs={"expected_points": 30_000})
     switch_before = sys.getswitchinterval()
     with z.Router(port):
         live = lv.LiveMonitor(cfg, mode="client", outputs=[], on_output=on_output)
@@ -334,6 +335,7 @@ def test_scheduling_of_the_loop_thread_is_set_and_restored():
         finally:
             live.close()
     assert seen and all(s == (os.SCHED_FIFO, 20, 0.0005) for s in seen), seen[:3]
+    assert live.monitor._capacity >= 30_000     # inputs.expected_points: the buffers were prepared before the cycles
     assert result["sched"] == os.SCHED_OTHER                 # the thread's own policy again after run()
     assert sys.getswitchinterval() == switch_before
 

@@ -143,6 +143,31 @@ def test_delta_equals_kernel_on_inflated_segments(robots, rng, name, criterion, 
     assert limited >= 2, "the seeded scenes should limit delta in some cases"
 
 
+def test_reserve_prepares_without_changing_a_result(robots, rng):
+    """Monitor.reserve(n) grows the buffers and warms the kernel's workspace on a far-away dummy cloud: the
+    outputs of the cycles after it are those of a monitor without it, bit for bit; bad sizes are named."""
+    robot = robots["panda"]
+    cfg = make_config("panda", human_speed=0.5)
+    outs = []
+    for reserve in (0, 40_000):
+        mon = Monitor(robot, cfg)
+        mon.reserve(reserve)
+        assert mon._capacity >= reserve
+        local = np.random.default_rng(5)
+        for case in range(6):
+            q, dq, points, labels = random_scene(robot, local, spread=(0.3, 0.9))
+            t = 10.0 + case
+            mon.joint_state(t - 0.01, q, dq)
+            mon.cloud(t - 0.02, points.astype(np.float32), labels.astype(np.uint8))
+            outs.append(mon.step(t))
+    first, second = outs[:6], outs[6:]
+    assert [o.delta for o in first] == [o.delta for o in second] and any(o.delta < 1.0 for o in first)
+    assert [(o.segment, o.point, o.s) for o in first] == [(o.segment, o.point, o.s) for o in second]
+    for bad in (-1, 2.5, True):
+        with pytest.raises(ValueError, match=f"points = {bad!r}: expected a number of points >= 0"):
+            Monitor(robot, cfg).reserve(bad)
+
+
 @pytest.mark.parametrize("name", ROBOTS)
 @pytest.mark.parametrize("criterion", ["mixed", "ssm"])
 def test_delta_is_safe_by_dense_sampling(robots, rng, name, criterion):

@@ -128,6 +128,8 @@ BAD = [
     ("cycle.realtime_priority", 100, "cycle.realtime_priority = 100: expected an integer in [0, 99]"),
     ("cycle.realtime_priority", 1.5, "cycle.realtime_priority = 1.5"),
     ("cycle.gil_switch_interval", 0.0, "cycle.gil_switch_interval = 0.0: expected a number >= 1e-06"),
+    ("inputs.expected_points", -1, "inputs.expected_points = -1: expected an integer in [0, 50000000]"),
+    ("inputs.expected_points", 1e5, "inputs.expected_points = 100000.0"),
     ("inputs.joint_state_topic", "joint_states", "inputs.joint_state_topic = 'joint_states': expected a ROS topic"),
     ("inputs.cloud_topic", "", "inputs.cloud_topic = ''"),
     ("inputs.nominal_source", "guess", "inputs.nominal_source = 'guess'"),

@@ -102,6 +102,8 @@ class InputConfig:
     label_field: str = "label"          # PointCloud2 field with the region code (uint8/uint16/int32/float)
     regions: Tuple[str, ...] = ()       # label code i -> region name regions[i]
     ignore_joints: Tuple[str, ...] = ()  # JointState names that are not robot joints (others -> rejected)
+    expected_points: int = 0            # live: the cloud size to prepare for before the first cycle (buffers and
+                                        #     the kernel's workspace; 0 = on the first cloud, which then costs more)
 
 
 @dataclass(frozen=True)
@@ -393,6 +395,8 @@ def _inputs(raw: Mapping, table: Mapping[str, BodyRegion]) -> InputConfig:
         label_field=label_field,
         regions=regions,
         ignore_joints=_names("inputs.ignore_joints", sec.get("ignore_joints", [])),
+        expected_points=_integer("inputs.expected_points", sec.get("expected_points", d.expected_points), minimum=0,
+                                 maximum=50_000_000),
     )
 
 

@@ -186,6 +186,8 @@ class LiveMonitor:
         end = math.inf if duration is None else start + float(duration)
         next_tick = start + period
         next_status = start
+        # in this thread, whose kernel workspace the cycles use: no allocation in the first cycle on a cloud
+        self.monitor.reserve(cfg.inputs.expected_points)
         switch_before = sys.getswitchinterval()
         scheduling_before = _set_realtime(cfg.cycle.realtime_priority)
         sys.setswitchinterval(cfg.cycle.gil_switch_interval)

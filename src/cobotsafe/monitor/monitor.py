@@ -247,6 +247,22 @@ class Monitor:
         self._clouds_loaded += 1
         return True
 
+    def reserve(self, points: int) -> None:
+        """Prepare for clouds of up to `points` points in the calling thread: the monitor's buffers, and the kernel's
+        workspace of this thread (one call on a far-away dummy cloud, whose result is discarded). The first call
+        at a new size otherwise allocates ~90 bytes a point in the cycle (8 ms for 217,088 points on the VM of
+        docs/benchmarks.md, where the cycle's compute bound is 10 ms)."""
+        if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or points < 0:
+            raise ValueError(f"points = {points!r}: expected a number of points >= 0")
+        if points == 0:
+            return
+        self._reserve(int(points))
+        q = np.clip(np.zeros(self._nq), self._lower, self._upper)
+        seg = self.robot.segments(q, np.zeros(self._nq), validate=False)
+        far = np.full((int(points), 3), 1e3)    # [m] far from any robot: the kernel proves delta = 1 cheaply
+        scale(seg, far, np.zeros(int(points)), stop_time=self._stop_time, min_distance=self._min_distance,
+              criterion=self._criterion, solver=self._solver)
+
     def _reserve(self, n: int) -> None:
         if n <= self._capacity:
             return
