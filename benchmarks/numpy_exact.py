@@ -77,16 +77,23 @@ def _psd_after_shift(T, shift):
     return (a00 >= 0.0) & np.where(zero, degenerate, regular)
 
 
-def _lambda_min_estimate(T):
-    """Smallest eigenvalue of stacked symmetric 3x3 T by the trigonometric closed form of linalg.hpp
-    (lambda_min_estimate), so that the certified bounds below match the kernel's to the last ulps where
-    lambda_min is tiny against the matrix scale (numpy.linalg.eigvalsh would do as well, up to those ulps)."""
+def _deviatoric(T):
+    """The entries of stacked symmetric 3x3 T and its split T = q I + D (linalg.hpp: deviatoric): s0..s5, p1, q,
+    d0, d1, d2, p."""
     s0, s1, s2 = T[..., 0, 0], T[..., 1, 1], T[..., 2, 2]
     s3, s4, s5 = T[..., 0, 1], T[..., 0, 2], T[..., 1, 2]
     p1 = s3 * s3 + s4 * s4 + s5 * s5
     q = (s0 + s1 + s2) / 3.0
     d0, d1, d2 = s0 - q, s1 - q, s2 - q
     p = np.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1) / 6.0)
+    return s0, s1, s2, s3, s4, s5, p1, q, d0, d1, d2, p
+
+
+def _lambda_min_estimate(T):
+    """Smallest eigenvalue of stacked symmetric 3x3 T by the trigonometric closed form of linalg.hpp
+    (lambda_min_estimate), so that the certified bounds below match the kernel's to the last ulps where
+    lambda_min is tiny against the matrix scale (numpy.linalg.eigvalsh would do as well, up to those ulps)."""
+    s0, s1, s2, s3, s4, s5, p1, q, d0, d1, d2, p = _deviatoric(T)
     ps = np.where(p == 0.0, 1.0, p)
     b00, b11, b22, b01, b02, b12 = d0 / ps, d1 / ps, d2 / ps, s3 / ps, s4 / ps, s5 / ps
     det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02)
@@ -100,12 +107,7 @@ def _lambda_min_from_below(T):
     """Smallest eigenvalue of stacked symmetric 3x3 T by Newton on the characteristic polynomial from below
     (linalg.hpp: lambda_min_from_below, in its order of operations): each matrix's iteration stops where the
     kernel's does, and those not converged in 12 steps take the closed form."""
-    s0, s1, s2 = T[..., 0, 0], T[..., 1, 1], T[..., 2, 2]
-    s3, s4, s5 = T[..., 0, 1], T[..., 0, 2], T[..., 1, 2]
-    p1 = s3 * s3 + s4 * s4 + s5 * s5
-    q = (s0 + s1 + s2) / 3.0
-    d0, d1, d2 = s0 - q, s1 - q, s2 - q
-    p = np.sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1) / 6.0)
+    s0, s1, s2, s3, s4, s5, p1, q, d0, d1, d2, p = _deviatoric(T)
     det = d0 * (d1 * d2 - s5 * s5) - s3 * (s3 * d2 - s5 * s4) + s4 * (s3 * s5 - d1 * s4)
     y = -2.0 * p
     running = np.ones(np.shape(y), dtype=bool)

@@ -62,19 +62,32 @@ inline bool psd_after_shift(const double* s, double shift) {
     return b11 >= 0.0 && b22 >= 0.0 && b11 * b22 - b12 * b12 >= 0.0;
 }
 
+// S = q I + D with D deviatoric (trace 0): q = tr/3, p^2 = |D|_F^2 / 6, and p1 the squared off-diagonal; every
+// eigenvalue of S lies in [q - 2p, q + 2p].
+struct Deviatoric {
+    double p1, q, d0, d1, d2, p;
+};
+
+inline Deviatoric deviatoric(const double* s) {
+    Deviatoric v;
+    v.p1 = s[3] * s[3] + s[4] * s[4] + s[5] * s[5];
+    v.q = (s[0] + s[1] + s[2]) / 3.0;
+    v.d0 = s[0] - v.q, v.d1 = s[1] - v.q, v.d2 = s[2] - v.q;
+    v.p = std::sqrt((v.d0 * v.d0 + v.d1 * v.d1 + v.d2 * v.d2 + 2.0 * v.p1) / 6.0);
+    return v;
+}
+
 // Smallest eigenvalue of packed symmetric S by the trigonometric closed form (may be off by rounding).
 inline double lambda_min_estimate(const double* s) {
-    const double p1 = s[3] * s[3] + s[4] * s[4] + s[5] * s[5];
-    const double q = (s[0] + s[1] + s[2]) / 3.0;
-    if (p1 == 0.0) return std::min({s[0], s[1], s[2]});
-    const double d0 = s[0] - q, d1 = s[1] - q, d2 = s[2] - q;
-    const double p = std::sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1) / 6.0);
-    if (p == 0.0) return q;
-    const double b00 = d0 / p, b11 = d1 / p, b22 = d2 / p, b01 = s[3] / p, b02 = s[4] / p, b12 = s[5] / p;
+    const Deviatoric v = deviatoric(s);
+    if (v.p1 == 0.0) return std::min({s[0], s[1], s[2]});
+    const double p = v.p;
+    if (p == 0.0) return v.q;
+    const double b00 = v.d0 / p, b11 = v.d1 / p, b22 = v.d2 / p, b01 = s[3] / p, b02 = s[4] / p, b12 = s[5] / p;
     const double det = b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) + b02 * (b01 * b12 - b11 * b02);
     const double r = std::clamp(0.5 * det, -1.0, 1.0);
     const double phi = std::acos(r) / 3.0;
-    return q + 2.0 * p * std::cos(phi + 2.0943951023931954923);  // 2*pi/3
+    return v.q + 2.0 * p * std::cos(phi + 2.0943951023931954923);  // 2*pi/3
 }
 
 // Smallest eigenvalue of packed symmetric S from below, without trigonometry where it can: Newton on the
@@ -82,21 +95,19 @@ inline double lambda_min_estimate(const double* s) {
 // inflection point q = tr/3 >= lambda_min, and positive left of lambda_min, so the iterates rise monotonically
 // to it. Next to a double smallest eigenvalue Newton is only linear: after 12 steps the closed form is used.
 inline double lambda_min_from_below(const double* s) {
-    const double p1 = s[3] * s[3] + s[4] * s[4] + s[5] * s[5];
-    const double q = (s[0] + s[1] + s[2]) / 3.0;
-    if (p1 == 0.0) return std::min({s[0], s[1], s[2]});
-    const double d0 = s[0] - q, d1 = s[1] - q, d2 = s[2] - q;
-    const double p = std::sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * p1) / 6.0);
+    const Deviatoric v = deviatoric(s);
+    if (v.p1 == 0.0) return std::min({s[0], s[1], s[2]});
+    const double p = v.p, d0 = v.d0, d1 = v.d1, d2 = v.d2;
     // f(q + y) = -y^3 + 3 p^2 y + det(S - q I) in y = x - q (the deviatoric form), f' = -3 y^2 + 3 p^2.
     const double det = d0 * (d1 * d2 - s[5] * s[5]) - s[3] * (s[3] * d2 - s[5] * s[4]) + s[4] * (s[3] * s[5] - d1 * s[4]);
     double y = -2.0 * p;
     for (int it = 0; it < 12; ++it) {
         const double f = (3.0 * p * p - y * y) * y + det;
         const double df = 3.0 * (p * p - y * y);  // < 0 left of -p: the smallest root lies in [-2p, -p]
-        if (!(f > 0.0) || !(df < 0.0)) return q + y;  // at the root to rounding
+        if (!(f > 0.0) || !(df < 0.0)) return v.q + y;  // at the root to rounding
         const double step = -f / df;
         y += step;
-        if (step <= 1e-12 * p) return q + y;
+        if (step <= 1e-12 * p) return v.q + y;
     }
     return lambda_min_estimate(s);
 }

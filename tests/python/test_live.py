@@ -250,11 +250,17 @@ def test_router_restart_stops_then_recovers(baxter_scene, capsys):
               f"the first new cloud; {len(outs)} cycles, rejected {live.monitor.rejected}, stops {live.monitor.stops}")
 
 
+def _cell_file(tmp_path, port: int):
+    """The bundled Baxter cell as a TOML file whose router is tcp/127.0.0.1:port."""
+    toml = tmp_path / "cell.toml"
+    toml.write_text(cell_path("baxter").read_text().replace('router = "tcp/127.0.0.1:7447"',
+                                                            f'router = "tcp/127.0.0.1:{port}"'))
+    return toml
+
+
 def test_command_line_runs_starts_a_router_and_writes_csv(tmp_path, capsys):
     port = z.free_port()
-    toml = tmp_path / "cell.toml"
-    raw = cell_path("baxter").read_text().replace('router = "tcp/127.0.0.1:7447"', f'router = "tcp/127.0.0.1:{port}"')
-    toml.write_text(raw)
+    toml = _cell_file(tmp_path, port)
     csv_path = tmp_path / "delta.csv"
     rc = lv.main(["--config", str(toml), "--start-router", "--duration", "0.6", "--no-status", "--csv", str(csv_path)])
     captured = capsys.readouterr()
@@ -271,9 +277,7 @@ def test_command_line_with_the_view(tmp_path, capsys):
     """`cobotsafe monitor --view` opens the web view on 127.0.0.1 beside the live loop and closes it at the end."""
     pytest.importorskip("viser")
     port = z.free_port()
-    toml = tmp_path / "cell.toml"
-    toml.write_text(cell_path("baxter").read_text().replace('router = "tcp/127.0.0.1:7447"',
-                                                            f'router = "tcp/127.0.0.1:{port}"'))
+    toml = _cell_file(tmp_path, port)
     rc = lv.main(["--config", str(toml), "--start-router", "--duration", "0.4", "--no-status", "--view",
                   "--view-port", "0"])
     captured = capsys.readouterr()
@@ -287,9 +291,7 @@ def test_command_line_writes_a_recording(tmp_path, capsys):
     from rerun.chunk import RrdReader
 
     port = z.free_port()
-    toml = tmp_path / "cell.toml"
-    toml.write_text(cell_path("baxter").read_text().replace('router = "tcp/127.0.0.1:7447"',
-                                                            f'router = "tcp/127.0.0.1:{port}"'))
+    toml = _cell_file(tmp_path, port)
     csv_path, rrd = tmp_path / "delta.csv", tmp_path / "live.rrd"
     rc = lv.main(["--config", str(toml), "--start-router", "--duration", "0.4", "--no-status", "--csv", str(csv_path),
                   "--rrd", str(rrd)])
