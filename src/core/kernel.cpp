@@ -51,7 +51,7 @@ struct PairValue {
 };
 
 // Squared distance from point r (relative to a) to the axis, and the closest axis parameter.
-double axis_distance2(const SegmentSetup& seg, const double* r, double* t) {
+COBOTSAFE_ALWAYS_INLINE double axis_distance2(const SegmentSetup& seg, const double* r, double* t) {
     *t = std::clamp(dot3(r, seg.rba) * seg.inv_rba2, 0.0, 1.0);
     double w[3];
     for (int i = 0; i < 3; ++i) w[i] = r[i] - *t * seg.rba[i];
@@ -59,7 +59,7 @@ double axis_distance2(const SegmentSetup& seg, const double* r, double* t) {
 }
 
 // Upper bound of L(s) = v_s.(p - r_s) over s in [0,1] for p = a + r: the affine majorant at its ends.
-double l_max_at(const SegmentSetup& seg, const double* r) {
+COBOTSAFE_ALWAYS_INLINE double l_max_at(const SegmentSetup& seg, const double* r) {
     const double l0 = dot3(seg.va, r);
     return std::max(l0, l0 + dot3(seg.dv, r) + seg.l1_const);
 }
@@ -162,6 +162,130 @@ COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest k, std::size_t n, 
     }
 }
 
+
+// Up to pair_batch_size pairs of one segment, gathered by point, for exact_pairs.
+constexpr std::size_t pair_batch_size = 64;
+struct PairBatch {
+    using Lanes = double[pair_batch_size];
+    std::size_t n = 0;
+    std::size_t point[pair_batch_size];
+    Lanes x, y, z;  // [m]
+    Lanes c, h;     // [sqrt(N*m)], [1/kg]
+    // pair()'s first tests, per pair.
+    Lanes D2, t, l_max;
+    // The pairs that go to the ratio, packed: entry j is pair solved[j] of the batch.
+    std::size_t m = 0;
+    std::size_t solved[pair_batch_size];
+    Lanes px, py, pz, pc, ph;
+    // Their problems, as far as evaluate() and end_minimum() read them (RatioProblem's fields), and ends.
+    Lanes s_line, m2, s0, L0, l1, Q0, Q1, Q2, eps;
+    Lanes lo, hi, phi_lo, phi_hi, value;
+    // The output: state 0, the pair is solved and delta, s are bit for bit pair()'s; 1, the point sees the
+    // whole segment moving away (cannot limit); 2, pair() decides (pure PFL or inside the capsule, or the windows
+    // about the axis point may gain).
+    Lanes delta, s;
+    int state[pair_batch_size];
+    // The packed pairs whose minimum lies inside {L > 0}: their problems and Newton searches, interleaved.
+    std::size_t searching = 0;
+    std::size_t searched[pair_batch_size];  // entry into the packed pairs
+    RatioProblem problem[pair_batch_size];
+    NewtonSearch search[pair_batch_size];
+};
+
+// pair()'s first tests for every pair of the batch.
+COBOTSAFE_HOT_CLONES void classify_pairs(const SegmentSetup& segment, PairBatch& b) {
+    const SegmentSetup seg = segment;  // a local copy, which the stores cannot alias
+    const std::size_t n = b.n;
+    for (std::size_t i = 0; i < n; ++i) {
+        const double r[3] = {b.x[i] - seg.a[0], b.y[i] - seg.a[1], b.z[i] - seg.a[2]};
+        double t;
+        b.D2[i] = axis_distance2(seg, r, &t);
+        b.t[i] = t;
+        b.l_max[i] = l_max_at(seg, r);
+    }
+}
+
+// make_problem and end_values (the same inline functions, no contraction) for the packed pairs, as one loop the
+// compiler vectorises. One pair at a time this took 89 ns a solved pair on scene W, most of it the latency of
+// square roots and divisions.
+template <bool Ssm>
+COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, PairBatch& b) {
+    const SegmentSetup seg = segment;
+    const std::size_t m = b.m;
+    for (std::size_t j = 0; j < m; ++j) {
+        const double pt[3] = {b.px[j], b.py[j], b.pz[j]};
+        const RatioProblem p = make_problem(seg, pt, Ssm ? 0.0 : b.pc[j], b.ph[j], inv_T);
+        b.s_line[j] = p.s_line, b.m2[j] = p.m2, b.s0[j] = p.s0, b.L0[j] = p.L0, b.l1[j] = p.l1;
+        b.Q0[j] = p.Q0, b.Q1[j] = p.Q1, b.Q2[j] = p.Q2, b.eps[j] = p.eps;
+        const EndValues e = end_values(p);
+        b.lo[j] = e.lo, b.hi[j] = e.hi, b.phi_lo[j] = e.phi_lo, b.phi_hi[j] = e.phi_hi, b.value[j] = e.value;
+    }
+}
+
+// The exact solver's pair() for every pair of the batch: the tests, the ratio's ends for the pairs that get that
+// far, and newton_minimum for those whose minimum lies inside, from the same problem and ends.
+template <bool Ssm>
+void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, PairBatch& b) {
+    classify_pairs(seg, b);
+    const double rho = seg.radius;
+    const double zone2 = (rho + min_distance) * (rho + min_distance);
+    // pair()'s order: pure PFL or inside the capsule (state 2), then moving away (1), then the ratio, whose pairs
+    // are packed without a branch (each written to the next free entry, which only a ratio pair keeps).
+    std::size_t m = 0;
+    for (std::size_t i = 0; i < b.n; ++i) {
+        const double D2 = b.D2[i];
+        const bool special = Ssm ? D2 <= rho * rho : ((D2 < zone2) | (D2 <= rho * rho));
+        const bool away = b.l_max[i] <= 0.0;
+        b.state[i] = special ? 2 : (away ? 1 : 0);
+        b.solved[m] = i;
+        b.px[m] = b.x[i], b.py[m] = b.y[i], b.pz[m] = b.z[i], b.pc[m] = b.c[i], b.ph[m] = b.h[i];
+        m += (special | away) ? 0 : 1;
+    }
+    b.m = m;
+    ratio_ends<Ssm>(seg, inv_T, b);
+    RatioProblem p{};  // the fields evaluate(), end_minimum() and windows_may_gain() read
+    p.d2 = seg.rba2, p.rho = rho, p.inv_T = inv_T;
+    b.searching = 0;
+    const auto finish = [&b](std::size_t j, const RatioProblem& problem, const RatioMinimum& uniform) {
+        const std::size_t i = b.solved[j];
+        b.state[i] = windows_may_gain(problem, uniform) ? 2 : 0;
+        b.delta[i] = uniform.delta;
+        b.s[i] = uniform.s;
+    };
+    for (std::size_t j = 0; j < b.m; ++j) {
+        p.s_line = b.s_line[j], p.m2 = b.m2[j], p.s0 = b.s0[j], p.L0 = b.L0[j], p.l1 = b.l1[j];
+        p.Q0 = b.Q0[j], p.Q1 = b.Q1[j], p.Q2 = b.Q2[j], p.eps = b.eps[j], p.c = Ssm ? 0.0 : b.pc[j];
+        const EndValues e{b.lo[j], b.hi[j], b.phi_lo[j], b.phi_hi[j], b.value[j]};
+        RatioMinimum uniform;
+        if (end_minimum(p, e, &uniform) == EndOutcome::at_end) {
+            finish(j, p, uniform);
+            continue;
+        }
+        const std::size_t q = b.searching++;
+        b.searched[q] = j;
+        b.problem[q] = p;
+        b.search[q] = newton_start(e.lo, e.hi);
+    }
+    // One step of every search in turn, the finished ones dropped, until none is left.
+    std::size_t left = b.searching;
+    while (left > 0) {
+        std::size_t kept = 0;
+        for (std::size_t q = 0; q < left; ++q) {
+            newton_step(b.problem[q], b.search[q]);
+            if (b.search[q].done) {
+                finish(b.searched[q], b.problem[q], b.search[q].result);
+                continue;
+            }
+            if (kept != q) {
+                b.searched[kept] = b.searched[q];
+                b.problem[kept] = b.problem[q];
+                b.search[kept] = b.search[q];
+            }
+            ++kept;
+        }
+        left = kept;
+    }
+}
 
 // A regular grid over a box, the keys of a counting sort: at most max_side cells an axis, none smaller than
 // min_cell, cells numbered x fastest.
@@ -299,11 +423,51 @@ struct Kernel {
         if (params.per_point && value < point_delta[i]) point_delta[i] = value;
     }
 
+    double point_threshold(std::size_t k, std::size_t i) const {
+        return params.per_point ? std::max(best[k].delta, point_delta[i]) : best[k].delta;
+    }
+
     void scan_points(std::size_t k, std::size_t begin, std::size_t end, bool prune) {
+        if (params.solver == Solver::exact && params.criterion != Criterion::pfl) {
+            PairBatch batch;
+            for (std::size_t i = begin; i < end; i += pair_batch_size) {
+                if (time_is_up()) return;
+                batch.n = 0;
+                for (std::size_t j = i; j < std::min(end, i + pair_batch_size); ++j) add_to_batch(batch, j);
+                solve_batch(k, batch, prune);
+            }
+            return;
+        }
         for (std::size_t i = begin; i < end; ++i) {
             if ((i - begin) % 64 == 0 && time_is_up()) return;
-            const double threshold = params.per_point ? std::max(best[k].delta, point_delta[i]) : best[k].delta;
-            consider(k, i, pair(k, i, threshold, prune));
+            consider(k, i, pair(k, i, point_threshold(k, i), prune));
+        }
+    }
+
+    void add_to_batch(PairBatch& batch, std::size_t i) const {
+        const std::size_t j = batch.n++;
+        batch.point[j] = i;
+        batch.x[j] = human.points[3 * i];
+        batch.y[j] = human.points[3 * i + 1];
+        batch.z[j] = human.points[3 * i + 2];
+        batch.c[j] = human.c[i];
+        batch.h[j] = h_of(i);
+    }
+
+    // The batch's pairs in order, as pair() would give them (exact solver, mixed or ssm).
+    void solve_batch(std::size_t k, PairBatch& batch, bool prune) {
+        if (params.criterion == Criterion::ssm)
+            exact_pairs<true>(setup[k], inv_T, params.min_distance, batch);
+        else
+            exact_pairs<false>(setup[k], inv_T, params.min_distance, batch);
+        for (std::size_t j = 0; j < batch.n; ++j) {
+            const std::size_t i = batch.point[j];
+            if (batch.state[j] == 0)
+                consider(k, i, {batch.delta[j], batch.s[j], false, true, 0, false});
+            else if (batch.state[j] == 1)
+                continue;  // an infinite value, which consider() would leave
+            else
+                consider(k, i, pair(k, i, point_threshold(k, i), prune));
         }
     }
 
@@ -394,6 +558,7 @@ struct Kernel {
         return filter_block<false, false, Sorted>(seg, blk, root, zone2, threshold, best_point, keep);
     }
 
+    static constexpr int min_batch = 4;
     void scan_block(std::size_t k, const PointBlock& blk) {
         const SegmentSetup& seg = setup[k];
         const bool ssm = params.criterion == Criterion::ssm;
@@ -406,13 +571,18 @@ struct Kernel {
         const int kept = sorted ? filter_any<true>(seg, blk, root, zone2, threshold, best_point, keep)
                                 : filter_any<false>(seg, blk, root, zone2, threshold, best_point, keep);
         if (kept == 0) return;  // the usual case: the block costs no scalar pass
+        if (kept < min_batch) {
+            for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
+                if (keep[i] != 0.0) consider(k, blk.begin + i, pair(k, blk.begin + i, point_threshold(k, blk.begin + i), true));
+            return;
+        }
+        // The kept points are solved together (exact_pairs), without pair()'s own bound at the threshold of the
+        // moment: the block filter has just tested nearly the same bound, and a person at the robot keeps most of
+        // a block's points.
+        PairBatch batch;
         for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
-            if (keep[i] != 0.0) {
-                const std::size_t idx = blk.begin + i;
-                const double point_threshold =
-                    params.per_point ? std::max(best[k].delta, point_delta[idx]) : best[k].delta;
-                consider(k, idx, pair(k, idx, point_threshold, true));
-            }
+            if (keep[i] != 0.0) add_to_batch(batch, blk.begin + i);
+        solve_batch(k, batch, true);
     }
 
     static void finish_sphere(PointBlock& b) {

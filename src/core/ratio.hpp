@@ -12,6 +12,18 @@
 
 namespace cobotsafe::detail {
 
+// Inlined everywhere, also into the vectorised clones of exact_pairs (kernel.cpp), which GCC's heuristics
+// would otherwise leave calling the baseline build one pair at a time.
+#if defined(__GNUC__) || defined(__clang__)
+#define COBOTSAFE_ALWAYS_INLINE inline __attribute__((always_inline))
+#else
+#define COBOTSAFE_ALWAYS_INLINE inline
+#endif
+
+// std::max and std::min by value, with their semantics ((a < b) ? b : a and (b < a) ? b : a).
+COBOTSAFE_ALWAYS_INLINE double max_of(double a, double b) { return (a < b) ? b : a; }
+COBOTSAFE_ALWAYS_INLINE double min_of(double a, double b) { return (b < a) ? b : a; }
+
 constexpr double infinity = std::numeric_limits<double>::infinity();
 
 // Coefficients of one segment-point pair, all as functions of s.
@@ -36,47 +48,40 @@ struct RatioPoint {
     double A, A1, A2, L;
 };
 
-inline RatioPoint evaluate(const RatioProblem& p, double s) {
+COBOTSAFE_ALWAYS_INLINE RatioPoint evaluate(const RatioProblem& p, double s) {
+    // Written with selects rather than branches, so that exact_pairs (kernel.cpp) vectorises: a square root or
+    // division that a branch would have skipped is computed and its value left unused (no traps).
     RatioPoint out;
     // D^2 = m2 + d2 (s - s_line)^2 about the closest point of the axis line: no cancellation near it.
     const double e = s - p.s_line;
     const double de = p.d2 * e;
     const double D2 = p.m2 + de * e;
-    double G = D2, G1 = 2.0 * de, G2 = 2.0 * p.d2;
-    if (p.rho > 0.0) {
-        const double D = std::sqrt(D2);
-        if (D > 0.0) {
-            // One division: D' = d2 e / D, D'' = (d2 - D'^2) / D.
-            const double inv_D = 1.0 / D;
-            const double D1 = de * inv_D;
-            const double Dss = (p.d2 - D1 * D1) * inv_D;
-            G -= p.rho * D;
-            G1 -= p.rho * D1;
-            G2 -= p.rho * Dss;
-        }
-    }
-    out.A = G * p.inv_T;
-    out.A1 = G1 * p.inv_T;
-    out.A2 = G2 * p.inv_T;
-    if (p.c > 0.0) {
-        const double u = s - p.s0;
-        const double Q = std::max(p.Q0 + u * (p.Q1 + u * p.Q2), 0.0);
-        const double S = std::sqrt(Q);
-        if (S > p.eps) {
-            const double inv_S = 1.0 / S;  // one division: S' = Q'/(2S), S'' = (Q2 - S'^2)/S
-            const double S1 = (0.5 * p.Q1 + p.Q2 * u) * inv_S;
-            const double S2 = std::max((p.Q2 - S1 * S1) * inv_S, 0.0);
-            out.A += p.c * (S - p.eps);
-            out.A1 += p.c * S1;
-            out.A2 += p.c * S2;
-        }
-    }
+    const double D = std::sqrt(D2);
+    // One division: D' = d2 e / D, D'' = (d2 - D'^2) / D.
+    const double inv_D = 1.0 / D;
+    const double D1 = de * inv_D;
+    const double Dss = (p.d2 - D1 * D1) * inv_D;
+    const bool capsule = (p.rho > 0.0) & (D > 0.0);
+    const double G = capsule ? D2 - p.rho * D : D2;
+    const double G1 = capsule ? 2.0 * de - p.rho * D1 : 2.0 * de;
+    const double G2 = capsule ? 2.0 * p.d2 - p.rho * Dss : 2.0 * p.d2;
+    const double A = G * p.inv_T, A1 = G1 * p.inv_T, A2 = G2 * p.inv_T;
+    const double u = s - p.s0;
+    const double Q = std::max(p.Q0 + u * (p.Q1 + u * p.Q2), 0.0);
+    const double S = std::sqrt(Q);
+    const double inv_S = 1.0 / S;  // one division: S' = Q'/(2S), S'' = (Q2 - S'^2)/S
+    const double S1 = (0.5 * p.Q1 + p.Q2 * u) * inv_S;
+    const double S2 = std::max((p.Q2 - S1 * S1) * inv_S, 0.0);
+    const bool contact = (p.c > 0.0) & (S > p.eps);
+    out.A = contact ? A + p.c * (S - p.eps) : A;
+    out.A1 = contact ? A1 + p.c * S1 : A1;
+    out.A2 = contact ? A2 + p.c * S2 : A2;
     out.L = p.L0 + p.l1 * (s - p.s0);
     return out;
 }
 
 // y = M6 x for x = [x1; x2] (R^6): y1 = maa x1 + mab x2, y2 = mab^T x1 + mbb x2.
-inline void apply_m6(const SegmentSetup& seg, const double* x, double* y) {
+COBOTSAFE_ALWAYS_INLINE void apply_m6(const SegmentSetup& seg, const double* x, double* y) {
     const double* m = seg.mab;
     const double* a = seg.maa_s;
     const double* b = seg.mbb_s;
@@ -88,12 +93,12 @@ inline void apply_m6(const SegmentSetup& seg, const double* x, double* y) {
     y[5] = m[2] * x[0] + m[5] * x[1] + m[8] * x[2] + b[4] * x[3] + b[5] * x[4] + b[2] * x[5];
 }
 
-inline double dot6(const double* x, const double* y) {
+COBOTSAFE_ALWAYS_INLINE double dot6(const double* x, const double* y) {
     return x[0] * y[0] + x[1] * y[1] + x[2] * y[2] + x[3] * y[3] + x[4] * y[4] + x[5] * y[5];
 }
 
 // Coefficients for the point `pt` against segment `seg`, with human inverse mass h [1/kg].
-inline RatioProblem make_problem(const SegmentSetup& seg, const double* pt, double c, double h, double inv_T) {
+COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const double* pt, double c, double h, double inv_T) {
     RatioProblem p;
     double r[3];
     sub3(pt, seg.a, r);
@@ -249,9 +254,8 @@ struct RatioMinimum {
     double s;      // [-] where it is attained
 };
 
-inline double ratio_at(const RatioPoint& v) {
-    if (v.L > 0.0) return std::max(v.A, 0.0) / v.L;
-    return v.A > 0.0 ? infinity : 0.0;
+COBOTSAFE_ALWAYS_INLINE double ratio_at(const RatioPoint& v) {
+    return v.L > 0.0 ? max_of(v.A, 0.0) / v.L : (v.A > 0.0 ? infinity : 0.0);
 }
 
 // Whether a Newton step f/df on a minimised value `value` with curvature `curvature` is below
@@ -262,6 +266,69 @@ inline bool newton_step_converged(double f, double df, double value, double curv
     if (!(df > 0.0) || !(curvature > 0.0)) return false;
     const double rhs = 2e-16 * std::max(std::abs(value), 1e-300) * df * df;
     return rhs > 0.0 && f * f * curvature <= rhs;
+}
+
+// The minimum of A/L inside [lo, hi], where phi = A'L - A L' < 0 at lo and > 0 at hi: the sign change of the
+// nondecreasing phi (phi' = A''L since L'' = 0) by safeguarded Newton as in monotone_root, keeping the last
+// evaluation so the converged value is not recomputed. As a state and a step, so that the searches of several
+// pairs can be interleaved (kernel.cpp, exact_pairs): one search is a chain of dependent square roots and
+// divisions, and the processor overlaps independent chains.
+struct NewtonSearch {
+    double lo, hi;       // [-] bracket of the sign change
+    double s;            // [-] next iterate
+    double last_step;    // [-]
+    int iterations = 0;  // done so far
+    bool done = false;
+    RatioMinimum result{infinity, 0.0};  // once done
+};
+
+inline NewtonSearch newton_start(double lo, double hi) {
+    NewtonSearch n;
+    n.lo = lo, n.hi = hi, n.s = 0.5 * (lo + hi), n.last_step = hi - lo;
+    return n;
+}
+
+inline void newton_step(const RatioProblem& p, NewtonSearch& n) {
+    if (n.iterations == 100) {
+        n.result = {bracket_lower_bound(p, n.lo, n.hi), n.s};  // never an unchecked value
+        n.done = true;
+        return;
+    }
+    ++n.iterations;
+    const double s = n.s;
+    const RatioPoint v = evaluate(p, s);
+    const double f = v.A1 * v.L - v.A * p.l1;
+    const double df = v.A2 * v.L;
+    if (f == 0.0) {
+        n.result = {ratio_at(v), s};
+        n.done = true;
+        return;
+    }
+    if (f < 0.0)
+        n.lo = s;
+    else
+        n.hi = s;
+    // Converged when the Newton step is below relative_step_tolerance(A, A'') ((A/L)'' = A''/L at
+    // the minimum); tested before the bracket, which rounding could fail below the spacing of doubles.
+    if (newton_step_converged(f, df, v.A, v.A2)) {
+        n.result = {ratio_at(v), s};
+        n.done = true;
+        return;
+    }
+    double next = (df > 0.0) ? s - f / df : 0.5 * (n.lo + n.hi);
+    if (!(next > n.lo && next < n.hi) || std::abs(next - s) > 0.5 * n.last_step) next = 0.5 * (n.lo + n.hi);
+    n.last_step = std::abs(next - s);
+    n.s = next;
+    if (n.hi - n.lo <= 1e-15) {
+        n.result = {ratio_at(evaluate(p, next)), next};
+        n.done = true;
+    }
+}
+
+inline RatioMinimum newton_minimum(const RatioProblem& p, double lo, double hi) {
+    NewtonSearch n = newton_start(lo, hi);
+    while (!n.done) newton_step(p, n);
+    return n.result;
 }
 
 // Exact global minimum of A/L over {s in [s_lo, s_hi] : L(s) > 0}.
@@ -277,29 +344,16 @@ inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double
     const RatioPoint vhi = evaluate(p, hi);
     const double phi_hi = vhi.A1 * vhi.L - vhi.A * p.l1;
     if (phi_hi <= 0.0) return {ratio_at(vhi), hi};
-    // The sign change of the nondecreasing phi = A'L - A L' (phi' = A''L since L'' = 0): safeguarded
-    // Newton as in monotone_root, keeping the last evaluation so the converged value is not recomputed.
-    double s = 0.5 * (lo + hi);
-    double last_step = hi - lo;
-    for (int it = 0; it < 100; ++it) {
-        const RatioPoint v = evaluate(p, s);
-        const double f = v.A1 * v.L - v.A * p.l1;
-        const double df = v.A2 * v.L;
-        if (f == 0.0) return {ratio_at(v), s};
-        if (f < 0.0)
-            lo = s;
-        else
-            hi = s;
-        // Converged when the Newton step is below relative_step_tolerance(A, A'') ((A/L)'' = A''/L at
-        // the minimum); tested before the bracket, which rounding could fail below the spacing of doubles.
-        if (newton_step_converged(f, df, v.A, v.A2)) return {ratio_at(v), s};
-        double next = (df > 0.0) ? s - f / df : 0.5 * (lo + hi);
-        if (!(next > lo && next < hi) || std::abs(next - s) > 0.5 * last_step) next = 0.5 * (lo + hi);
-        last_step = std::abs(next - s);
-        s = next;
-        if (hi - lo <= 1e-15) return {ratio_at(evaluate(p, s)), s};
-    }
-    return {bracket_lower_bound(p, lo, hi), s};  // never an unchecked value
+    return newton_minimum(p, lo, hi);
+}
+
+// Whether minimise_ratio's windows about the axis point may raise the value `uniform` found with the uniform
+// slack eps: only where there is a slack, a contact term and a finite positive value, and where the slack
+// costs more than 1e-7 relative (A = delta L at the minimum, so c eps <= 1e-7 A bounds it, with no second
+// evaluation of A on the per-pair path).
+inline bool windows_may_gain(const RatioProblem& p, const RatioMinimum& uniform) {
+    if (!(p.eps > 0.0) || !(p.c > 0.0) || !(uniform.delta > 0.0) || !(uniform.delta < infinity)) return false;
+    return p.c * p.eps > 1e-7 * uniform.delta * (p.L0 + p.l1 * (uniform.s - p.s0));
 }
 
 // Exact global minimum of A/L over {s in [0,1] : L(s) > 0}, with the rigidity slack tightened near the axis.
@@ -312,10 +366,7 @@ inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double
 // minimum is one of the whole, and so is the larger of it and the uniform answer (docs/design.md §3.2).
 inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     const RatioMinimum uniform = minimise_ratio_on(p, 0.0, 1.0);
-    if (!(p.eps > 0.0) || !(p.c > 0.0) || !(uniform.delta > 0.0) || !(uniform.delta < infinity)) return uniform;
-    // A = delta L at the minimum: the slack costs delta less than 1e-7 relative where c eps <= 1e-7 A (no second
-    // evaluation of A on the per-pair path).
-    if (!(p.c * p.eps > 1e-7 * uniform.delta * (p.L0 + p.l1 * (uniform.s - p.s0)))) return uniform;
+    if (!windows_may_gain(p, uniform)) return uniform;
     // |sqrt(Q) - sqrt(Q^)| <= sqrt|Q - Q^| always, and <= eta/sqrt(q_min) where Q^ >= eta (as for eps).
     const auto slack_within = [&p](double U) {
         const double eta = p.eta_x * U * U + p.eta_z * (U * U) * (U * U);
@@ -345,6 +396,57 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
         U *= 16.0;
     }
     return best.delta > uniform.delta ? best : uniform;
+}
+
+// minimise_ratio in parts, for loops of pairs that the compiler vectorises (kernel.cpp, exact_pairs): the
+// arithmetic at the ends of {L > 0}, as selects of doubles (end_values), then the decisions one pair at a time
+// (end_minimum), which GCC 12 does not vectorise (combined or selected booleans stop it). The same operations
+// as positive_interval and minimise_ratio_on, so the value is bit for bit minimise_ratio's wherever the
+// minimum lies at an end and windows_may_gain is false: on scene W 83 % of the solved pairs (or there is no
+// L > 0). The others go on to newton_minimum from the same ends. max_of and min_of are std::max and std::min
+// by value: selects of references to temporaries also stop the vectoriser.
+struct EndValues {
+    double lo, hi;          // [-] [0, 1] cut to L > 0, where end_minimum finds it not empty
+    double phi_lo, phi_hi;  // [m^4/s^2] phi = A'L - A L' at the ends
+    double value;           // [-] the ratio at lo where phi_lo >= 0, else at hi
+};
+
+COBOTSAFE_ALWAYS_INLINE EndValues end_values(const RatioProblem& p) {
+    // positive_interval(p.L0, p.l1, p.s0), then clipped to [0, 1] as minimise_ratio_on(p, 0, 1) does.
+    const double root = p.s0 - p.L0 / p.l1;  // unused where l1 = 0
+    EndValues e;
+    e.lo = max_of(p.l1 > 0.0 ? max_of(0.0, root) : 0.0, 0.0);
+    e.hi = min_of(p.l1 < 0.0 ? min_of(1.0, root) : 1.0, 1.0);
+    const RatioPoint vlo = evaluate(p, e.lo), vhi = evaluate(p, e.hi);
+    e.phi_lo = vlo.A1 * vlo.L - vlo.A * p.l1;
+    e.phi_hi = vhi.A1 * vhi.L - vhi.A * p.l1;
+    // ratio_at of the end that minimise_ratio_on would return, with one division.
+    const bool at_lo = e.phi_lo >= 0.0;
+    const RatioPoint end{at_lo ? vlo.A : vhi.A, 0.0, 0.0, at_lo ? vlo.L : vhi.L};
+    e.value = ratio_at(end);
+    return e;
+}
+
+// What minimise_ratio_on(p, 0, 1) does with the ends.
+enum class EndOutcome { at_end, inside };
+
+COBOTSAFE_ALWAYS_INLINE EndOutcome end_minimum(const RatioProblem& p, const EndValues& e, RatioMinimum* out) {
+    // Whether {L > 0} meets [0, 1] (positive_interval's result and minimise_ratio_on's lo < hi).
+    const double root = p.s0 - p.L0 / p.l1;
+    const bool open = p.l1 == 0.0 ? p.L0 > 0.0 : ((p.l1 > 0.0 ? root < 1.0 : root > 0.0) && e.lo < e.hi);
+    if (!open || !(e.lo < e.hi)) {
+        *out = {infinity, 0.0};
+        return EndOutcome::at_end;
+    }
+    if (e.phi_lo >= 0.0) {
+        *out = {e.value, e.lo};
+        return EndOutcome::at_end;
+    }
+    if (e.phi_hi <= 0.0) {
+        *out = {e.value, e.hi};
+        return EndOutcome::at_end;
+    }
+    return EndOutcome::inside;
 }
 
 // Whether delta satisfies A(s) - delta*L(s) >= 0 for all s in [0,1] (convex in s), up to rounding.

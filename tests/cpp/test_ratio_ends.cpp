@@ -1,0 +1,128 @@
+// The batched exact solve (src/core/kernel.cpp, exact_pairs) against minimise_ratio one pair at a time, bit for
+// bit. The batch computes the ratio's ends in a loop the compiler vectorises (end_values), decides the pairs
+// whose minimum lies at an end (end_minimum) and runs newton_minimum, step by step and interleaved, for the rest;
+// all of it must give exactly the value of minimise_ratio, the solver the reference tests check (test_kernel.cpp).
+// Reaches into the kernel's internals (src/core/ratio.hpp, segment.hpp), as test_mass_bound.cpp does.
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <cstring>
+#include <random>
+
+#include "ratio.hpp"
+#include "reference.hpp"
+#include "segment.hpp"
+#include "support.hpp"
+
+namespace {
+
+using cobotsafe::Criterion;
+using cobotsafe::detail::RatioMinimum;
+using cobotsafe::detail::RatioProblem;
+using cobotsafe::detail::SegmentSetup;
+using reference::Scene;
+
+std::uint64_t bits(double x) {
+    std::uint64_t u;
+    std::memcpy(&u, &x, sizeof u);
+    return u;
+}
+
+std::size_t cases() { return support::case_count(3000); }
+
+// minimise_ratio of the pair (segment k, point i) as pair() sets it up; c = 0 for ssm.
+RatioProblem problem_of(const Scene& sc, const SegmentSetup& seg, std::size_t i, double c) {
+    return cobotsafe::detail::make_problem(seg, sc.points.data() + 3 * i, c, sc.h(i), 1.0 / sc.stop_time);
+}
+
+// The parts the batch is made of, one pair at a time: the same value and s as minimise_ratio_on, bit for bit,
+// and minimise_ratio adds nothing where windows_may_gain is false.
+TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
+    std::size_t at_end = 0, inside = 0, no_interval = 0, windows = 0;
+    for (std::size_t n = 0; n < cases(); ++n) {
+        const std::uint64_t seed = support::case_seed(900, n);
+        std::mt19937_64 rng(seed);
+        reference::GeneratorOptions opt;
+        opt.radius = n % 2 == 0;
+        opt.human_mass = n % 3 != 0;
+        opt.max_points = 30;
+        const Scene sc = reference::random_scene(rng, opt);
+        SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
+        const cobotsafe::SegmentsView view = sc.segments_view();
+        for (std::size_t k = 0; k < sc.segment_count(); ++k) {
+            SegmentSetup seg;
+            cobotsafe::detail::setup_segment(view, k, seg);
+            for (std::size_t i = 0; i < sc.point_count(); ++i)
+                for (const double c : {sc.c[i], 0.0}) {
+                    const RatioProblem p = problem_of(sc, seg, i, c);
+                    const RatioMinimum want = cobotsafe::detail::minimise_ratio_on(p, 0.0, 1.0);
+                    const cobotsafe::detail::EndValues e = cobotsafe::detail::end_values(p);
+                    RatioMinimum got;
+                    if (cobotsafe::detail::end_minimum(p, e, &got) == cobotsafe::detail::EndOutcome::inside) {
+                        ++inside;
+                        got = cobotsafe::detail::newton_minimum(p, e.lo, e.hi);
+                    } else {
+                        ++(got.delta == cobotsafe::detail::infinity ? no_interval : at_end);
+                    }
+                    ASSERT_EQ(bits(got.delta), bits(want.delta)) << "segment " << k << " point " << i << " c " << c
+                                                                 << ": " << got.delta << " vs " << want.delta;
+                    ASSERT_EQ(bits(got.s), bits(want.s)) << "segment " << k << " point " << i << " c " << c;
+                    if (cobotsafe::detail::windows_may_gain(p, want)) {
+                        ++windows;
+                        continue;
+                    }
+                    const RatioMinimum full = cobotsafe::detail::minimise_ratio(p);
+                    ASSERT_EQ(bits(full.delta), bits(want.delta)) << "segment " << k << " point " << i;
+                    ASSERT_EQ(bits(full.s), bits(want.s)) << "segment " << k << " point " << i;
+                }
+        }
+    }
+    // Every branch was taken (the test would pass vacuously otherwise).
+    EXPECT_GT(at_end, 1000u);
+    EXPECT_GT(inside, 1000u);
+    EXPECT_GT(no_interval, 1000u);
+    std::printf("  pairs: %zu with the minimum at an end, %zu inside, %zu with no L > 0; %zu for the windows\n",
+                at_end, inside, no_interval, windows);
+}
+
+// The whole kernel without pruning (every pair through the batches of 64 and the vectorised clones that the
+// CPU selects) against minimise_ratio one pair at a time: every point's delta, bit for bit. All pairs lie
+// beyond min_distance, so none is a pure-PFL pair.
+TEST(RatioEnds, KernelBatchesMatchOnePairAtATime) {
+    std::size_t compared = 0;
+    for (std::size_t n = 0; n < cases() / 10 + 1; ++n) {
+        const std::uint64_t seed = support::case_seed(901, n);
+        std::mt19937_64 rng(seed);
+        reference::GeneratorOptions opt;
+        opt.radius = n % 2 == 0;
+        opt.human_mass = n % 3 != 0;
+        opt.max_points = 300;  // several full batches and a partial one
+        opt.beyond_min_distance = true;
+        const Scene sc = reference::random_scene(rng, opt);
+        SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
+        const cobotsafe::SegmentsView view = sc.segments_view();
+        for (const Criterion criterion : {Criterion::mixed, Criterion::ssm}) {
+            cobotsafe::Parameters params = sc.parameters(criterion);
+            params.prune = false;
+            params.per_point = true;
+            const support::Run run = support::run(sc, params);
+            ASSERT_EQ(run.status, cobotsafe::Status::ok);
+            for (std::size_t i = 0; i < sc.point_count(); ++i) {
+                double want = 1.0;
+                for (std::size_t k = 0; k < sc.segment_count(); ++k) {
+                    SegmentSetup seg;
+                    cobotsafe::detail::setup_segment(view, k, seg);
+                    const double c = criterion == Criterion::ssm ? 0.0 : sc.c[i];
+                    const double value = cobotsafe::detail::minimise_ratio(problem_of(sc, seg, i, c)).delta;
+                    if (value < want) want = value;
+                }
+                ASSERT_EQ(bits(run.point_delta[i]), bits(want))
+                    << support::name(criterion) << " point " << i << ": " << run.point_delta[i] << " vs " << want;
+                ++compared;
+            }
+        }
+    }
+    EXPECT_GT(compared, 10000u);
+}
+
+}  // namespace
