@@ -56,6 +56,7 @@ private:
     detail::SphereArrays sort_spheres_;            // the occupied sort cells' spheres (at most sort_side^3)
     std::vector<std::uint32_t> sort_cells_;        // grid index of each occupied sort cell
     std::vector<std::uint8_t> sort_keep_;          // per sort cell: whether its points may limit (are copied)
+    std::vector<detail::PairBatch> pair_batch_;    // one: the batched exact solve's lanes (about 100 kB)
     std::array<std::uint64_t, max_paper_iterations + 2> histogram_{};
 };
 

@@ -35,7 +35,8 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       sort_start_(detail::sort_side * detail::sort_side * detail::sort_side + 1),
       sort_spheres_(std::min(max_points, detail::sort_side * detail::sort_side * detail::sort_side)),
       sort_cells_(sort_spheres_.x.size()),
-      sort_keep_(detail::sort_side * detail::sort_side * detail::sort_side) {}
+      sort_keep_(detail::sort_side * detail::sort_side * detail::sort_side),
+      pair_batch_(1) {}
 
 namespace {
 
@@ -163,34 +164,40 @@ COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest k, std::size_t n, 
 }
 
 
-// Up to pair_batch_size pairs of one segment, gathered by point, for exact_pairs.
-constexpr std::size_t pair_batch_size = 64;
-struct PairBatch {
-    using Lanes = double[pair_batch_size];
-    std::size_t n = 0;
-    std::size_t point[pair_batch_size];
-    Lanes x, y, z;  // [m]
-    Lanes c, h;     // [sqrt(N*m)], [1/kg]
-    // pair()'s first tests, per pair.
-    Lanes D2, t, l_max;
-    // The pairs that go to the ratio, packed: entry j is pair solved[j] of the batch.
-    std::size_t m = 0;
-    std::size_t solved[pair_batch_size];
-    Lanes px, py, pz, pc, ph;
-    // Their problems, as far as evaluate() and end_minimum() read them (RatioProblem's fields), and ends.
-    Lanes s_line, m2, s0, L0, l1, Q0, Q1, Q2, eps;
-    Lanes lo, hi, phi_lo, phi_hi, value;
-    // The output: state 0, the pair is solved and delta, s are bit for bit pair()'s; 1, the point sees the
-    // whole segment moving away (cannot limit); 2, pair() decides (pure PFL or inside the capsule, or the windows
-    // about the axis point may gain).
-    Lanes delta, s;
-    int state[pair_batch_size];
-    // The packed pairs whose minimum lies inside {L > 0}: their problems and Newton searches, interleaved.
-    std::size_t searching = 0;
-    std::size_t searched[pair_batch_size];  // entry into the packed pairs
-    RatioProblem problem[pair_batch_size];
-    NewtonSearch search[pair_batch_size];
-};
+// The problem of packed pair j, as far as evaluate(), end_decision() and windows_may_gain() read it.
+COBOTSAFE_ALWAYS_INLINE RatioProblem packed_problem(const PairBatch& b, std::size_t j, const SegmentSetup& seg,
+                                                    double inv_T, bool ssm) {
+    RatioProblem p{};
+    p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
+    p.s_line = b.s_line[j], p.m2 = b.m2[j], p.s0 = b.s0[j], p.L0 = b.L0[j], p.l1 = b.l1[j];
+    p.Q0 = b.Q0[j], p.Q1 = b.Q1[j], p.Q2 = b.Q2[j], p.eps = b.eps[j], p.c = ssm ? 0.0 : b.pc[j];
+    return p;
+}
+
+// Search q's entries of the Newton lanes from entry `from` (q <= from): the problem and the search.
+inline void move_search(PairBatch& b, std::size_t q, std::size_t from) {
+    b.searched[q] = b.searched[from];
+    b.n_s_line[q] = b.n_s_line[from], b.n_m2[q] = b.n_m2[from], b.n_s0[q] = b.n_s0[from];
+    b.n_L0[q] = b.n_L0[from], b.n_l1[q] = b.n_l1[from], b.n_Q0[q] = b.n_Q0[from], b.n_Q1[q] = b.n_Q1[from];
+    b.n_Q2[q] = b.n_Q2[from], b.n_eps[q] = b.n_eps[from], b.n_c[q] = b.n_c[from];
+    b.n_lo[q] = b.n_lo[from], b.n_hi[q] = b.n_hi[from], b.n_s[q] = b.n_s[from], b.n_step[q] = b.n_step[from];
+    b.n_final[q] = b.n_final[from];
+}
+
+// One newton_lane_step of every search left, as one loop the compiler vectorises.
+COBOTSAFE_HOT_CLONES void newton_round(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
+    const SegmentSetup seg = segment;
+    for (std::size_t q = 0; q < left; ++q) {
+        RatioProblem p{};
+        p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
+        p.s_line = b.n_s_line[q], p.m2 = b.n_m2[q], p.s0 = b.n_s0[q], p.L0 = b.n_L0[q], p.l1 = b.n_l1[q];
+        p.Q0 = b.n_Q0[q], p.Q1 = b.n_Q1[q], p.Q2 = b.n_Q2[q], p.eps = b.n_eps[q], p.c = b.n_c[q];
+        NewtonLane n{b.n_lo[q], b.n_hi[q], b.n_s[q], b.n_step[q], b.n_final[q], 0.0, 0.0};
+        newton_lane_step(p, n);
+        b.n_lo[q] = n.lo, b.n_hi[q] = n.hi, b.n_s[q] = n.s, b.n_step[q] = n.last_step;
+        b.n_final[q] = n.final, b.n_done[q] = n.done, b.n_value[q] = n.value;
+    }
+}
 
 // pair()'s first tests for every pair of the batch.
 COBOTSAFE_HOT_CLONES void classify_pairs(const SegmentSetup& segment, PairBatch& b) {
@@ -220,6 +227,13 @@ COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, 
         const EndValues e = end_values(p);
         b.lo[j] = e.lo, b.hi[j] = e.hi, b.phi_lo[j] = e.phi_lo, b.phi_hi[j] = e.phi_hi, b.value[j] = e.value;
     }
+    // In a loop of its own: in the one above, it keeps GCC 12 from vectorising the mixed criterion's.
+    for (std::size_t j = 0; j < m; ++j) {
+        RatioProblem p{};
+        p.L0 = b.L0[j], p.l1 = b.l1[j], p.s0 = b.s0[j], p.eps = b.eps[j], p.c = Ssm ? 0.0 : b.pc[j];
+        const EndDecision d = end_decision(p, {b.lo[j], b.hi[j], b.phi_lo[j], b.phi_hi[j], b.value[j]});
+        b.end_delta[j] = d.delta, b.end_s[j] = d.s, b.end_state[j] = d.state;
+    }
 }
 
 // The exact solver's pair() for every pair of the batch: the tests, the ratio's ends for the pairs that get that
@@ -243,44 +257,52 @@ void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, Pai
     }
     b.m = m;
     ratio_ends<Ssm>(seg, inv_T, b);
-    RatioProblem p{};  // the fields evaluate(), end_minimum() and windows_may_gain() read
-    p.d2 = seg.rba2, p.rho = rho, p.inv_T = inv_T;
-    b.searching = 0;
     const auto finish = [&b](std::size_t j, const RatioProblem& problem, const RatioMinimum& uniform) {
         const std::size_t i = b.solved[j];
         b.state[i] = windows_may_gain(problem, uniform) ? 2 : 0;
         b.delta[i] = uniform.delta;
         b.s[i] = uniform.s;
     };
+    // The decisions to the batch's pairs, and the pairs whose minimum lies inside to the Newton lanes.
+    std::size_t left = 0;
     for (std::size_t j = 0; j < b.m; ++j) {
-        p.s_line = b.s_line[j], p.m2 = b.m2[j], p.s0 = b.s0[j], p.L0 = b.L0[j], p.l1 = b.l1[j];
-        p.Q0 = b.Q0[j], p.Q1 = b.Q1[j], p.Q2 = b.Q2[j], p.eps = b.eps[j], p.c = Ssm ? 0.0 : b.pc[j];
-        const EndValues e{b.lo[j], b.hi[j], b.phi_lo[j], b.phi_hi[j], b.value[j]};
-        RatioMinimum uniform;
-        if (end_minimum(p, e, &uniform) == EndOutcome::at_end) {
-            finish(j, p, uniform);
-            continue;
-        }
-        const std::size_t q = b.searching++;
-        b.searched[q] = j;
-        b.problem[q] = p;
-        b.search[q] = newton_start(e.lo, e.hi);
+        const std::size_t i = b.solved[j];
+        b.delta[i] = b.end_delta[j];
+        b.s[i] = b.end_s[j];
+        b.state[i] = static_cast<int>(b.end_state[j]);
+        b.searched[left] = j;
+        left += b.end_state[j] == end_inside ? 1 : 0;
     }
-    // One step of every search in turn, the finished ones dropped, until none is left.
-    std::size_t left = b.searching;
-    while (left > 0) {
+    for (std::size_t q = 0; q < left; ++q) {
+        const std::size_t j = b.searched[q];
+        const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
+        const NewtonSearch start = newton_start(b.lo[j], b.hi[j]);
+        b.n_s_line[q] = p.s_line, b.n_m2[q] = p.m2, b.n_s0[q] = p.s0, b.n_L0[q] = p.L0, b.n_l1[q] = p.l1;
+        b.n_Q0[q] = p.Q0, b.n_Q1[q] = p.Q1, b.n_Q2[q] = p.Q2, b.n_eps[q] = p.eps, b.n_c[q] = p.c;
+        b.n_lo[q] = start.lo, b.n_hi[q] = start.hi, b.n_s[q] = start.s, b.n_step[q] = start.last_step;
+        b.n_final[q] = 0.0;
+    }
+    // Rounds of one step of every search, the finished ones dropped, until none is left; a search still going
+    // after max_rounds (none on scene W takes 20) is finished by newton_minimum, which gives the same iterates.
+    constexpr int max_rounds = 40;
+    for (int round = 0; left > 0; ++round) {
+        if (round == max_rounds) {
+            for (std::size_t q = 0; q < left; ++q) {
+                const std::size_t j = b.searched[q];
+                const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
+                finish(j, p, newton_minimum(p, b.lo[j], b.hi[j]));
+            }
+            break;
+        }
+        newton_round(seg, inv_T, b, left);
         std::size_t kept = 0;
         for (std::size_t q = 0; q < left; ++q) {
-            newton_step(b.problem[q], b.search[q]);
-            if (b.search[q].done) {
-                finish(b.searched[q], b.problem[q], b.search[q].result);
+            const std::size_t j = b.searched[q];
+            if (b.n_done[q] != 0.0) {
+                finish(j, packed_problem(b, j, seg, inv_T, Ssm), {b.n_value[q], b.n_s[q]});
                 continue;
             }
-            if (kept != q) {
-                b.searched[kept] = b.searched[q];
-                b.problem[kept] = b.problem[q];
-                b.search[kept] = b.search[q];
-            }
+            if (kept != q) move_search(b, kept, q);
             ++kept;
         }
         left = kept;
@@ -335,6 +357,7 @@ struct Kernel {
     SphereArrays& sort_spheres;
     std::uint32_t* sort_cells;
     std::uint8_t* sort_keep;
+    PairBatch& pair_batch;
     Result& result;
     double inv_T;
     // The points the pair loop reads: the input, or its copy in grid order (sort_spatially()), whose position
@@ -429,11 +452,10 @@ struct Kernel {
 
     void scan_points(std::size_t k, std::size_t begin, std::size_t end, bool prune) {
         if (params.solver == Solver::exact && params.criterion != Criterion::pfl) {
-            PairBatch batch;
+            PairBatch& batch = pair_batch;
             for (std::size_t i = begin; i < end; i += pair_batch_size) {
                 if (time_is_up()) return;
-                batch.n = 0;
-                for (std::size_t j = i; j < std::min(end, i + pair_batch_size); ++j) add_to_batch(batch, j);
+                gather_range(batch, i, std::min(end, i + pair_batch_size));
                 solve_batch(k, batch, prune);
             }
             return;
@@ -454,6 +476,21 @@ struct Kernel {
         batch.h[j] = h_of(i);
     }
 
+    // Points [begin, end) into the batch (a loop the compiler vectorises).
+    void gather_range(PairBatch& batch, std::size_t begin, std::size_t end) const {
+        const std::size_t n = end - begin;
+        const double* pts = human.points + 3 * begin;
+        const double* c = human.c + begin;
+        const double* h = human.inv_human_mass ? human.inv_human_mass + begin : nullptr;
+        for (std::size_t j = 0; j < n; ++j) {
+            batch.point[j] = begin + j;
+            batch.x[j] = pts[3 * j], batch.y[j] = pts[3 * j + 1], batch.z[j] = pts[3 * j + 2];
+            batch.c[j] = c[j];
+        }
+        for (std::size_t j = 0; j < n; ++j) batch.h[j] = h ? h[j] : 0.0;
+        batch.n = n;
+    }
+
     // The batch's pairs in order, as pair() would give them (exact solver, mixed or ssm).
     void solve_batch(std::size_t k, PairBatch& batch, bool prune) {
         if (params.criterion == Criterion::ssm)
@@ -462,12 +499,15 @@ struct Kernel {
             exact_pairs<false>(setup[k], inv_T, params.min_distance, batch);
         for (std::size_t j = 0; j < batch.n; ++j) {
             const std::size_t i = batch.point[j];
-            if (batch.state[j] == 0)
-                consider(k, i, {batch.delta[j], batch.s[j], false, true, 0, false});
-            else if (batch.state[j] == 1)
-                continue;  // an infinite value, which consider() would leave
-            else
+            if (batch.state[j] == 0) {
+                // consider() only where the value may change something (NaN included, which it makes 0).
+                if (params.per_point || !(batch.delta[j] > best[k].delta))
+                    consider(k, i, {batch.delta[j], batch.s[j], false, true, 0, false});
+                else
+                    ++result.pairs_solved;
+            } else if (batch.state[j] == 2) {
                 consider(k, i, pair(k, i, point_threshold(k, i), prune));
+            }  // 1: an infinite value, which consider() would leave
         }
     }
 
@@ -579,7 +619,8 @@ struct Kernel {
         // The kept points are solved together (exact_pairs), without pair()'s own bound at the threshold of the
         // moment: the block filter has just tested nearly the same bound, and a person at the robot keeps most of
         // a block's points.
-        PairBatch batch;
+        PairBatch& batch = pair_batch;
+        batch.n = 0;
         for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
             if (keep[i] != 0.0) add_to_batch(batch, blk.begin + i);
         solve_batch(k, batch, true);
@@ -982,6 +1023,7 @@ struct KernelAccess {
                       ws.sort_spheres_,
                       ws.sort_cells_.data(),
                       ws.sort_keep_.data(),
+                      ws.pair_batch_[0],
                       result,
                       1.0 / params.stop_time};
         if (found.status == Status::ok) {

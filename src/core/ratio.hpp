@@ -325,6 +325,37 @@ inline void newton_step(const RatioProblem& p, NewtonSearch& n) {
     }
 }
 
+// newton_step as selects, for a loop over many searches that the compiler vectorises (kernel.cpp, exact_pairs):
+// bit for bit newton_step's iterates and result. A search whose bracket narrowed below 1e-15 is marked `final`
+// (newton_step evaluates once more at once; this does it in the next round). Sets done to 1 with the result in
+// value and s. The 100-iteration cap is the caller's (it hands a long search to newton_minimum).
+struct NewtonLane {
+    double lo, hi, s, last_step;  // as in NewtonSearch
+    double final, done;           // 1 or 0
+    double value;                 // [-] once done
+};
+
+COBOTSAFE_ALWAYS_INLINE void newton_lane_step(const RatioProblem& p, NewtonLane& n) {
+    const RatioPoint v = evaluate(p, n.s);
+    const double f = v.A1 * v.L - v.A * p.l1;
+    const double df = v.A2 * v.L;
+    // newton_step_converged, and newton_step's order of tests.
+    const double rhs = 2e-16 * max_of(std::abs(v.A), 1e-300) * df * df;
+    const bool converged = (df > 0.0) & (v.A2 > 0.0) & (rhs > 0.0) & (f * f * v.A2 <= rhs);
+    const bool stop = (n.final > 0.0) | (f == 0.0) | converged;
+    const double lo = f < 0.0 ? n.s : n.lo, hi = f < 0.0 ? n.hi : n.s;
+    const double mid = 0.5 * (lo + hi);
+    const double newton = df > 0.0 ? n.s - f / df : mid;
+    const bool inside = (newton > lo) & (newton < hi) & !(std::abs(newton - n.s) > 0.5 * n.last_step);
+    const double next = inside ? newton : mid;
+    n.value = ratio_at(v);
+    n.done = stop ? 1.0 : 0.0;
+    n.final = hi - lo <= 1e-15 ? 1.0 : 0.0;
+    n.lo = lo, n.hi = hi;
+    n.last_step = std::abs(next - n.s);
+    n.s = stop ? n.s : next;
+}
+
 inline RatioMinimum newton_minimum(const RatioProblem& p, double lo, double hi) {
     NewtonSearch n = newton_start(lo, hi);
     while (!n.done) newton_step(p, n);
@@ -400,13 +431,13 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
 
 // minimise_ratio in parts, for loops of pairs that the compiler vectorises (kernel.cpp, exact_pairs): the
 // arithmetic at the ends of {L > 0}, as selects of doubles (end_values), then the decisions one pair at a time
-// (end_minimum), which GCC 12 does not vectorise (combined or selected booleans stop it). The same operations
+// (end_decision). The same operations
 // as positive_interval and minimise_ratio_on, so the value is bit for bit minimise_ratio's wherever the
 // minimum lies at an end and windows_may_gain is false: on scene W 83 % of the solved pairs (or there is no
 // L > 0). The others go on to newton_minimum from the same ends. max_of and min_of are std::max and std::min
 // by value: selects of references to temporaries also stop the vectoriser.
 struct EndValues {
-    double lo, hi;          // [-] [0, 1] cut to L > 0, where end_minimum finds it not empty
+    double lo, hi;          // [-] [0, 1] cut to L > 0, where end_decision finds it not empty
     double phi_lo, phi_hi;  // [m^4/s^2] phi = A'L - A L' at the ends
     double value;           // [-] the ratio at lo where phi_lo >= 0, else at hi
 };
@@ -427,26 +458,37 @@ COBOTSAFE_ALWAYS_INLINE EndValues end_values(const RatioProblem& p) {
     return e;
 }
 
-// What minimise_ratio_on(p, 0, 1) does with the ends.
-enum class EndOutcome { at_end, inside };
+// What minimise_ratio makes of the ends, as selects a loop of pairs vectorises (booleans combined only by & and
+// |, never selected: GCC 12 does not vectorise that): positive_interval's result and minimise_ratio_on's
+// lo < hi, its tests of phi at the ends, and minimise_ratio's windows_may_gain.
+enum EndState : int {
+    end_solved = 0,   // (delta, s) is minimise_ratio's value, bit for bit
+    end_windows = 2,  // (delta, s) is minimise_ratio_on's, but the windows about the axis point may gain
+    end_inside = 3,   // the minimum lies inside (lo, hi): newton_minimum(p, lo, hi), then windows_may_gain
+};
 
-COBOTSAFE_ALWAYS_INLINE EndOutcome end_minimum(const RatioProblem& p, const EndValues& e, RatioMinimum* out) {
-    // Whether {L > 0} meets [0, 1] (positive_interval's result and minimise_ratio_on's lo < hi).
+struct EndDecision {
+    double delta, s;  // [-]
+    double state;     // an EndState
+};
+
+COBOTSAFE_ALWAYS_INLINE EndDecision end_decision(const RatioProblem& p, const EndValues& e) {
     const double root = p.s0 - p.L0 / p.l1;
-    const bool open = p.l1 == 0.0 ? p.L0 > 0.0 : ((p.l1 > 0.0 ? root < 1.0 : root > 0.0) && e.lo < e.hi);
-    if (!open || !(e.lo < e.hi)) {
-        *out = {infinity, 0.0};
-        return EndOutcome::at_end;
-    }
-    if (e.phi_lo >= 0.0) {
-        *out = {e.value, e.lo};
-        return EndOutcome::at_end;
-    }
-    if (e.phi_hi <= 0.0) {
-        *out = {e.value, e.hi};
-        return EndOutcome::at_end;
-    }
-    return EndOutcome::inside;
+    const bool flat = p.l1 == 0.0, rising = p.l1 > 0.0, nonempty = e.lo < e.hi;
+    const bool open = (flat & (p.L0 > 0.0)) | (!flat & rising & (root < 1.0) & nonempty) |
+                      (!flat & !rising & (root > 0.0) & nonempty);
+    const bool at_lo = e.phi_lo >= 0.0, at_hi = e.phi_hi <= 0.0;
+    const double s_end = at_lo ? e.lo : e.hi;
+    const bool windows = (p.eps > 0.0) & (p.c > 0.0) & (e.value > 0.0) & (e.value < infinity) &
+                         (p.c * p.eps > 1e-7 * e.value * (p.L0 + p.l1 * (s_end - p.s0)));
+    const bool ok = open & nonempty;  // else no L > 0 on [0, 1]: +inf, as minimise_ratio_on
+    EndDecision d;
+    d.delta = ok ? e.value : infinity;
+    d.s = ok ? s_end : 0.0;
+    const double end_state = windows ? double(end_windows) : double(end_solved);
+    const double inner = (at_lo | at_hi) ? end_state : double(end_inside);
+    d.state = ok ? inner : double(end_solved);
+    return d;
 }
 
 // Whether delta satisfies A(s) - delta*L(s) >= 0 for all s in [0,1] (convex in s), up to rounding.

@@ -1,6 +1,6 @@
 // The batched exact solve (src/core/kernel.cpp, exact_pairs) against minimise_ratio one pair at a time, bit for
 // bit. The batch computes the ratio's ends in a loop the compiler vectorises (end_values), decides the pairs
-// whose minimum lies at an end (end_minimum) and runs newton_minimum, step by step and interleaved, for the rest;
+// whose minimum lies at an end (end_decision) and runs newton_minimum, step by step and interleaved, for the rest;
 // all of it must give exactly the value of minimise_ratio, the solver the reference tests check (test_kernel.cpp).
 // Reaches into the kernel's internals (src/core/ratio.hpp, segment.hpp), as test_mass_bound.cpp does.
 #include <gtest/gtest.h>
@@ -38,7 +38,7 @@ RatioProblem problem_of(const Scene& sc, const SegmentSetup& seg, std::size_t i,
 // The parts the batch is made of, one pair at a time: the same value and s as minimise_ratio_on, bit for bit,
 // and minimise_ratio adds nothing where windows_may_gain is false.
 TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
-    std::size_t at_end = 0, inside = 0, no_interval = 0, windows = 0;
+    std::size_t at_end = 0, inside = 0, no_interval = 0, windows_count = 0;
     for (std::size_t n = 0; n < cases(); ++n) {
         const std::uint64_t seed = support::case_seed(900, n);
         std::mt19937_64 rng(seed);
@@ -57,8 +57,9 @@ TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
                     const RatioProblem p = problem_of(sc, seg, i, c);
                     const RatioMinimum want = cobotsafe::detail::minimise_ratio_on(p, 0.0, 1.0);
                     const cobotsafe::detail::EndValues e = cobotsafe::detail::end_values(p);
-                    RatioMinimum got;
-                    if (cobotsafe::detail::end_minimum(p, e, &got) == cobotsafe::detail::EndOutcome::inside) {
+                    const cobotsafe::detail::EndDecision d = cobotsafe::detail::end_decision(p, e);
+                    RatioMinimum got{d.delta, d.s};
+                    if (d.state == cobotsafe::detail::end_inside) {
                         ++inside;
                         got = cobotsafe::detail::newton_minimum(p, e.lo, e.hi);
                     } else {
@@ -67,8 +68,14 @@ TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
                     ASSERT_EQ(bits(got.delta), bits(want.delta)) << "segment " << k << " point " << i << " c " << c
                                                                  << ": " << got.delta << " vs " << want.delta;
                     ASSERT_EQ(bits(got.s), bits(want.s)) << "segment " << k << " point " << i << " c " << c;
-                    if (cobotsafe::detail::windows_may_gain(p, want)) {
-                        ++windows;
+                    // The windows: end_decision's own test where the minimum is at an end, windows_may_gain's after
+                    // Newton; both are minimise_ratio's.
+                    const bool windows = d.state == cobotsafe::detail::end_inside
+                                             ? cobotsafe::detail::windows_may_gain(p, got)
+                                             : d.state == cobotsafe::detail::end_windows;
+                    ASSERT_EQ(windows, cobotsafe::detail::windows_may_gain(p, want));
+                    if (windows) {
+                        ++windows_count;
                         continue;
                     }
                     const RatioMinimum full = cobotsafe::detail::minimise_ratio(p);
@@ -82,7 +89,7 @@ TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
     EXPECT_GT(inside, 1000u);
     EXPECT_GT(no_interval, 1000u);
     std::printf("  pairs: %zu with the minimum at an end, %zu inside, %zu with no L > 0; %zu for the windows\n",
-                at_end, inside, no_interval, windows);
+                at_end, inside, no_interval, windows_count);
 }
 
 // The whole kernel without pruning (every pair through the batches of 64 and the vectorised clones that the

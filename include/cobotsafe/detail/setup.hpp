@@ -76,6 +76,39 @@ struct SegmentBest {
     bool full_speed;  // the rule bounds |v_s| (pure PFL) rather than the approach speed
 };
 
+// Up to pair_batch_size pairs of one segment, gathered by point, for the batched exact solve (src/core/kernel.cpp,
+// exact_pairs), structure of arrays. Large enough that the pairs whose minimum needs Newton (a tenth of a
+// close person's) fill vectors too.
+constexpr std::size_t pair_batch_size = 256;
+struct PairBatch {
+    using Lanes = double[pair_batch_size];
+    std::size_t n = 0;
+    std::size_t point[pair_batch_size];
+    Lanes x, y, z;  // [m]
+    Lanes c, h;     // [sqrt(N*m)], [1/kg]
+    // pair()'s first tests, per pair: squared axis distance [m^2], closest axis point [-], L's majorant [m^2/s].
+    Lanes D2, t, l_max;
+    // The pairs that go to the ratio, packed: entry j is pair solved[j] of the batch.
+    std::size_t m = 0;
+    std::size_t solved[pair_batch_size];
+    Lanes px, py, pz, pc, ph;
+    // Their problems, as far as evaluate() and end_decision() read them (RatioProblem's fields, same units),
+    // the ends of {L > 0} (EndValues) and what end_decision makes of them.
+    Lanes s_line, m2, s0, L0, l1, Q0, Q1, Q2, eps;
+    Lanes lo, hi, phi_lo, phi_hi, value;
+    Lanes end_delta, end_s, end_state;
+    // The output: state 0, the pair is solved and delta [-], s [-] are bit for bit pair()'s; 1, the point sees
+    // the whole segment moving away (cannot limit); 2, pair() decides (pure PFL or inside the capsule, or the
+    // windows about the axis point may gain).
+    Lanes delta, s;
+    int state[pair_batch_size];
+    // The packed pairs whose minimum lies inside {L > 0}, packed again with their problems (contiguous: the
+    // vectoriser does not gather them): their Newton searches (NewtonLane).
+    std::size_t searched[pair_batch_size];  // entry into the packed pairs
+    Lanes n_s_line, n_m2, n_s0, n_L0, n_l1, n_Q0, n_Q1, n_Q2, n_eps, n_c;
+    Lanes n_lo, n_hi, n_s, n_step, n_final, n_done, n_value;
+};
+
 constexpr std::size_t block_size = 16;     // points per pruning block
 constexpr std::size_t sort_side = 32;      // an incoherent cloud is re-ordered through a grid of at most 32^3 cells ...
 constexpr double sort_min_cell = 0.1;      // [m] ... no smaller than this
