@@ -20,6 +20,7 @@ option(COBOTSAFE_BUILD_PYTHON "Build the nanobind extension" OFF)
 option(COBOTSAFE_NATIVE "Optimise for this machine's CPU (-march=native); not portable" OFF)
 
 add_library(cobotsafe
+  src/core/batch.cpp
   src/core/kernel.cpp
   src/core/segment.cpp
   src/core/validate.cpp)
@@ -31,7 +32,7 @@ target_compile_features(cobotsafe PUBLIC cxx_std_17)
 set_target_properties(cobotsafe PROPERTIES POSITION_INDEPENDENT_CODE ON)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # No errno and no FP traps let GCC vectorise sqrt and selects; IEEE results are unchanged (no fast-math).
-  # No contracted multiply-adds: every build and every runtime clone (src/core/kernel.cpp) rounds alike.
+  # No contracted multiply-adds: every build and every runtime clone (src/core/clones.hpp) rounds alike.
   target_compile_options(cobotsafe PRIVATE -Wall -Wextra -Wpedantic -fno-math-errno -fno-trapping-math -ffp-contract=off)
   if(COBOTSAFE_NATIVE)
     target_compile_options(cobotsafe PRIVATE -march=native)

@@ -6,6 +6,8 @@
 #include "cobotsafe/scale.hpp"
 #include "extent.hpp"
 #include "linalg.hpp"
+#include "batch.hpp"
+#include "clones.hpp"
 #include "paper.hpp"
 #include "ratio.hpp"
 #include "segment.hpp"
@@ -51,20 +53,6 @@ struct PairValue {
     bool fallback;    // Algorithm 1's delta failed verification
 };
 
-// Squared distance from point r (relative to a) to the axis, and the closest axis parameter.
-COBOTSAFE_ALWAYS_INLINE double axis_distance2(const SegmentSetup& seg, const double* r, double* t) {
-    *t = std::clamp(dot3(r, seg.rba) * seg.inv_rba2, 0.0, 1.0);
-    double w[3];
-    for (int i = 0; i < 3; ++i) w[i] = r[i] - *t * seg.rba[i];
-    return dot3(w, w);
-}
-
-// Upper bound of L(s) = v_s.(p - r_s) over s in [0,1] for p = a + r: the affine majorant at its ends.
-COBOTSAFE_ALWAYS_INLINE double l_max_at(const SegmentSetup& seg, const double* r) {
-    const double l0 = dot3(seg.va, r);
-    return std::max(l0, l0 + dot3(seg.dv, r) + seg.l1_const);
-}
-
 // Lower bound of the mixed/ssm ratio for points at axis distance >= D (docs/design.md §8):
 // A >= D((D - rho)/T + cs) - c_eps2 and L <= min(D vmax + slack, l_max). Returns whether the bound
 // exceeds `threshold` (strictly, so that ties are scanned and broken by index), without dividing.
@@ -76,17 +64,6 @@ bool ratio_bound_reaches(double D, double rho, double inv_T, double cs, double c
     return D * ((D - rho) * inv_T + cs) - c_eps2 > threshold * denom;
 }
 
-// Runtime dispatch of the hottest loops: beside the portable baseline build (two doubles a lane), an AVX2
-// clone (four) and an AVX-512F clone (eight) that the loader picks on CPUs that have them (GCC/Clang
-// target_clones, an ELF ifunc), so the default flags stay portable. The library is compiled with
-// -ffp-contract=off: no multiply-add is ever contracted, every operation rounds as in the baseline, and the
-// results are bit-identical whichever clone runs. Define COBOTSAFE_NO_CLONES to build one.
-#if defined(__x86_64__) && defined(__ELF__) && (defined(__GNUC__) || defined(__clang__)) && \
-    !defined(COBOTSAFE_NO_CLONES)
-#define COBOTSAFE_HOT_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
-#else
-#define COBOTSAFE_HOT_CLONES
-#endif
 
 // The segment's constants of the sphere bound, as values (loads through a reference that the loop's stores
 // could alias would keep it scalar).
@@ -163,151 +140,6 @@ COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest k, std::size_t n, 
     }
 }
 
-
-// The problem of packed pair j, as far as evaluate(), end_decision() and windows_may_gain() read it.
-COBOTSAFE_ALWAYS_INLINE RatioProblem packed_problem(const PairBatch& b, std::size_t j, const SegmentSetup& seg,
-                                                    double inv_T, bool ssm) {
-    RatioProblem p{};
-    p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
-    p.s_line = b.s_line[j], p.m2 = b.m2[j], p.s0 = b.s0[j], p.L0 = b.L0[j], p.l1 = b.l1[j];
-    p.Q0 = b.Q0[j], p.Q1 = b.Q1[j], p.Q2 = b.Q2[j], p.eps = b.eps[j], p.c = ssm ? 0.0 : b.pc[j];
-    return p;
-}
-
-// Search q's entries of the Newton lanes from entry `from` (q <= from): the problem and the search.
-inline void move_search(PairBatch& b, std::size_t q, std::size_t from) {
-    b.searched[q] = b.searched[from];
-    b.n_s_line[q] = b.n_s_line[from], b.n_m2[q] = b.n_m2[from], b.n_s0[q] = b.n_s0[from];
-    b.n_L0[q] = b.n_L0[from], b.n_l1[q] = b.n_l1[from], b.n_Q0[q] = b.n_Q0[from], b.n_Q1[q] = b.n_Q1[from];
-    b.n_Q2[q] = b.n_Q2[from], b.n_eps[q] = b.n_eps[from], b.n_c[q] = b.n_c[from];
-    b.n_lo[q] = b.n_lo[from], b.n_hi[q] = b.n_hi[from], b.n_s[q] = b.n_s[from], b.n_step[q] = b.n_step[from];
-    b.n_final[q] = b.n_final[from];
-}
-
-// One newton_lane_step of every search left, as one loop the compiler vectorises.
-COBOTSAFE_HOT_CLONES void newton_round(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
-    const SegmentSetup seg = segment;
-    for (std::size_t q = 0; q < left; ++q) {
-        RatioProblem p{};
-        p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
-        p.s_line = b.n_s_line[q], p.m2 = b.n_m2[q], p.s0 = b.n_s0[q], p.L0 = b.n_L0[q], p.l1 = b.n_l1[q];
-        p.Q0 = b.n_Q0[q], p.Q1 = b.n_Q1[q], p.Q2 = b.n_Q2[q], p.eps = b.n_eps[q], p.c = b.n_c[q];
-        NewtonLane n{b.n_lo[q], b.n_hi[q], b.n_s[q], b.n_step[q], b.n_final[q], 0.0, 0.0};
-        newton_lane_step(p, n);
-        b.n_lo[q] = n.lo, b.n_hi[q] = n.hi, b.n_s[q] = n.s, b.n_step[q] = n.last_step;
-        b.n_final[q] = n.final, b.n_done[q] = n.done, b.n_value[q] = n.value;
-    }
-}
-
-// pair()'s first tests for every pair of the batch.
-COBOTSAFE_HOT_CLONES void classify_pairs(const SegmentSetup& segment, PairBatch& b) {
-    const SegmentSetup seg = segment;  // a local copy, which the stores cannot alias
-    const std::size_t n = b.n;
-    for (std::size_t i = 0; i < n; ++i) {
-        const double r[3] = {b.x[i] - seg.a[0], b.y[i] - seg.a[1], b.z[i] - seg.a[2]};
-        double t;
-        b.D2[i] = axis_distance2(seg, r, &t);
-        b.t[i] = t;
-        b.l_max[i] = l_max_at(seg, r);
-    }
-}
-
-// make_problem and end_values (the same inline functions, no contraction) for the packed pairs, as one loop the
-// compiler vectorises. One pair at a time this took 89 ns a solved pair on scene W, most of it the latency of
-// square roots and divisions.
-template <bool Ssm>
-COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, PairBatch& b) {
-    const SegmentSetup seg = segment;
-    const std::size_t m = b.m;
-    for (std::size_t j = 0; j < m; ++j) {
-        const double pt[3] = {b.px[j], b.py[j], b.pz[j]};
-        const RatioProblem p = make_problem(seg, pt, Ssm ? 0.0 : b.pc[j], b.ph[j], inv_T);
-        b.s_line[j] = p.s_line, b.m2[j] = p.m2, b.s0[j] = p.s0, b.L0[j] = p.L0, b.l1[j] = p.l1;
-        b.Q0[j] = p.Q0, b.Q1[j] = p.Q1, b.Q2[j] = p.Q2, b.eps[j] = p.eps;
-        const EndValues e = end_values(p);
-        b.lo[j] = e.lo, b.hi[j] = e.hi, b.phi_lo[j] = e.phi_lo, b.phi_hi[j] = e.phi_hi, b.value[j] = e.value;
-    }
-    // In a loop of its own: in the one above, it keeps GCC 12 from vectorising the mixed criterion's.
-    for (std::size_t j = 0; j < m; ++j) {
-        RatioProblem p{};
-        p.L0 = b.L0[j], p.l1 = b.l1[j], p.s0 = b.s0[j], p.eps = b.eps[j], p.c = Ssm ? 0.0 : b.pc[j];
-        const EndDecision d = end_decision(p, {b.lo[j], b.hi[j], b.phi_lo[j], b.phi_hi[j], b.value[j]});
-        b.end_delta[j] = d.delta, b.end_s[j] = d.s, b.end_state[j] = d.state;
-    }
-}
-
-// The exact solver's pair() for every pair of the batch: the tests, the ratio's ends for the pairs that get that
-// far, and newton_minimum for those whose minimum lies inside, from the same problem and ends.
-template <bool Ssm>
-void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, PairBatch& b) {
-    classify_pairs(seg, b);
-    const double rho = seg.radius;
-    const double zone2 = (rho + min_distance) * (rho + min_distance);
-    // pair()'s order: pure PFL or inside the capsule (state 2), then moving away (1), then the ratio, whose pairs
-    // are packed without a branch (each written to the next free entry, which only a ratio pair keeps).
-    std::size_t m = 0;
-    for (std::size_t i = 0; i < b.n; ++i) {
-        const double D2 = b.D2[i];
-        const bool special = Ssm ? D2 <= rho * rho : ((D2 < zone2) | (D2 <= rho * rho));
-        const bool away = b.l_max[i] <= 0.0;
-        b.state[i] = special ? 2 : (away ? 1 : 0);
-        b.solved[m] = i;
-        b.px[m] = b.x[i], b.py[m] = b.y[i], b.pz[m] = b.z[i], b.pc[m] = b.c[i], b.ph[m] = b.h[i];
-        m += (special | away) ? 0 : 1;
-    }
-    b.m = m;
-    ratio_ends<Ssm>(seg, inv_T, b);
-    const auto finish = [&b](std::size_t j, const RatioProblem& problem, const RatioMinimum& uniform) {
-        const std::size_t i = b.solved[j];
-        b.state[i] = windows_may_gain(problem, uniform) ? 2 : 0;
-        b.delta[i] = uniform.delta;
-        b.s[i] = uniform.s;
-    };
-    // The decisions to the batch's pairs, and the pairs whose minimum lies inside to the Newton lanes.
-    std::size_t left = 0;
-    for (std::size_t j = 0; j < b.m; ++j) {
-        const std::size_t i = b.solved[j];
-        b.delta[i] = b.end_delta[j];
-        b.s[i] = b.end_s[j];
-        b.state[i] = static_cast<int>(b.end_state[j]);
-        b.searched[left] = j;
-        left += b.end_state[j] == end_inside ? 1 : 0;
-    }
-    for (std::size_t q = 0; q < left; ++q) {
-        const std::size_t j = b.searched[q];
-        const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
-        const NewtonSearch start = newton_start(b.lo[j], b.hi[j]);
-        b.n_s_line[q] = p.s_line, b.n_m2[q] = p.m2, b.n_s0[q] = p.s0, b.n_L0[q] = p.L0, b.n_l1[q] = p.l1;
-        b.n_Q0[q] = p.Q0, b.n_Q1[q] = p.Q1, b.n_Q2[q] = p.Q2, b.n_eps[q] = p.eps, b.n_c[q] = p.c;
-        b.n_lo[q] = start.lo, b.n_hi[q] = start.hi, b.n_s[q] = start.s, b.n_step[q] = start.last_step;
-        b.n_final[q] = 0.0;
-    }
-    // Rounds of one step of every search, the finished ones dropped, until none is left; a search still going
-    // after max_rounds (none on scene W takes 20) is finished by newton_minimum, which gives the same iterates.
-    constexpr int max_rounds = 40;
-    for (int round = 0; left > 0; ++round) {
-        if (round == max_rounds) {
-            for (std::size_t q = 0; q < left; ++q) {
-                const std::size_t j = b.searched[q];
-                const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
-                finish(j, p, newton_minimum(p, b.lo[j], b.hi[j]));
-            }
-            break;
-        }
-        newton_round(seg, inv_T, b, left);
-        std::size_t kept = 0;
-        for (std::size_t q = 0; q < left; ++q) {
-            const std::size_t j = b.searched[q];
-            if (b.n_done[q] != 0.0) {
-                finish(j, packed_problem(b, j, seg, inv_T, Ssm), {b.n_value[q], b.n_s[q]});
-                continue;
-            }
-            if (kept != q) move_search(b, kept, q);
-            ++kept;
-        }
-        left = kept;
-    }
-}
 
 // A regular grid over a box, the keys of a counting sort: at most max_side cells an axis, none smaller than
 // min_cell, cells numbered x fastest.
@@ -493,21 +325,18 @@ struct Kernel {
 
     // The batch's pairs in order, as pair() would give them (exact solver, mixed or ssm).
     void solve_batch(std::size_t k, PairBatch& batch, bool prune) {
-        if (params.criterion == Criterion::ssm)
-            exact_pairs<true>(setup[k], inv_T, params.min_distance, batch);
-        else
-            exact_pairs<false>(setup[k], inv_T, params.min_distance, batch);
+        exact_pairs(setup[k], inv_T, params.min_distance, params.criterion == Criterion::ssm, batch);
         for (std::size_t j = 0; j < batch.n; ++j) {
             const std::size_t i = batch.point[j];
-            if (batch.state[j] == 0) {
+            if (batch.state[j] == pair_solved) {
                 // consider() only where the value may change something (NaN included, which it makes 0).
                 if (params.per_point || !(batch.delta[j] > best[k].delta))
                     consider(k, i, {batch.delta[j], batch.s[j], false, true, 0, false});
                 else
                     ++result.pairs_solved;
-            } else if (batch.state[j] == 2) {
+            } else if (batch.state[j] == pair_single) {
                 consider(k, i, pair(k, i, point_threshold(k, i), prune));
-            }  // 1: an infinite value, which consider() would leave
+            }  // pair_away: an infinite value, which consider() would leave
         }
     }
 
@@ -598,7 +427,10 @@ struct Kernel {
         return filter_block<false, false, Sorted>(seg, blk, root, zone2, threshold, best_point, keep);
     }
 
+    // Fewer kept points of a block than this go to pair() one by one: the batch's overhead showed on scene W (with
+    // every block's kept points in a batch, W 166 -> 178 us; from 2, 4, 8 kept, or never: 167, 163, 167, 166 us).
     static constexpr int min_batch = 4;
+
     void scan_block(std::size_t k, const PointBlock& blk) {
         const SegmentSetup& seg = setup[k];
         const bool ssm = params.criterion == Criterion::ssm;
@@ -612,8 +444,8 @@ struct Kernel {
                                 : filter_any<false>(seg, blk, root, zone2, threshold, best_point, keep);
         if (kept == 0) return;  // the usual case: the block costs no scalar pass
         if (kept < min_batch) {
-            for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
-                if (keep[i] != 0.0) consider(k, blk.begin + i, pair(k, blk.begin + i, point_threshold(k, blk.begin + i), true));
+            for (std::size_t i = blk.begin; i < blk.end; ++i)
+                if (keep[i - blk.begin] != 0.0) consider(k, i, pair(k, i, point_threshold(k, i), true));
             return;
         }
         // The kept points are solved together (exact_pairs), without pair()'s own bound at the threshold of the

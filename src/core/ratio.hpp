@@ -97,6 +97,20 @@ COBOTSAFE_ALWAYS_INLINE double dot6(const double* x, const double* y) {
     return x[0] * y[0] + x[1] * y[1] + x[2] * y[2] + x[3] * y[3] + x[4] * y[4] + x[5] * y[5];
 }
 
+// Squared distance from point r (relative to a) to the axis, and the closest axis parameter.
+COBOTSAFE_ALWAYS_INLINE double axis_distance2(const SegmentSetup& seg, const double* r, double* t) {
+    *t = std::clamp(dot3(r, seg.rba) * seg.inv_rba2, 0.0, 1.0);
+    double w[3];
+    for (int i = 0; i < 3; ++i) w[i] = r[i] - *t * seg.rba[i];
+    return dot3(w, w);
+}
+
+// Upper bound of L(s) = v_s.(p - r_s) over s in [0,1] for p = a + r: the affine majorant at its ends.
+COBOTSAFE_ALWAYS_INLINE double l_max_at(const SegmentSetup& seg, const double* r) {
+    const double l0 = dot3(seg.va, r);
+    return std::max(l0, l0 + dot3(seg.dv, r) + seg.l1_const);
+}
+
 // Coefficients for the point `pt` against segment `seg`, with human inverse mass h [1/kg].
 COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const double* pt, double c, double h, double inv_T) {
     RatioProblem p;

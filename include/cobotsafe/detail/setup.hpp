@@ -80,6 +80,12 @@ struct SegmentBest {
 // exact_pairs), structure of arrays. Large enough that the pairs whose minimum needs Newton (a tenth of a
 // close person's) fill vectors too.
 constexpr std::size_t pair_batch_size = 256;
+enum PairState : int {
+    pair_solved = 0,  // delta and s are the exact solver's
+    pair_away = 1,    // the point sees the whole segment moving away: it cannot limit
+    pair_single = 2,  // for the one-pair code: pure PFL or inside the capsule, or the windows may gain
+    pair_newton = 3,  // (inside the solve) the minimum lies inside {L > 0}
+};
 struct PairBatch {
     using Lanes = double[pair_batch_size];
     std::size_t n = 0;
@@ -97,9 +103,7 @@ struct PairBatch {
     Lanes s_line, m2, s0, L0, l1, Q0, Q1, Q2, eps;
     Lanes lo, hi, phi_lo, phi_hi, value;
     Lanes end_delta, end_s, end_state;
-    // The output: state 0, the pair is solved and delta [-], s [-] are bit for bit pair()'s; 1, the point sees
-    // the whole segment moving away (cannot limit); 2, pair() decides (pure PFL or inside the capsule, or the
-    // windows about the axis point may gain).
+    // The output: a PairState per pair, and for pair_solved its delta [-] and s [-], bit for bit pair()'s.
     Lanes delta, s;
     int state[pair_batch_size];
     // The packed pairs whose minimum lies inside {L > 0}, packed again with their problems (contiguous: the

@@ -1,0 +1,171 @@
+// The batched exact solve (docs/design.md §4, batches): pair() of the exact solver for up to pair_batch_size
+// pairs of one segment at once, in loops the compiler vectorises.
+#include "batch.hpp"
+
+#include <cstddef>
+
+#include "clones.hpp"
+#include "linalg.hpp"
+#include "ratio.hpp"
+
+namespace cobotsafe::detail {
+
+static_assert(static_cast<int>(end_solved) == pair_solved && static_cast<int>(end_windows) == pair_single &&
+                  static_cast<int>(end_inside) == pair_newton,
+              "end_decision's states are stored as the batch's");
+
+namespace {
+
+// The problem of packed pair j, as far as evaluate(), end_decision() and windows_may_gain() read it.
+COBOTSAFE_ALWAYS_INLINE RatioProblem packed_problem(const PairBatch& b, std::size_t j, const SegmentSetup& seg,
+                                                    double inv_T, bool ssm) {
+    RatioProblem p{};
+    p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
+    p.s_line = b.s_line[j], p.m2 = b.m2[j], p.s0 = b.s0[j], p.L0 = b.L0[j], p.l1 = b.l1[j];
+    p.Q0 = b.Q0[j], p.Q1 = b.Q1[j], p.Q2 = b.Q2[j], p.eps = b.eps[j], p.c = ssm ? 0.0 : b.pc[j];
+    return p;
+}
+
+// Search q's entries of the Newton lanes from entry `from` (q <= from): the problem and the search.
+inline void move_search(PairBatch& b, std::size_t q, std::size_t from) {
+    b.searched[q] = b.searched[from];
+    b.n_s_line[q] = b.n_s_line[from], b.n_m2[q] = b.n_m2[from], b.n_s0[q] = b.n_s0[from];
+    b.n_L0[q] = b.n_L0[from], b.n_l1[q] = b.n_l1[from], b.n_Q0[q] = b.n_Q0[from], b.n_Q1[q] = b.n_Q1[from];
+    b.n_Q2[q] = b.n_Q2[from], b.n_eps[q] = b.n_eps[from], b.n_c[q] = b.n_c[from];
+    b.n_lo[q] = b.n_lo[from], b.n_hi[q] = b.n_hi[from], b.n_s[q] = b.n_s[from], b.n_step[q] = b.n_step[from];
+    b.n_final[q] = b.n_final[from];
+}
+
+// One newton_lane_step of every search left, as one loop the compiler vectorises.
+COBOTSAFE_HOT_CLONES void newton_round(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
+    const SegmentSetup seg = segment;
+    for (std::size_t q = 0; q < left; ++q) {
+        RatioProblem p{};
+        p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
+        p.s_line = b.n_s_line[q], p.m2 = b.n_m2[q], p.s0 = b.n_s0[q], p.L0 = b.n_L0[q], p.l1 = b.n_l1[q];
+        p.Q0 = b.n_Q0[q], p.Q1 = b.n_Q1[q], p.Q2 = b.n_Q2[q], p.eps = b.n_eps[q], p.c = b.n_c[q];
+        NewtonLane n{b.n_lo[q], b.n_hi[q], b.n_s[q], b.n_step[q], b.n_final[q], 0.0, 0.0};
+        newton_lane_step(p, n);
+        b.n_lo[q] = n.lo, b.n_hi[q] = n.hi, b.n_s[q] = n.s, b.n_step[q] = n.last_step;
+        b.n_final[q] = n.final, b.n_done[q] = n.done, b.n_value[q] = n.value;
+    }
+}
+
+// pair()'s first tests for every pair of the batch.
+COBOTSAFE_HOT_CLONES void classify_pairs(const SegmentSetup& segment, PairBatch& b) {
+    const SegmentSetup seg = segment;  // a local copy, which the stores cannot alias
+    const std::size_t n = b.n;
+    for (std::size_t i = 0; i < n; ++i) {
+        const double r[3] = {b.x[i] - seg.a[0], b.y[i] - seg.a[1], b.z[i] - seg.a[2]};
+        double t;
+        b.D2[i] = axis_distance2(seg, r, &t);
+        b.t[i] = t;
+        b.l_max[i] = l_max_at(seg, r);
+    }
+}
+
+// make_problem and end_values (the same inline functions, no contraction) for the packed pairs, as one loop the
+// compiler vectorises. One pair at a time this took 89 ns a solved pair on scene W, most of it the latency of
+// square roots and divisions.
+template <bool Ssm>
+COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, PairBatch& b) {
+    const SegmentSetup seg = segment;
+    const std::size_t m = b.m;
+    for (std::size_t j = 0; j < m; ++j) {
+        const double pt[3] = {b.px[j], b.py[j], b.pz[j]};
+        const RatioProblem p = make_problem(seg, pt, Ssm ? 0.0 : b.pc[j], b.ph[j], inv_T);
+        b.s_line[j] = p.s_line, b.m2[j] = p.m2, b.s0[j] = p.s0, b.L0[j] = p.L0, b.l1[j] = p.l1;
+        b.Q0[j] = p.Q0, b.Q1[j] = p.Q1, b.Q2[j] = p.Q2, b.eps[j] = p.eps;
+        const EndValues e = end_values(p);
+        b.lo[j] = e.lo, b.hi[j] = e.hi, b.phi_lo[j] = e.phi_lo, b.phi_hi[j] = e.phi_hi, b.value[j] = e.value;
+    }
+    // In a loop of its own: in the one above, it keeps GCC 12 from vectorising the mixed criterion's.
+    for (std::size_t j = 0; j < m; ++j) {
+        RatioProblem p{};
+        p.L0 = b.L0[j], p.l1 = b.l1[j], p.s0 = b.s0[j], p.eps = b.eps[j], p.c = Ssm ? 0.0 : b.pc[j];
+        const EndDecision d = end_decision(p, {b.lo[j], b.hi[j], b.phi_lo[j], b.phi_hi[j], b.value[j]});
+        b.end_delta[j] = d.delta, b.end_s[j] = d.s, b.end_state[j] = d.state;
+    }
+}
+
+template <bool Ssm>
+void solve(const SegmentSetup& seg, double inv_T, double min_distance, PairBatch& b) {
+    classify_pairs(seg, b);
+    const double rho = seg.radius;
+    const double zone2 = (rho + min_distance) * (rho + min_distance);
+    // pair()'s order: pure PFL or inside the capsule (state 2), then moving away (1), then the ratio, whose pairs
+    // are packed without a branch (each written to the next free entry, which only a ratio pair keeps).
+    std::size_t m = 0;
+    for (std::size_t i = 0; i < b.n; ++i) {
+        const double D2 = b.D2[i];
+        const bool special = Ssm ? D2 <= rho * rho : ((D2 < zone2) | (D2 <= rho * rho));
+        const bool away = b.l_max[i] <= 0.0;
+        b.state[i] = special ? pair_single : (away ? pair_away : pair_solved);
+        b.solved[m] = i;
+        b.px[m] = b.x[i], b.py[m] = b.y[i], b.pz[m] = b.z[i], b.pc[m] = b.c[i], b.ph[m] = b.h[i];
+        m += (special | away) ? 0 : 1;
+    }
+    b.m = m;
+    ratio_ends<Ssm>(seg, inv_T, b);
+    const auto finish = [&b](std::size_t j, const RatioProblem& problem, const RatioMinimum& uniform) {
+        const std::size_t i = b.solved[j];
+        b.state[i] = windows_may_gain(problem, uniform) ? pair_single : pair_solved;
+        b.delta[i] = uniform.delta;
+        b.s[i] = uniform.s;
+    };
+    // The decisions to the batch's pairs, and the pairs whose minimum lies inside to the Newton lanes.
+    std::size_t left = 0;
+    for (std::size_t j = 0; j < b.m; ++j) {
+        const std::size_t i = b.solved[j];
+        b.delta[i] = b.end_delta[j];
+        b.s[i] = b.end_s[j];
+        b.state[i] = static_cast<int>(b.end_state[j]);  // an EndState is the PairState of the same name
+        b.searched[left] = j;
+        left += b.end_state[j] == end_inside ? 1 : 0;
+    }
+    for (std::size_t q = 0; q < left; ++q) {
+        const std::size_t j = b.searched[q];
+        const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
+        const NewtonSearch start = newton_start(b.lo[j], b.hi[j]);
+        b.n_s_line[q] = p.s_line, b.n_m2[q] = p.m2, b.n_s0[q] = p.s0, b.n_L0[q] = p.L0, b.n_l1[q] = p.l1;
+        b.n_Q0[q] = p.Q0, b.n_Q1[q] = p.Q1, b.n_Q2[q] = p.Q2, b.n_eps[q] = p.eps, b.n_c[q] = p.c;
+        b.n_lo[q] = start.lo, b.n_hi[q] = start.hi, b.n_s[q] = start.s, b.n_step[q] = start.last_step;
+        b.n_final[q] = 0.0;
+    }
+    // Rounds of one step of every search, the finished ones dropped, until none is left; a search still going
+    // after max_rounds (none on scene W takes 20) is finished by newton_minimum, which gives the same iterates.
+    constexpr int max_rounds = 40;
+    for (int round = 0; left > 0; ++round) {
+        if (round == max_rounds) {
+            for (std::size_t q = 0; q < left; ++q) {
+                const std::size_t j = b.searched[q];
+                const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
+                finish(j, p, newton_minimum(p, b.lo[j], b.hi[j]));
+            }
+            break;
+        }
+        newton_round(seg, inv_T, b, left);
+        std::size_t kept = 0;
+        for (std::size_t q = 0; q < left; ++q) {
+            const std::size_t j = b.searched[q];
+            if (b.n_done[q] != 0.0) {
+                finish(j, packed_problem(b, j, seg, inv_T, Ssm), {b.n_value[q], b.n_s[q]});
+                continue;
+            }
+            if (kept != q) move_search(b, kept, q);
+            ++kept;
+        }
+        left = kept;
+    }
+}
+
+}  // namespace
+
+void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, bool ssm, PairBatch& batch) noexcept {
+    if (ssm)
+        solve<true>(seg, inv_T, min_distance, batch);
+    else
+        solve<false>(seg, inv_T, min_distance, batch);
+}
+
+}  // namespace cobotsafe::detail

@@ -1,0 +1,15 @@
+// The batched exact solve: pair() of the exact solver for up to pair_batch_size pairs of one segment at once
+// (docs/design.md §4, batches), bit for bit the one-pair code's values.
+#pragma once
+
+#include "cobotsafe/detail/setup.hpp"
+
+namespace cobotsafe::detail {
+
+// Solves the batch's pairs (b.n points with their c and 1/m_H against `seg`; c ignored when ssm): sets
+// b.state, and b.delta, b.s where the state is pair_solved (the uncapped pair delta, +inf where no point of the
+// segment approaches). Pairs left pair_single go to the one-pair code (pure PFL or inside the capsule, or the
+// windows about the axis point may gain).
+void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, bool ssm, PairBatch& b) noexcept;
+
+}  // namespace cobotsafe::detail
