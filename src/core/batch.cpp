@@ -51,12 +51,16 @@ COBOTSAFE_HOT_CLONES void newton_round(const SegmentSetup& segment, double inv_T
     }
 }
 
-// pair()'s first tests for every pair of the batch.
-COBOTSAFE_HOT_CLONES void classify_pairs(const SegmentSetup& segment, PairBatch& b) {
+// pair()'s first tests for every pair of the batch; a range of points is read in place, with no index.
+template <bool Range>
+COBOTSAFE_HOT_CLONES void classify_pairs(const SegmentSetup& segment, const double* __restrict points,
+                                         PairBatch& b) {
     const SegmentSetup seg = segment;  // a local copy, which the stores cannot alias
     const std::size_t n = b.n;
+    const double* pts = Range ? points + 3 * b.point[0] : points;
     for (std::size_t i = 0; i < n; ++i) {
-        const double r[3] = {b.x[i] - seg.a[0], b.y[i] - seg.a[1], b.z[i] - seg.a[2]};
+        const std::size_t at = Range ? 3 * i : 3 * b.point[i];
+        const double r[3] = {pts[at] - seg.a[0], pts[at + 1] - seg.a[1], pts[at + 2] - seg.a[2]};
         double t;
         b.D2[i] = axis_distance2(seg, r, &t);
         b.t[i] = t;
@@ -89,8 +93,12 @@ COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, 
 }
 
 template <bool Ssm>
-void solve(const SegmentSetup& seg, double inv_T, double min_distance, PairBatch& b) {
-    classify_pairs(seg, b);
+void solve(const SegmentSetup& seg, double inv_T, double min_distance, const PairSource& cloud, PairBatch& b) {
+    if (b.n == 0) return;
+    if (b.range)
+        classify_pairs<true>(seg, cloud.points, b);
+    else
+        classify_pairs<false>(seg, cloud.points, b);
     const double rho = seg.radius;
     const double zone2 = (rho + min_distance) * (rho + min_distance);
     // pair()'s order: pure PFL or inside the capsule (state 2), then moving away (1), then the ratio, whose pairs
@@ -101,8 +109,11 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, PairBatch
         const bool special = Ssm ? D2 <= rho * rho : ((D2 < zone2) | (D2 <= rho * rho));
         const bool away = b.l_max[i] <= 0.0;
         b.state[i] = special ? pair_single : (away ? pair_away : pair_solved);
+        const std::size_t point = b.point[i];
         b.solved[m] = i;
-        b.px[m] = b.x[i], b.py[m] = b.y[i], b.pz[m] = b.z[i], b.pc[m] = b.c[i], b.ph[m] = b.h[i];
+        const double* xyz = cloud.points + 3 * point;
+        b.px[m] = xyz[0], b.py[m] = xyz[1], b.pz[m] = xyz[2];
+        b.pc[m] = cloud.c[point], b.ph[m] = cloud.h ? cloud.h[point] : 0.0;
         m += (special | away) ? 0 : 1;
     }
     b.m = m;
@@ -161,11 +172,12 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, PairBatch
 
 }  // namespace
 
-void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, bool ssm, PairBatch& batch) noexcept {
+void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, bool ssm, const PairSource& cloud,
+                 PairBatch& batch) noexcept {
     if (ssm)
-        solve<true>(seg, inv_T, min_distance, batch);
+        solve<true>(seg, inv_T, min_distance, cloud, batch);
     else
-        solve<false>(seg, inv_T, min_distance, batch);
+        solve<false>(seg, inv_T, min_distance, cloud, batch);
 }
 
 }  // namespace cobotsafe::detail

@@ -6,10 +6,18 @@
 
 namespace cobotsafe::detail {
 
-// Solves the batch's pairs (b.n points with their c and 1/m_H against `seg`; c ignored when ssm): sets
-// b.state, and b.delta, b.s where the state is pair_solved (the uncapped pair delta, +inf where no point of the
-// segment approaches). Pairs left pair_single go to the one-pair code (pure PFL or inside the capsule, or the
-// windows about the axis point may gain).
-void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, bool ssm, PairBatch& b) noexcept;
+// The cloud the batch's point indices refer to.
+struct PairSource {
+    const double* points;  // [m] (N, 3)
+    const double* c;       // [sqrt(N*m)] (N)
+    const double* h;       // [1/kg] (N), or null for 1/m_H = 0
+};
+
+// Solves the batch's pairs (the b.n points b.point of `cloud` against `seg`; c ignored when ssm): sets b.state,
+// and b.delta, b.s where the state is pair_solved (the uncapped pair delta, +inf where no point of the segment
+// approaches). Pairs left pair_single go to the one-pair code (pure PFL or inside the capsule, or the windows
+// about the axis point may gain).
+void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, bool ssm, const PairSource& cloud,
+                 PairBatch& b) noexcept;
 
 }  // namespace cobotsafe::detail

@@ -299,33 +299,21 @@ struct Kernel {
     }
 
     void add_to_batch(PairBatch& batch, std::size_t i) const {
-        const std::size_t j = batch.n++;
-        batch.point[j] = i;
-        batch.x[j] = human.points[3 * i];
-        batch.y[j] = human.points[3 * i + 1];
-        batch.z[j] = human.points[3 * i + 2];
-        batch.c[j] = human.c[i];
-        batch.h[j] = h_of(i);
+        batch.point[batch.n++] = i;
+        batch.range = false;
     }
 
-    // Points [begin, end) into the batch (a loop the compiler vectorises).
+    // Points [begin, end) into the batch.
     void gather_range(PairBatch& batch, std::size_t begin, std::size_t end) const {
-        const std::size_t n = end - begin;
-        const double* pts = human.points + 3 * begin;
-        const double* c = human.c + begin;
-        const double* h = human.inv_human_mass ? human.inv_human_mass + begin : nullptr;
-        for (std::size_t j = 0; j < n; ++j) {
-            batch.point[j] = begin + j;
-            batch.x[j] = pts[3 * j], batch.y[j] = pts[3 * j + 1], batch.z[j] = pts[3 * j + 2];
-            batch.c[j] = c[j];
-        }
-        for (std::size_t j = 0; j < n; ++j) batch.h[j] = h ? h[j] : 0.0;
-        batch.n = n;
+        batch.n = end - begin;
+        for (std::size_t j = 0; j < batch.n; ++j) batch.point[j] = begin + j;
+        batch.range = true;
     }
 
     // The batch's pairs in order, as pair() would give them (exact solver, mixed or ssm).
     void solve_batch(std::size_t k, PairBatch& batch, bool prune) {
-        exact_pairs(setup[k], inv_T, params.min_distance, params.criterion == Criterion::ssm, batch);
+        exact_pairs(setup[k], inv_T, params.min_distance, params.criterion == Criterion::ssm,
+                    {human.points, human.c, human.inv_human_mass}, batch);
         for (std::size_t j = 0; j < batch.n; ++j) {
             const std::size_t i = batch.point[j];
             if (batch.state[j] == pair_solved) {

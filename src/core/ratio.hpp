@@ -112,7 +112,8 @@ COBOTSAFE_ALWAYS_INLINE double l_max_at(const SegmentSetup& seg, const double* r
 }
 
 // Coefficients for the point `pt` against segment `seg`, with human inverse mass h [1/kg].
-COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const double* pt, double c, double h, double inv_T) {
+COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const double* pt, double c, double h,
+                                                  double inv_T) {
     RatioProblem p;
     double r[3];
     sub3(pt, seg.a, r);

@@ -76,8 +76,8 @@ struct SegmentBest {
     bool full_speed;  // the rule bounds |v_s| (pure PFL) rather than the approach speed
 };
 
-// Up to pair_batch_size pairs of one segment, gathered by point, for the batched exact solve (src/core/kernel.cpp,
-// exact_pairs), structure of arrays. Large enough that the pairs whose minimum needs Newton (a tenth of a
+// Up to pair_batch_size pairs of one segment, for the batched exact solve (src/core/batch.cpp, exact_pairs),
+// structure of arrays. Large enough that the pairs whose minimum needs Newton (a tenth of a
 // close person's) fill vectors too.
 constexpr std::size_t pair_batch_size = 256;
 enum PairState : int {
@@ -89,9 +89,8 @@ enum PairState : int {
 struct PairBatch {
     using Lanes = double[pair_batch_size];
     std::size_t n = 0;
-    std::size_t point[pair_batch_size];
-    Lanes x, y, z;  // [m]
-    Lanes c, h;     // [sqrt(N*m)], [1/kg]
+    std::size_t point[pair_batch_size];  // the points, by index into the cloud the kernel reads
+    bool range = false;                  // point[j] = point[0] + j (the loop over them then vectorises)
     // pair()'s first tests, per pair: squared axis distance [m^2], closest axis point [-], L's majorant [m^2/s].
     Lanes D2, t, l_max;
     // The pairs that go to the ratio, packed: entry j is pair solved[j] of the batch.
