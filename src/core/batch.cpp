@@ -137,10 +137,10 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
     for (std::size_t q = 0; q < left; ++q) {
         const std::size_t j = b.searched[q];
         const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
-        const NewtonSearch start = newton_start(b.lo[j], b.hi[j]);
+        const NewtonStart start = newton_start(b.lo[j], b.hi[j]);
         b.n_s_line[q] = p.s_line, b.n_m2[q] = p.m2, b.n_s0[q] = p.s0, b.n_L0[q] = p.L0, b.n_l1[q] = p.l1;
         b.n_Q0[q] = p.Q0, b.n_Q1[q] = p.Q1, b.n_Q2[q] = p.Q2, b.n_eps[q] = p.eps, b.n_c[q] = p.c;
-        b.n_lo[q] = start.lo, b.n_hi[q] = start.hi, b.n_s[q] = start.s, b.n_step[q] = start.last_step;
+        b.n_lo[q] = b.lo[j], b.n_hi[q] = b.hi[j], b.n_s[q] = start.s, b.n_step[q] = start.last_step;
         b.n_final[q] = 0.0;
     }
     // Rounds of one step of every search, the finished ones dropped, until none is left; a search still going

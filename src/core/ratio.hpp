@@ -12,7 +12,7 @@
 
 namespace cobotsafe::detail {
 
-// Inlined everywhere, also into the vectorised clones of exact_pairs (kernel.cpp), which GCC's heuristics
+// Inlined everywhere, also into the vectorised clones of the batched solve (batch.cpp), which GCC's heuristics
 // would otherwise leave calling the baseline build one pair at a time.
 #if defined(__GNUC__) || defined(__clang__)
 #define COBOTSAFE_ALWAYS_INLINE inline __attribute__((always_inline))
@@ -49,7 +49,7 @@ struct RatioPoint {
 };
 
 COBOTSAFE_ALWAYS_INLINE RatioPoint evaluate(const RatioProblem& p, double s) {
-    // Written with selects rather than branches, so that exact_pairs (kernel.cpp) vectorises: a square root or
+    // Written with selects rather than branches, so that the batched solve (batch.cpp) vectorises: a square root or
     // division that a branch would have skipped is computed and its value left unused (no traps).
     RatioPoint out;
     // D^2 = m2 + d2 (s - s_line)^2 about the closest point of the axis line: no cancellation near it.
@@ -283,69 +283,48 @@ inline bool newton_step_converged(double f, double df, double value, double curv
     return rhs > 0.0 && f * f * curvature <= rhs;
 }
 
-// The minimum of A/L inside [lo, hi], where phi = A'L - A L' < 0 at lo and > 0 at hi: the sign change of the
-// nondecreasing phi (phi' = A''L since L'' = 0) by safeguarded Newton as in monotone_root, keeping the last
-// evaluation so the converged value is not recomputed. As a state and a step, so that the searches of several
-// pairs can be interleaved (kernel.cpp, exact_pairs): one search is a chain of dependent square roots and
-// divisions, and the processor overlaps independent chains.
-struct NewtonSearch {
-    double lo, hi;       // [-] bracket of the sign change
-    double s;            // [-] next iterate
-    double last_step;    // [-]
-    int iterations = 0;  // done so far
-    bool done = false;
-    RatioMinimum result{infinity, 0.0};  // once done
+// Where the search of newton_minimum (and of newton_lane_step, which repeats it) starts on [lo, hi].
+struct NewtonStart {
+    double s;          // [-] first iterate
+    double last_step;  // [-]
 };
 
-inline NewtonSearch newton_start(double lo, double hi) {
-    NewtonSearch n;
-    n.lo = lo, n.hi = hi, n.s = 0.5 * (lo + hi), n.last_step = hi - lo;
-    return n;
+inline NewtonStart newton_start(double lo, double hi) { return {0.5 * (lo + hi), hi - lo}; }
+
+// The minimum of A/L inside [lo, hi], where phi = A'L - A L' < 0 at lo and > 0 at hi: the sign change of the
+// nondecreasing phi (phi' = A''L since L'' = 0) by safeguarded Newton as in monotone_root, keeping the last
+// evaluation so the converged value is not recomputed.
+inline RatioMinimum newton_minimum(const RatioProblem& p, double lo, double hi) {
+    const NewtonStart start = newton_start(lo, hi);
+    double s = start.s;
+    double last_step = start.last_step;
+    for (int it = 0; it < 100; ++it) {
+        const RatioPoint v = evaluate(p, s);
+        const double f = v.A1 * v.L - v.A * p.l1;
+        const double df = v.A2 * v.L;
+        if (f == 0.0) return {ratio_at(v), s};
+        if (f < 0.0)
+            lo = s;
+        else
+            hi = s;
+        // Converged when the Newton step is below relative_step_tolerance(A, A'') ((A/L)'' = A''/L at
+        // the minimum); tested before the bracket, which rounding could fail below the spacing of doubles.
+        if (newton_step_converged(f, df, v.A, v.A2)) return {ratio_at(v), s};
+        double next = (df > 0.0) ? s - f / df : 0.5 * (lo + hi);
+        if (!(next > lo && next < hi) || std::abs(next - s) > 0.5 * last_step) next = 0.5 * (lo + hi);
+        last_step = std::abs(next - s);
+        s = next;
+        if (hi - lo <= 1e-15) return {ratio_at(evaluate(p, s)), s};
+    }
+    return {bracket_lower_bound(p, lo, hi), s};  // never an unchecked value
 }
 
-inline void newton_step(const RatioProblem& p, NewtonSearch& n) {
-    if (n.iterations == 100) {
-        n.result = {bracket_lower_bound(p, n.lo, n.hi), n.s};  // never an unchecked value
-        n.done = true;
-        return;
-    }
-    ++n.iterations;
-    const double s = n.s;
-    const RatioPoint v = evaluate(p, s);
-    const double f = v.A1 * v.L - v.A * p.l1;
-    const double df = v.A2 * v.L;
-    if (f == 0.0) {
-        n.result = {ratio_at(v), s};
-        n.done = true;
-        return;
-    }
-    if (f < 0.0)
-        n.lo = s;
-    else
-        n.hi = s;
-    // Converged when the Newton step is below relative_step_tolerance(A, A'') ((A/L)'' = A''/L at
-    // the minimum); tested before the bracket, which rounding could fail below the spacing of doubles.
-    if (newton_step_converged(f, df, v.A, v.A2)) {
-        n.result = {ratio_at(v), s};
-        n.done = true;
-        return;
-    }
-    double next = (df > 0.0) ? s - f / df : 0.5 * (n.lo + n.hi);
-    if (!(next > n.lo && next < n.hi) || std::abs(next - s) > 0.5 * n.last_step) next = 0.5 * (n.lo + n.hi);
-    n.last_step = std::abs(next - s);
-    n.s = next;
-    if (n.hi - n.lo <= 1e-15) {
-        n.result = {ratio_at(evaluate(p, next)), next};
-        n.done = true;
-    }
-}
-
-// newton_step as selects, for a loop over many searches that the compiler vectorises (kernel.cpp, exact_pairs):
-// bit for bit newton_step's iterates and result. A search whose bracket narrowed below 1e-15 is marked `final`
-// (newton_step evaluates once more at once; this does it in the next round). Sets done to 1 with the result in
-// value and s. The 100-iteration cap is the caller's (it hands a long search to newton_minimum).
+// One iteration of newton_minimum as selects, for a loop over many searches that the compiler vectorises
+// (batch.cpp): bit for bit its iterates and result. A search whose bracket narrowed below 1e-15 is marked `final`
+// (newton_minimum evaluates once more at once; this does it in the next round). Sets done to 1 with the result
+// in value and s. The 100-iteration cap is the caller's (it hands a long search to newton_minimum).
 struct NewtonLane {
-    double lo, hi, s, last_step;  // as in NewtonSearch
+    double lo, hi, s, last_step;  // [-] bracket, next iterate, last step
     double final, done;           // 1 or 0
     double value;                 // [-] once done
 };
@@ -354,7 +333,7 @@ COBOTSAFE_ALWAYS_INLINE void newton_lane_step(const RatioProblem& p, NewtonLane&
     const RatioPoint v = evaluate(p, n.s);
     const double f = v.A1 * v.L - v.A * p.l1;
     const double df = v.A2 * v.L;
-    // newton_step_converged, and newton_step's order of tests.
+    // newton_step_converged, and newton_minimum's order of tests.
     const double rhs = 2e-16 * max_of(std::abs(v.A), 1e-300) * df * df;
     const bool converged = (df > 0.0) & (v.A2 > 0.0) & (rhs > 0.0) & (f * f * v.A2 <= rhs);
     const bool stop = (n.final > 0.0) | (f == 0.0) | converged;
@@ -369,12 +348,6 @@ COBOTSAFE_ALWAYS_INLINE void newton_lane_step(const RatioProblem& p, NewtonLane&
     n.lo = lo, n.hi = hi;
     n.last_step = std::abs(next - n.s);
     n.s = stop ? n.s : next;
-}
-
-inline RatioMinimum newton_minimum(const RatioProblem& p, double lo, double hi) {
-    NewtonSearch n = newton_start(lo, hi);
-    while (!n.done) newton_step(p, n);
-    return n.result;
 }
 
 // Exact global minimum of A/L over {s in [s_lo, s_hi] : L(s) > 0}.
@@ -444,13 +417,12 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     return best.delta > uniform.delta ? best : uniform;
 }
 
-// minimise_ratio in parts, for loops of pairs that the compiler vectorises (kernel.cpp, exact_pairs): the
-// arithmetic at the ends of {L > 0}, as selects of doubles (end_values), then the decisions one pair at a time
-// (end_decision). The same operations
-// as positive_interval and minimise_ratio_on, so the value is bit for bit minimise_ratio's wherever the
-// minimum lies at an end and windows_may_gain is false: on scene W 83 % of the solved pairs (or there is no
+// minimise_ratio in parts, for loops of pairs that the compiler vectorises (batch.cpp): the arithmetic at the ends
+// of {L > 0}, as selects of doubles (end_values), then what minimise_ratio makes of them (end_decision). The same
+// operations as positive_interval and minimise_ratio_on, so the value is bit for bit minimise_ratio's wherever the
+// minimum lies at an end and windows_may_gain is false: on scene W 89 % of the solved pairs (or there is no
 // L > 0). The others go on to newton_minimum from the same ends. max_of and min_of are std::max and std::min
-// by value: selects of references to temporaries also stop the vectoriser.
+// by value: selects of references to temporaries stop the vectoriser.
 struct EndValues {
     double lo, hi;          // [-] [0, 1] cut to L > 0, where end_decision finds it not empty
     double phi_lo, phi_hi;  // [m^4/s^2] phi = A'L - A L' at the ends

@@ -1,7 +1,7 @@
-// The batched exact solve (src/core/kernel.cpp, exact_pairs) against minimise_ratio one pair at a time, bit for
-// bit. The batch computes the ratio's ends in a loop the compiler vectorises (end_values), decides the pairs
-// whose minimum lies at an end (end_decision) and runs newton_minimum, step by step and interleaved, for the rest;
-// all of it must give exactly the value of minimise_ratio, the solver the reference tests check (test_kernel.cpp).
+// The batched exact solve (src/core/batch.cpp) against minimise_ratio one pair at a time, bit for bit. The batch
+// computes the ratio's ends in a loop the compiler vectorises (end_values), decides the pairs whose minimum lies
+// at an end (end_decision) and runs the Newton searches of the rest in vectorised rounds (newton_lane_step); all
+// of it must give exactly the value of minimise_ratio, the solver the reference tests check (test_kernel.cpp).
 // Reaches into the kernel's internals (src/core/ratio.hpp, segment.hpp), as test_mass_bound.cpp does.
 #include <gtest/gtest.h>
 
