@@ -1,7 +1,7 @@
 // Times cobotsafe::scale() on scene files written by benchmarks/scenes.py and prints p50, p99 and
 // worst per call, the pairs per second, the machine and the compiler flags.
 //
-//   cobotsafe_bench SCENE.bin [repetitions] [criterion mixed|ssm|pfl] [prune 1|0]
+//   cobotsafe_bench SCENE.bin [repetitions] [criterion mixed|ssm|pfl] [prune 1|0] [per_point 0|1]
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
@@ -66,7 +66,7 @@ std::string cpu_model() {
 
 int main(int argc, char** argv) {
     if (argc < 2) {
-        std::fprintf(stderr, "usage: %s SCENE.bin [repetitions] [mixed|ssm|pfl] [prune 1|0]\n", argv[0]);
+        std::fprintf(stderr, "usage: %s SCENE.bin [repetitions] [mixed|ssm|pfl] [prune 1|0] [per_point 0|1]\n", argv[0]);
         return 2;
     }
     Scene scene;
@@ -85,6 +85,7 @@ int main(int argc, char** argv) {
                                            : cobotsafe::Criterion::mixed;
     }
     if (argc > 4) params.prune = std::atoi(argv[4]) != 0;
+    if (argc > 5) params.per_point = std::atoi(argv[5]) != 0;  // every point's delta too, as for the web view
 
     cobotsafe::SegmentsView seg;
     seg.count = scene.segments;
@@ -122,11 +123,11 @@ int main(int argc, char** argv) {
     // One JSON line, read by benchmarks/run_all.py.
     std::printf(
         "{\"scene\": \"%s\", \"segments\": %llu, \"points\": %llu, \"repetitions\": %d, \"criterion\": %d, "
-        "\"prune\": %d, \"p50_us\": %.3f, \"p99_us\": %.3f, \"worst_us\": %.3f, \"pairs_per_s_p50\": %.4g, "
+        "\"prune\": %d, \"per_point\": %d, \"p50_us\": %.3f, \"p99_us\": %.3f, \"worst_us\": %.3f, \"pairs_per_s_p50\": %.4g, "
         "\"delta\": %.17g, \"segment\": %d, \"point\": %d, \"pairs_solved\": %zu, \"reordered\": %d, \"status\": \"%s\", "
         "\"cpu\": \"%s\", \"compiler\": \"%s\", \"flags\": \"%s\"}\n",
         argv[1], static_cast<unsigned long long>(scene.segments), static_cast<unsigned long long>(scene.points), reps,
-        static_cast<int>(params.criterion), params.prune ? 1 : 0, pct(0.5), pct(0.99), sorted.back(),
+        static_cast<int>(params.criterion), params.prune ? 1 : 0, params.per_point ? 1 : 0, pct(0.5), pct(0.99), sorted.back(),
         pairs / (pct(0.5) * 1e-6), result.delta, result.limiting.segment, result.limiting.point, result.pairs_solved,
         result.reordered ? 1 : 0, cobotsafe::status_name(result.status), cpu_model().c_str(), __VERSION__, COBOTSAFE_BENCH_FLAGS);
     return result.status == cobotsafe::Status::ok ? 0 : 1;

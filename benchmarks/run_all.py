@@ -55,9 +55,11 @@ def time_calls(fn, reps, warmup=5):
     return out
 
 
-def run_cpp(bench: Path, scene: Path, reps: int, criterion: str = "mixed", prune: bool = True):
+def run_cpp(bench: Path, scene: Path, reps: int, criterion: str = "mixed", prune: bool = True,
+            per_point: bool = False):
     # One core: pin the process so the numbers are single-core figures.
-    cmd = ["taskset", "-c", "0", str(bench), str(scene), str(reps), criterion, "1" if prune else "0"]
+    cmd = ["taskset", "-c", "0", str(bench), str(scene), str(reps), criterion, "1" if prune else "0",
+           "1" if per_point else "0"]
     out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
     return json.loads(out.strip().splitlines()[-1])
 
@@ -80,13 +82,17 @@ def main() -> int:
         return fields
 
     # C++ kernel, one core.
-    for scene, crit, prune, n in [("P", "mixed", True, reps), ("P", "ssm", True, reps), ("P", "pfl", True, reps),
-                                  ("P22", "mixed", True, reps), ("F", "mixed", True, max(reps // 10, 50)),
-                                  ("F", "ssm", True, max(reps // 10, 50)), ("W", "mixed", True, reps),
-                                  ("W", "mixed", False, max(reps // 10, 50)), ("P", "mixed", False, max(reps // 10, 50)),
-                                  ("N", "mixed", True, max(reps // 20, 30)), ("N", "ssm", True, max(reps // 20, 30))]:
-        r = run_cpp(args.bench, paths[scene], n, crit, prune)
-        add(f"C++ {scene} {crit}{'' if prune else ' (no pruning)'}", scene=scene, criterion=crit, prune=prune,
+    # Rows: scene, criterion, pruning, per-point deltas (as the monitor's web view asks for), repetitions.
+    for scene, crit, prune, per_point, n in [
+            ("P", "mixed", True, False, reps), ("P", "ssm", True, False, reps), ("P", "pfl", True, False, reps),
+            ("P22", "mixed", True, False, reps), ("F", "mixed", True, False, max(reps // 10, 50)),
+            ("F", "ssm", True, False, max(reps // 10, 50)), ("W", "mixed", True, False, reps),
+            ("W", "mixed", False, False, max(reps // 10, 50)), ("P", "mixed", False, False, max(reps // 10, 50)),
+            ("N", "mixed", True, False, max(reps // 20, 30)), ("N", "ssm", True, False, max(reps // 20, 30)),
+            ("F", "mixed", True, True, max(reps // 10, 50)), ("N", "mixed", True, True, max(reps // 20, 30))]:
+        r = run_cpp(args.bench, paths[scene], n, crit, prune, per_point)
+        label = ("" if prune else " (no pruning)") + (" (per-point deltas)" if per_point else "")
+        add(f"C++ {scene} {crit}{label}", scene=scene, criterion=crit, prune=prune, per_point=per_point,
             segments=r["segments"], points=r["points"], p50_us=r["p50_us"], p99_us=r["p99_us"],
             worst_us=r["worst_us"], pairs_per_s=r["pairs_per_s_p50"], delta=r["delta"],
             pairs_solved=r["pairs_solved"], reordered=bool(r.get("reordered", 0)), compiler=r["compiler"],

@@ -419,7 +419,8 @@ struct Kernel {
     // every block's kept points in a batch, W 166 -> 178 us; from 2, 4, 8 kept, or never: 167, 163, 167, 166 us).
     static constexpr int min_batch = 4;
 
-    void scan_block(std::size_t k, const PointBlock& blk) {
+    // gap: distance from the segment's axis to the block's sphere [m] (sphere_filter_loop), which routes its points.
+    void scan_block(std::size_t k, const PointBlock& blk, double gap) {
         const SegmentSetup& seg = setup[k];
         const bool ssm = params.criterion == Criterion::ssm;
         const double zone = ssm ? seg.radius : seg.radius + params.min_distance;
@@ -431,19 +432,36 @@ struct Kernel {
         const int kept = sorted ? filter_any<true>(seg, blk, root, zone2, threshold, best_point, keep)
                                 : filter_any<false>(seg, blk, root, zone2, threshold, best_point, keep);
         if (kept == 0) return;  // the usual case: the block costs no scalar pass
-        if (kept < min_batch) {
-            for (std::size_t i = blk.begin; i < blk.end; ++i)
-                if (keep[i - blk.begin] != 0.0) consider(k, i, pair(k, i, point_threshold(k, i), true));
-            return;
-        }
-        // The kept points are solved together (exact_pairs), without pair()'s own bound at the threshold of the
-        // moment: the block filter has just tested nearly the same bound, and a person at the robot keeps most of
-        // a block's points.
+        // The points in the zone go to pair() (their value needs no solve: through the batch they cost scene N with
+        // per-point deltas 3.6 -> 4.1 ms); the others, when at least min_batch, are solved together (exact_pairs),
+        // without pair()'s own bound at the threshold of the moment: the block filter has just tested nearly the
+        // same bound, and a person at the robot keeps most of a block's points. Where the block's sphere lies
+        // wholly beyond the zone or in it, its points need no test of their own. The routing only decides which
+        // code computes a pair, not its value: both give the same, so it needs no margin for rounding.
+        const bool beyond = gap > zone, inside = gap + 2.0 * blk.radius < zone;
         PairBatch& batch = pair_batch;
         batch.n = 0;
-        for (std::size_t i = 0; i < blk.end - blk.begin; ++i)
-            if (keep[i] != 0.0) add_to_batch(batch, blk.begin + i);
-        solve_batch(k, batch, true);
+        for (std::size_t i = blk.begin; i < blk.end; ++i) {
+            if (keep[i - blk.begin] == 0.0) continue;
+            bool in_zone = inside;
+            if (!beyond && !inside) {
+                double r[3], t;
+                sub3(human.points + 3 * i, seg.a, r);
+                in_zone = axis_distance2(seg, r, &t) <= zone2;
+            }
+            if (in_zone)
+                consider(k, i, pair(k, i, point_threshold(k, i), true));
+            else
+                add_to_batch(batch, i);
+        }
+        if (batch.n >= min_batch) {
+            solve_batch(k, batch, true);
+            return;
+        }
+        for (std::size_t j = 0; j < batch.n; ++j) {
+            const std::size_t i = batch.point[j];
+            consider(k, i, pair(k, i, point_threshold(k, i), true));
+        }
     }
 
     static void finish_sphere(PointBlock& b) {
@@ -736,7 +754,7 @@ struct Kernel {
                         filter_spheres(seg, block_spheres, m, m + 1, threshold(), best_point());
                         if (block_spheres.pruned[m] != 0.0) continue;
                     }
-                    scan_block(k, blk);
+                    scan_block(k, blk, block_spheres.distance[m]);
                 }
             }
         }
