@@ -383,12 +383,17 @@ EXTREMES = [
 ]
 
 
+@pytest.mark.parametrize("copies, prune", [(1, True), (20, True), (20, False)],
+                         ids=["one point", "a block (batched)", "unpruned (batched)"])
 @pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("criterion", CRITERIA)
 @pytest.mark.parametrize("scene, params, want", EXTREMES, ids=[f"{s}{p}" for s, p, _ in EXTREMES])
-def test_extreme_inputs_never_raise_delta(scene, params, want, criterion, solver):
+def test_extreme_inputs_never_raise_delta(scene, params, want, criterion, solver, copies, prune):
+    # 20 copies of the point: a block whose kept points, and without pruning every pair, go through the kernel's
+    # batched solve (docs/design.md §4) rather than the one-pair code.
     seg, points = head_on_sphere(**scene)
-    res = cs.scale(seg, points, 0.5, criterion=criterion, solver=solver, **params)
+    res = cs.scale(seg, np.repeat(points, copies, axis=0), np.full(copies, 0.5), criterion=criterion, solver=solver,
+                   prune=prune, **params)
     assert 0.0 <= res.delta <= min(1.0, want[criterion]) * (1 + 1e-9), (
         f"delta {res.delta!r}, at most {want[criterion]!r} allowed")
 
