@@ -99,14 +99,12 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
         classify_pairs<true>(seg, cloud.points, b);
     else
         classify_pairs<false>(seg, cloud.points, b);
-    const double rho = seg.radius;
-    const double zone2 = (rho + min_distance) * (rho + min_distance);
     // pair()'s order: pure PFL or inside the capsule (state 2), then moving away (1), then the ratio, whose pairs
     // are packed without a branch (each written to the next free entry, which only a ratio pair keeps).
     std::size_t m = 0;
     for (std::size_t i = 0; i < b.n; ++i) {
         const double D2 = b.D2[i];
-        const bool special = Ssm ? D2 <= rho * rho : ((D2 < zone2) | (D2 <= rho * rho));
+        const bool special = in_contact_zone(D2, seg.radius, min_distance, Ssm);
         const bool away = b.l_max[i] <= 0.0;
         b.state[i] = special ? pair_single : (away ? pair_away : pair_solved);
         const std::size_t point = b.point[i];

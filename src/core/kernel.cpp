@@ -229,10 +229,11 @@ struct Kernel {
         // Cheap tests first: squared distances and the direction of motion need no square root.
         const double D2 = axis_distance2(seg, r, &t);
         const double rho = seg.radius;
-        if (ssm && D2 <= rho * rho) return {0.0, t, false, false, 0, false};  // on or inside the capsule
+        const bool zone = in_contact_zone(D2, rho, params.min_distance, ssm);
+        if (ssm && zone) return {0.0, t, false, false, 0, false};  // on or inside the capsule
         const double h = h_of(i);
         // Closer than d_min, or on or inside the capsule even when d_min = 0: pure PFL.
-        if (!ssm && (D2 < (rho + params.min_distance) * (rho + params.min_distance) || D2 <= rho * rho)) {
+        if (zone) {
             // Pure PFL (paper eq. 5): n unknown, so the bound holds for every direction and every s.
             // Reported at the closest axis point (its distance is the pair's), with the full speed vmax.
             if (seg.vmax <= 0.0) return {infinity, t, true, false, 0, false};

@@ -105,6 +105,14 @@ COBOTSAFE_ALWAYS_INLINE double axis_distance2(const SegmentSetup& seg, const dou
     return dot3(w, w);
 }
 
+// Whether a pair at squared axis distance D2 is decided without the ratio: on or inside the capsule (ssm, delta
+// 0), or closer than min_distance to it or inside it even when min_distance = 0 (mixed, pure PFL). One test for
+// pair() and the batched solve, which must agree on it.
+COBOTSAFE_ALWAYS_INLINE bool in_contact_zone(double D2, double rho, double min_distance, bool ssm) {
+    if (ssm) return D2 <= rho * rho;
+    return (D2 < (rho + min_distance) * (rho + min_distance)) | (D2 <= rho * rho);
+}
+
 // Upper bound of L(s) = v_s.(p - r_s) over s in [0,1] for p = a + r: the affine majorant at its ends.
 COBOTSAFE_ALWAYS_INLINE double l_max_at(const SegmentSetup& seg, const double* r) {
     const double l0 = dot3(seg.va, r);
