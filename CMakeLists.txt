@@ -21,6 +21,7 @@ option(COBOTSAFE_NATIVE "Optimise for this machine's CPU (-march=native); not po
 
 add_library(cobotsafe
   src/core/batch.cpp
+  src/core/cloud_sort.cpp
   src/core/kernel.cpp
   src/core/segment.cpp
   src/core/validate.cpp)

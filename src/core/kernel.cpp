@@ -8,6 +8,7 @@
 #include "linalg.hpp"
 #include "batch.hpp"
 #include "clones.hpp"
+#include "cloud_sort.hpp"
 #include "paper.hpp"
 #include "ratio.hpp"
 #include "segment.hpp"
@@ -38,6 +39,11 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       sort_spheres_(std::min(max_points, detail::sort_side * detail::sort_side * detail::sort_side)),
       sort_cells_(sort_spheres_.x.size()),
       sort_keep_(detail::sort_side * detail::sort_side * detail::sort_side),
+      sort_counts_(detail::sort_streams * detail::sort_side * detail::sort_side * detail::sort_side),
+      brick_spheres_(std::min(max_points, detail::sort_side * detail::sort_side * detail::sort_side / 64)),
+      brick_begin_(brick_spheres_.x.size()),
+      brick_end_(brick_spheres_.x.size()),
+      brick_left_(brick_spheres_.x.size()),
       pair_batch_(1) {}
 
 namespace {
@@ -189,6 +195,10 @@ struct Kernel {
     SphereArrays& sort_spheres;
     std::uint32_t* sort_cells;
     std::uint8_t* sort_keep;
+    SphereArrays& brick_spheres;
+    std::size_t* brick_begin;
+    std::size_t* brick_end;
+    std::size_t* brick_left;
     PairBatch& pair_batch;
     Result& result;
     double inv_T;
@@ -201,8 +211,9 @@ struct Kernel {
     bool sorted = false;
     std::size_t block_count = 0;
     std::size_t cell_count = 0;
-    double cloud_lo[3] = {0, 0, 0}, cloud_hi[3] = {0, 0, 0};  // [m] the cloud's bounding box (build_blocks)
-    double block_radii = 0.0;                                 // [m] sum of the blocks' sphere radii
+    double cloud_lo[3] = {0, 0, 0}, cloud_hi[3] = {0, 0, 0};  // [m] the input cloud's bounding box (measure_cloud)
+    double cloud_c_min = 0.0, cloud_c_max = 0.0;              // [sqrt(N*m)] its range of c
+    double cloud_h_min = 0.0;                                 // [1/kg] its smallest 1/m_H (0 without)
     // Parameters::time_budget: the clock is read every time_check_period-th check (steady_clock::now() costs
     // tens of nanoseconds; a check comes before every segment, point block or 64 unpruned points).
     bool budgeted = false;
@@ -495,8 +506,6 @@ struct Kernel {
         const std::size_t N = human.count;
         block_count = (N + block_size - 1) / block_size;
         double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity};
-        for (int a = 0; a < 3; ++a) cloud_lo[a] = infinity, cloud_hi[a] = -infinity;
-        block_radii = 0.0;
         bool valid = true;
         for (std::size_t j = 0; j < block_count; ++j) {
             PointBlock& blk = blocks[j];
@@ -518,10 +527,7 @@ struct Kernel {
             for (int a = 0; a < 3; ++a) {
                 lo[a] = std::min(lo[a], blk.center[a]);
                 hi[a] = std::max(hi[a], blk.center[a]);
-                cloud_lo[a] = std::min(cloud_lo[a], blk.lo[a]);
-                cloud_hi[a] = std::max(cloud_hi[a], blk.hi[a]);
             }
-            block_radii += blk.radius;
         }
         if (!valid) return false;
         const CellGrid grid(lo, hi, grid_min_cell, grid_side);
@@ -584,17 +590,6 @@ struct Kernel {
             sphere_filter<false>(seg, sp, begin, end, threshold, best_point);
     }
 
-    // Whether the blocks built in input order are spatially incoherent (their points come in no spatial order,
-    // as in a cloud fused or shuffled upstream): then a block's sphere spans much of the cloud, bounds nothing,
-    // and every point of every block reached the per-point bound (a shuffled 217,088-point frame beside the
-    // robot: 26 ms instead of 0.9 ms in grid order).
-    bool incoherent() const {
-        if (block_count < 8) return false;
-        double half[3];
-        for (int a = 0; a < 3; ++a) half[a] = 0.5 * (cloud_hi[a] - cloud_lo[a]);
-        return block_radii / static_cast<double>(block_count) > incoherent_ratio * norm3(half);
-    }
-
     // Filters all cells for segment k (cell_spheres.pruned); whether one may limit. The bound of mu is computed
     // only if one may limit without it (mu = 0 is a lower bound, so the tests hold with it, only weaker).
     bool cells_may_limit(std::size_t k, double threshold, double best_point) {
@@ -611,96 +606,147 @@ struct Kernel {
         return any_left();
     }
 
-    // Whether some cell may limit some segment at the start of its scan (threshold 1, no best point yet).
-    bool some_cell_may_limit() {
-        for (std::size_t k = 0; k < segments.count; ++k) {
-            const SegmentSetup& seg = setup[k];
-            if (params.criterion != Criterion::ssm && seg.vmax <= 0.0) continue;  // as in run_pairs()
-            if (cells_may_limit(k, 1.0, -1.0)) return true;
-        }
-        return false;
-    }
-
     // Marks in sort_keep the cells of `grid` (counts in start[g + 1]) that may limit some segment at the start of
     // its scan (threshold 1, no best point yet): a cell's points lie in its box (widened for the rounding of
-    // grid.cell), with c and 1/m_H in the cloud's ranges (from the blocks). A cell ruled out has every pair at 1
+    // sort_keys), with c and 1/m_H in the cloud's ranges (measure_cloud). A cell ruled out has every pair at 1
     // or above, so its points can change no delta below 1 (nor a per-point delta, capped at 1).
-    void mark_cells_that_may_limit(const CellGrid& grid, const std::size_t* start) {
-        double c_min = infinity, c_max = 0.0, h_min = infinity;
-        for (std::size_t j = 0; j < block_count; ++j) {
-            c_min = std::min(c_min, blocks[j].c_min);
-            c_max = std::max(c_max, blocks[j].c_max);
-            h_min = std::min(h_min, blocks[j].h_min);
-        }
-        double size[3], half[3], scale = 0.0;
+    // Two levels: a segment tests the bricks of 4 x 4 x 4 cells first (SortGrid), then the cells of the bricks
+    // it cannot rule out; a brick whose cells are all kept is not tested again. With one level, scene W (5,000
+    // points hugging the robot, 1,820 cells) spent a quarter of its time in these tests.
+    void mark_cells_that_may_limit(const SortGrid& grid, const std::size_t* start) {
+        double half[3], brick_half[3], scale = 0.0;
+        constexpr int brick = SortGrid::brick;
+        for (int a = 0; a < 3; ++a) scale = std::max({scale, std::abs(cloud_lo[a]), std::abs(cloud_hi[a])});
         for (int a = 0; a < 3; ++a) {
-            size[a] = grid.inv_cell[a] > 0.0 ? 1.0 / grid.inv_cell[a] : 0.0;
-            scale = std::max({scale, std::abs(cloud_lo[a]), std::abs(cloud_hi[a])});
+            half[a] = 0.5 * grid.cell_size[a] * (1.0 + 1e-9) + 1e-9 * scale;
+            brick_half[a] = 0.5 * brick * grid.cell_size[a] * (1.0 + 1e-9) + 1e-9 * scale;
         }
-        for (int a = 0; a < 3; ++a) half[a] = 0.5 * size[a] * (1.0 + 1e-9) + 1e-9 * scale;
-        const double radius = norm3(half) * (1.0 + 1e-12);
-        std::size_t occupied = 0;
-        for (std::uint32_t g = 0; g < grid.size(); ++g) {
-            sort_keep[g] = 0;
-            if (start[g + 1] == 0) continue;
-            const std::size_t ix = g % grid.dims[0], iy = (g / grid.dims[0]) % grid.dims[1],
-                              iz = g / (grid.dims[0] * grid.dims[1]);
-            const std::size_t idx[3] = {ix, iy, iz};
-            PointBlock box;
-            for (int a = 0; a < 3; ++a) {
-                box.center[a] = grid.lo[a] + (static_cast<double>(idx[a]) + 0.5) * size[a];
-                box.lo[a] = box.center[a] - half[a];
-                box.hi[a] = box.center[a] + half[a];
-            }
-            box.radius = radius;
-            box.c_min = c_min, box.c_max = c_max, box.h_min = h_min, box.first = 0.0;
-            sort_spheres.set(occupied, box);
-            sort_cells[occupied++] = g;
-        }
+        SphereArrays& cell = sort_spheres;
+        SphereArrays& bk = brick_spheres;
+        // The occupied cells in key order, so brick by brick: brick j holds cells [brick_begin[j], brick_begin[j + 1]).
+        std::size_t cells_total = 0, bricks_total = 0;
+        std::uint32_t g = 0;
+        for (int bz = 0; bz < grid.bricks[2]; ++bz)
+            for (int by = 0; by < grid.bricks[1]; ++by)
+                for (int bx = 0; bx < grid.bricks[0]; ++bx) {
+                    const std::size_t first = cells_total;
+                    for (int lz = 0; lz < brick; ++lz)
+                        for (int ly = 0; ly < brick; ++ly)
+                            for (int lx = 0; lx < brick; ++lx, ++g) {
+                                sort_keep[g] = 0;
+                                if (start[g + 1] == 0) continue;
+                                const int idx[3] = {bx * brick + lx, by * brick + ly, bz * brick + lz};
+                                cell.x[cells_total] = grid.lo[0] + (idx[0] + 0.5) * grid.cell_size[0];
+                                cell.y[cells_total] = grid.lo[1] + (idx[1] + 0.5) * grid.cell_size[1];
+                                cell.z[cells_total] = grid.lo[2] + (idx[2] + 0.5) * grid.cell_size[2];
+                                sort_cells[cells_total++] = g;
+                            }
+                    if (cells_total == first) continue;
+                    bk.x[bricks_total] = grid.lo[0] + (bx + 0.5) * brick * grid.cell_size[0];
+                    bk.y[bricks_total] = grid.lo[1] + (by + 0.5) * brick * grid.cell_size[1];
+                    bk.z[bricks_total] = grid.lo[2] + (bz + 0.5) * brick * grid.cell_size[2];
+                    brick_begin[bricks_total] = first;
+                    brick_end[bricks_total] = cells_total;
+                    brick_left[bricks_total++] = cells_total - first;
+                }
+        // What all cells, and all bricks, share: their size, and the cloud's ranges of c and 1/m_H.
+        const auto fill = [this](SphereArrays& sp, std::size_t n, const double* h) {
+            std::fill_n(sp.radius.begin(), n, norm3(h) * (1.0 + 1e-12));
+            std::fill_n(sp.hx.begin(), n, h[0]);
+            std::fill_n(sp.hy.begin(), n, h[1]);
+            std::fill_n(sp.hz.begin(), n, h[2]);
+            std::fill_n(sp.c_min.begin(), n, cloud_c_min);
+            std::fill_n(sp.c_max.begin(), n, cloud_c_max);
+            std::fill_n(sp.h_min.begin(), n, cloud_h_min);
+            std::fill_n(sp.first.begin(), n, 0.0);
+        };
+        fill(cell, cells_total, half);
+        fill(bk, bricks_total, brick_half);
+        std::size_t left = bricks_total;  // bricks with a cell not yet kept, moved to the front
         const bool ssm = params.criterion == Criterion::ssm;
-        for (std::size_t k = 0; k < segments.count; ++k) {
+        for (std::size_t k = 0; k < segments.count && left > 0; ++k) {
             if (!ssm && setup[k].vmax <= 0.0) continue;  // as in run_pairs()
-            filter_spheres(setup[k], sort_spheres, 0, occupied, 1.0, -1.0);
+            filter_spheres(setup[k], bk, 0, left, 1.0, -1.0);
             bool any = false;
-            for (std::size_t m = 0; m < occupied && !any; ++m) any = sort_spheres.pruned[m] == 0.0;
+            for (std::size_t m = 0; m < left && !any; ++m) any = bk.pruned[m] == 0.0;
             if (!any) continue;
-            if (!ssm && !setup[k].mu_known) {  // mu = 0 was a lower bound; with mu, fewer cells remain
+            if (!ssm && !setup[k].mu_known) {  // mu = 0 was a lower bound; with mu, fewer bricks remain
                 ensure_mass_bound(segments, k, setup[k]);
-                filter_spheres(setup[k], sort_spheres, 0, occupied, 1.0, -1.0);
+                filter_spheres(setup[k], bk, 0, left, 1.0, -1.0);
             }
-            for (std::size_t m = 0; m < occupied; ++m)
-                if (sort_spheres.pruned[m] == 0.0) sort_keep[sort_cells[m]] = 1;
+            std::size_t still = 0;
+            for (std::size_t m = 0; m < left; ++m) {
+                if (bk.pruned[m] == 0.0) {
+                    filter_spheres(setup[k], cell, brick_begin[m], brick_end[m], 1.0, -1.0);
+                    for (std::size_t c = brick_begin[m]; c < brick_end[m]; ++c)
+                        if (cell.pruned[c] == 0.0 && !sort_keep[sort_cells[c]]) {
+                            sort_keep[sort_cells[c]] = 1;
+                            --brick_left[m];
+                        }
+                    if (brick_left[m] == 0) continue;  // every cell kept: no more tests
+                }
+                bk.x[still] = bk.x[m], bk.y[still] = bk.y[m], bk.z[still] = bk.z[m];
+                brick_begin[still] = brick_begin[m], brick_end[still] = brick_end[m], brick_left[still] = brick_left[m];
+                ++still;
+            }
+            left = still;
         }
     }
 
-    // Copies the (validated) cloud in the order of a grid of cells of at least sort_min_cell (counting sort:
-    // stable, O(N), no allocation), leaving out the cells that cannot limit (mark_cells_that_may_limit), and
-    // makes the copy the cloud the pair loop reads.
+    // The (validated) cloud's box and its ranges of c and 1/m_H, in one pass that also validates it; false if a
+    // point, c or 1/m_H is invalid (the caller reports which).
+    bool measure_cloud() {
+        const Extent e = point_extent(input.points, input.c, input.inv_human_mass, 0, input.count);
+        for (int a = 0; a < 3; ++a) cloud_lo[a] = e.lo[a], cloud_hi[a] = e.hi[a];
+        cloud_c_min = e.c_min, cloud_c_max = e.c_max, cloud_h_min = e.h_min;
+        return e.valid;
+    }
+
+    // Copies the (validated) cloud in the order of a grid of cells of at least sort_min_cell (SortGrid; counting
+    // sort: stable, O(N), no allocation), leaving out the cells that cannot limit (mark_cells_that_may_limit),
+    // and makes the copy the cloud the pair loop reads. Stream s of the tally (count_keys) fills each cell after
+    // streams 0..s-1, so a cell's points keep their input order.
     void sort_spatially(double* points, double* c, double* h, double* original, std::uint32_t* cell_of,
-                        std::size_t* start) {
+                        std::size_t* start, std::uint32_t* counts) {
         const std::size_t N = input.count;
-        const CellGrid grid(cloud_lo, cloud_hi, sort_min_cell, sort_side);
+        const SortGrid grid(cloud_lo, cloud_hi, sort_min_cell, static_cast<int>(sort_side));
         const std::size_t total = grid.size();
-        for (std::size_t g = 0; g <= total; ++g) start[g] = 0;
-        for (std::size_t i = 0; i < N; ++i) {
-            cell_of[i] = grid.cell(input.points + 3 * i);
-            ++start[cell_of[i] + 1];
-        }
+        sort_keys(grid, input.points, N, cell_of);
+        count_keys(cell_of, N, total, counts);
+        start[0] = 0;
+        for (std::size_t g = 0; g < total; ++g)
+            start[g + 1] = std::size_t{counts[g]} + counts[total + g] + counts[2 * total + g] + counts[3 * total + g];
         mark_cells_that_may_limit(grid, start);
+        // counts[s * total + g] becomes the write position of stream s in cell g.
+        std::uint32_t kept = 0;
         for (std::size_t g = 0; g < total; ++g) {
-            if (!sort_keep[g]) start[g + 1] = 0;
-            start[g + 1] += start[g];
+            if (!sort_keep[g]) continue;
+            for (int st = 0; st < sort_streams; ++st) {
+                const std::uint32_t n = counts[st * total + g];
+                counts[st * total + g] = kept;
+                kept += n;
+            }
         }
-        const std::size_t kept = start[total];
         const double* in_h = input.inv_human_mass;
-        for (std::size_t i = 0; i < N; ++i) {
-            if (!sort_keep[cell_of[i]]) continue;
-            const std::size_t j = start[cell_of[i]]++;
+        const auto copy = [&](std::size_t i, std::uint32_t* position) {
+            const std::uint32_t g = cell_of[i];
+            if (!sort_keep[g]) return;
+            const std::uint32_t j = position[g]++;
             for (int a = 0; a < 3; ++a) points[3 * j + a] = input.points[3 * i + a];
             c[j] = input.c[i];
             if (in_h) h[j] = in_h[i];
             original[j] = static_cast<double>(i);
+        };
+        // The streams interleaved, as they were counted: four independent chains of increments.
+        const std::size_t q = N / sort_streams, b1 = stream_begin(N, 1), b2 = stream_begin(N, 2),
+                          b3 = stream_begin(N, 3);
+        for (std::size_t i = 0; i < q; ++i) {
+            copy(i, counts);
+            copy(b1 + i, counts + total);
+            copy(b2 + i, counts + 2 * total);
+            copy(b3 + i, counts + 3 * total);
         }
+        for (std::size_t i = b3 + q; i < N; ++i) copy(i, counts + 3 * total);
         human.count = kept;
         human.points = points;
         human.c = c;
@@ -862,13 +908,17 @@ struct KernelAccess {
                       ws.sort_spheres_,
                       ws.sort_cells_.data(),
                       ws.sort_keep_.data(),
+                      ws.brick_spheres_,
+                      ws.brick_begin_.data(),
+                      ws.brick_end_.data(),
+                      ws.brick_left_.data(),
                       ws.pair_batch_[0],
                       result,
                       1.0 / params.stop_time};
         if (found.status == Status::ok) {
-            // With pruning, the cloud is validated in the pass that builds the blocks; check_human() then
-            // only names the problem. Without, it is the check.
-            if (!kernel.pruning() || !kernel.build_blocks()) {
+            // With pruning, the cloud is validated in the pass that measures its box; check_human() then only
+            // names the problem. Without, it is the check.
+            if (!kernel.pruning() || !kernel.measure_cloud()) {
                 found = check_human(human);
                 if (found.status == Status::ok && kernel.pruning())  // cannot happen: same conditions
                     found = {Status::error_non_finite, "points", -1, 0.0, 0.0};
@@ -886,11 +936,12 @@ struct KernelAccess {
         }
         ws.histogram_.fill(0);
         for (std::size_t k = 0; k < segments.count; ++k) setup_segment(segments, k, ws.setup_[k]);
-        // An incoherent cloud is re-ordered only if some of it may limit: one far away is ruled out whole by
-        // the cell tests, in any order.
-        if (kernel.pruning() && kernel.incoherent() && kernel.some_cell_may_limit()) {
+        // With pruning the cloud is re-ordered in space, without the cells that cannot limit, then blocked
+        // (docs/design.md §8).
+        if (kernel.pruning()) {
             kernel.sort_spatially(ws.sorted_points_.data(), ws.sorted_c_.data(), ws.sorted_h_.data(),
-                                  ws.point_index_.data(), ws.point_cell_.data(), ws.sort_start_.data());
+                                  ws.point_index_.data(), ws.point_cell_.data(), ws.sort_start_.data(),
+                                  ws.sort_counts_.data());
             kernel.point_delta = ws.sorted_point_delta_.data();
             kernel.build_blocks();  // valid: the same values
         }

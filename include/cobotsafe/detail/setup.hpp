@@ -113,9 +113,8 @@ struct PairBatch {
 };
 
 constexpr std::size_t block_size = 16;     // points per pruning block
-constexpr std::size_t sort_side = 32;      // an incoherent cloud is re-ordered through a grid of at most 32^3 cells ...
+constexpr std::size_t sort_side = 32;      // the cloud is re-ordered through a grid of at most 32^3 cells ...
 constexpr double sort_min_cell = 0.1;      // [m] ... no smaller than this
-constexpr double incoherent_ratio = 0.5;   // [-] ... when its blocks' mean radius exceeds this share of the cloud's
 constexpr std::size_t grid_side = 16;      // blocks are grouped in a grid of at most 16^3 cells ...
 constexpr double grid_min_cell = 0.15;     // [m] ... no smaller than this
 
