@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "clones.hpp"
 
@@ -55,6 +56,91 @@ void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::u
     k.bricks[0] = grid.bricks[0], k.bricks[1] = grid.bricks[1];
     keys(k, points, n, key);
 }
+
+#if defined(__GNUC__) && !defined(__clang__)
+
+namespace {
+
+typedef double Lanes __attribute__((vector_size(64)));  // eight doubles (four SSE2 registers, two AVX2, one AVX-512)
+
+// By reference: a function returning a vector of eight doubles would change the ABI between the clones.
+__attribute__((always_inline)) inline void load(Lanes& v, const double* p) { std::memcpy(&v, p, sizeof v); }
+
+// The three coordinates of eight points are 24 doubles: lane i of vector k (k = 0, 1, 2) holds coordinate
+// (8k + i) mod 3, the same for every run of eight points, so lane-wise minima, maxima and the validity sum
+// (x * 0 over every value: +-0 while all are finite, NaN at a NaN or inf) need no shuffle until the end.
+COBOTSAFE_HOT_CLONES Extent extent_lanes(const double* __restrict points, const double* __restrict c,
+                                         const double* __restrict h, std::size_t n) {
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    const Lanes zero = {0, 0, 0, 0, 0, 0, 0, 0}, plus = zero + inf, minus = zero - inf;
+    Lanes lo[3] = {plus, plus, plus}, hi[3] = {minus, minus, minus}, poison[3] = {zero, zero, zero};
+    Lanes c_lo = plus, c_hi = minus, h_lo = plus, c_poison = zero;
+    const std::size_t runs = n / 8;
+    for (std::size_t r = 0; r < runs; ++r) {
+        for (int k = 0; k < 3; ++k) {
+            Lanes v;
+            load(v, points + 24 * r + 8 * k);
+            lo[k] = v < lo[k] ? v : lo[k];
+            hi[k] = hi[k] < v ? v : hi[k];
+            poison[k] += v * zero;
+        }
+        Lanes w;
+        load(w, c + 8 * r);
+        c_lo = w < c_lo ? w : c_lo;
+        c_hi = c_hi < w ? w : c_hi;
+        c_poison += w * zero;
+        if (h != nullptr) {
+            Lanes u;
+            load(u, h + 8 * r);
+            h_lo = u < h_lo ? u : h_lo;
+            c_poison += u * zero;
+        }
+    }
+    Extent e;
+    double sum = 0.0;
+    for (int a = 0; a < 3; ++a) e.lo[a] = inf, e.hi[a] = -inf;
+    for (int k = 0; k < 3; ++k)
+        for (int i = 0; i < 8; ++i) {
+            const int a = (8 * k + i) % 3;
+            e.lo[a] = lo[k][i] < e.lo[a] ? lo[k][i] : e.lo[a];
+            e.hi[a] = e.hi[a] < hi[k][i] ? hi[k][i] : e.hi[a];
+            sum += poison[k][i];
+        }
+    e.c_min = inf, e.c_max = -inf, e.h_min = h != nullptr ? inf : 0.0;
+    for (int i = 0; i < 8; ++i) {
+        e.c_min = c_lo[i] < e.c_min ? c_lo[i] : e.c_min;
+        e.c_max = e.c_max < c_hi[i] ? c_hi[i] : e.c_max;
+        if (h != nullptr) e.h_min = h_lo[i] < e.h_min ? h_lo[i] : e.h_min;
+        sum += c_poison[i];
+    }
+    if (8 * runs < n) {  // the last points, fewer than eight
+        const Extent tail = point_extent(points, c, h, 8 * runs, n);
+        for (int a = 0; a < 3; ++a) {
+            e.lo[a] = tail.lo[a] < e.lo[a] ? tail.lo[a] : e.lo[a];
+            e.hi[a] = e.hi[a] < tail.hi[a] ? tail.hi[a] : e.hi[a];
+        }
+        e.c_min = tail.c_min < e.c_min ? tail.c_min : e.c_min;
+        e.c_max = e.c_max < tail.c_max ? tail.c_max : e.c_max;
+        e.h_min = tail.h_min < e.h_min ? tail.h_min : e.h_min;
+        if (!tail.valid) sum += std::numeric_limits<double>::quiet_NaN();
+    }
+    e.valid = (sum == 0.0) && e.c_min >= 0.0 && e.h_min >= 0.0;
+    return e;
+}
+
+}  // namespace
+
+Extent cloud_extent(const double* points, const double* c, const double* h, std::size_t n) noexcept {
+    return extent_lanes(points, c, h, n);
+}
+
+#else
+
+Extent cloud_extent(const double* points, const double* c, const double* h, std::size_t n) noexcept {
+    return point_extent(points, c, h, 0, n);
+}
+
+#endif
 
 void count_keys(const std::uint32_t* key, std::size_t n, std::size_t total, std::uint32_t* counts) noexcept {
     std::memset(counts, 0, sizeof(std::uint32_t) * total * sort_streams);

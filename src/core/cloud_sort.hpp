@@ -5,7 +5,13 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "extent.hpp"
+
 namespace cobotsafe::detail {
+
+// point_extent (extent.hpp) of points [0, n), the same values (min and max are exact in any order) in a pass
+// the compiler vectorises: the sort's box and the validation of a pruned call's cloud.
+Extent cloud_extent(const double* points, const double* c, const double* h, std::size_t n) noexcept;
 
 // A regular grid over the cloud's box, at most sort_side cells an axis and none smaller than min_cell, whose
 // cells are numbered brick by brick: bricks of 4 x 4 x 4 cells, x fastest, and the cells inside a brick x

@@ -44,6 +44,7 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       brick_begin_(brick_spheres_.x.size()),
       brick_end_(brick_spheres_.x.size()),
       brick_left_(brick_spheres_.x.size()),
+
       pair_batch_(1) {}
 
 namespace {
@@ -666,25 +667,32 @@ struct Kernel {
         const bool ssm = params.criterion == Criterion::ssm;
         for (std::size_t k = 0; k < segments.count && left > 0; ++k) {
             if (!ssm && setup[k].vmax <= 0.0) continue;  // as in run_pairs()
+            // mu = 0 is a lower bound: mu's cheap bound is computed only if a cell may limit without it (one is
+            // enough to know), and then the bricks are tested again with it.
             filter_spheres(setup[k], bk, 0, left, 1.0, -1.0);
-            bool any = false;
-            for (std::size_t m = 0; m < left && !any; ++m) any = bk.pruned[m] == 0.0;
-            if (!any) continue;
-            if (!ssm && !setup[k].mu_known) {  // mu = 0 was a lower bound; with mu, fewer bricks remain
+            if (!ssm && !setup[k].mu_known) {
+                bool any = false;
+                for (std::size_t m = 0; m < left && !any; ++m) {
+                    if (bk.pruned[m] != 0.0) continue;
+                    filter_spheres(setup[k], cell, brick_begin[m], brick_end[m], 1.0, -1.0);
+                    for (std::size_t c = brick_begin[m]; c < brick_end[m] && !any; ++c) any = cell.pruned[c] == 0.0;
+                }
+                if (!any) continue;
                 ensure_mass_bound(segments, k, setup[k]);
                 filter_spheres(setup[k], bk, 0, left, 1.0, -1.0);
             }
+            for (std::size_t m = 0; m < left; ++m) {
+                if (bk.pruned[m] != 0.0) continue;
+                filter_spheres(setup[k], cell, brick_begin[m], brick_end[m], 1.0, -1.0);
+                for (std::size_t c = brick_begin[m]; c < brick_end[m]; ++c)
+                    if (cell.pruned[c] == 0.0 && !sort_keep[sort_cells[c]]) {
+                        sort_keep[sort_cells[c]] = 1;
+                        --brick_left[m];
+                    }
+            }
             std::size_t still = 0;
             for (std::size_t m = 0; m < left; ++m) {
-                if (bk.pruned[m] == 0.0) {
-                    filter_spheres(setup[k], cell, brick_begin[m], brick_end[m], 1.0, -1.0);
-                    for (std::size_t c = brick_begin[m]; c < brick_end[m]; ++c)
-                        if (cell.pruned[c] == 0.0 && !sort_keep[sort_cells[c]]) {
-                            sort_keep[sort_cells[c]] = 1;
-                            --brick_left[m];
-                        }
-                    if (brick_left[m] == 0) continue;  // every cell kept: no more tests
-                }
+                if (brick_left[m] == 0) continue;  // every cell kept: no more tests
                 bk.x[still] = bk.x[m], bk.y[still] = bk.y[m], bk.z[still] = bk.z[m];
                 brick_begin[still] = brick_begin[m], brick_end[still] = brick_end[m], brick_left[still] = brick_left[m];
                 ++still;
@@ -696,7 +704,7 @@ struct Kernel {
     // The (validated) cloud's box and its ranges of c and 1/m_H, in one pass that also validates it; false if a
     // point, c or 1/m_H is invalid (the caller reports which).
     bool measure_cloud() {
-        const Extent e = point_extent(input.points, input.c, input.inv_human_mass, 0, input.count);
+        const Extent e = cloud_extent(input.points, input.c, input.inv_human_mass, input.count);
         for (int a = 0; a < 3; ++a) cloud_lo[a] = e.lo[a], cloud_hi[a] = e.hi[a];
         cloud_c_min = e.c_min, cloud_c_max = e.c_max, cloud_h_min = e.h_min;
         return e.valid;
