@@ -52,7 +52,6 @@ private:
     std::vector<double> sorted_point_delta_;       // per-point delta in sorted order
     std::vector<double> point_index_;              // original index of each sorted position
     std::vector<std::uint32_t> point_cell_;        // grid cell of each point
-    std::vector<std::size_t> sort_start_;          // counting-sort offsets, sort_side^3 + 1
     detail::SphereArrays sort_spheres_;            // the occupied sort cells' spheres (at most sort_side^3)
     std::vector<std::uint32_t> sort_cells_;        // grid index of each occupied sort cell
     std::vector<std::uint8_t> sort_keep_;          // per sort cell: whether its points may limit (are copied)

@@ -35,7 +35,6 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       sorted_point_delta_(max_points),
       point_index_(max_points),
       point_cell_(max_points),
-      sort_start_(detail::sort_side * detail::sort_side * detail::sort_side + 1),
       sort_spheres_(std::min(max_points, detail::sort_side * detail::sort_side * detail::sort_side)),
       sort_cells_(sort_spheres_.x.size()),
       sort_keep_(detail::sort_side * detail::sort_side * detail::sort_side),
@@ -607,14 +606,14 @@ struct Kernel {
         return any_left();
     }
 
-    // Marks in sort_keep the cells of `grid` (counts in start[g + 1]) that may limit some segment at the start of
+    // Marks in sort_keep the cells of `grid` (count[g] points in cell g) that may limit some segment at the start of
     // its scan (threshold 1, no best point yet): a cell's points lie in its box (widened for the rounding of
     // sort_keys), with c and 1/m_H in the cloud's ranges (measure_cloud). A cell ruled out has every pair at 1
     // or above, so its points can change no delta below 1 (nor a per-point delta, capped at 1).
     // Two levels: a segment tests the bricks of 4 x 4 x 4 cells first (SortGrid), then the cells of the bricks
     // it cannot rule out; a brick whose cells are all kept is not tested again. With one level, scene W (5,000
     // points hugging the robot, 1,820 cells) spent a quarter of its time in these tests.
-    void mark_cells_that_may_limit(const SortGrid& grid, const std::size_t* start) {
+    void mark_cells_that_may_limit(const SortGrid& grid, const std::uint32_t* count) {
         double half[3], brick_half[3], scale = 0.0;
         constexpr int brick = SortGrid::brick;
         for (int a = 0; a < 3; ++a) scale = std::max({scale, std::abs(cloud_lo[a]), std::abs(cloud_hi[a])});
@@ -635,7 +634,7 @@ struct Kernel {
                         for (int ly = 0; ly < brick; ++ly)
                             for (int lx = 0; lx < brick; ++lx, ++g) {
                                 sort_keep[g] = 0;
-                                if (start[g + 1] == 0) continue;
+                                if (count[g] == 0) continue;
                                 const int idx[3] = {bx * brick + lx, by * brick + ly, bz * brick + lz};
                                 cell.x[cells_total] = grid.lo[0] + (idx[0] + 0.5) * grid.cell_size[0];
                                 cell.y[cells_total] = grid.lo[1] + (idx[1] + 0.5) * grid.cell_size[1];
@@ -712,49 +711,34 @@ struct Kernel {
 
     // Copies the (validated) cloud in the order of a grid of cells of at least sort_min_cell (SortGrid; counting
     // sort: stable, O(N), no allocation), leaving out the cells that cannot limit (mark_cells_that_may_limit),
-    // and makes the copy the cloud the pair loop reads. Stream s of the tally (count_keys) fills each cell after
-    // streams 0..s-1, so a cell's points keep their input order.
+    // and makes the copy the cloud the pair loop reads. A cell's points keep their input order.
     void sort_spatially(double* points, double* c, double* h, double* original, std::uint32_t* cell_of,
-                        std::size_t* start, std::uint32_t* counts) {
+                        std::uint32_t* counts) {
         const std::size_t N = input.count;
         const SortGrid grid(cloud_lo, cloud_hi, sort_min_cell, static_cast<int>(sort_side));
         const std::size_t total = grid.size();
         sort_keys(grid, input.points, N, cell_of);
         count_keys(cell_of, N, total, counts);
-        start[0] = 0;
-        for (std::size_t g = 0; g < total; ++g)
-            start[g + 1] = std::size_t{counts[g]} + counts[total + g] + counts[2 * total + g] + counts[3 * total + g];
-        mark_cells_that_may_limit(grid, start);
-        // counts[s * total + g] becomes the write position of stream s in cell g.
+        // The streams' tallies summed into the first: the number of points of cell g.
+        for (std::size_t g = 0; g < total; ++g) counts[g] += counts[total + g] + counts[2 * total + g] + counts[3 * total + g];
+        mark_cells_that_may_limit(grid, counts);
+        // counts[g] becomes the write position of cell g, with the cells left out counted as empty.
         std::uint32_t kept = 0;
         for (std::size_t g = 0; g < total; ++g) {
-            if (!sort_keep[g]) continue;
-            for (int st = 0; st < sort_streams; ++st) {
-                const std::uint32_t n = counts[st * total + g];
-                counts[st * total + g] = kept;
-                kept += n;
-            }
+            const std::uint32_t n = sort_keep[g] ? counts[g] : 0;
+            counts[g] = kept;
+            kept += n;
         }
         const double* in_h = input.inv_human_mass;
-        const auto copy = [&](std::size_t i, std::uint32_t* position) {
+        for (std::size_t i = 0; i < N; ++i) {
             const std::uint32_t g = cell_of[i];
-            if (!sort_keep[g]) return;
-            const std::uint32_t j = position[g]++;
+            if (!sort_keep[g]) continue;
+            const std::uint32_t j = counts[g]++;
             for (int a = 0; a < 3; ++a) points[3 * j + a] = input.points[3 * i + a];
             c[j] = input.c[i];
             if (in_h) h[j] = in_h[i];
             original[j] = static_cast<double>(i);
-        };
-        // The streams interleaved, as they were counted: four independent chains of increments.
-        const std::size_t q = N / sort_streams, b1 = stream_begin(N, 1), b2 = stream_begin(N, 2),
-                          b3 = stream_begin(N, 3);
-        for (std::size_t i = 0; i < q; ++i) {
-            copy(i, counts);
-            copy(b1 + i, counts + total);
-            copy(b2 + i, counts + 2 * total);
-            copy(b3 + i, counts + 3 * total);
         }
-        for (std::size_t i = b3 + q; i < N; ++i) copy(i, counts + 3 * total);
         human.count = kept;
         human.points = points;
         human.c = c;
@@ -948,8 +932,7 @@ struct KernelAccess {
         // (docs/design.md §8).
         if (kernel.pruning()) {
             kernel.sort_spatially(ws.sorted_points_.data(), ws.sorted_c_.data(), ws.sorted_h_.data(),
-                                  ws.point_index_.data(), ws.point_cell_.data(), ws.sort_start_.data(),
-                                  ws.sort_counts_.data());
+                                  ws.point_index_.data(), ws.point_cell_.data(), ws.sort_counts_.data());
             kernel.point_delta = ws.sorted_point_delta_.data();
             kernel.build_blocks();  // valid: the same values
         }
