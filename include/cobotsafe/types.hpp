@@ -99,8 +99,8 @@ struct Result {
     int paper_iterations = 0;     // [-] most Algorithm 1 iterations any pair needed (paper solver)
     std::size_t pairs_solved = 0;     // [-] pairs handed to a per-pair solver (the rest were pruned)
     std::size_t paper_fallbacks = 0;  // [-] pairs where Algorithm 1's delta failed verification
-    bool reordered = false;           // the cloud came in no spatial order and was copied in grid order
-                                      // first (docs/design.md §8): same result, some extra time
+    bool reordered = false;           // the cloud was copied in grid order first (every pruned call but one
+                                      // whose box overflows, docs/design.md §8): the same result
 };
 
 }  // namespace cobotsafe

@@ -98,7 +98,7 @@ class ScaleResult:
     criterion: str
     solver: str
     status: str = "ok"      # "ok", or "stopped_time_budget": the call ran out of time_budget, delta = 0
-    reordered: bool = False  # the cloud came in no spatial order and was re-ordered first (same result, more time)
+    reordered: bool = False  # the cloud was copied in grid order first (every pruned call; the same result)
 
     @property
     def limited(self) -> bool:

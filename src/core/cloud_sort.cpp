@@ -34,10 +34,17 @@ struct KeyConstants {
 COBOTSAFE_HOT_CLONES void keys(const KeyConstants k, const double* __restrict points, std::size_t n,
                                std::uint32_t* __restrict key) {
     constexpr int bits = SortGrid::brick_bits, mask = SortGrid::brick - 1;
+    // (p - lo) * inv_cell lies in [0, dims] for a point of a finite box (the caller's); compared before the
+    // conversion, so that no value of it could index outside the grid.
+    const double below[3] = {static_cast<double>(k.last[0]), static_cast<double>(k.last[1]),
+                             static_cast<double>(k.last[2])};
     for (std::size_t i = 0; i < n; ++i) {
-        const int ix = std::min(k.last[0], static_cast<int>((points[3 * i] - k.lo[0]) * k.inv_cell[0]));
-        const int iy = std::min(k.last[1], static_cast<int>((points[3 * i + 1] - k.lo[1]) * k.inv_cell[1]));
-        const int iz = std::min(k.last[2], static_cast<int>((points[3 * i + 2] - k.lo[2]) * k.inv_cell[2]));
+        const double tx = (points[3 * i] - k.lo[0]) * k.inv_cell[0];
+        const double ty = (points[3 * i + 1] - k.lo[1]) * k.inv_cell[1];
+        const double tz = (points[3 * i + 2] - k.lo[2]) * k.inv_cell[2];
+        const int ix = tx < below[0] ? static_cast<int>(tx) : k.last[0];
+        const int iy = ty < below[1] ? static_cast<int>(ty) : k.last[1];
+        const int iz = tz < below[2] ? static_cast<int>(tz) : k.last[2];
         const int b = ((iz >> bits) * k.bricks[1] + (iy >> bits)) * k.bricks[0] + (ix >> bits);
         const int local = ((iz & mask) << (2 * bits)) | ((iy & mask) << bits) | (ix & mask);
         key[i] = static_cast<std::uint32_t>((b << (3 * bits)) | local);

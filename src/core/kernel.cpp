@@ -700,6 +700,12 @@ struct Kernel {
         }
     }
 
+    bool box_is_finite() const {
+        for (int a = 0; a < 3; ++a)
+            if (!std::isfinite(cloud_hi[a] - cloud_lo[a])) return false;
+        return true;
+    }
+
     // The (validated) cloud's box and its ranges of c and 1/m_H, in one pass that also validates it; false if a
     // point, c or 1/m_H is invalid (the caller reports which).
     bool measure_cloud() {
@@ -929,11 +935,13 @@ struct KernelAccess {
         ws.histogram_.fill(0);
         for (std::size_t k = 0; k < segments.count; ++k) setup_segment(segments, k, ws.setup_[k]);
         // With pruning the cloud is re-ordered in space, without the cells that cannot limit, then blocked
-        // (docs/design.md §8).
+        // (docs/design.md §8). A cloud whose box is too wide for doubles (coordinates near +-1e308: its extent
+        // overflows) has no grid to sort by, and is blocked as given.
         if (kernel.pruning()) {
-            kernel.sort_spatially(ws.sorted_points_.data(), ws.sorted_c_.data(), ws.sorted_h_.data(),
-                                  ws.point_index_.data(), ws.point_cell_.data(), ws.sort_counts_.data());
-            kernel.point_delta = ws.sorted_point_delta_.data();
+            if (kernel.box_is_finite())
+                kernel.sort_spatially(ws.sorted_points_.data(), ws.sorted_c_.data(), ws.sorted_h_.data(),
+                                      ws.point_index_.data(), ws.point_cell_.data(), ws.sort_counts_.data());
+            if (kernel.sorted) kernel.point_delta = ws.sorted_point_delta_.data();
             kernel.build_blocks();  // valid: the same values
         }
         if (params.per_point)

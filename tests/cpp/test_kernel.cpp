@@ -657,6 +657,36 @@ TEST(Pruning, CloudAroundTheSegment) {
         }
 }
 
+// Two points near -1e308 and +1e308 in y, behind a translating sphere (moving away: no constraint), make the
+// cloud's box wider than a double: no sort grid can be laid on it (docs/design.md §8), and the pruned call blocks
+// the cloud as given. The 40 near points limit, exactly as without pruning.
+TEST(Pruning, CloudTooWideForASortGrid) {
+    Scene sc;
+    sc.stop_time = 0.5;
+    sc.min_distance = 0.05;
+    sc.a = sc.b = {0.0, 0.0, 0.0};
+    sc.va = sc.vb = {10.0, 0.0, 0.0};
+    sc.maa = sc.mab = sc.mbb = {0.1, 0, 0, 0, 0.1, 0, 0, 0, 0.1};
+    std::mt19937_64 rng(3);
+    std::normal_distribution<double> jitter(0.0, 0.05);
+    sc.points = {-1e308, -1e308, 0.0};
+    for (int j = 0; j < 40; ++j) sc.points.insert(sc.points.end(), {1.0 + jitter(rng), jitter(rng), jitter(rng)});
+    sc.points.insert(sc.points.end(), {-1e308, 1e308, 0.0});
+    sc.c.assign(42, 0.5);
+    for (const Criterion criterion : {Criterion::mixed, Criterion::ssm}) {
+        Parameters params = sc.parameters(criterion);
+        const support::Run pruned = support::run(sc, params);
+        params.prune = false;
+        const support::Run full = support::run(sc, params);
+        ASSERT_EQ(pruned.status, Status::ok);
+        EXPECT_FALSE(pruned.result.reordered);
+        EXPECT_GT(pruned.result.delta, 0.0);
+        EXPECT_LT(pruned.result.delta, 1.0);
+        EXPECT_EQ(pruned.result.delta, full.result.delta) << support::name(criterion);
+        EXPECT_EQ(pruned.result.limiting.point, full.result.limiting.point) << support::name(criterion);
+    }
+}
+
 // A link driven by one or two joints has M(s) of rank <= 2 everywhere, so mu = min_s lambda_min(M(s)) = 0
 // exactly and a pure-PFL pair's delta is c*sqrt(h)/max(|va|, |vb|) (0 for a clamped contact).
 TEST(RankDeficientMass, PurePflZoneUsesTheHumanMassOnly) {

@@ -398,6 +398,21 @@ def test_extreme_inputs_never_raise_delta(scene, params, want, criterion, solver
         f"delta {res.delta!r}, at most {want[criterion]!r} allowed")
 
 
+@pytest.mark.parametrize("criterion", ["mixed", "ssm"])
+def test_a_cloud_too_wide_for_a_sort_grid_gives_the_unpruned_result(criterion):
+    # Two points near -1e308 and +1e308 in y, behind the sphere (moving away: no constraint), make the cloud's box
+    # wider than a double: no sort grid can be laid on it (docs/design.md §8), and the kernel blocks the cloud as
+    # given. The near points still limit, exactly as without pruning.
+    seg, _ = head_on_sphere(speed=10.0)
+    near = np.array([1.0, 0.0, 0.0]) + np.random.default_rng(3).normal(scale=0.05, size=(40, 3))
+    points = np.vstack([[[-1e308, -1e308, 0.0]], near, [[-1e308, 1e308, 0.0]]])
+    c = np.full(len(points), 0.5)
+    pruned = cs.scale(seg, points, c, criterion=criterion)
+    full = cs.scale(seg, points, c, criterion=criterion, prune=False)
+    assert 0.0 < pruned.delta < 1.0 and not pruned.reordered
+    assert (pruned.delta, pruned.point, pruned.s) == (full.delta, full.point, full.s)
+
+
 def test_empty_lists_are_an_empty_cloud_and_no_segments():
     # Plain empty lists, as a user would write them, mean "no points" and "no segments": delta = 1.
     I = np.eye(3)[None] / 10.0
