@@ -55,7 +55,7 @@ private:
     detail::SphereArrays sort_spheres_;            // the occupied sort cells' spheres (at most sort_side^3)
     std::vector<std::uint32_t> sort_cells_;        // grid index of each occupied sort cell
     std::vector<std::uint8_t> sort_keep_;          // per sort cell: whether its points may limit (are copied)
-    std::vector<std::uint32_t> sort_counts_;       // the sort's tally and write positions, 4 streams x sort_side^3
+    std::vector<std::uint32_t> sort_counts_;       // the sort's tally, then write positions, sort_side^3
     detail::SphereArrays brick_spheres_;           // the occupied sort bricks' spheres (4 x 4 x 4 cells each)
     std::vector<std::size_t> brick_begin_, brick_end_;  // each brick's occupied cells in sort_spheres_
     std::vector<std::size_t> brick_left_;          // how many of them are not yet kept

@@ -150,24 +150,15 @@ Extent cloud_extent(const double* points, const double* c, const double* h, std:
 #endif
 
 void count_keys(const std::uint32_t* key, std::size_t n, std::size_t total, std::uint32_t* counts) noexcept {
-    std::memset(counts, 0, sizeof(std::uint32_t) * total * sort_streams);
-    static_assert(sort_streams == 4, "the loop below counts four streams");
-    std::uint32_t* c0 = counts;
-    std::uint32_t* c1 = counts + total;
-    std::uint32_t* c2 = counts + 2 * total;
-    std::uint32_t* c3 = counts + 3 * total;
-    const std::uint32_t* k0 = key;
-    const std::uint32_t* k1 = key + stream_begin(n, 1);
-    const std::uint32_t* k2 = key + stream_begin(n, 2);
-    const std::uint32_t* k3 = key + stream_begin(n, 3);
-    const std::size_t q = n / sort_streams;  // the last stream holds the remainder too
-    for (std::size_t i = 0; i < q; ++i) {
-        ++c0[k0[i]];
-        ++c1[k1[i]];
-        ++c2[k2[i]];
-        ++c3[k3[i]];
-    }
-    for (std::size_t i = q; i < n - stream_begin(n, 3); ++i) ++c3[k3[i]];
+    std::memset(counts, 0, sizeof(std::uint32_t) * total);
+    // The cloud in count_streams contiguous runs, counted a point of each in turn: a run of points in one cell (a
+    // row of a depth frame) is a chain of increments of one counter, each waiting on the last one's store, and
+    // the runs' chains overlap. Two runs rarely meet in one cell at the same time (then they only wait).
+    constexpr std::size_t streams = 8;
+    const std::size_t q = n / streams;
+    for (std::size_t i = 0; i < q; ++i)
+        for (std::size_t st = 0; st < streams; ++st) ++counts[key[st * q + i]];
+    for (std::size_t i = streams * q; i < n; ++i) ++counts[key[i]];
 }
 
 }  // namespace cobotsafe::detail

@@ -48,12 +48,7 @@ struct SortGrid {
 // instruction (to an unsigned 64-bit one, several: this pass took 0.75 ms on 217,088 points).
 void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::uint32_t* key) noexcept;
 
-// The counting sort's tally in sort_streams interleaved streams, each a contiguous run of the points in order
-// (stream s holds [stream_begin(n, s), stream_begin(n, s + 1))): counts[s * total + g] is the number of points of
-// stream s whose key is g < total (counts is zeroed first). One stream counted point after point waits on
-// its own increments where consecutive points share a cell (every row of a depth frame); four do not.
-constexpr int sort_streams = 4;
-inline std::size_t stream_begin(std::size_t n, int s) { return s == sort_streams ? n : (n / sort_streams) * s; }
+// counts[g] = the number of points whose key is g < total (counts is zeroed first).
 void count_keys(const std::uint32_t* key, std::size_t n, std::size_t total, std::uint32_t* counts) noexcept;
 
 }  // namespace cobotsafe::detail

@@ -38,7 +38,7 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       sort_spheres_(std::min(max_points, detail::sort_side * detail::sort_side * detail::sort_side)),
       sort_cells_(sort_spheres_.x.size()),
       sort_keep_(detail::sort_side * detail::sort_side * detail::sort_side),
-      sort_counts_(detail::sort_streams * detail::sort_side * detail::sort_side * detail::sort_side),
+      sort_counts_(detail::sort_side * detail::sort_side * detail::sort_side),
       brick_spheres_(std::min(max_points, detail::sort_side * detail::sort_side * detail::sort_side / 64)),
       brick_begin_(brick_spheres_.x.size()),
       brick_end_(brick_spheres_.x.size()),
@@ -725,8 +725,6 @@ struct Kernel {
         const std::size_t total = grid.size();
         sort_keys(grid, input.points, N, cell_of);
         count_keys(cell_of, N, total, counts);
-        // The streams' tallies summed into the first: the number of points of cell g.
-        for (std::size_t g = 0; g < total; ++g) counts[g] += counts[total + g] + counts[2 * total + g] + counts[3 * total + g];
         mark_cells_that_may_limit(grid, counts);
         // counts[g] becomes the write position of cell g, with the cells left out counted as empty.
         std::uint32_t kept = 0;
