@@ -73,40 +73,49 @@ typedef double Lanes __attribute__((vector_size(64)));  // eight doubles (four S
 // By reference: a function returning a vector of eight doubles would change the ABI between the clones.
 __attribute__((always_inline)) inline void load(Lanes& v, const double* p) { std::memcpy(&v, p, sizeof v); }
 
-// The three coordinates of eight points are 24 doubles: lane i of vector k (k = 0, 1, 2) holds coordinate
+// The three coordinates of eight points are 24 doubles: lane i of vector k (k = 0, 1, 2, and on) holds coordinate
 // (8k + i) mod 3, the same for every run of eight points, so lane-wise minima, maxima and the validity sum
 // (x * 0 over every value: +-0 while all are finite, NaN at a NaN or inf) need no shuffle until the end.
 COBOTSAFE_HOT_CLONES Extent extent_lanes(const double* __restrict points, const double* __restrict c,
                                          const double* __restrict h, std::size_t n) {
     constexpr double inf = std::numeric_limits<double>::infinity();
+    // Sixteen points a step, each vector with accumulators of its own: a min, max or sum carried from step to
+    // step waits on its latency (with eight points a step and c's and 1/m_H's sums in one chain, the pass ran
+    // at a third of this speed).
+    constexpr int width = 2;  // runs of eight points a step
     const Lanes zero = {0, 0, 0, 0, 0, 0, 0, 0}, plus = zero + inf, minus = zero - inf;
-    Lanes lo[3] = {plus, plus, plus}, hi[3] = {minus, minus, minus}, poison[3] = {zero, zero, zero};
-    Lanes c_lo = plus, c_hi = minus, h_lo = plus, c_poison = zero;
-    const std::size_t runs = n / 8;
-    for (std::size_t r = 0; r < runs; ++r) {
-        for (int k = 0; k < 3; ++k) {
+    Lanes lo[3 * width], hi[3 * width], poison[3 * width];
+    Lanes c_lo[width], c_hi[width], c_poison[width], h_lo[width], h_poison[width];
+    for (int k = 0; k < 3 * width; ++k) lo[k] = plus, hi[k] = minus, poison[k] = zero;
+    for (int k = 0; k < width; ++k) c_lo[k] = h_lo[k] = plus, c_hi[k] = minus, c_poison[k] = h_poison[k] = zero;
+    const std::size_t steps = n / (8 * width);
+    for (std::size_t r = 0; r < steps; ++r) {
+        for (int k = 0; k < 3 * width; ++k) {
             Lanes v;
-            load(v, points + 24 * r + 8 * k);
+            load(v, points + 24 * width * r + 8 * k);
             lo[k] = v < lo[k] ? v : lo[k];
             hi[k] = hi[k] < v ? v : hi[k];
             poison[k] += v * zero;
         }
-        Lanes w;
-        load(w, c + 8 * r);
-        c_lo = w < c_lo ? w : c_lo;
-        c_hi = c_hi < w ? w : c_hi;
-        c_poison += w * zero;
-        if (h != nullptr) {
-            Lanes u;
-            load(u, h + 8 * r);
-            h_lo = u < h_lo ? u : h_lo;
-            c_poison += u * zero;
+        for (int k = 0; k < width; ++k) {
+            Lanes w;
+            load(w, c + 8 * width * r + 8 * k);
+            c_lo[k] = w < c_lo[k] ? w : c_lo[k];
+            c_hi[k] = c_hi[k] < w ? w : c_hi[k];
+            c_poison[k] += w * zero;
         }
+        if (h != nullptr)
+            for (int k = 0; k < width; ++k) {
+                Lanes u;
+                load(u, h + 8 * width * r + 8 * k);
+                h_lo[k] = u < h_lo[k] ? u : h_lo[k];
+                h_poison[k] += u * zero;
+            }
     }
     Extent e;
     double sum = 0.0;
     for (int a = 0; a < 3; ++a) e.lo[a] = inf, e.hi[a] = -inf;
-    for (int k = 0; k < 3; ++k)
+    for (int k = 0; k < 3 * width; ++k)  // lane i of vector k holds coordinate (8k + i) mod 3
         for (int i = 0; i < 8; ++i) {
             const int a = (8 * k + i) % 3;
             e.lo[a] = lo[k][i] < e.lo[a] ? lo[k][i] : e.lo[a];
@@ -114,13 +123,15 @@ COBOTSAFE_HOT_CLONES Extent extent_lanes(const double* __restrict points, const 
             sum += poison[k][i];
         }
     e.c_min = inf, e.c_max = -inf, e.h_min = h != nullptr ? inf : 0.0;
-    for (int i = 0; i < 8; ++i) {
-        e.c_min = c_lo[i] < e.c_min ? c_lo[i] : e.c_min;
-        e.c_max = e.c_max < c_hi[i] ? c_hi[i] : e.c_max;
-        if (h != nullptr) e.h_min = h_lo[i] < e.h_min ? h_lo[i] : e.h_min;
-        sum += c_poison[i];
-    }
-    if (8 * runs < n) {  // the last points, fewer than eight
+    for (int k = 0; k < width; ++k)
+        for (int i = 0; i < 8; ++i) {
+            e.c_min = c_lo[k][i] < e.c_min ? c_lo[k][i] : e.c_min;
+            e.c_max = e.c_max < c_hi[k][i] ? c_hi[k][i] : e.c_max;
+            if (h != nullptr) e.h_min = h_lo[k][i] < e.h_min ? h_lo[k][i] : e.h_min;
+            sum += c_poison[k][i] + h_poison[k][i];
+        }
+    const std::size_t runs = steps * width;  // runs of eight points done
+    if (8 * runs < n) {  // the last points, fewer than sixteen
         const Extent tail = point_extent(points, c, h, 8 * runs, n);
         for (int a = 0; a < 3; ++a) {
             e.lo[a] = tail.lo[a] < e.lo[a] ? tail.lo[a] : e.lo[a];
