@@ -13,8 +13,10 @@ namespace cobotsafe {
 
 class Workspace {
 public:
-    // Holds up to max_segments segments and max_points human points; this is the only allocation.
+    // Holds up to max_segments segments and max_points human points; this is the only allocation. Throws
+    // std::length_error when max_points exceeds max_workspace_points (the spatial sort counts in 32 bits).
     Workspace(std::size_t max_segments, std::size_t max_points);
+    static constexpr std::size_t max_workspace_points = 0xFFFFFFFEu;
 
     std::size_t max_segments() const noexcept { return max_segments_; }
     std::size_t max_points() const noexcept { return max_points_; }

@@ -2,6 +2,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
+#include <string>
 
 #include "cobotsafe/scale.hpp"
 #include "extent.hpp"
@@ -15,9 +17,18 @@
 
 namespace cobotsafe {
 
+namespace {
+std::size_t checked_points(std::size_t max_points) {
+    if (max_points > Workspace::max_workspace_points)
+        throw std::length_error("cobotsafe::Workspace: max_points = " + std::to_string(max_points) +
+                                ": expected at most " + std::to_string(Workspace::max_workspace_points));
+    return max_points;
+}
+}  // namespace
+
 Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
     : max_segments_(max_segments),
-      max_points_(max_points),
+      max_points_(checked_points(max_points)),
       setup_(max_segments),
       best_(max_segments),
       segment_delta_(max_segments),

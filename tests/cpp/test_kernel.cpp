@@ -8,6 +8,7 @@
 #include <limits>
 #include <ostream>
 #include <random>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -685,6 +686,11 @@ TEST(Pruning, CloudTooWideForASortGrid) {
         EXPECT_EQ(pruned.result.delta, full.result.delta) << support::name(criterion);
         EXPECT_EQ(pruned.result.limiting.point, full.result.limiting.point) << support::name(criterion);
     }
+}
+
+// The spatial sort counts points in 32 bits: a workspace for more refuses at construction, before it allocates.
+TEST(Workspace, RefusesMorePointsThanTheSortCounts) {
+    EXPECT_THROW(cobotsafe::Workspace(1, cobotsafe::Workspace::max_workspace_points + 1), std::length_error);
 }
 
 // A link driven by one or two joints has M(s) of rank <= 2 everywhere, so mu = min_s lambda_min(M(s)) = 0
