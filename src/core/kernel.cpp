@@ -675,8 +675,12 @@ struct Kernel {
         fill(bk, bricks_total, brick_half);
         std::size_t left = bricks_total;  // bricks with a cell not yet kept, moved to the front
         const bool ssm = params.criterion == Criterion::ssm;
+        // A segment none of whose cells may limit is marked so (SegmentSetup::may_limit), and run_pairs() skips
+        // it: the cells' tests are conservative for every point of the cloud. Once every cell is kept, the
+        // segments left are not tested and stay marked as they may.
         for (std::size_t k = 0; k < segments.count && left > 0; ++k) {
             if (!ssm && setup[k].vmax <= 0.0) continue;  // as in run_pairs()
+            setup[k].may_limit = false;
             // mu = 0 is a lower bound: mu's cheap bound is computed only if a cell may limit without it (one is
             // enough to know), and then the bricks are tested again with it.
             filter_spheres(setup[k], bk, 0, left, 1.0, -1.0);
@@ -687,18 +691,21 @@ struct Kernel {
                     filter_spheres(setup[k], cell, brick_begin[m], brick_end[m], 1.0, -1.0);
                     for (std::size_t c = brick_begin[m]; c < brick_end[m] && !any; ++c) any = cell.pruned[c] == 0.0;
                 }
-                if (!any) continue;
+                if (!any) continue;  // not even with mu = 0
                 ensure_mass_bound(segments, k, setup[k]);
                 filter_spheres(setup[k], bk, 0, left, 1.0, -1.0);
             }
             for (std::size_t m = 0; m < left; ++m) {
                 if (bk.pruned[m] != 0.0) continue;
                 filter_spheres(setup[k], cell, brick_begin[m], brick_end[m], 1.0, -1.0);
-                for (std::size_t c = brick_begin[m]; c < brick_end[m]; ++c)
-                    if (cell.pruned[c] == 0.0 && !sort_keep[sort_cells[c]]) {
+                for (std::size_t c = brick_begin[m]; c < brick_end[m]; ++c) {
+                    if (cell.pruned[c] != 0.0) continue;
+                    setup[k].may_limit = true;
+                    if (!sort_keep[sort_cells[c]]) {
                         sort_keep[sort_cells[c]] = 1;
                         --brick_left[m];
                     }
+                }
             }
             std::size_t still = 0;
             for (std::size_t m = 0; m < left; ++m) {
@@ -783,6 +790,7 @@ struct Kernel {
             // threshold has fallen (a lower threshold prunes more).
             const SegmentSetup& seg = setup[k];
             if (params.criterion != Criterion::ssm && seg.vmax <= 0.0) continue;  // a still segment hurts no one
+            if (!seg.may_limit) continue;  // the sort's cell tests ruled out every point (mark_cells_that_may_limit)
             // With per-point deltas the threshold is 1, which no tie can change: no best point to beat.
             const auto threshold = [&] { return params.per_point ? 1.0 : best[k].delta; };
             const auto best_point = [&] { return params.per_point ? -1.0 : static_cast<double>(best[k].point); };

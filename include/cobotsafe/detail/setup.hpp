@@ -28,6 +28,8 @@ struct SegmentSetup {
     double sqrt_mu;     // [1/sqrt(kg)]
     bool mu_known;      // mu holds the cheap bound (computed on demand: 0, also a lower bound, until then)
     bool mu_refined;    // mu already refined to 1e-8 relative (done on the first pure-PFL pair)
+    bool may_limit;     // some point may limit the segment: false once the spatial sort's cell tests rule out
+                        // every point at threshold 1 (then every pair is at 1 or above)
 };
 
 // A run of consecutive human points (or, for a grid cell, of entries of the block order) with a
