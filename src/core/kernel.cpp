@@ -676,11 +676,12 @@ struct Kernel {
         std::size_t left = bricks_total;  // bricks with a cell not yet kept, moved to the front
         const bool ssm = params.criterion == Criterion::ssm;
         // A segment none of whose cells may limit is marked so (SegmentSetup::may_limit), and run_pairs() skips
-        // it: the cells' tests are conservative for every point of the cloud. Once every cell is kept, the
-        // segments left are not tested and stay marked as they may.
+        // it: the cells' tests are conservative for every point of the cloud. Only while no brick is retired
+        // are all cells tested for a segment; after, a segment stays marked as it may, as do those left
+        // untested once every cell is kept.
         for (std::size_t k = 0; k < segments.count && left > 0; ++k) {
             if (!ssm && setup[k].vmax <= 0.0) continue;  // as in run_pairs()
-            setup[k].may_limit = false;
+            setup[k].may_limit = left < bricks_total;
             // mu = 0 is a lower bound: mu's cheap bound is computed only if a cell may limit without it (one is
             // enough to know), and then the bricks are tested again with it.
             filter_spheres(setup[k], bk, 0, left, 1.0, -1.0);

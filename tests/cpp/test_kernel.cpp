@@ -688,6 +688,41 @@ TEST(Pruning, CloudTooWideForASortGrid) {
     }
 }
 
+// The sort's cell tests mark a segment that no cell may limit, and the pair loop skips it. A brick whose cells an
+// earlier segment kept is not tested again, so a later segment cannot be marked from the bricks left: here segment
+// 0 keeps the cluster near both spheres, segment 1 (faster, lower delta) is tested only against the far cluster's
+// brick. A regression test: marked so, segment 1 was skipped and delta came out at segment 0's, too high.
+TEST(Pruning, SegmentTestedAfterItsCellsWereKept) {
+    Scene sc;
+    sc.stop_time = 0.5;
+    sc.min_distance = 0.05;
+    sc.a = {0.0, 0.0, 0.0, 0.5, 0.6, 0.0};
+    sc.b = sc.a;
+    sc.va = {2.0, 0.0, 0.0, 0.0, -4.0, 0.0};  // both toward the cluster at (0.5, 0, 0); segment 1 faster
+    sc.vb = sc.va;
+    const std::vector<double> m = {0.1, 0, 0, 0, 0.1, 0, 0, 0, 0.1};
+    for (int k = 0; k < 2; ++k) {
+        sc.maa.insert(sc.maa.end(), m.begin(), m.end());
+        sc.mab.insert(sc.mab.end(), m.begin(), m.end());
+        sc.mbb.insert(sc.mbb.end(), m.begin(), m.end());
+    }
+    sc.radius = {0.0, 0.0};
+    for (int j = 0; j < 3; ++j) sc.points.insert(sc.points.end(), {0.5 + 0.01 * j, 0.0, 0.01 * j});
+    for (int j = 0; j < 3; ++j) sc.points.insert(sc.points.end(), {3.0 + 0.01 * j, 3.0, 3.0});  // another brick
+    sc.c.assign(6, 0.5);
+    for (const Criterion criterion : {Criterion::mixed, Criterion::ssm}) {
+        Parameters params = sc.parameters(criterion);
+        const support::Run pruned = support::run(sc, params);
+        params.prune = false;
+        const support::Run full = support::run(sc, params);
+        ASSERT_EQ(pruned.status, Status::ok);
+        ASSERT_EQ(full.result.limiting.segment, 1) << "the scene must be limited by segment 1";
+        EXPECT_TRUE(pruned.result.reordered);
+        EXPECT_EQ(pruned.result.delta, full.result.delta) << support::name(criterion);
+        EXPECT_EQ(pruned.result.limiting.segment, full.result.limiting.segment) << support::name(criterion);
+    }
+}
+
 // The spatial sort counts points in 32 bits: a workspace for more refuses at construction, before it allocates.
 TEST(Workspace, RefusesMorePointsThanTheSortCounts) {
     EXPECT_THROW(cobotsafe::Workspace(1, cobotsafe::Workspace::max_workspace_points + 1), std::length_error);
