@@ -54,7 +54,6 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       brick_begin_(brick_spheres_.x.size()),
       brick_end_(brick_spheres_.x.size()),
       brick_left_(brick_spheres_.x.size()),
-
       pair_batch_(1) {}
 
 namespace {
@@ -511,19 +510,17 @@ struct Kernel {
     }
 
     // Blocks of block_size (16) consecutive points, each with a bounding sphere, grouped by a coarse grid of their
-    // centres (counting sort, so the order of the input does not matter) into cells with spheres too.
-    // Returns false if a point, c or 1/m_H is invalid (found in the same pass; the caller reports it).
-    bool build_blocks() {
+    // centres (counting sort, so the order of the input does not matter) into cells with spheres too. The cloud
+    // is valid (measure_cloud).
+    void build_blocks() {
         const std::size_t N = human.count;
         block_count = (N + block_size - 1) / block_size;
         double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity};
-        bool valid = true;
         for (std::size_t j = 0; j < block_count; ++j) {
             PointBlock& blk = blocks[j];
             blk.begin = j * block_size;
             blk.end = std::min(N, (j + 1) * block_size);
             const Extent e = point_extent(human.points, human.c, human.inv_human_mass, blk.begin, blk.end);
-            valid = valid && e.valid;
             for (int a = 0; a < 3; ++a) {
                 blk.lo[a] = e.lo[a];
                 blk.hi[a] = e.hi[a];
@@ -540,7 +537,6 @@ struct Kernel {
                 hi[a] = std::max(hi[a], blk.center[a]);
             }
         }
-        if (!valid) return false;
         const CellGrid grid(lo, hi, grid_min_cell, grid_side);
         const std::size_t total = grid.size();
         for (std::size_t c = 0; c <= total; ++c) cell_start[c] = 0;
@@ -574,7 +570,6 @@ struct Kernel {
             cell_spheres.set(g, cell);
         }
         for (std::size_t m = 0; m < block_count; ++m) block_spheres.set(m, blocks[block_order[m]]);
-        return true;
     }
 
     // Whether a certified lower bound of delta_pair over all points of a sphere reaches `threshold`.
@@ -777,7 +772,7 @@ struct Kernel {
     }
 
     void run_pairs() {
-        const bool prune = pruning();  // build_blocks() already ran (it validated the cloud)
+        const bool prune = pruning();  // build_blocks() already ran
         for (std::size_t k = 0; k < segments.count; ++k) {
             best[k] = {1.0, -1, 0.0, false};
             if (time_is_up()) return;
@@ -960,7 +955,7 @@ struct KernelAccess {
                 kernel.sort_spatially(ws.sorted_points_.data(), ws.sorted_c_.data(), ws.sorted_h_.data(),
                                       ws.point_index_.data(), ws.point_cell_.data(), ws.sort_counts_.data());
             if (kernel.sorted) kernel.point_delta = ws.sorted_point_delta_.data();
-            kernel.build_blocks();  // valid: the same values
+            kernel.build_blocks();
         }
         if (params.per_point)
             for (std::size_t i = 0; i < human.count; ++i) kernel.point_delta[i] = 1.0;
