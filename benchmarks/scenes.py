@@ -82,7 +82,7 @@ def near_frame():
     """N: the online monitor's near frame (benchmarks/zenoh_loopback.py): the simulated person at Baxter, grown
     to a depth frame's 217,088 points in random order (copies with 2 mm jitter), against the 22 capsules of
     the bundled cell inflated by its certified latency allowance (cloud 20 ms, joints 5 ms old). The order is
-    incoherent, so the kernel re-orders the cloud first."""
+    incoherent; the kernel re-orders it first, as it does every pruned cloud."""
     import zenoh_loopback
     from cobotsafe.monitor.monitor import Monitor
 
