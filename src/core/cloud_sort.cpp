@@ -162,7 +162,7 @@ Extent cloud_extent(const double* points, const double* c, const double* h, std:
 
 void count_keys(const std::uint32_t* key, std::size_t n, std::size_t total, std::uint32_t* counts) noexcept {
     std::memset(counts, 0, sizeof(std::uint32_t) * total);
-    // The cloud in count_streams contiguous runs, counted a point of each in turn: a run of points in one cell (a
+    // The cloud in eight contiguous runs, counted a point of each in turn: a run of points in one cell (a
     // row of a depth frame) is a chain of increments of one counter, each waiting on the last one's store, and
     // the runs' chains overlap. Two runs rarely meet in one cell at the same time (then they only wait).
     constexpr std::size_t streams = 8;

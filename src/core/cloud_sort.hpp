@@ -1,5 +1,5 @@
 // The spatial sort of the human cloud before blocking (docs/design.md §8): the grid it sorts by, the cell of
-// every point in one vectorised pass, and the counting in interleaved streams.
+// every point in one vectorised pass, the tally in interleaved runs, and the cloud's extent.
 #pragma once
 
 #include <cstddef>
