@@ -129,25 +129,28 @@ inline double lambda_min_lower_bound(const double* s) {
                      s[2] - std::abs(s[4]) - std::abs(s[5])});
 }
 
-// Tolerant PSD test of a symmetric n x n matrix (n <= 6, row-major, modified in place):
-// Cholesky with diagonal pivoting; a pivot below -tol fails, a remainder whose entries are all
-// within tol passes. Returns the most negative pivot seen (>= -tol when PSD within tolerance).
-inline bool psd_within(double* m, int n, double tol, double* worst_pivot) {
-    int order[6];
-    for (int i = 0; i < n; ++i) order[i] = i;
+// Tolerant PSD test of a symmetric n x n matrix (row-major, modified in place): Cholesky with diagonal
+// pivoting; a pivot below -tol fails, a remainder whose entries are all within tol passes. Returns the most
+// negative pivot seen (>= -tol when PSD within tolerance). The pivot's row and column are swapped into place in
+// the trailing block (the part still read), so the loops have fixed bounds the compiler unrolls for n = 3 and 6:
+// the same operations on the same values as through a permutation of indices, which ran at half the speed.
+template <int n>
+inline bool psd_within(double* m, double tol, double* worst_pivot) {
     *worst_pivot = 0.0;
     for (int k = 0; k < n; ++k) {
         int best = k;
         for (int j = k + 1; j < n; ++j)
-            if (m[order[j] * n + order[j]] > m[order[best] * n + order[best]]) best = j;
-        std::swap(order[k], order[best]);
-        const int pk = order[k];
-        const double pivot = m[pk * n + pk];
+            if (m[j * n + j] > m[best * n + best]) best = j;
+        if (best != k) {
+            for (int j = k; j < n; ++j) std::swap(m[k * n + j], m[best * n + j]);
+            for (int i = k; i < n; ++i) std::swap(m[i * n + k], m[i * n + best]);
+        }
+        const double pivot = m[k * n + k];
         if (pivot <= tol) {
             // Remaining block: every diagonal is <= tol. It is PSD within tolerance only if it is small.
             for (int i = k; i < n; ++i)
                 for (int j = k; j < n; ++j) {
-                    const double v = m[order[i] * n + order[j]];
+                    const double v = m[i * n + j];
                     if (i == j) *worst_pivot = std::min(*worst_pivot, v);
                     if (std::abs(v) > tol) {
                         if (i != j) *worst_pivot = std::min(*worst_pivot, -std::abs(v));
@@ -157,12 +160,8 @@ inline bool psd_within(double* m, int n, double tol, double* worst_pivot) {
             return true;
         }
         for (int i = k + 1; i < n; ++i) {
-            const int pi = order[i];
-            const double f = m[pi * n + pk] / pivot;
-            for (int j = k + 1; j < n; ++j) {
-                const int pj = order[j];
-                m[pi * n + pj] -= f * m[pk * n + pj];
-            }
+            const double f = m[i * n + k] / pivot;
+            for (int j = k + 1; j < n; ++j) m[i * n + j] -= f * m[k * n + j];
         }
     }
     return true;

@@ -85,7 +85,10 @@ InputIssue check_psd(const double* m, int n, const char* name, long k) {
     double sym[36];
     for (int i = 0; i < n * n; ++i) sym[i] = work[i];
     double worst = 0.0;
-    if (trace >= 0.0 && detail::psd_within(work, n, tol, &worst)) return {};
+    const auto psd = [&] {  // n is 3 (maa, mbb) or 6 (the joint block)
+        return n == 3 ? detail::psd_within<3>(work, tol, &worst) : detail::psd_within<6>(work, tol, &worst);
+    };
+    if (trace >= 0.0 && psd()) return {};
     return issue(Status::error_not_psd, name, k, detail::jacobi_lambda_min(sym, n), -tol);
 }
 
