@@ -658,6 +658,20 @@ TEST(Pruning, CloudAroundTheSegment) {
         }
 }
 
+// A scene run with and without pruning, for one criterion.
+struct PrunedAndFull {
+    support::Run pruned, full;
+};
+
+PrunedAndFull run_pruned_and_full(const Scene& sc, Criterion criterion) {
+    Parameters params = sc.parameters(criterion);
+    PrunedAndFull out;
+    out.pruned = support::run(sc, params);
+    params.prune = false;
+    out.full = support::run(sc, params);
+    return out;
+}
+
 // Two points near -1e308 and +1e308 in y, behind a translating sphere (moving away: no constraint), make the
 // cloud's box wider than a double: no sort grid can be laid on it (docs/design.md §8), and the pruned call blocks
 // the cloud as given. The 40 near points limit, exactly as without pruning.
@@ -675,10 +689,7 @@ TEST(Pruning, CloudTooWideForASortGrid) {
     sc.points.insert(sc.points.end(), {-1e308, 1e308, 0.0});
     sc.c.assign(42, 0.5);
     for (const Criterion criterion : {Criterion::mixed, Criterion::ssm}) {
-        Parameters params = sc.parameters(criterion);
-        const support::Run pruned = support::run(sc, params);
-        params.prune = false;
-        const support::Run full = support::run(sc, params);
+        const auto [pruned, full] = run_pruned_and_full(sc, criterion);
         ASSERT_EQ(pruned.status, Status::ok);
         EXPECT_FALSE(pruned.result.reordered);
         EXPECT_GT(pruned.result.delta, 0.0);
@@ -711,10 +722,7 @@ TEST(Pruning, SegmentTestedAfterItsCellsWereKept) {
     for (int j = 0; j < 3; ++j) sc.points.insert(sc.points.end(), {3.0 + 0.01 * j, 3.0, 3.0});  // another brick
     sc.c.assign(6, 0.5);
     for (const Criterion criterion : {Criterion::mixed, Criterion::ssm}) {
-        Parameters params = sc.parameters(criterion);
-        const support::Run pruned = support::run(sc, params);
-        params.prune = false;
-        const support::Run full = support::run(sc, params);
+        const auto [pruned, full] = run_pruned_and_full(sc, criterion);
         ASSERT_EQ(pruned.status, Status::ok);
         ASSERT_EQ(full.result.limiting.segment, 1) << "the scene must be limited by segment 1";
         EXPECT_TRUE(pruned.result.reordered);
