@@ -1,6 +1,7 @@
 // One pass over a run of human points: bounding box, range of c, smallest 1/m_H, and whether every
-// value is valid (finite, c >= 0, 1/m_H >= 0). The kernel's pruning needs the boxes anyway, so the hot
-// path validates the cloud in the same pass (SSE2, the x86-64 baseline, where available).
+// value is valid (finite, c >= 0, 1/m_H >= 0), with SSE2 (the x86-64 baseline) where available. The
+// kernel's blocks take their boxes from it; the cloud as a whole is measured and validated by
+// cloud_extent (cloud_sort.hpp), which falls back to it.
 #pragma once
 
 #include <algorithm>

@@ -156,9 +156,8 @@ COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest k, std::size_t n, 
     }
 }
 
-
-// A regular grid over a box, the keys of a counting sort: at most max_side cells an axis, none smaller than
-// min_cell, cells numbered x fastest.
+// A regular grid over a box, the keys of the counting sort that groups blocks into cells: at most max_side
+// cells an axis, none smaller than min_cell, cells numbered x fastest (the cloud's own sort: SortGrid).
 struct CellGrid {
     double lo[3], inv_cell[3];  // [m], [1/m]
     std::size_t dims[3];
@@ -175,9 +174,8 @@ struct CellGrid {
 
     std::size_t size() const { return dims[0] * dims[1] * dims[2]; }
 
-    // In int: (p - lo) * inv_cell lies in [0, dims] (at most 32) for a point of the box, and the conversion of
-    // a double to a 32-bit int is one instruction (to an unsigned 64-bit one, several: pass 1 of the sort of
-    // 217,088 points took 0.75 ms).
+    // In int: (p - lo) * inv_cell lies in [0, dims] (at most 16) for a point of the box, and the conversion of
+    // a double to a 32-bit int is one instruction (to an unsigned 64-bit one, several).
     std::uint32_t cell(const double* p) const {
         int idx[3];
         for (int a = 0; a < 3; ++a)
