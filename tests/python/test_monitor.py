@@ -290,11 +290,17 @@ def test_distance_only_allowance_is_not_certified(robots, rng):
             # e_h = human_speed x latency = e; the robot's own allowance v_k x 1 ms is negligible
             cfg = make_config("baxter", criterion=criterion, allowance=mode, human_speed=e / 0.001,
                               max_compute_time=0.001, actuation_delay=0.0, clock_tolerance=0.0)
-            mon = Monitor(robot, cfg, timer=lambda: 0.0)
-            mon.joint_state(1.0, q, dq)
-            mon.cloud(1.0, p, hand)
-            out = mon.step(1.0)
-            assert out.ok and math.isclose(out.human_allowance, e)
+            # The fake timer makes the cycle's compute time 0, but the kernel's own budget (1 ms here, for a
+            # small latency) runs on the real clock: a call preempted on a busy CI machine stops there and the
+            # cycle is an overrun. Such a cycle is run again by a fresh monitor, a few times at most.
+            for _attempt in range(5):
+                mon = Monitor(robot, cfg, timer=lambda: 0.0)
+                mon.joint_state(1.0, q, dq)
+                mon.cloud(1.0, p, hand)
+                out = mon.step(1.0)
+                if out.reason != "overrun":
+                    break
+            assert out.ok and math.isclose(out.human_allowance, e), (out.reason, out.detail)
             violations[mode, criterion] += audit.is_violation(out.delta, truth)
     assert violations["certified", "ssm"] == 0 and violations["certified", "mixed"] == 0, violations
     assert violations["distance", "ssm"] >= 1, violations
