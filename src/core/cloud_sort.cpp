@@ -28,7 +28,8 @@ namespace {
 struct KeyConstants {
     double lo[3], inv_cell[3];
     int last[3];     // dims - 1
-    int bricks[2];   // bricks along x and y
+    int bricks_x;    // bricks along x
+    int bricks_xy;   // bricks in a layer of constant z
 };
 
 COBOTSAFE_HOT_CLONES void keys(const KeyConstants k, const double* __restrict points, std::size_t n,
@@ -45,7 +46,8 @@ COBOTSAFE_HOT_CLONES void keys(const KeyConstants k, const double* __restrict po
         const int ix = tx < below[0] ? static_cast<int>(tx) : k.last[0];
         const int iy = ty < below[1] ? static_cast<int>(ty) : k.last[1];
         const int iz = tz < below[2] ? static_cast<int>(tz) : k.last[2];
-        const int b = ((iz >> bits) * k.bricks[1] + (iy >> bits)) * k.bricks[0] + (ix >> bits);
+        // Two products side by side rather than one after the other: a 32-bit vector product takes ten cycles.
+        const int b = (iz >> bits) * k.bricks_xy + (iy >> bits) * k.bricks_x + (ix >> bits);
         const int local = ((iz & mask) << (2 * bits)) | ((iy & mask) << bits) | (ix & mask);
         key[i] = static_cast<std::uint32_t>((b << (3 * bits)) | local);
     }
@@ -60,7 +62,7 @@ void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::u
         k.inv_cell[a] = grid.inv_cell[a];
         k.last[a] = grid.dims[a] - 1;
     }
-    k.bricks[0] = grid.bricks[0], k.bricks[1] = grid.bricks[1];
+    k.bricks_x = grid.bricks[0], k.bricks_xy = grid.bricks[0] * grid.bricks[1];
     keys(k, points, n, key);
 }
 

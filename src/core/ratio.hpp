@@ -80,21 +80,10 @@ COBOTSAFE_ALWAYS_INLINE RatioPoint evaluate(const RatioProblem& p, double s) {
     return out;
 }
 
-// y = M6 x for x = [x1; x2] (R^6): y1 = maa x1 + mab x2, y2 = mab^T x1 + mbb x2.
-COBOTSAFE_ALWAYS_INLINE void apply_m6(const SegmentSetup& seg, const double* x, double* y) {
-    const double* m = seg.mab;
-    const double* a = seg.maa_s;
-    const double* b = seg.mbb_s;
-    y[0] = a[0] * x[0] + a[3] * x[1] + a[4] * x[2] + m[0] * x[3] + m[1] * x[4] + m[2] * x[5];
-    y[1] = a[3] * x[0] + a[1] * x[1] + a[5] * x[2] + m[3] * x[3] + m[4] * x[4] + m[5] * x[5];
-    y[2] = a[4] * x[0] + a[5] * x[1] + a[2] * x[2] + m[6] * x[3] + m[7] * x[4] + m[8] * x[5];
-    y[3] = m[0] * x[0] + m[3] * x[1] + m[6] * x[2] + b[0] * x[3] + b[3] * x[4] + b[4] * x[5];
-    y[4] = m[1] * x[0] + m[4] * x[1] + m[7] * x[2] + b[3] * x[3] + b[1] * x[4] + b[5] * x[5];
-    y[5] = m[2] * x[0] + m[5] * x[1] + m[8] * x[2] + b[4] * x[3] + b[5] * x[4] + b[2] * x[5];
-}
-
-COBOTSAFE_ALWAYS_INLINE double dot6(const double* x, const double* y) {
-    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2] + x[3] * y[3] + x[4] * y[4] + x[5] * y[5];
+// x^T K x for a packed symmetric K with doubled off-diagonals (SegmentSetup's *_form) and x's monomials
+// {x0 x0, x1 x1, x2 x2, x0 x1, x0 x2, x1 x2}.
+COBOTSAFE_ALWAYS_INLINE double form6(const double* k, const double* mono) {
+    return k[0] * mono[0] + k[1] * mono[1] + k[2] * mono[2] + k[3] * mono[3] + k[4] * mono[4] + k[5] * mono[5];
 }
 
 // Squared distance from point r (relative to a) to the axis, and the closest axis parameter.
@@ -141,7 +130,6 @@ COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const
     const double s0 = p.s0;
     double w0[3];
     for (int i = 0; i < 3; ++i) w0[i] = r[i] - s0 * seg.rba[i];
-    const double x0[6] = {(1.0 - s0) * w0[0], (1.0 - s0) * w0[1], (1.0 - s0) * w0[2], s0 * w0[0], s0 * w0[1], s0 * w0[2]};
     // L's majorant at s0: l0 + l1 s0 = v(s0).w0 + s0^2 (dv.r_ba) + s0 max(0, -dv.r_ba). From the short w0, not
     // from r = point - a: where v(s0) is nearly perpendicular to w0, v.r cancels (a 0.6 mm pair of a 0.16 m
     // link came out 2e-12 above the reference from l0 + l1 s).
@@ -151,19 +139,23 @@ COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const
         const double residual = dot3(seg.dv, seg.rba);
         p.L0 = dot3(v0, w0) + s0 * s0 * residual + s0 * std::max(0.0, -residual);
     }
-    double x1[6];
-    for (int i = 0; i < 3; ++i) {
-        x1[i] = (s0 - 1.0) * seg.rba[i] - w0[i];
-        x1[i + 3] = w0[i] - s0 * seg.rba[i];
-    }
-    double y0[6], y1[6];
-    apply_m6(seg, x0, y0);
-    apply_m6(seg, x1, y1);
+    // x0 = E(s0) w0 and x1 = F w0 - E(s0) r_ba, with E(s) = [(1-s) I; s I] and F = [-I; I], so Q^'s coefficients
+    // are quadratic forms in w0 of the 3x3 blocks E^T M6 E = M(s) = K0 + s K1 + s^2 K2 (the mass polynomial) and
+    // F^T M6 E(s) = (mab^T - maa) + s K2, with M(s0) and its products with r_ba from the segment's setup:
+    //   x0^T M6 x0 = w0^T M(s0) w0,  x1^T M6 x0 = w0^T (K1/2 + s0 K2) w0 - r_ba^T M(s0) w0,
+    //   x1^T M6 x1 = w0^T K2 w0 - 2 w0^T ((mab^T - maa) r_ba + s0 K2 r_ba) + r_ba^T M(s0) r_ba.
+    // (Here 6 monomials and 3 forms, where two products with the 6x6 M6 took twice the arithmetic.)
+    const double mono[6] = {w0[0] * w0[0], w0[1] * w0[1], w0[2] * w0[2],
+                            w0[0] * w0[1], w0[0] * w0[2], w0[1] * w0[2]};
+    const double f0 = form6(seg.k0_form, mono), f1 = form6(seg.k1_half_form, mono), f2 = form6(seg.k2_form, mono);
+    const double g2 = dot3(seg.k2_rba, w0);
+    const double m_rba_w0 = dot3(seg.k0_rba, w0) + s0 * (dot3(seg.k1_rba, w0) + s0 * g2);
+    const double rba_m_rba = seg.rba_k_rba[0] + s0 * (seg.rba_k_rba[1] + s0 * seg.rba_k_rba[2]);
     // D^2 in u: |w0|^2 - 2u (w0.r_ba) + u^2 |r_ba|^2, weighted by 1/m_H.
     const double w0w0 = dot3(w0, w0), w0rba = dot3(w0, seg.rba);
-    p.Q0 = dot6(x0, y0) + h * w0w0;
-    p.Q1 = 2.0 * dot6(x1, y0) - 2.0 * h * w0rba;
-    p.Q2 = dot6(x1, y1) + h * p.d2;
+    p.Q0 = (f0 + s0 * (2.0 * f1 + s0 * f2)) + h * w0w0;
+    p.Q1 = 2.0 * ((f1 + s0 * f2) - m_rba_w0) - 2.0 * h * w0rba;
+    p.Q2 = (f2 - 2.0 * (dot3(seg.h0_rba, w0) + s0 * g2) + rba_m_rba) + h * p.d2;
     p.q2 = p.Q2;
     p.q1 = p.Q1 - 2.0 * s0 * p.Q2;
     p.q0 = p.Q0 - s0 * p.Q1 + s0 * s0 * p.Q2;
@@ -175,19 +167,33 @@ COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const
     p.eps = 0.0;
     p.eta_x = p.eta_z = p.q_min = 0.0;
     if (seg.nu > 0.0) {
-        double xa[6], xb[6];
-        for (int i = 0; i < 6; ++i) {
-            xa[i] = x0[i] - s0 * x1[i];
-            xb[i] = x0[i] + (1.0 - s0) * x1[i];
-        }
-        const double x_max = std::sqrt(std::max(dot6(xa, xa), dot6(xb, xb)));
-        const double eta = seg.nu * (2.0 * x_max + std::sqrt(2.0 * p.d2));
-        double q_min = std::min(p.Q0 - s0 * p.Q1 + s0 * s0 * p.Q2, p.Q0 + (1.0 - s0) * (p.Q1 + (1.0 - s0) * p.Q2));
+        // |x^| is largest at an end: x^(0) = [w0 + s0 (1-s0) r_ba; s0^2 r_ba], x^(1) = [-(1-s0)^2 r_ba;
+        // w0 - s0 (1-s0) r_ba]. Their middle terms vanish (w0 is normal to r_ba unless s0 is 0 or 1), so the
+        // sums below do not cancel.
+        const double ab = s0 * (1.0 - s0), b2 = s0 * s0, a2 = (1.0 - s0) * (1.0 - s0);
+        const double xa2 = w0w0 + 2.0 * ab * w0rba + (ab * ab + b2 * b2) * p.d2;
+        const double xb2 = w0w0 - 2.0 * ab * w0rba + (a2 * a2 + ab * ab) * p.d2;
+        const double x_max2 = max_of(xa2, xb2);
+        // eps = eta / sqrt(q_min) with one division and one square root, as the batched solve runs it for every
+        // pair (it had four): eta^2 <= nu^2 (8 x_max^2 + 4 d2), since (2 x_max + sqrt(2 d2))^2 <= 2 (4 x_max^2 + 2 d2),
+        // and q_min = num / den, the smaller end value of Q^ or, where the vertex u = -Q1 / (2 Q2) lies inside
+        // (-s0, 1 - s0), its value (4 Q0 Q2 - Q1^2) / (4 Q2), the smallest of the parabola. q_min > eta is
+        // tested as num^2 > eta^2 den^2, which an underflow can only fail (then eps is the segment's).
+        const double eta2 = seg.nu * seg.nu * (8.0 * x_max2 + 4.0 * p.d2);
+        const double q_ends = min_of(p.Q0 - s0 * p.Q1 + s0 * s0 * p.Q2, p.Q0 + (1.0 - s0) * (p.Q1 + (1.0 - s0) * p.Q2));
+        const bool vertex = (p.Q2 > 0.0) & (-p.Q1 > -2.0 * s0 * p.Q2) & (-p.Q1 < 2.0 * (1.0 - s0) * p.Q2);
+        const double num = vertex ? 4.0 * p.Q0 * p.Q2 - p.Q1 * p.Q1 : q_ends;
+        const double den = vertex ? 4.0 * p.Q2 : 1.0;
+        const bool tight = (num > 0.0) & (num * num > eta2 * (den * den));
+        p.eps = tight ? min_of(seg.eps, std::sqrt(eta2 * den / num)) : seg.eps;
+        // The windows about the axis point (minimise_ratio, one pair at a time) bound the slack on their parts
+        // from eta and q_min themselves.
+        const double x_max = std::sqrt(x_max2);
+        double q_min = q_ends;
         if (p.Q2 > 0.0) {
             const double u = -p.Q1 / (2.0 * p.Q2);
             if (u > -s0 && u < 1.0 - s0) q_min = std::min(q_min, p.Q0 + u * (p.Q1 + u * p.Q2));
         }
-        p.eps = (q_min > eta) ? std::min(seg.eps, eta / std::sqrt(q_min)) : seg.eps;
         p.eta_x = seg.nu * 2.0 * x_max;
         p.eta_z = seg.nu * std::sqrt(2.0 * p.d2);
         p.q_min = q_min;

@@ -298,14 +298,26 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
     double maa_rba[3], mabT_rba[3];
     packed_times(Q0, out.rba, maa_rba);
     matTvec3(view.mab + 9 * k, out.rba, mabT_rba);
-    for (int i = 0; i < 6; ++i) out.maa_s[i] = Q0[i];
-    pack_sym(view.mbb + 9 * k, out.mbb_s);
-    for (int i = 0; i < 9; ++i) out.mab[i] = view.mab[9 * k + i];
+    // Doubling and halving are exact: the forms below are the quad_form of M(s)'s coefficients.
+    for (int i = 0; i < 6; ++i) {
+        const double off = i < 3 ? 1.0 : 2.0;
+        out.k0_form[i] = off * Q0[i];
+        out.k1_half_form[i] = off * (0.5 * Q1[i]);
+        out.k2_form[i] = off * Q2[i];
+    }
+    packed_times(Q0, out.rba, out.k0_rba);
+    packed_times(Q1, out.rba, out.k1_rba);
+    packed_times(Q2, out.rba, out.k2_rba);
+    sub3(mabT_rba, maa_rba, out.h0_rba);
+    out.rba_k_rba[0] = dot3(out.rba, out.k0_rba);
+    out.rba_k_rba[1] = dot3(out.rba, out.k1_rba);
+    out.rba_k_rba[2] = dot3(out.rba, out.k2_rba);
     // Rigidity slack of the mass blocks: M6 z with z = [r_ba; -r_ba] vanishes for a rigid body; its size
     // bounds how far the affine representative x~ may misstate Q (docs/design.md §3.2).
-    double mab_rba[3], mbb_rba[3], u1[3], u2[3];
+    double mbb_s[6], mab_rba[3], mbb_rba[3], u1[3], u2[3];
+    pack_sym(view.mbb + 9 * k, mbb_s);
     matvec3(view.mab + 9 * k, out.rba, mab_rba);
-    packed_times(out.mbb_s, out.rba, mbb_rba);
+    packed_times(mbb_s, out.rba, mbb_rba);
     sub3(maa_rba, mab_rba, u1);
     sub3(mabT_rba, mbb_rba, u2);
     out.nu = std::sqrt(dot3(u1, u1) + dot3(u2, u2));

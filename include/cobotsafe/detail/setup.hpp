@@ -19,9 +19,13 @@ struct SegmentSetup {
     double l_slack;     // [m^2/s] |dv.rba|: how far the affine L(s) may exceed the true one (rigidity residual)
     double radius;      // [m]
     double vmax;        // [m/s]  max(|va|, |vb|) = max over the segment of |v_s| (norm of an affine map)
-    double maa_s[6];    // [1/kg] maa, packed symmetric part
-    double mbb_s[6];    // [1/kg] mbb, packed symmetric part
-    double mab[9];      // [1/kg] mab, row-major
+    // The mass polynomial M(s) = J_s B^-1 J_s^T = K0 + s K1 + s^2 K2 (packed symmetric 3x3, off-diagonals doubled:
+    // x^T K x is the dot product with x's monomials {xx, yy, zz, xy, xz, yz}), with K1 halved, and the products
+    // the coefficients of Q need (make_problem, docs/design.md §3.2).
+    double k0_form[6], k1_half_form[6], k2_form[6];  // [1/kg]   maa, sym(mab) - maa, maa + mbb - 2 sym(mab)
+    double k0_rba[3], k1_rba[3], k2_rba[3];          // [m/kg]   K_i r_ba
+    double h0_rba[3];                                // [m/kg]   (mab^T - maa) r_ba
+    double rba_k_rba[3];                             // [m^2/kg] r_ba^T K_i r_ba
     double nu;          // [m/kg] |M6 z|, z = [r_ba; -r_ba]: mass-block rigidity residual (0 when rigid)
     double eps;         // [m/sqrt(kg)] sqrt(sqrt(2)|r_ba| nu) >= sqrt(z^T M6 z): bound on |sqrt(Q~) - sqrt(Q)|
     double mu;          // [1/kg] certified lower bound of lambda_min(M(s)) over s in [0,1]
