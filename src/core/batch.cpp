@@ -8,6 +8,16 @@
 #include "linalg.hpp"
 #include "ratio.hpp"
 
+// The packing of a range of points (every batch without pruning) has an AVX-512F version beside the portable
+// loop: GCC does not vectorise the branch-free packing (each pair written to the next free entry), and it is pure
+// data movement, so the two give the same batch to the bit.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(COBOTSAFE_NO_CLONES)
+#include <immintrin.h>
+#define COBOTSAFE_AVX512_PACK 1
+#else
+#define COBOTSAFE_AVX512_PACK 0
+#endif
+
 namespace cobotsafe::detail {
 
 static_assert(static_cast<int>(end_solved) == pair_solved && static_cast<int>(end_windows) == pair_single &&
@@ -92,17 +102,13 @@ COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, 
     }
 }
 
+// pair()'s order: pure PFL or inside the capsule (state 2), then moving away (1), then the ratio, whose pairs are
+// packed with their points, without a branch (each written to the next free entry, which only a ratio pair
+// keeps), from pair `from` on, m of them packed before it. Returns the number packed.
 template <bool Ssm>
-void solve(const SegmentSetup& seg, double inv_T, double min_distance, const PairSource& cloud, PairBatch& b) {
-    if (b.n == 0) return;
-    if (b.range)
-        classify_pairs<true>(seg, cloud.points, b);
-    else
-        classify_pairs<false>(seg, cloud.points, b);
-    // pair()'s order: pure PFL or inside the capsule (state 2), then moving away (1), then the ratio, whose pairs
-    // are packed without a branch (each written to the next free entry, which only a ratio pair keeps).
-    std::size_t m = 0;
-    for (std::size_t i = 0; i < b.n; ++i) {
+std::size_t pack_pairs_from(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b,
+                            std::size_t from, std::size_t m) {
+    for (std::size_t i = from; i < b.n; ++i) {
         const double D2 = b.D2[i];
         const bool special = in_contact_zone(D2, seg.radius, min_distance, Ssm);
         const bool away = b.l_max[i] <= 0.0;
@@ -114,7 +120,91 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
         b.pc[m] = cloud.c[point], b.ph[m] = cloud.h ? cloud.h[point] : 0.0;
         m += (special | away) ? 0 : 1;
     }
-    b.m = m;
+    return m;
+}
+
+#if COBOTSAFE_AVX512_PACK
+// pack_pairs_from for a range of points, eight pairs a step: the same tests (in_contact_zone's comparisons of
+// the same products, l_max <= 0), the packed entries compressed into place. The last n mod 8 pairs are left
+// to the portable loop; returns the pair it stopped at, and the number packed in *m.
+template <bool Ssm>
+__attribute__((target("avx512f"))) std::size_t pack_range_avx512(const SegmentSetup& seg, double min_distance,
+                                                                  const PairSource& cloud, PairBatch& b,
+                                                                  std::size_t* m_out) {
+    const std::size_t n = b.n, first = b.point[0];
+    const double* pts = cloud.points + 3 * first;
+    const double* cs = cloud.c + first;
+    const double* hs = cloud.h ? cloud.h + first : nullptr;
+    const double rho = seg.radius;
+    const __m512d inside2 = _mm512_set1_pd(rho * rho);
+    const __m512d zone2 = _mm512_set1_pd((rho + min_distance) * (rho + min_distance));
+    const __m512d zero = _mm512_setzero_pd();
+    // The x, y and z of eight points from their 24 interleaved doubles (v0, v1, v2): first from v0 and v1, then
+    // the rest from v2.
+    const __m512i x01 = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), x2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
+    const __m512i y01 = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0), y2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
+    const __m512i z01 = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), z2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
+    const __m512i lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
+    const __m512i single = _mm512_set1_epi64(pair_single), away_state = _mm512_set1_epi64(pair_away);
+    std::size_t m = 0, i = 0;
+    for (; i + 8 <= n; i += 8) {
+        const __m512d D2 = _mm512_loadu_pd(b.D2 + i);
+        const __m512d l_max = _mm512_loadu_pd(b.l_max + i);
+        const __mmask8 special = Ssm ? _mm512_cmp_pd_mask(D2, inside2, _CMP_LE_OQ)
+                                     : static_cast<__mmask8>(_mm512_cmp_pd_mask(D2, zone2, _CMP_LT_OQ) |
+                                                             _mm512_cmp_pd_mask(D2, inside2, _CMP_LE_OQ));
+        const __mmask8 away = _mm512_cmp_pd_mask(l_max, zero, _CMP_LE_OQ);
+        __m512i state = _mm512_mask_blend_epi64(away, _mm512_setzero_si512(), away_state);
+        state = _mm512_mask_blend_epi64(special, state, single);
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(b.state + i), _mm512_mask_cvtepi64_epi32(_mm256_setzero_si256(), 0xFF, state));
+        const __mmask8 keep = static_cast<__mmask8>(~(special | away));
+        const int count = __builtin_popcount(keep);
+        const __mmask8 head = static_cast<__mmask8>((1u << count) - 1u);
+        const double* p = pts + 3 * i;
+        const __m512d v0 = _mm512_loadu_pd(p), v1 = _mm512_loadu_pd(p + 8), v2 = _mm512_loadu_pd(p + 16);
+        const __m512d x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, x01, v1), x2, v2);
+        const __m512d y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, y01, v1), y2, v2);
+        const __m512d z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, z01, v1), z2, v2);
+        const __m512i index = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(i)), lane);
+        _mm512_mask_storeu_epi64(b.solved + m, head, _mm512_maskz_compress_epi64(keep, index));
+        _mm512_mask_storeu_pd(b.px + m, head, _mm512_maskz_compress_pd(keep, x));
+        _mm512_mask_storeu_pd(b.py + m, head, _mm512_maskz_compress_pd(keep, y));
+        _mm512_mask_storeu_pd(b.pz + m, head, _mm512_maskz_compress_pd(keep, z));
+        _mm512_mask_storeu_pd(b.pc + m, head, _mm512_maskz_compress_pd(keep, _mm512_loadu_pd(cs + i)));
+        const __m512d h = hs ? _mm512_loadu_pd(hs + i) : zero;
+        _mm512_mask_storeu_pd(b.ph + m, head, _mm512_maskz_compress_pd(keep, h));
+        m += static_cast<std::size_t>(count);
+    }
+    *m_out = m;
+    return i;
+}
+
+bool cpu_has_avx512f() {
+    static const bool has = __builtin_cpu_supports("avx512f");
+    return has;
+}
+#endif
+
+template <bool Ssm>
+std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
+#if COBOTSAFE_AVX512_PACK
+    if (b.range && cpu_has_avx512f()) {
+        std::size_t m = 0;
+        const std::size_t from = pack_range_avx512<Ssm>(seg, min_distance, cloud, b, &m);
+        return pack_pairs_from<Ssm>(seg, min_distance, cloud, b, from, m);
+    }
+#endif
+    return pack_pairs_from<Ssm>(seg, min_distance, cloud, b, 0, 0);
+}
+
+template <bool Ssm>
+void solve(const SegmentSetup& seg, double inv_T, double min_distance, const PairSource& cloud, PairBatch& b) {
+    if (b.n == 0) return;
+    if (b.range)
+        classify_pairs<true>(seg, cloud.points, b);
+    else
+        classify_pairs<false>(seg, cloud.points, b);
+    b.m = pack_pairs<Ssm>(seg, min_distance, cloud, b);
     ratio_ends<Ssm>(seg, inv_T, b);
     const auto finish = [&b](std::size_t j, const RatioProblem& problem, const RatioMinimum& uniform) {
         const std::size_t i = b.solved[j];

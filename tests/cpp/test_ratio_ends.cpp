@@ -7,8 +7,10 @@
 
 #include <cstdint>
 #include <cstring>
+#include <memory>
 #include <random>
 
+#include "batch.hpp"
 #include "ratio.hpp"
 #include "reference.hpp"
 #include "segment.hpp"
@@ -130,6 +132,58 @@ TEST(RatioEnds, KernelBatchesMatchOnePairAtATime) {
         }
     }
     EXPECT_GT(compared, 10000u);
+}
+
+// The packing of a range of points (the batches without pruning; AVX-512F where the CPU has it) against the
+// portable packing of the same points listed by index: the same states, values and s, bit for bit, for pairs in
+// the contact zone, moving away and on the ratio, ranges of every length mod 8 and both criteria. A wrong lane in
+// the de-interleaving of x, y and z, or a packed entry out of place, changes a value (checked: swapping y and z).
+TEST(RatioEnds, RangePackingMatchesIndexedPacking) {
+    using cobotsafe::detail::PairBatch;
+    auto range = std::make_unique<PairBatch>(), listed = std::make_unique<PairBatch>();
+    std::size_t compared = 0, zone = 0, away = 0, solved = 0;
+    for (std::size_t n = 0; n < cases() / 10 + 1; ++n) {
+        const std::uint64_t seed = support::case_seed(907, n);
+        std::mt19937_64 rng(seed);
+        reference::GeneratorOptions opt;
+        opt.radius = n % 2 == 0;
+        opt.human_mass = n % 3 != 0;
+        opt.max_points = 300;
+        const Scene sc = reference::random_scene(rng, opt);
+        SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
+        const cobotsafe::SegmentsView view = sc.segments_view();
+        const cobotsafe::detail::PairSource source{sc.points.data(), sc.c.data(),
+                                                   sc.inv_human_mass.empty() ? nullptr : sc.inv_human_mass.data()};
+        const std::size_t N = sc.point_count();
+        const std::size_t first = N > 1 ? rng() % (N / 2) : 0;
+        const std::size_t count = std::min(N - first, cobotsafe::detail::pair_batch_size);
+        for (std::size_t k = 0; k < sc.segment_count(); ++k) {
+            SegmentSetup seg;
+            cobotsafe::detail::setup_segment(view, k, seg);
+            for (const bool ssm : {false, true}) {
+                for (PairBatch* b : {range.get(), listed.get()}) {
+                    b->n = count;
+                    b->range = b == range.get();
+                    for (std::size_t j = 0; j < count; ++j) b->point[j] = first + j;
+                    cobotsafe::detail::exact_pairs(seg, 1.0 / sc.stop_time, sc.min_distance, ssm, source, *b);
+                }
+                for (std::size_t j = 0; j < count; ++j) {
+                    ASSERT_EQ(range->state[j], listed->state[j]) << "pair " << j << " of segment " << k;
+                    zone += range->state[j] == cobotsafe::detail::pair_single;
+                    away += range->state[j] == cobotsafe::detail::pair_away;
+                    if (range->state[j] != cobotsafe::detail::pair_solved) continue;
+                    ASSERT_EQ(bits(range->delta[j]), bits(listed->delta[j])) << "pair " << j << " of segment " << k;
+                    ASSERT_EQ(bits(range->s[j]), bits(listed->s[j])) << "pair " << j << " of segment " << k;
+                    ++solved;
+                }
+                compared += count;
+            }
+        }
+    }
+    EXPECT_GT(compared, 10000u);
+    EXPECT_GT(zone, 100u);
+    EXPECT_GT(away, 100u);
+    EXPECT_GT(solved, 1000u);
 }
 
 }  // namespace
