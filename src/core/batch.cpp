@@ -104,11 +104,11 @@ COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, 
 
 // pair()'s order: pure PFL or inside the capsule (state 2), then moving away (1), then the ratio, whose pairs are
 // packed with their points, without a branch (each written to the next free entry, which only a ratio pair
-// keeps), from pair `from` on, m of them packed before it. Returns the number packed.
+// keeps). Returns the number packed.
 template <bool Ssm>
-std::size_t pack_pairs_from(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b,
-                            std::size_t from, std::size_t m) {
-    for (std::size_t i = from; i < b.n; ++i) {
+std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
+    std::size_t m = 0;
+    for (std::size_t i = 0; i < b.n; ++i) {
         const double D2 = b.D2[i];
         const bool special = in_contact_zone(D2, seg.radius, min_distance, Ssm);
         const bool away = b.l_max[i] <= 0.0;
@@ -124,13 +124,14 @@ std::size_t pack_pairs_from(const SegmentSetup& seg, double min_distance, const 
 }
 
 #if COBOTSAFE_AVX512_PACK
-// pack_pairs_from for a range of points, eight pairs a step: the same tests (in_contact_zone's comparisons of
-// the same products, l_max <= 0), the packed entries compressed into place. The last n mod 8 pairs are left
-// to the portable loop; returns the pair it stopped at, and the number packed in *m.
+// classify_pairs and pack_pairs for a range of points, eight pairs a step: the same operations in the same
+// order (axis_distance2's clamp and l_max_at's max as compares and blends, no contraction) and the same tests
+// (in_contact_zone's comparisons of the same products, l_max <= 0), the packed entries compressed into place.
+// The last n mod 8 pairs run with masked loads. Returns the number packed.
 template <bool Ssm>
-__attribute__((target("avx512f"))) std::size_t pack_range_avx512(const SegmentSetup& seg, double min_distance,
-                                                                  const PairSource& cloud, PairBatch& b,
-                                                                  std::size_t* m_out) {
+__attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(const SegmentSetup& seg,
+                                                                              double min_distance,
+                                                                              const PairSource& cloud, PairBatch& b) {
     const std::size_t n = b.n, first = b.point[0];
     const double* pts = cloud.points + 3 * first;
     const double* cs = cloud.c + first;
@@ -138,7 +139,12 @@ __attribute__((target("avx512f"))) std::size_t pack_range_avx512(const SegmentSe
     const double rho = seg.radius;
     const __m512d inside2 = _mm512_set1_pd(rho * rho);
     const __m512d zone2 = _mm512_set1_pd((rho + min_distance) * (rho + min_distance));
-    const __m512d zero = _mm512_setzero_pd();
+    const __m512d zero = _mm512_setzero_pd(), one = _mm512_set1_pd(1.0);
+    const __m512d ax = _mm512_set1_pd(seg.a[0]), ay = _mm512_set1_pd(seg.a[1]), az = _mm512_set1_pd(seg.a[2]);
+    const __m512d bx = _mm512_set1_pd(seg.rba[0]), by = _mm512_set1_pd(seg.rba[1]), bz = _mm512_set1_pd(seg.rba[2]);
+    const __m512d vx = _mm512_set1_pd(seg.va[0]), vy = _mm512_set1_pd(seg.va[1]), vz = _mm512_set1_pd(seg.va[2]);
+    const __m512d dx = _mm512_set1_pd(seg.dv[0]), dy = _mm512_set1_pd(seg.dv[1]), dz = _mm512_set1_pd(seg.dv[2]);
+    const __m512d inv_rba2 = _mm512_set1_pd(seg.inv_rba2), l1_const = _mm512_set1_pd(seg.l1_const);
     // The x, y and z of eight points from their 24 interleaved doubles (v0, v1, v2): first from v0 and v1, then
     // the rest from v2.
     const __m512i x01 = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), x2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
@@ -146,37 +152,62 @@ __attribute__((target("avx512f"))) std::size_t pack_range_avx512(const SegmentSe
     const __m512i z01 = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), z2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
     const __m512i lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
     const __m512i single = _mm512_set1_epi64(pair_single), away_state = _mm512_set1_epi64(pair_away);
-    std::size_t m = 0, i = 0;
-    for (; i + 8 <= n; i += 8) {
-        const __m512d D2 = _mm512_loadu_pd(b.D2 + i);
-        const __m512d l_max = _mm512_loadu_pd(b.l_max + i);
+    const auto lanes = [](std::size_t count) { return static_cast<__mmask8>(count >= 8 ? 0xFFu : (1u << count) - 1u); };
+    std::size_t m = 0;
+    for (std::size_t i = 0; i < n; i += 8) {
+        const std::size_t left = n - i;
+        const __mmask8 valid = lanes(left);
+        const double* p = pts + 3 * i;
+        const std::size_t doubles = 3 * (left < 8 ? left : 8);
+        const __m512d v0 = _mm512_maskz_loadu_pd(lanes(doubles), p);
+        const __m512d v1 = _mm512_maskz_loadu_pd(lanes(doubles > 8 ? doubles - 8 : 0), p + 8);
+        const __m512d v2 = _mm512_maskz_loadu_pd(lanes(doubles > 16 ? doubles - 16 : 0), p + 16);
+        const __m512d x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, x01, v1), x2, v2);
+        const __m512d y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, y01, v1), y2, v2);
+        const __m512d z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, z01, v1), z2, v2);
+        // axis_distance2 and l_max_at, r = point - a.
+        const __m512d rx = _mm512_sub_pd(x, ax), ry = _mm512_sub_pd(y, ay), rz = _mm512_sub_pd(z, az);
+        const __m512d proj = _mm512_mul_pd(
+            _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(rx, bx), _mm512_mul_pd(ry, by)), _mm512_mul_pd(rz, bz)),
+            inv_rba2);
+        // std::clamp(proj, 0, 1): (proj < 0) ? 0 : ((1 < proj) ? 1 : proj), NaN kept
+        __m512d t = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(one, proj, _CMP_LT_OQ), proj, one);
+        t = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(proj, zero, _CMP_LT_OQ), t, zero);
+        const __m512d wx = _mm512_sub_pd(rx, _mm512_mul_pd(t, bx));
+        const __m512d wy = _mm512_sub_pd(ry, _mm512_mul_pd(t, by));
+        const __m512d wz = _mm512_sub_pd(rz, _mm512_mul_pd(t, bz));
+        const __m512d D2 =
+            _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(wx, wx), _mm512_mul_pd(wy, wy)), _mm512_mul_pd(wz, wz));
+        const __m512d l0 =
+            _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(vx, rx), _mm512_mul_pd(vy, ry)), _mm512_mul_pd(vz, rz));
+        const __m512d dvr =
+            _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, rx), _mm512_mul_pd(dy, ry)), _mm512_mul_pd(dz, rz));
+        const __m512d l1 = _mm512_add_pd(_mm512_add_pd(l0, dvr), l1_const);
+        const __m512d l_max = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(l0, l1, _CMP_LT_OQ), l0, l1);  // std::max
         const __mmask8 special = Ssm ? _mm512_cmp_pd_mask(D2, inside2, _CMP_LE_OQ)
                                      : static_cast<__mmask8>(_mm512_cmp_pd_mask(D2, zone2, _CMP_LT_OQ) |
                                                              _mm512_cmp_pd_mask(D2, inside2, _CMP_LE_OQ));
         const __mmask8 away = _mm512_cmp_pd_mask(l_max, zero, _CMP_LE_OQ);
         __m512i state = _mm512_mask_blend_epi64(away, _mm512_setzero_si512(), away_state);
         state = _mm512_mask_blend_epi64(special, state, single);
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(b.state + i), _mm512_mask_cvtepi64_epi32(_mm256_setzero_si256(), 0xFF, state));
-        const __mmask8 keep = static_cast<__mmask8>(~(special | away));
+        int states[8];
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(states),
+                            _mm512_mask_cvtepi64_epi32(_mm256_setzero_si256(), 0xFF, state));
+        for (std::size_t q = 0; q < 8 && q < left; ++q) b.state[i + q] = states[q];
+        const __mmask8 keep = static_cast<__mmask8>(~(special | away) & valid);
         const int count = __builtin_popcount(keep);
         const __mmask8 head = static_cast<__mmask8>((1u << count) - 1u);
-        const double* p = pts + 3 * i;
-        const __m512d v0 = _mm512_loadu_pd(p), v1 = _mm512_loadu_pd(p + 8), v2 = _mm512_loadu_pd(p + 16);
-        const __m512d x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, x01, v1), x2, v2);
-        const __m512d y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, y01, v1), y2, v2);
-        const __m512d z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, z01, v1), z2, v2);
         const __m512i index = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(i)), lane);
         _mm512_mask_storeu_epi64(b.solved + m, head, _mm512_maskz_compress_epi64(keep, index));
         _mm512_mask_storeu_pd(b.px + m, head, _mm512_maskz_compress_pd(keep, x));
         _mm512_mask_storeu_pd(b.py + m, head, _mm512_maskz_compress_pd(keep, y));
         _mm512_mask_storeu_pd(b.pz + m, head, _mm512_maskz_compress_pd(keep, z));
-        _mm512_mask_storeu_pd(b.pc + m, head, _mm512_maskz_compress_pd(keep, _mm512_loadu_pd(cs + i)));
-        const __m512d h = hs ? _mm512_loadu_pd(hs + i) : zero;
+        _mm512_mask_storeu_pd(b.pc + m, head, _mm512_maskz_compress_pd(keep, _mm512_maskz_loadu_pd(valid, cs + i)));
+        const __m512d h = hs ? _mm512_maskz_loadu_pd(valid, hs + i) : zero;
         _mm512_mask_storeu_pd(b.ph + m, head, _mm512_maskz_compress_pd(keep, h));
         m += static_cast<std::size_t>(count);
     }
-    *m_out = m;
-    return i;
+    return m;
 }
 
 bool cpu_has_avx512f() {
@@ -186,25 +217,20 @@ bool cpu_has_avx512f() {
 #endif
 
 template <bool Ssm>
-std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
-#if COBOTSAFE_AVX512_PACK
-    if (b.range && cpu_has_avx512f()) {
-        std::size_t m = 0;
-        const std::size_t from = pack_range_avx512<Ssm>(seg, min_distance, cloud, b, &m);
-        return pack_pairs_from<Ssm>(seg, min_distance, cloud, b, from, m);
-    }
-#endif
-    return pack_pairs_from<Ssm>(seg, min_distance, cloud, b, 0, 0);
-}
-
-template <bool Ssm>
 void solve(const SegmentSetup& seg, double inv_T, double min_distance, const PairSource& cloud, PairBatch& b) {
     if (b.n == 0) return;
-    if (b.range)
-        classify_pairs<true>(seg, cloud.points, b);
+#if COBOTSAFE_AVX512_PACK
+    if (b.range && cpu_has_avx512f())
+        b.m = classify_and_pack_range_avx512<Ssm>(seg, min_distance, cloud, b);
     else
-        classify_pairs<false>(seg, cloud.points, b);
-    b.m = pack_pairs<Ssm>(seg, min_distance, cloud, b);
+#endif
+    {
+        if (b.range)
+            classify_pairs<true>(seg, cloud.points, b);
+        else
+            classify_pairs<false>(seg, cloud.points, b);
+        b.m = pack_pairs<Ssm>(seg, min_distance, cloud, b);
+    }
     ratio_ends<Ssm>(seg, inv_T, b);
     const auto finish = [&b](std::size_t j, const RatioProblem& problem, const RatioMinimum& uniform) {
         const std::size_t i = b.solved[j];

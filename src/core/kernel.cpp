@@ -334,18 +334,26 @@ struct Kernel {
     void solve_batch(std::size_t k, PairBatch& batch, bool prune) {
         exact_pairs(setup[k], inv_T, params.min_distance, params.criterion == Criterion::ssm,
                     {human.points, human.c, human.inv_human_mass}, batch);
+        std::size_t solved_here = 0;
         for (std::size_t j = 0; j < batch.n; ++j) {
+            // consider() only where the value may change something (NaN included, which it makes 0), and the
+            // one-pair code's pairs; pair_away is an infinite value, which consider() would leave. One branch,
+            // rarely taken: the states alternate unpredictably (scene W without pruning: 44 % moving away).
+            const int state = batch.state[j];
+            const bool solved = state == pair_solved;
+            const bool wanted =
+                (solved & (params.per_point | !(batch.delta[j] > best[k].delta))) | (state == pair_single);
+            if (!wanted) {
+                solved_here += solved ? 1 : 0;  // a local count: a count in memory chains every pair to the last
+                continue;
+            }
             const std::size_t i = batch.point[j];
-            if (batch.state[j] == pair_solved) {
-                // consider() only where the value may change something (NaN included, which it makes 0).
-                if (params.per_point || !(batch.delta[j] > best[k].delta))
-                    consider(k, i, {batch.delta[j], batch.s[j], false, true, 0, false});
-                else
-                    ++result.pairs_solved;
-            } else if (batch.state[j] == pair_single) {
+            if (solved)
+                consider(k, i, {batch.delta[j], batch.s[j], false, true, 0, false});
+            else
                 consider(k, i, pair(k, i, point_threshold(k, i), prune));
-            }  // pair_away: an infinite value, which consider() would leave
         }
+        result.pairs_solved += solved_here;
     }
 
     // The pair bound of docs/design.md §8 for one block of at most block_size points, as one

@@ -134,10 +134,11 @@ TEST(RatioEnds, KernelBatchesMatchOnePairAtATime) {
     EXPECT_GT(compared, 10000u);
 }
 
-// The packing of a range of points (the batches without pruning; AVX-512F where the CPU has it) against the
-// portable packing of the same points listed by index: the same states, values and s, bit for bit, for pairs in
-// the contact zone, moving away and on the ratio, ranges of every length mod 8 and both criteria. A wrong lane in
-// the de-interleaving of x, y and z, or a packed entry out of place, changes a value (checked: swapping y and z).
+// The first tests and the packing of a range of points (the batches without pruning; AVX-512F where the CPU has
+// it) against the portable ones of the same points listed by index: the same states, values and s, bit for bit,
+// for pairs in the contact zone, moving away and on the ratio, ranges of every length mod 8 and both criteria. A
+// wrong lane in the de-interleaving of x, y and z, a packed entry out of place, or L's majorant taken from its
+// value at a alone, changes a state or a value (checked).
 TEST(RatioEnds, RangePackingMatchesIndexedPacking) {
     using cobotsafe::detail::PairBatch;
     auto range = std::make_unique<PairBatch>(), listed = std::make_unique<PairBatch>();
