@@ -190,10 +190,14 @@ __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(co
         const __mmask8 away = _mm512_cmp_pd_mask(l_max, zero, _CMP_LE_OQ);
         __m512i state = _mm512_mask_blend_epi64(away, _mm512_setzero_si512(), away_state);
         state = _mm512_mask_blend_epi64(special, state, single);
-        int states[8];
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(states),
-                            _mm512_mask_cvtepi64_epi32(_mm256_setzero_si256(), 0xFF, state));
-        for (std::size_t q = 0; q < 8 && q < left; ++q) b.state[i + q] = states[q];
+        const __m256i state32 = _mm512_mask_cvtepi64_epi32(_mm256_setzero_si256(), 0xFF, state);
+        if (left >= 8) {
+            _mm256_storeu_si256(reinterpret_cast<__m256i*>(b.state + i), state32);
+        } else {  // the last few: stored one by one, so nothing is written past the batch's n
+            int states[8];
+            _mm256_storeu_si256(reinterpret_cast<__m256i*>(states), state32);
+            for (std::size_t q = 0; q < left; ++q) b.state[i + q] = states[q];
+        }
         const __mmask8 keep = static_cast<__mmask8>(~(special | away) & valid);
         const int count = __builtin_popcount(keep);
         const __mmask8 head = static_cast<__mmask8>((1u << count) - 1u);
