@@ -20,10 +20,6 @@
 
 namespace cobotsafe::detail {
 
-static_assert(static_cast<int>(end_solved) == pair_solved && static_cast<int>(end_windows) == pair_single &&
-                  static_cast<int>(end_inside) == pair_newton,
-              "end_decision's states are stored as the batch's");
-
 namespace {
 
 // The problem of packed pair j, as far as evaluate(), end_decision() and windows_may_gain() read it.
@@ -107,12 +103,14 @@ COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, 
 // keeps). Returns the number packed.
 template <bool Ssm>
 std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
-    std::size_t m = 0;
+    std::size_t m = 0, singles = 0;
     for (std::size_t i = 0; i < b.n; ++i) {
         const double D2 = b.D2[i];
         const bool special = in_contact_zone(D2, seg.radius, min_distance, Ssm);
         const bool away = b.l_max[i] <= 0.0;
         b.state[i] = special ? pair_single : (away ? pair_away : pair_solved);
+        b.singles[singles] = i;
+        singles += special ? 1 : 0;
         const std::size_t point = b.point[i];
         b.solved[m] = i;
         const double* xyz = cloud.points + 3 * point;
@@ -120,6 +118,7 @@ std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairS
         b.pc[m] = cloud.c[point], b.ph[m] = cloud.h ? cloud.h[point] : 0.0;
         m += (special | away) ? 0 : 1;
     }
+    b.n_single = singles;
     return m;
 }
 
@@ -153,7 +152,7 @@ __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(co
     const __m512i lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
     const __m512i single = _mm512_set1_epi64(pair_single), away_state = _mm512_set1_epi64(pair_away);
     const auto lanes = [](std::size_t count) { return static_cast<__mmask8>(count >= 8 ? 0xFFu : (1u << count) - 1u); };
-    std::size_t m = 0;
+    std::size_t m = 0, singles = 0;
     for (std::size_t i = 0; i < n; i += 8) {
         const std::size_t left = n - i;
         const __mmask8 valid = lanes(left);
@@ -202,6 +201,11 @@ __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(co
         const int count = __builtin_popcount(keep);
         const __mmask8 head = static_cast<__mmask8>((1u << count) - 1u);
         const __m512i index = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(i)), lane);
+        const __mmask8 zone = static_cast<__mmask8>(special & valid);
+        const int zone_count = __builtin_popcount(zone);
+        _mm512_mask_storeu_epi64(b.singles + singles, static_cast<__mmask8>((1u << zone_count) - 1u),
+                                 _mm512_maskz_compress_epi64(zone, index));
+        singles += static_cast<std::size_t>(zone_count);
         _mm512_mask_storeu_epi64(b.solved + m, head, _mm512_maskz_compress_epi64(keep, index));
         _mm512_mask_storeu_pd(b.px + m, head, _mm512_maskz_compress_pd(keep, x));
         _mm512_mask_storeu_pd(b.py + m, head, _mm512_maskz_compress_pd(keep, y));
@@ -211,6 +215,7 @@ __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(co
         _mm512_mask_storeu_pd(b.ph + m, head, _mm512_maskz_compress_pd(keep, h));
         m += static_cast<std::size_t>(count);
     }
+    b.n_single = singles;
     return m;
 }
 
@@ -237,18 +242,14 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
     }
     ratio_ends<Ssm>(seg, inv_T, b);
     const auto finish = [&b](std::size_t j, const RatioProblem& problem, const RatioMinimum& uniform) {
-        const std::size_t i = b.solved[j];
-        b.state[i] = windows_may_gain(problem, uniform) ? pair_single : pair_solved;
-        b.delta[i] = uniform.delta;
-        b.s[i] = uniform.s;
+        b.end_state[j] = windows_may_gain(problem, uniform) ? double(end_windows) : double(end_solved);
+        b.end_delta[j] = uniform.delta;
+        b.end_s[j] = uniform.s;
     };
-    // The decisions to the batch's pairs, and the pairs whose minimum lies inside to the Newton lanes.
+    // The pairs whose minimum lies inside to the Newton lanes (the others' results stay where end_decision put
+    // them, in packed order).
     std::size_t left = 0;
     for (std::size_t j = 0; j < b.m; ++j) {
-        const std::size_t i = b.solved[j];
-        b.delta[i] = b.end_delta[j];
-        b.s[i] = b.end_s[j];
-        b.state[i] = static_cast<int>(b.end_state[j]);  // an EndState is the PairState of the same name
         b.searched[left] = j;
         left += b.end_state[j] == end_inside ? 1 : 0;
     }

@@ -334,26 +334,30 @@ struct Kernel {
     void solve_batch(std::size_t k, PairBatch& batch, bool prune) {
         exact_pairs(setup[k], inv_T, params.min_distance, params.criterion == Criterion::ssm,
                     {human.points, human.c, human.inv_human_mass}, batch);
-        std::size_t solved_here = 0;
-        for (std::size_t j = 0; j < batch.n; ++j) {
-            // consider() only where the value may change something (NaN included, which it makes 0), and the
-            // one-pair code's pairs; pair_away is an infinite value, which consider() would leave. One branch,
-            // rarely taken: the states alternate unpredictably (scene W without pruning: 44 % moving away).
-            const int state = batch.state[j];
-            const bool solved = state == pair_solved;
-            const bool wanted =
-                (solved & (params.per_point | !(batch.delta[j] > best[k].delta))) | (state == pair_single);
+        // The ratio's pairs, in packed order (consider() keeps the lowest value and, of equal ones, the lowest
+        // point index, whatever the order). consider() only where the value may change something (NaN included,
+        // which it makes 0), with one branch, rarely taken, a pair; the windows' pairs to the one-pair code.
+        std::size_t solved_here = 0;  // a local count: a count in memory chains every pair to the last
+        for (std::size_t j = 0; j < batch.m; ++j) {
+            const bool solved = batch.end_state[j] == double(detail::end_solved);
+            const bool wanted = !solved | params.per_point | !(batch.end_delta[j] > best[k].delta);
             if (!wanted) {
-                solved_here += solved ? 1 : 0;  // a local count: a count in memory chains every pair to the last
+                ++solved_here;
                 continue;
             }
-            const std::size_t i = batch.point[j];
+            const std::size_t i = batch.point[batch.solved[j]];
             if (solved)
-                consider(k, i, {batch.delta[j], batch.s[j], false, true, 0, false});
+                consider(k, i, {batch.end_delta[j], batch.end_s[j], false, true, 0, false});
             else
                 consider(k, i, pair(k, i, point_threshold(k, i), prune));
         }
         result.pairs_solved += solved_here;
+        // The contact zone's pairs (pure PFL, or inside the capsule): the one-pair code. (pair_away: an infinite
+        // value, which consider() would leave.)
+        for (std::size_t q = 0; q < batch.n_single; ++q) {
+            const std::size_t i = batch.point[batch.singles[q]];
+            consider(k, i, pair(k, i, point_threshold(k, i), prune));
+        }
     }
 
     // The pair bound of docs/design.md §8 for one block of at most block_size points, as one

@@ -172,9 +172,15 @@ TEST(RatioEnds, RangePackingMatchesIndexedPacking) {
                     ASSERT_EQ(range->state[j], listed->state[j]) << "pair " << j << " of segment " << k;
                     zone += range->state[j] == cobotsafe::detail::pair_single;
                     away += range->state[j] == cobotsafe::detail::pair_away;
-                    if (range->state[j] != cobotsafe::detail::pair_solved) continue;
-                    ASSERT_EQ(bits(range->delta[j]), bits(listed->delta[j])) << "pair " << j << " of segment " << k;
-                    ASSERT_EQ(bits(range->s[j]), bits(listed->s[j])) << "pair " << j << " of segment " << k;
+                }
+                ASSERT_EQ(range->n_single, listed->n_single) << "segment " << k;
+                for (std::size_t q = 0; q < range->n_single; ++q) ASSERT_EQ(range->singles[q], listed->singles[q]);
+                ASSERT_EQ(range->m, listed->m) << "segment " << k;
+                for (std::size_t j = 0; j < range->m; ++j) {
+                    ASSERT_EQ(range->solved[j], listed->solved[j]) << "packed pair " << j << " of segment " << k;
+                    ASSERT_EQ(bits(range->end_state[j]), bits(listed->end_state[j])) << "packed pair " << j;
+                    ASSERT_EQ(bits(range->end_delta[j]), bits(listed->end_delta[j])) << "packed pair " << j;
+                    ASSERT_EQ(bits(range->end_s[j]), bits(listed->end_s[j])) << "packed pair " << j;
                     ++solved;
                 }
                 compared += count;

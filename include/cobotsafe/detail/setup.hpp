@@ -107,10 +107,14 @@ struct PairBatch {
     // the ends of {L > 0} (EndValues) and what end_decision makes of them.
     Lanes s_line, m2, s0, L0, l1, Q0, Q1, Q2, eps;
     Lanes lo, hi, phi_lo, phi_hi, value;
+    // What end_decision makes of them, and the output: per packed pair j, end_state[j] is end_solved, with
+    // end_delta[j] [-] and end_s[j] [-] bit for bit pair()'s delta and s, or end_windows (for the one-pair code).
     Lanes end_delta, end_s, end_state;
-    // The output: a PairState per pair, and for pair_solved its delta [-] and s [-], bit for bit pair()'s.
-    Lanes delta, s;
+    // Per pair, its PairState after the first tests (pair_solved: it went to the ratio, and is packed); the
+    // pair_single ones (pure PFL or inside the capsule, for the one-pair code) also listed, in order.
     int state[pair_batch_size];
+    std::size_t n_single = 0;
+    std::size_t singles[pair_batch_size];
     // The packed pairs whose minimum lies inside {L > 0}, packed again with their problems (contiguous: the
     // vectoriser does not gather them): their Newton searches (NewtonLane).
     std::size_t searched[pair_batch_size];  // entry into the packed pairs
