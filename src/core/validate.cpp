@@ -77,18 +77,22 @@ InputIssue check_psd(const double* m, int n, const char* name, long k) {
     double trace = 0.0;
     for (int i = 0; i < n; ++i) trace += m[i * n + i];
     const double tol = psd_tolerance * std::max(trace, 0.0);
+    // Symmetrised: a slightly asymmetric maa passed the symmetry check and is used through its symmetric part.
+    const auto symmetrise = [m, n](double* out) {
+        for (int i = 0; i < n; ++i) {
+            out[i * n + i] = m[i * n + i];
+            for (int j = i + 1; j < n; ++j) out[i * n + j] = out[j * n + i] = 0.5 * (m[i * n + j] + m[j * n + i]);
+        }
+    };
     double work[36];
-    for (int i = 0; i < n * n; ++i) work[i] = m[i];
-    // Symmetrise: a slightly asymmetric maa passed the symmetry check and is used through its symmetric part.
-    for (int i = 0; i < n; ++i)
-        for (int j = i + 1; j < n; ++j) work[i * n + j] = work[j * n + i] = 0.5 * (m[i * n + j] + m[j * n + i]);
-    double sym[36];
-    for (int i = 0; i < n * n; ++i) sym[i] = work[i];
+    symmetrise(work);
     double worst = 0.0;
     const auto psd = [&] {  // n is 3 (maa, mbb) or 6 (the joint block)
         return n == 3 ? detail::psd_within<3>(work, tol, &worst) : detail::psd_within<6>(work, tol, &worst);
     };
     if (trace >= 0.0 && psd()) return {};
+    double sym[36];  // for the message only (the test overwrote work)
+    symmetrise(sym);
     return issue(Status::error_not_psd, name, k, detail::jacobi_lambda_min(sym, n), -tol);
 }
 
