@@ -256,7 +256,7 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
     for (std::size_t q = 0; q < left; ++q) {
         const std::size_t j = b.searched[q];
         const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
-        const NewtonStart start = newton_start(b.lo[j], b.hi[j]);
+        const NewtonStart start = newton_start(b.lo[j], b.hi[j], b.phi_lo[j], b.phi_hi[j]);
         b.n_s_line[q] = p.s_line, b.n_m2[q] = p.m2, b.n_s0[q] = p.s0, b.n_L0[q] = p.L0, b.n_l1[q] = p.l1;
         b.n_Q0[q] = p.Q0, b.n_Q1[q] = p.Q1, b.n_Q2[q] = p.Q2, b.n_eps[q] = p.eps, b.n_c[q] = p.c;
         b.n_lo[q] = b.lo[j], b.n_hi[q] = b.hi[j], b.n_s[q] = start.s, b.n_step[q] = start.last_step;
@@ -270,7 +270,7 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
             for (std::size_t q = 0; q < left; ++q) {
                 const std::size_t j = b.searched[q];
                 const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
-                finish(j, p, newton_minimum(p, b.lo[j], b.hi[j]));
+                finish(j, p, newton_minimum(p, b.lo[j], b.hi[j], b.phi_lo[j], b.phi_hi[j]));
             }
             break;
         }

@@ -303,13 +303,19 @@ struct NewtonStart {
     double last_step;  // [-]
 };
 
-inline NewtonStart newton_start(double lo, double hi) { return {0.5 * (lo + hi), hi - lo}; }
+// Regula falsi from phi at the ends (phi_lo < 0 < phi_hi): where phi is nearly affine this is close to the root
+// already; the midpoint where rounding puts it outside (lo, hi).
+COBOTSAFE_ALWAYS_INLINE NewtonStart newton_start(double lo, double hi, double phi_lo, double phi_hi) {
+    const double s = lo + (hi - lo) * (phi_lo / (phi_lo - phi_hi));
+    const bool inside = (s > lo) & (s < hi);
+    return {inside ? s : 0.5 * (lo + hi), hi - lo};
+}
 
 // The minimum of A/L inside [lo, hi], where phi = A'L - A L' < 0 at lo and > 0 at hi: the sign change of the
 // nondecreasing phi (phi' = A''L since L'' = 0) by safeguarded Newton as in monotone_root, keeping the last
 // evaluation so the converged value is not recomputed.
-inline RatioMinimum newton_minimum(const RatioProblem& p, double lo, double hi) {
-    const NewtonStart start = newton_start(lo, hi);
+inline RatioMinimum newton_minimum(const RatioProblem& p, double lo, double hi, double phi_lo, double phi_hi) {
+    const NewtonStart start = newton_start(lo, hi, phi_lo, phi_hi);
     double s = start.s;
     double last_step = start.last_step;
     for (int it = 0; it < 100; ++it) {
@@ -377,7 +383,7 @@ inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double
     const RatioPoint vhi = evaluate(p, hi);
     const double phi_hi = vhi.A1 * vhi.L - vhi.A * p.l1;
     if (phi_hi <= 0.0) return {ratio_at(vhi), hi};
-    return newton_minimum(p, lo, hi);
+    return newton_minimum(p, lo, hi, phi_lo, phi_hi);
 }
 
 // Whether minimise_ratio's windows about the axis point may raise the value `uniform` found with the uniform
@@ -465,7 +471,7 @@ COBOTSAFE_ALWAYS_INLINE EndValues end_values(const RatioProblem& p) {
 enum EndState : int {
     end_solved = 0,   // (delta, s) is minimise_ratio's value, bit for bit
     end_windows = 2,  // (delta, s) is minimise_ratio_on's, but the windows about the axis point may gain
-    end_inside = 3,   // the minimum lies inside (lo, hi): newton_minimum(p, lo, hi), then windows_may_gain
+    end_inside = 3,   // the minimum lies inside (lo, hi): newton_minimum from the ends, then windows_may_gain
 };
 
 struct EndDecision {

@@ -63,7 +63,7 @@ TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
                     RatioMinimum got{d.delta, d.s};
                     if (d.state == cobotsafe::detail::end_inside) {
                         ++inside;
-                        got = cobotsafe::detail::newton_minimum(p, e.lo, e.hi);
+                        got = cobotsafe::detail::newton_minimum(p, e.lo, e.hi, e.phi_lo, e.phi_hi);
                     } else {
                         ++(got.delta == cobotsafe::detail::infinity ? no_interval : at_end);
                     }
