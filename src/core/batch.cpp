@@ -123,10 +123,102 @@ std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairS
 }
 
 #if COBOTSAFE_AVX512_PACK
+// What the groups of classify_and_pack_range_avx512 share: the segment's numbers and the lane patterns.
+struct PackConstants {
+    __m512d inside2, zone2, zero, one;   // rho^2, (rho + d_min)^2 [m^2]; 0, 1
+    __m512d ax, ay, az, bx, by, bz;      // [m] a, r_ba
+    __m512d vx, vy, vz, dx, dy, dz;      // [m/s] va, vb - va
+    __m512d inv_rba2, l1_const;          // [1/m^2], [m^2/s]
+    // The x, y and z of eight points from their 24 interleaved doubles (v0, v1, v2): first from v0 and v1, then
+    // the rest from v2.
+    __m512i x01, x2, y01, y2, z01, z2;
+    __m512i lane, single, away_state;
+};
+
+__attribute__((target("avx512f"))) inline __mmask8 first_lanes(std::size_t count) {
+    return static_cast<__mmask8>(count >= 8 ? 0xFFu : (1u << count) - 1u);
+}
+
+// One group of eight pairs from pair i on (Full), or the last n - i < 8 (masked loads): classify_pairs' tests
+// and pack_pairs' packing, the packed entries compressed into place.
+template <bool Ssm, bool Full>
+__attribute__((target("avx512f"), always_inline)) inline void pack_group(const PackConstants& k, const double* pts,
+                                                                          const double* cs, const double* hs,
+                                                                          std::size_t n, std::size_t i, PairBatch& b,
+                                                                          std::size_t& m, std::size_t& singles) {
+    const std::size_t left = n - i;
+    const __mmask8 valid = Full ? static_cast<__mmask8>(0xFF) : first_lanes(left);
+    const double* p = pts + 3 * i;
+    __m512d v0, v1, v2, c, h;
+    if constexpr (Full) {
+        v0 = _mm512_loadu_pd(p), v1 = _mm512_loadu_pd(p + 8), v2 = _mm512_loadu_pd(p + 16);
+        c = _mm512_loadu_pd(cs + i);
+        h = hs ? _mm512_loadu_pd(hs + i) : k.zero;
+    } else {
+        const std::size_t doubles = 3 * left;
+        v0 = _mm512_maskz_loadu_pd(first_lanes(doubles), p);
+        v1 = _mm512_maskz_loadu_pd(first_lanes(doubles > 8 ? doubles - 8 : 0), p + 8);
+        v2 = _mm512_maskz_loadu_pd(first_lanes(doubles > 16 ? doubles - 16 : 0), p + 16);
+        c = _mm512_maskz_loadu_pd(valid, cs + i);
+        h = hs ? _mm512_maskz_loadu_pd(valid, hs + i) : k.zero;
+    }
+    const __m512d x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, k.x01, v1), k.x2, v2);
+    const __m512d y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, k.y01, v1), k.y2, v2);
+    const __m512d z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, k.z01, v1), k.z2, v2);
+    // axis_distance2 and l_max_at, r = point - a.
+    const __m512d rx = _mm512_sub_pd(x, k.ax), ry = _mm512_sub_pd(y, k.ay), rz = _mm512_sub_pd(z, k.az);
+    const __m512d proj = _mm512_mul_pd(
+        _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(rx, k.bx), _mm512_mul_pd(ry, k.by)), _mm512_mul_pd(rz, k.bz)),
+        k.inv_rba2);
+    // std::clamp(proj, 0, 1): (proj < 0) ? 0 : ((1 < proj) ? 1 : proj), NaN kept
+    __m512d t = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(k.one, proj, _CMP_LT_OQ), proj, k.one);
+    t = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(proj, k.zero, _CMP_LT_OQ), t, k.zero);
+    const __m512d wx = _mm512_sub_pd(rx, _mm512_mul_pd(t, k.bx));
+    const __m512d wy = _mm512_sub_pd(ry, _mm512_mul_pd(t, k.by));
+    const __m512d wz = _mm512_sub_pd(rz, _mm512_mul_pd(t, k.bz));
+    const __m512d D2 =
+        _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(wx, wx), _mm512_mul_pd(wy, wy)), _mm512_mul_pd(wz, wz));
+    const __m512d l0 =
+        _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(k.vx, rx), _mm512_mul_pd(k.vy, ry)), _mm512_mul_pd(k.vz, rz));
+    const __m512d dvr =
+        _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(k.dx, rx), _mm512_mul_pd(k.dy, ry)), _mm512_mul_pd(k.dz, rz));
+    const __m512d l1 = _mm512_add_pd(_mm512_add_pd(l0, dvr), k.l1_const);
+    const __m512d l_max = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(l0, l1, _CMP_LT_OQ), l0, l1);  // std::max
+    const __mmask8 special = Ssm ? _mm512_cmp_pd_mask(D2, k.inside2, _CMP_LE_OQ)
+                                 : static_cast<__mmask8>(_mm512_cmp_pd_mask(D2, k.zone2, _CMP_LT_OQ) |
+                                                         _mm512_cmp_pd_mask(D2, k.inside2, _CMP_LE_OQ));
+    const __mmask8 away = _mm512_cmp_pd_mask(l_max, k.zero, _CMP_LE_OQ);
+    __m512i state = _mm512_mask_blend_epi64(away, _mm512_setzero_si512(), k.away_state);
+    state = _mm512_mask_blend_epi64(special, state, k.single);
+    const __m256i state32 = _mm512_mask_cvtepi64_epi32(_mm256_setzero_si256(), 0xFF, state);
+    if constexpr (Full) {
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(b.state + i), state32);
+    } else {  // stored one by one, so nothing is written past the batch's n
+        int states[8];
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(states), state32);
+        for (std::size_t q = 0; q < left; ++q) b.state[i + q] = states[q];
+    }
+    const __m512i index = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(i)), k.lane);
+    const __mmask8 zone = static_cast<__mmask8>(special & valid);
+    const int zone_count = __builtin_popcount(zone);
+    _mm512_mask_storeu_epi64(b.singles + singles, static_cast<__mmask8>((1u << zone_count) - 1u),
+                             _mm512_maskz_compress_epi64(zone, index));
+    singles += static_cast<std::size_t>(zone_count);
+    const __mmask8 keep = static_cast<__mmask8>(~(special | away) & valid);
+    const int count = __builtin_popcount(keep);
+    const __mmask8 head = static_cast<__mmask8>((1u << count) - 1u);
+    _mm512_mask_storeu_epi64(b.solved + m, head, _mm512_maskz_compress_epi64(keep, index));
+    _mm512_mask_storeu_pd(b.px + m, head, _mm512_maskz_compress_pd(keep, x));
+    _mm512_mask_storeu_pd(b.py + m, head, _mm512_maskz_compress_pd(keep, y));
+    _mm512_mask_storeu_pd(b.pz + m, head, _mm512_maskz_compress_pd(keep, z));
+    _mm512_mask_storeu_pd(b.pc + m, head, _mm512_maskz_compress_pd(keep, c));
+    _mm512_mask_storeu_pd(b.ph + m, head, _mm512_maskz_compress_pd(keep, h));
+    m += static_cast<std::size_t>(count);
+}
+
 // classify_pairs and pack_pairs for a range of points, eight pairs a step: the same operations in the same
 // order (axis_distance2's clamp and l_max_at's max as compares and blends, no contraction) and the same tests
-// (in_contact_zone's comparisons of the same products, l_max <= 0), the packed entries compressed into place.
-// The last n mod 8 pairs run with masked loads. Returns the number packed.
+// (in_contact_zone's comparisons of the same products, l_max <= 0). Returns the number packed.
 template <bool Ssm>
 __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(const SegmentSetup& seg,
                                                                               double min_distance,
@@ -136,85 +228,23 @@ __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(co
     const double* cs = cloud.c + first;
     const double* hs = cloud.h ? cloud.h + first : nullptr;
     const double rho = seg.radius;
-    const __m512d inside2 = _mm512_set1_pd(rho * rho);
-    const __m512d zone2 = _mm512_set1_pd((rho + min_distance) * (rho + min_distance));
-    const __m512d zero = _mm512_setzero_pd(), one = _mm512_set1_pd(1.0);
-    const __m512d ax = _mm512_set1_pd(seg.a[0]), ay = _mm512_set1_pd(seg.a[1]), az = _mm512_set1_pd(seg.a[2]);
-    const __m512d bx = _mm512_set1_pd(seg.rba[0]), by = _mm512_set1_pd(seg.rba[1]), bz = _mm512_set1_pd(seg.rba[2]);
-    const __m512d vx = _mm512_set1_pd(seg.va[0]), vy = _mm512_set1_pd(seg.va[1]), vz = _mm512_set1_pd(seg.va[2]);
-    const __m512d dx = _mm512_set1_pd(seg.dv[0]), dy = _mm512_set1_pd(seg.dv[1]), dz = _mm512_set1_pd(seg.dv[2]);
-    const __m512d inv_rba2 = _mm512_set1_pd(seg.inv_rba2), l1_const = _mm512_set1_pd(seg.l1_const);
-    // The x, y and z of eight points from their 24 interleaved doubles (v0, v1, v2): first from v0 and v1, then
-    // the rest from v2.
-    const __m512i x01 = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), x2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
-    const __m512i y01 = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0), y2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
-    const __m512i z01 = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), z2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
-    const __m512i lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
-    const __m512i single = _mm512_set1_epi64(pair_single), away_state = _mm512_set1_epi64(pair_away);
-    const auto lanes = [](std::size_t count) { return static_cast<__mmask8>(count >= 8 ? 0xFFu : (1u << count) - 1u); };
-    std::size_t m = 0, singles = 0;
-    for (std::size_t i = 0; i < n; i += 8) {
-        const std::size_t left = n - i;
-        const __mmask8 valid = lanes(left);
-        const double* p = pts + 3 * i;
-        const std::size_t doubles = 3 * (left < 8 ? left : 8);
-        const __m512d v0 = _mm512_maskz_loadu_pd(lanes(doubles), p);
-        const __m512d v1 = _mm512_maskz_loadu_pd(lanes(doubles > 8 ? doubles - 8 : 0), p + 8);
-        const __m512d v2 = _mm512_maskz_loadu_pd(lanes(doubles > 16 ? doubles - 16 : 0), p + 16);
-        const __m512d x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, x01, v1), x2, v2);
-        const __m512d y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, y01, v1), y2, v2);
-        const __m512d z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, z01, v1), z2, v2);
-        // axis_distance2 and l_max_at, r = point - a.
-        const __m512d rx = _mm512_sub_pd(x, ax), ry = _mm512_sub_pd(y, ay), rz = _mm512_sub_pd(z, az);
-        const __m512d proj = _mm512_mul_pd(
-            _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(rx, bx), _mm512_mul_pd(ry, by)), _mm512_mul_pd(rz, bz)),
-            inv_rba2);
-        // std::clamp(proj, 0, 1): (proj < 0) ? 0 : ((1 < proj) ? 1 : proj), NaN kept
-        __m512d t = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(one, proj, _CMP_LT_OQ), proj, one);
-        t = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(proj, zero, _CMP_LT_OQ), t, zero);
-        const __m512d wx = _mm512_sub_pd(rx, _mm512_mul_pd(t, bx));
-        const __m512d wy = _mm512_sub_pd(ry, _mm512_mul_pd(t, by));
-        const __m512d wz = _mm512_sub_pd(rz, _mm512_mul_pd(t, bz));
-        const __m512d D2 =
-            _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(wx, wx), _mm512_mul_pd(wy, wy)), _mm512_mul_pd(wz, wz));
-        const __m512d l0 =
-            _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(vx, rx), _mm512_mul_pd(vy, ry)), _mm512_mul_pd(vz, rz));
-        const __m512d dvr =
-            _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(dx, rx), _mm512_mul_pd(dy, ry)), _mm512_mul_pd(dz, rz));
-        const __m512d l1 = _mm512_add_pd(_mm512_add_pd(l0, dvr), l1_const);
-        const __m512d l_max = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(l0, l1, _CMP_LT_OQ), l0, l1);  // std::max
-        const __mmask8 special = Ssm ? _mm512_cmp_pd_mask(D2, inside2, _CMP_LE_OQ)
-                                     : static_cast<__mmask8>(_mm512_cmp_pd_mask(D2, zone2, _CMP_LT_OQ) |
-                                                             _mm512_cmp_pd_mask(D2, inside2, _CMP_LE_OQ));
-        const __mmask8 away = _mm512_cmp_pd_mask(l_max, zero, _CMP_LE_OQ);
-        __m512i state = _mm512_mask_blend_epi64(away, _mm512_setzero_si512(), away_state);
-        state = _mm512_mask_blend_epi64(special, state, single);
-        const __m256i state32 = _mm512_mask_cvtepi64_epi32(_mm256_setzero_si256(), 0xFF, state);
-        if (left >= 8) {
-            _mm256_storeu_si256(reinterpret_cast<__m256i*>(b.state + i), state32);
-        } else {  // the last few: stored one by one, so nothing is written past the batch's n
-            int states[8];
-            _mm256_storeu_si256(reinterpret_cast<__m256i*>(states), state32);
-            for (std::size_t q = 0; q < left; ++q) b.state[i + q] = states[q];
-        }
-        const __mmask8 keep = static_cast<__mmask8>(~(special | away) & valid);
-        const int count = __builtin_popcount(keep);
-        const __mmask8 head = static_cast<__mmask8>((1u << count) - 1u);
-        const __m512i index = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(i)), lane);
-        const __mmask8 zone = static_cast<__mmask8>(special & valid);
-        const int zone_count = __builtin_popcount(zone);
-        _mm512_mask_storeu_epi64(b.singles + singles, static_cast<__mmask8>((1u << zone_count) - 1u),
-                                 _mm512_maskz_compress_epi64(zone, index));
-        singles += static_cast<std::size_t>(zone_count);
-        _mm512_mask_storeu_epi64(b.solved + m, head, _mm512_maskz_compress_epi64(keep, index));
-        _mm512_mask_storeu_pd(b.px + m, head, _mm512_maskz_compress_pd(keep, x));
-        _mm512_mask_storeu_pd(b.py + m, head, _mm512_maskz_compress_pd(keep, y));
-        _mm512_mask_storeu_pd(b.pz + m, head, _mm512_maskz_compress_pd(keep, z));
-        _mm512_mask_storeu_pd(b.pc + m, head, _mm512_maskz_compress_pd(keep, _mm512_maskz_loadu_pd(valid, cs + i)));
-        const __m512d h = hs ? _mm512_maskz_loadu_pd(valid, hs + i) : zero;
-        _mm512_mask_storeu_pd(b.ph + m, head, _mm512_maskz_compress_pd(keep, h));
-        m += static_cast<std::size_t>(count);
-    }
+    PackConstants k;
+    k.inside2 = _mm512_set1_pd(rho * rho);
+    k.zone2 = _mm512_set1_pd((rho + min_distance) * (rho + min_distance));
+    k.zero = _mm512_setzero_pd(), k.one = _mm512_set1_pd(1.0);
+    k.ax = _mm512_set1_pd(seg.a[0]), k.ay = _mm512_set1_pd(seg.a[1]), k.az = _mm512_set1_pd(seg.a[2]);
+    k.bx = _mm512_set1_pd(seg.rba[0]), k.by = _mm512_set1_pd(seg.rba[1]), k.bz = _mm512_set1_pd(seg.rba[2]);
+    k.vx = _mm512_set1_pd(seg.va[0]), k.vy = _mm512_set1_pd(seg.va[1]), k.vz = _mm512_set1_pd(seg.va[2]);
+    k.dx = _mm512_set1_pd(seg.dv[0]), k.dy = _mm512_set1_pd(seg.dv[1]), k.dz = _mm512_set1_pd(seg.dv[2]);
+    k.inv_rba2 = _mm512_set1_pd(seg.inv_rba2), k.l1_const = _mm512_set1_pd(seg.l1_const);
+    k.x01 = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), k.x2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
+    k.y01 = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0), k.y2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
+    k.z01 = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), k.z2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
+    k.lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
+    k.single = _mm512_set1_epi64(pair_single), k.away_state = _mm512_set1_epi64(pair_away);
+    std::size_t m = 0, singles = 0, i = 0;
+    for (; i + 8 <= n; i += 8) pack_group<Ssm, true>(k, pts, cs, hs, n, i, b, m, singles);
+    if (i < n) pack_group<Ssm, false>(k, pts, cs, hs, n, i, b, m, singles);
     b.n_single = singles;
     return m;
 }
