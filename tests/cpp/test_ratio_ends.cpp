@@ -37,6 +37,17 @@ RatioProblem problem_of(const Scene& sc, const SegmentSetup& seg, std::size_t i,
     return cobotsafe::detail::make_problem(seg, sc.points.data() + 3 * i, c, sc.h(i), 1.0 / sc.stop_time);
 }
 
+// Case n of a test's random scenes, drawn from rng (seeded by the caller): a radius array on even cases, human
+// masses on two cases in three.
+Scene random_case(std::mt19937_64& rng, std::size_t n, int max_points, bool beyond_min_distance = false) {
+    reference::GeneratorOptions opt;
+    opt.radius = n % 2 == 0;
+    opt.human_mass = n % 3 != 0;
+    opt.max_points = max_points;
+    opt.beyond_min_distance = beyond_min_distance;
+    return reference::random_scene(rng, opt);
+}
+
 // The parts the batch is made of, one pair at a time: the same value and s as minimise_ratio_on, bit for bit,
 // and minimise_ratio adds nothing where windows_may_gain is false.
 TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
@@ -44,11 +55,7 @@ TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
     for (std::size_t n = 0; n < cases(); ++n) {
         const std::uint64_t seed = support::case_seed(900, n);
         std::mt19937_64 rng(seed);
-        reference::GeneratorOptions opt;
-        opt.radius = n % 2 == 0;
-        opt.human_mass = n % 3 != 0;
-        opt.max_points = 30;
-        const Scene sc = reference::random_scene(rng, opt);
+        const Scene sc = random_case(rng, n, 30);
         SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
         const cobotsafe::SegmentsView view = sc.segments_view();
         for (std::size_t k = 0; k < sc.segment_count(); ++k) {
@@ -102,12 +109,7 @@ TEST(RatioEnds, KernelBatchesMatchOnePairAtATime) {
     for (std::size_t n = 0; n < cases() / 10 + 1; ++n) {
         const std::uint64_t seed = support::case_seed(901, n);
         std::mt19937_64 rng(seed);
-        reference::GeneratorOptions opt;
-        opt.radius = n % 2 == 0;
-        opt.human_mass = n % 3 != 0;
-        opt.max_points = 300;  // several full batches and a partial one
-        opt.beyond_min_distance = true;
-        const Scene sc = reference::random_scene(rng, opt);
+        const Scene sc = random_case(rng, n, 300, true);  // several full batches and a partial one
         SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
         const cobotsafe::SegmentsView view = sc.segments_view();
         for (const Criterion criterion : {Criterion::mixed, Criterion::ssm}) {
@@ -146,11 +148,7 @@ TEST(RatioEnds, RangePackingMatchesIndexedPacking) {
     for (std::size_t n = 0; n < cases() / 10 + 1; ++n) {
         const std::uint64_t seed = support::case_seed(907, n);
         std::mt19937_64 rng(seed);
-        reference::GeneratorOptions opt;
-        opt.radius = n % 2 == 0;
-        opt.human_mass = n % 3 != 0;
-        opt.max_points = 300;
-        const Scene sc = reference::random_scene(rng, opt);
+        const Scene sc = random_case(rng, n, 300);
         SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
         const cobotsafe::SegmentsView view = sc.segments_view();
         const cobotsafe::detail::PairSource source{sc.points.data(), sc.c.data(),
