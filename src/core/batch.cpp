@@ -8,9 +8,9 @@
 #include "linalg.hpp"
 #include "ratio.hpp"
 
-// The packing of a range of points (every batch without pruning) has an AVX-512F version beside the portable
-// loop: GCC does not vectorise the branch-free packing (each pair written to the next free entry), and it is pure
-// data movement, so the two give the same batch to the bit.
+// The first tests and the packing of a range of points (every batch without pruning) have an AVX-512F version
+// beside the portable loops: GCC does not vectorise the branch-free packing (each pair written to the next free
+// entry). It does the same operations in the same order, so the two give the same batch to the bit.
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(COBOTSAFE_NO_CLONES)
 #include <immintrin.h>
 #define COBOTSAFE_AVX512_PACK 1
@@ -98,9 +98,9 @@ COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, 
     }
 }
 
-// pair()'s order: pure PFL or inside the capsule (state 2), then moving away (1), then the ratio, whose pairs are
-// packed with their points, without a branch (each written to the next free entry, which only a ratio pair
-// keeps). Returns the number packed.
+// pair()'s order: pure PFL or inside the capsule (state 2, listed in b.singles), then moving away (1), then the
+// ratio, whose pairs are packed with their points, without a branch (each written to the next free entry, which
+// only a ratio pair keeps). Returns the number packed.
 template <bool Ssm>
 std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
     std::size_t m = 0, singles = 0;

@@ -187,16 +187,10 @@ COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const
         const bool tight = (num > 0.0) & (num * num > eta2 * (den * den));
         p.eps = tight ? min_of(seg.eps, std::sqrt(eta2 * den / num)) : seg.eps;
         // The windows about the axis point (minimise_ratio, one pair at a time) bound the slack on their parts
-        // from eta and q_min themselves.
-        const double x_max = std::sqrt(x_max2);
-        double q_min = q_ends;
-        if (p.Q2 > 0.0) {
-            const double u = -p.Q1 / (2.0 * p.Q2);
-            if (u > -s0 && u < 1.0 - s0) q_min = std::min(q_min, p.Q0 + u * (p.Q1 + u * p.Q2));
-        }
-        p.eta_x = seg.nu * 2.0 * x_max;
+        // from eta's terms and q_min themselves (the batched solve leaves these unused).
+        p.eta_x = seg.nu * 2.0 * std::sqrt(x_max2);
         p.eta_z = seg.nu * std::sqrt(2.0 * p.d2);
-        p.q_min = q_min;
+        p.q_min = num / den;
     }
     return p;
 }
