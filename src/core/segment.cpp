@@ -295,9 +295,6 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
 
     double Q0[6], Q1[6], Q2[6];
     mass_polynomial(view, k, Q0, Q1, Q2);
-    double maa_rba[3], mabT_rba[3];
-    packed_times(Q0, out.rba, maa_rba);
-    matTvec3(view.mab + 9 * k, out.rba, mabT_rba);
     // Doubling and halving are exact: the forms below are the quad_form of M(s)'s coefficients.
     for (int i = 0; i < 6; ++i) {
         const double off = i < 3 ? 1.0 : 2.0;
@@ -305,9 +302,12 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
         out.k1_half_form[i] = off * (0.5 * Q1[i]);
         out.k2_form[i] = off * Q2[i];
     }
-    packed_times(Q0, out.rba, out.k0_rba);
+    packed_times(Q0, out.rba, out.k0_rba);  // maa r_ba (Q0 is maa's symmetric part)
     packed_times(Q1, out.rba, out.k1_rba);
     packed_times(Q2, out.rba, out.k2_rba);
+    const double* maa_rba = out.k0_rba;
+    double mabT_rba[3];
+    matTvec3(view.mab + 9 * k, out.rba, mabT_rba);
     sub3(mabT_rba, maa_rba, out.h0_rba);
     out.rba_k_rba[0] = dot3(out.rba, out.k0_rba);
     out.rba_k_rba[1] = dot3(out.rba, out.k1_rba);
