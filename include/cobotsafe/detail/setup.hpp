@@ -87,10 +87,9 @@ struct SegmentBest {
 // close person's) fill vectors too.
 constexpr std::size_t pair_batch_size = 256;
 enum PairState : int {
-    pair_solved = 0,  // delta and s are the exact solver's
+    pair_solved = 0,  // it goes to the ratio (packed; its result in end_state, end_delta, end_s)
     pair_away = 1,    // the point sees the whole segment moving away: it cannot limit
-    pair_single = 2,  // for the one-pair code: pure PFL or inside the capsule, or the windows may gain
-    pair_newton = 3,  // (inside the solve) the minimum lies inside {L > 0}
+    pair_single = 2,  // for the one-pair code: pure PFL or inside the capsule
 };
 struct PairBatch {
     using Lanes = double[pair_batch_size];
