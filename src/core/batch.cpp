@@ -67,9 +67,8 @@ COBOTSAFE_HOT_CLONES void classify_pairs(const SegmentSetup& segment, const doub
     for (std::size_t i = 0; i < n; ++i) {
         const std::size_t at = Range ? 3 * i : 3 * b.point[i];
         const double r[3] = {pts[at] - seg.a[0], pts[at + 1] - seg.a[1], pts[at + 2] - seg.a[2]};
-        double t;
+        double t;  // the closest axis point, which nothing after the first tests reads
         b.D2[i] = axis_distance2(seg, r, &t);
-        b.t[i] = t;
         b.l_max[i] = l_max_at(seg, r);
     }
 }

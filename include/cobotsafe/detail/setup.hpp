@@ -96,8 +96,8 @@ struct PairBatch {
     std::size_t n = 0;
     std::size_t point[pair_batch_size];  // the points, by index into the cloud the kernel reads
     bool range = false;                  // point[j] = point[0] + j (the loop over them then vectorises)
-    // pair()'s first tests, per pair: squared axis distance [m^2], closest axis point [-], L's majorant [m^2/s].
-    Lanes D2, t, l_max;
+    // pair()'s first tests, per pair: squared axis distance [m^2], L's majorant [m^2/s].
+    Lanes D2, l_max;
     // The pairs that go to the ratio, packed: entry j is pair solved[j] of the batch.
     std::size_t m = 0;
     std::size_t solved[pair_batch_size];
