@@ -70,6 +70,8 @@ def main() -> int:
     ap.add_argument("--scenes", type=Path, default=Path("build/bench-scenes"))
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--json", type=Path, help="also write the raw figures here")
+    ap.add_argument("--ratio-rounds", type=int, default=5,
+                    help="rounds of the kernel and the NumPy baseline timed side by side (default 5)")
     args = ap.parse_args()
     reps = 200 if args.quick else 2000
     paths, inputs = scenes.build(args.scenes)
@@ -120,6 +122,23 @@ def main() -> int:
     add("Python baxter.segments (no check)", scene="P22", **update, delta=float("nan"))
     cpp_p = next(r for r in record["results"] if r["name"] == "C++ P mixed")
     record["speedup_vs_numpy"] = {"cpp": base["p50_us"] / cpp_p["p50_us"], "python": base["p50_us"] / py["p50_us"]}
+    # The same ratio with the two timed side by side: the rows above are measured a minute or more apart, and on a
+    # shared machine the load changes between them (the kernel's P and the baseline then move by up to 1.5x, not
+    # together). Each round times the C++ kernel on P, then the baseline, both on CPU 0.
+    rounds = []
+    before = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {0})
+    try:
+        for _ in range(args.ratio_rounds):
+            kernel = run_cpp(args.bench, paths["P"], 200 if args.quick else 1000)["p50_us"]
+            numpy_p50 = percentiles(time_calls(lambda: numpy_exact.numpy_scale(**arrays, points=pts, c=c),
+                                               5 if args.quick else 10, warmup=1))["p50_us"]
+            rounds.append({"kernel_p50_us": kernel, "numpy_p50_us": numpy_p50, "ratio": numpy_p50 / kernel})
+    finally:
+        os.sched_setaffinity(0, before)
+    ratios = sorted(r["ratio"] for r in rounds)
+    record["speedup_vs_numpy_interleaved"] = {"rounds": rounds, "median": float(np.median(ratios)),
+                                              "min": ratios[0], "max": ratios[-1]}
 
     if args.json:
         args.json.write_text(json.dumps(record, indent=2))
@@ -135,6 +154,10 @@ def main() -> int:
               f"{delta} | {r.get('pairs_solved', '')} |")
     s = record["speedup_vs_numpy"]
     print(f"\nP mixed, NumPy baseline p50 / kernel p50: C++ call {s['cpp']:.0f}x, Python call {s['python']:.0f}x")
+    inter = record["speedup_vs_numpy_interleaved"]
+    print(f"The same, the two timed side by side on CPU 0 in {len(inter['rounds'])} rounds: median "
+          f"{inter['median']:.0f}x (min {inter['min']:.0f}x, max {inter['max']:.0f}x); per round (kernel us, "
+          "NumPy us): " + ", ".join(f"{r['kernel_p50_us']:.1f} / {r['numpy_p50_us']:.0f}" for r in inter["rounds"]))
     return 0
 
 

@@ -167,6 +167,77 @@ inline bool psd_within(double* m, double tol, double* worst_pivot) {
     return true;
 }
 
+// The validation's fast path (validate.cpp): matrices that are clearly positive definite are accepted without
+// psd_within's pivot searches, swaps and tolerance tests, and everything else goes to psd_within as before.
+//
+// LDL^T of a symmetric 3x3 (row-major, symmetrised) without pivoting. Where every pivot comes out positive the
+// computed factors are exact for M + E with |E_ij| <= gamma_4 sqrt(m_ii m_jj) (the backward error of Cholesky,
+// whose rows of L D^(1/2) have norms sqrt(m_ii)), so lambda_min(M) >= -4 gamma_4 trace(M) ~ -2e-15 trace(M): PSD
+// within any tolerance the validation uses. False where it cannot tell so.
+struct Ldlt3 {
+    double l10, l20, l21;  // unit lower triangle
+    double d0, d1, d2;     // pivots
+};
+
+inline bool definite_ldlt3(const double* m, Ldlt3* f) {
+    f->d0 = m[0];
+    f->d1 = f->d2 = -1.0;
+    if (!(f->d0 > 0.0)) return false;
+    f->l10 = m[3] / f->d0;
+    f->l20 = m[6] / f->d0;
+    f->d1 = m[4] - f->l10 * m[3];
+    if (!(f->d1 > 0.0)) return false;
+    const double e21 = m[7] - f->l20 * m[3];  // m21 - l20 d0 l10
+    f->l21 = e21 / f->d1;
+    f->d2 = m[8] - f->l20 * m[6] - f->l21 * e21;
+    return f->d2 > 0.0;
+}
+
+// Whether those factors show the matrix PSD within tol: two positive pivots and a last one above -tol/2. For
+// unit lower L, x^T L D L^T x >= d2 x2^2 where d2 < 0, so lambda_min(M + E) >= min(d2, 0), and E (as above, the
+// first two rows of L D^(1/2) bounded by the diagonal) is far below tol/2. The rank-2 blocks of a link next to the
+// base come out so.
+inline bool ldlt3_psd_within(const Ldlt3& f, double tol) {
+    return f.d0 > 0.0 && f.d1 > 0.0 && f.d2 > -0.5 * tol;
+}
+
+// Whether the 6x6 M6 = [[maa, mab], [mab^T, mbb]] (blocks row-major, maa and mbb symmetrised) is PSD within tol,
+// given maa's definite factors: M6 = P^T diag(maa, S) P with P = [[I, maa^-1 mab], [0, I]] and the Schur
+// complement S = mbb - mab^T maa^-1 mab, so x^T M6 x >= x2^T S x2 >= lambda_min(S) |x|^2: S PSD within tol makes M6
+// so (psd_within on S, its rank-deficient part for a rigid segment). Only where maa is well conditioned for the
+// elimination (|l_ij| <= 16, pivots within 1e6 of each other, mab^T maa^-1 mab no larger than 16 trace(M6)),
+// which keeps the rounding of S near 1e-12 trace(M6), far below tol = 1e-9 trace(M6). False where it cannot
+// tell; psd_within on M6 then decides. With `swapped`, the same about mbb: f is mbb's, mbb is maa and the
+// off-diagonal block is read as mab^T (M6 with its two halves swapped, which has the same eigenvalues).
+inline bool schur_psd6(const Ldlt3& f, const double* mab, const double* mbb, double trace6, double tol,
+                       bool swapped = false) {
+    const double d_max = std::max({f.d0, f.d1, f.d2}), d_min = std::min({f.d0, f.d1, f.d2});
+    if (!(d_min >= 1e-6 * d_max) || !(std::max({std::abs(f.l10), std::abs(f.l20), std::abs(f.l21)}) <= 16.0))
+        return false;
+    // Y = L^-1 mab, one column of mab at a time; then mab^T maa^-1 mab = Y^T D^-1 Y.
+    double y[3][3];  // y[i][j]: row i of Y, column j
+    const auto off = [mab, swapped](int i, int j) { return swapped ? mab[3 * j + i] : mab[3 * i + j]; };
+    for (int j = 0; j < 3; ++j) {
+        y[0][j] = off(0, j);
+        y[1][j] = off(1, j) - f.l10 * y[0][j];
+        y[2][j] = off(2, j) - f.l20 * y[0][j] - f.l21 * y[1][j];
+    }
+    const double inv_d[3] = {1.0 / f.d0, 1.0 / f.d1, 1.0 / f.d2};
+    double s[9];
+    double removed = 0.0;  // trace of Y^T D^-1 Y
+    for (int i = 0; i < 3; ++i)
+        for (int j = i; j < 3; ++j) {
+            const double v = y[0][i] * inv_d[0] * y[0][j] + y[1][i] * inv_d[1] * y[1][j] + y[2][i] * inv_d[2] * y[2][j];
+            if (i == j) removed += v;
+            s[3 * i + j] = s[3 * j + i] = mbb[3 * i + j] - v;
+        }
+    if (!(removed <= 16.0 * trace6)) return false;
+    // psd_within lets a remainder of up to 3 x 3 entries within its tolerance through, whose smallest eigenvalue
+    // can be -3 times it: with tol / 3, lambda_min(S), and so lambda_min(M6), is at least -tol.
+    double worst;
+    return psd_within<3>(s, tol / 3.0, &worst);
+}
+
 // Eigenvalues of a symmetric n x n matrix (n <= 6, row-major copy) by cyclic Jacobi; for messages only.
 inline double jacobi_lambda_min(const double* in, int n) {
     double a[36];

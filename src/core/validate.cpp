@@ -63,6 +63,14 @@ long first_negative(const double* x, std::size_t n) {
     return -1;
 }
 
+// The symmetric part of a row-major 3x3, as check_psd takes it.
+void symmetrise3(const double* m, double* out) {
+    for (int i = 0; i < 3; ++i) {
+        out[3 * i + i] = m[3 * i + i];
+        for (int j = i + 1; j < 3; ++j) out[3 * i + j] = out[3 * j + i] = 0.5 * (m[3 * i + j] + m[3 * j + i]);
+    }
+}
+
 InputIssue check_symmetric(const double* m, const char* name, long k) {
     double largest = 0.0, asym = 0.0;
     for (int i = 0; i < 9; ++i) largest = std::max(largest, std::abs(m[i]));
@@ -126,9 +134,26 @@ InputIssue check_segments(const SegmentsView& s) noexcept {
         const double* mbb = s.mbb + 9 * k;
         InputIssue found = check_symmetric(maa, "maa", kk);
         if (found.status == Status::ok) found = check_symmetric(mbb, "mbb", kk);
-        if (found.status == Status::ok) found = check_psd(maa, 3, "maa", kk);
-        if (found.status == Status::ok) found = check_psd(mbb, 3, "mbb", kk);
-        if (found.status == Status::ok) {
+        // The PSD tests: a block that is clearly definite (definite_ldlt3) and a 6x6 whose Schur complement passes
+        // (schur_psd6) are accepted at once; the rest, and every failure and its message, are check_psd's.
+        double maa_s[9], mbb_s[9];
+        symmetrise3(maa, maa_s);
+        symmetrise3(mbb, mbb_s);
+        detail::Ldlt3 maa_f, mbb_f;
+        const bool maa_definite = detail::definite_ldlt3(maa_s, &maa_f);
+        const bool mbb_definite = detail::definite_ldlt3(mbb_s, &mbb_f);
+        const auto block_accepted = [](const double* m, const detail::Ldlt3& f) {
+            return detail::ldlt3_psd_within(f, psd_tolerance * std::max(m[0] + m[4] + m[8], 0.0));
+        };
+        if (found.status == Status::ok && !block_accepted(maa_s, maa_f)) found = check_psd(maa, 3, "maa", kk);
+        if (found.status == Status::ok && !block_accepted(mbb_s, mbb_f)) found = check_psd(mbb, 3, "mbb", kk);
+        const double trace6 = maa_s[0] + maa_s[4] + maa_s[8] + mbb_s[0] + mbb_s[4] + mbb_s[8];
+        const double tol6 = psd_tolerance * std::max(trace6, 0.0);
+        const auto schur_accepts = [&] {  // about maa, or where maa is singular (a link near the base) about mbb
+            return maa_definite ? detail::schur_psd6(maa_f, mab, mbb_s, trace6, tol6)
+                                : mbb_definite && detail::schur_psd6(mbb_f, mab, maa_s, trace6, tol6, true);
+        };
+        if (found.status == Status::ok && !schur_accepts()) {
             double m6[36];
             for (int i = 0; i < 3; ++i)
                 for (int j = 0; j < 3; ++j) {
