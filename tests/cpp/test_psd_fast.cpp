@@ -196,6 +196,7 @@ TEST(PsdFast, SchurComplementAcceptsOnlyWithinTolerance) {
         ASSERT_GE(lambda, -tol * (1.0 + 1e-6) - 1e-13 * tr);
         beyond_tol += pivoted_accepts(6, M6, tol) ? 0 : 1;
     }
+    EXPECT_EQ(beyond_tol, 0);  // nothing the validation rejected before is accepted now (on these draws)
     EXPECT_GT(rigid_accepted, trials / 20);  // most exactly rigid ones with a regular block
     EXPECT_GT(accepted_swapped, 100);
     EXPECT_GT(accepted_negative, 1000);
