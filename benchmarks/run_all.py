@@ -100,7 +100,10 @@ def main() -> int:
             pairs_solved=r["pairs_solved"], reordered=bool(r.get("reordered", 0)), compiler=r["compiler"],
             flags=r["flags"])
 
-    # Python call and the NumPy baseline of the same solve, measured in this run on the same scene.
+    # Python call and the NumPy baseline of the same solve, measured in this run on the same scene, on the C++
+    # benchmark's CPU (unpinned, the Python call took 55-60 us on this VM where it takes 35 us on CPU 0).
+    before = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {0})
     seg, pts, c = inputs["P"]
     res = cs.scale(seg, pts, c)
     py = percentiles(time_calls(lambda: cs.scale(seg, pts, c), reps))
@@ -126,8 +129,6 @@ def main() -> int:
     # shared machine the load changes between them (the kernel's P and the baseline then move by up to 1.5x, not
     # together). Each round times the C++ kernel on P, then the baseline, both on CPU 0.
     rounds = []
-    before = os.sched_getaffinity(0)
-    os.sched_setaffinity(0, {0})
     try:
         for _ in range(args.ratio_rounds):
             kernel = run_cpp(args.bench, paths["P"], 200 if args.quick else 1000)["p50_us"]
