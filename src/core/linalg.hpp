@@ -180,8 +180,7 @@ struct Ldlt3 {
 };
 
 inline bool definite_ldlt3(const double* m, Ldlt3* f) {
-    f->d0 = m[0];
-    f->d1 = f->d2 = -1.0;
+    *f = {0.0, 0.0, 0.0, m[0], -1.0, -1.0};  // pivots not reached stay negative
     if (!(f->d0 > 0.0)) return false;
     f->l10 = m[3] / f->d0;
     f->l20 = m[6] / f->d0;
