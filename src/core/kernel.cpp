@@ -587,11 +587,18 @@ struct Kernel {
     // it reaches `threshold` (or the tie rule rules the sphere out), sp.distance[i] = distance from the axis to
     // the sphere (for the scan order). best_point: index of the segment's best point so far (-1 if none, and
     // -1 with per-point deltas, whose threshold of 1 no tie can change).
+    // The count is rounded up to whole vectors of SphereArrays::lanes: the spheres after `end` that this computes
+    // (past the last one, the arrays' spare entries) get this segment's test at this threshold, which is also right
+    // for them (every caller tests a range again before it reads its results, and a threshold only falls while a
+    // segment is scanned); with ranges of a few spheres (a brick's cells, a cell's blocks) the remainder loop took
+    // half of this function's time on scene P.
     template <bool Ssm>
     void sphere_filter(const SegmentSetup& seg, SphereArrays& sp, std::size_t begin, std::size_t end,
                        double threshold, double best_point) const {
         const SphereTest test{seg, params.min_distance, inv_T, threshold, best_point};
-        sphere_filter_loop<Ssm>(test, end - begin, sp.x.data() + begin, sp.y.data() + begin, sp.z.data() + begin,
+        constexpr std::size_t lanes = SphereArrays::lanes;
+        const std::size_t count = (end - begin + lanes - 1) / lanes * lanes;  // within the spare entries
+        sphere_filter_loop<Ssm>(test, count, sp.x.data() + begin, sp.y.data() + begin, sp.z.data() + begin,
                                 sp.radius.data() + begin, sp.hx.data() + begin, sp.hy.data() + begin,
                                 sp.hz.data() + begin, sp.c_min.data() + begin, sp.c_max.data() + begin,
                                 sp.h_min.data() + begin, sp.first.data() + begin, sp.pruned.data() + begin,

@@ -62,9 +62,14 @@ struct SphereArrays {
     std::vector<double> pruned;      // [-] output of the test: 1 where the bound rules the sphere out
     std::vector<double> distance;    // [m] output: distance from the axis to the sphere (may be negative)
 
+    // Entries past the last sphere that a test may compute and write (Kernel::sphere_filter rounds its count up
+    // to a whole number of 8-lane vectors, so that no scalar remainder loop runs).
+    static constexpr std::size_t lanes = 8;
+
     explicit SphereArrays(std::size_t n)
-        : x(n), y(n), z(n), radius(n), hx(n), hy(n), hz(n), c_min(n), c_max(n), h_min(n), first(n), pruned(n),
-          distance(n) {}
+        : x(n + lanes), y(n + lanes), z(n + lanes), radius(n + lanes), hx(n + lanes), hy(n + lanes), hz(n + lanes),
+          c_min(n + lanes), c_max(n + lanes), h_min(n + lanes), first(n + lanes), pruned(n + lanes),
+          distance(n + lanes) {}
 
     void set(std::size_t i, const PointBlock& b) {
         x[i] = b.center[0], y[i] = b.center[1], z[i] = b.center[2];
