@@ -22,6 +22,15 @@ namespace cobotsafe::detail {
 
 namespace {
 
+// A count of lanes rounded up to whole vectors of eight doubles (the widest clone's), within pair_batch_size (a
+// multiple of 8): the loops over the packed pairs and the Newton searches run over the lanes after the last one
+// too, whose entries are left over from earlier pairs (the workspace's batch starts zeroed) and whose results
+// nothing reads. Without this each loop ended in a scalar remainder: a quarter of the Newton rounds' time on W.
+constexpr std::size_t whole_vectors(std::size_t n) {
+    static_assert(pair_batch_size % 8 == 0, "the rounded counts must stay within the batch");
+    return (n + 7) / 8 * 8;
+}
+
 // The problem of packed pair j, as far as evaluate(), end_decision() and windows_may_gain() read it.
 COBOTSAFE_ALWAYS_INLINE RatioProblem packed_problem(const PairBatch& b, std::size_t j, const SegmentSetup& seg,
                                                     double inv_T, bool ssm) {
@@ -79,7 +88,7 @@ COBOTSAFE_HOT_CLONES void classify_pairs(const SegmentSetup& segment, const doub
 template <bool Ssm>
 COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, PairBatch& b) {
     const SegmentSetup seg = segment;
-    const std::size_t m = b.m;
+    const std::size_t m = whole_vectors(b.m);
     for (std::size_t j = 0; j < m; ++j) {
         const double pt[3] = {b.px[j], b.py[j], b.pz[j]};
         const RatioProblem p = make_problem(seg, pt, Ssm ? 0.0 : b.pc[j], b.ph[j], inv_T);
@@ -303,7 +312,7 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
             }
             break;
         }
-        newton_round(seg, inv_T, b, left);
+        newton_round(seg, inv_T, b, whole_vectors(left));
         std::size_t kept = 0;
         for (std::size_t q = 0; q < left; ++q) {
             const std::size_t j = b.searched[q];
