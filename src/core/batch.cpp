@@ -257,6 +257,26 @@ __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(co
     return m;
 }
 
+// solve()'s list of the packed pairs whose minimum lies inside (end_state == end_inside), in order, eight pairs a
+// step with compresses (the portable loop, a store and a dependent count a pair, took a third of solve()'s time
+// on W without pruning). Returns their count.
+__attribute__((target("avx512f"))) std::size_t list_inside_avx512(PairBatch& b) {
+    const __m512d inside = _mm512_set1_pd(double(end_inside));
+    const __m512i lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
+    std::size_t left = 0;
+    for (std::size_t j = 0; j < b.m; j += 8) {
+        const __mmask8 valid = first_lanes(b.m - j);
+        const __m512d state = _mm512_maskz_loadu_pd(valid, b.end_state + j);
+        const __mmask8 hit = _mm512_mask_cmp_pd_mask(valid, state, inside, _CMP_EQ_OQ);
+        const int count = __builtin_popcount(hit);
+        const __m512i index = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(j)), lane);
+        _mm512_mask_storeu_epi64(b.searched + left, static_cast<__mmask8>((1u << count) - 1u),
+                                 _mm512_maskz_compress_epi64(hit, index));
+        left += static_cast<std::size_t>(count);
+    }
+    return left;
+}
+
 bool cpu_has_avx512f() {
     static const bool has = __builtin_cpu_supports("avx512f");
     return has;
@@ -287,10 +307,15 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
     // The pairs whose minimum lies inside to the Newton lanes (the others' results stay where end_decision put
     // them, in packed order).
     std::size_t left = 0;
-    for (std::size_t j = 0; j < b.m; ++j) {
-        b.searched[left] = j;
-        left += b.end_state[j] == end_inside ? 1 : 0;
-    }
+#if COBOTSAFE_AVX512_PACK
+    if (b.range && cpu_has_avx512f())  // as the packing: the indexed batches keep the portable loop (tested against)
+        left = list_inside_avx512(b);
+    else
+#endif
+        for (std::size_t j = 0; j < b.m; ++j) {
+            b.searched[left] = j;
+            left += b.end_state[j] == end_inside ? 1 : 0;
+        }
     for (std::size_t q = 0; q < left; ++q) {
         const std::size_t j = b.searched[q];
         const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);

@@ -175,6 +175,10 @@ TEST(RatioEnds, RangePackingMatchesIndexedPacking) {
                 for (std::size_t q = 0; q < range->n_single; ++q) ASSERT_EQ(range->singles[q], listed->singles[q]);
                 ASSERT_EQ(range->m, listed->m) << "segment " << k;
                 for (std::size_t j = 0; j < range->m; ++j) {
+                    // Every pair whose minimum lies inside went to the Newton lanes (a pair left out of their list
+                    // would keep end_inside, and the kernel would give it to the one-pair code: the same value).
+                    ASSERT_NE(range->end_state[j], double(cobotsafe::detail::end_inside)) << "packed pair " << j;
+                    ASSERT_NE(listed->end_state[j], double(cobotsafe::detail::end_inside)) << "packed pair " << j;
                     ASSERT_EQ(range->solved[j], listed->solved[j]) << "packed pair " << j << " of segment " << k;
                     ASSERT_EQ(bits(range->end_state[j]), bits(listed->end_state[j])) << "packed pair " << j;
                     ASSERT_EQ(bits(range->end_delta[j]), bits(listed->end_delta[j])) << "packed pair " << j;
