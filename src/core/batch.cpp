@@ -354,6 +354,33 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
 
 }  // namespace
 
+#if COBOTSAFE_AVX512_PACK
+namespace {
+__attribute__((target("avx512f"))) unsigned wanted_lanes_avx512(const PairBatch& b, std::size_t j, double threshold) {
+    const __mmask8 valid = first_lanes(b.m - j);
+    const __m512d state = _mm512_maskz_loadu_pd(valid, b.end_state + j);
+    const __m512d delta = _mm512_maskz_loadu_pd(valid, b.end_delta + j);
+    const __mmask8 unsolved = _mm512_mask_cmp_pd_mask(valid, state, _mm512_set1_pd(double(end_solved)), _CMP_NEQ_UQ);
+    const __mmask8 low = _mm512_mask_cmp_pd_mask(valid, delta, _mm512_set1_pd(threshold), _CMP_NGT_UQ);
+    return static_cast<unsigned>(unsolved | low);
+}
+}  // namespace
+#endif
+
+unsigned wanted_lanes(const PairBatch& b, std::size_t j, double threshold, bool per_point) noexcept {
+    const std::size_t lanes = b.m - j < 8 ? b.m - j : 8;
+    if (per_point) return (1u << lanes) - 1u;
+#if COBOTSAFE_AVX512_PACK
+    if (cpu_has_avx512f()) return wanted_lanes_avx512(b, j, threshold);
+#endif
+    unsigned want = 0;
+    for (std::size_t q = 0; q < lanes; ++q) {
+        const bool solved = b.end_state[j + q] == double(end_solved);
+        want |= (!solved | !(b.end_delta[j + q] > threshold)) ? 1u << q : 0u;
+    }
+    return want;
+}
+
 void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, bool ssm, const PairSource& cloud,
                  PairBatch& batch) noexcept {
     if (ssm)

@@ -21,4 +21,9 @@ struct PairSource {
 void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, bool ssm, const PairSource& cloud,
                  PairBatch& b) noexcept;
 
+// The packed pairs j + q (q < 8, j + q < b.m) the kernel must look at after exact_pairs, as bits q: those not
+// solved in the batch (the one-pair code decides), and those whose value is not above `threshold` (NaN
+// included); all of them with per-point deltas. Eight at a time with AVX-512F where the CPU has it.
+unsigned wanted_lanes(const PairBatch& b, std::size_t j, double threshold, bool per_point) noexcept;
+
 }  // namespace cobotsafe::detail

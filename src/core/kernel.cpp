@@ -337,19 +337,27 @@ struct Kernel {
         // The ratio's pairs, in packed order (consider() keeps the lowest value and, of equal ones, the lowest
         // point index, whatever the order). consider() only where the value may change something (NaN included,
         // which it makes 0), with one branch, rarely taken, a pair; the windows' pairs to the one-pair code.
+        // Eight pairs a step are tested against the best value at the step's start (wanted_lanes): a pair not
+        // wanted then is not later (the best only falls); a wanted one is tested again as the best stands now.
         std::size_t solved_here = 0;  // a local count: a count in memory chains every pair to the last
-        for (std::size_t j = 0; j < batch.m; ++j) {
-            const bool solved = batch.end_state[j] == double(detail::end_solved);
-            const bool wanted = !solved | params.per_point | !(batch.end_delta[j] > best[k].delta);
-            if (!wanted) {
-                ++solved_here;
-                continue;
+        for (std::size_t group = 0; group < batch.m; group += 8) {
+            const std::size_t lanes = std::min<std::size_t>(8, batch.m - group);
+            unsigned want = detail::wanted_lanes(batch, group, best[k].delta, params.per_point);
+            solved_here += lanes - static_cast<std::size_t>(__builtin_popcount(want));  // unwanted: solved here
+            for (; want != 0; want &= want - 1) {
+                const std::size_t j = group + static_cast<std::size_t>(__builtin_ctz(want));
+                const bool solved = batch.end_state[j] == double(detail::end_solved);
+                const bool wanted = !solved | params.per_point | !(batch.end_delta[j] > best[k].delta);
+                if (!wanted) {
+                    ++solved_here;
+                    continue;
+                }
+                const std::size_t i = batch.point[batch.solved[j]];
+                if (solved)
+                    consider(k, i, {batch.end_delta[j], batch.end_s[j], false, true, 0, false});
+                else
+                    consider(k, i, pair(k, i, point_threshold(k, i), prune));
             }
-            const std::size_t i = batch.point[batch.solved[j]];
-            if (solved)
-                consider(k, i, {batch.end_delta[j], batch.end_s[j], false, true, 0, false});
-            else
-                consider(k, i, pair(k, i, point_threshold(k, i), prune));
         }
         result.pairs_solved += solved_here;
         // The contact zone's pairs (pure PFL, or inside the capsule): the one-pair code. (pair_away: an infinite
