@@ -119,7 +119,7 @@ std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairS
         b.state[i] = special ? pair_single : (away ? pair_away : pair_solved);
         b.singles[singles] = i;
         singles += special ? 1 : 0;
-        const std::size_t point = b.point[i];
+        const std::size_t point = b.point_of(i);
         b.solved[m] = i;
         const double* xyz = cloud.points + 3 * point;
         b.px[m] = xyz[0], b.py[m] = xyz[1], b.pz[m] = xyz[2];

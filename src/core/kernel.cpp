@@ -326,7 +326,7 @@ struct Kernel {
     // Points [begin, end) into the batch.
     void gather_range(PairBatch& batch, std::size_t begin, std::size_t end) const {
         batch.n = end - begin;
-        for (std::size_t j = 0; j < batch.n; ++j) batch.point[j] = begin + j;
+        batch.point[0] = begin;  // the others are implied (PairBatch::point_of)
         batch.range = true;
     }
 
@@ -352,7 +352,7 @@ struct Kernel {
                     ++solved_here;
                     continue;
                 }
-                const std::size_t i = batch.point[batch.solved[j]];
+                const std::size_t i = batch.point_of(batch.solved[j]);
                 if (solved)
                     consider(k, i, {batch.end_delta[j], batch.end_s[j], false, true, 0, false});
                 else
@@ -363,7 +363,7 @@ struct Kernel {
         // The contact zone's pairs (pure PFL, or inside the capsule): the one-pair code. (pair_away: an infinite
         // value, which consider() would leave.)
         for (std::size_t q = 0; q < batch.n_single; ++q) {
-            const std::size_t i = batch.point[batch.singles[q]];
+            const std::size_t i = batch.point_of(batch.singles[q]);
             consider(k, i, pair(k, i, point_threshold(k, i), prune));
         }
     }

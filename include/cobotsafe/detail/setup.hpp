@@ -99,8 +99,9 @@ enum PairState : int {
 struct PairBatch {
     using Lanes = double[pair_batch_size];
     std::size_t n = 0;
-    std::size_t point[pair_batch_size];  // the points, by index into the cloud the kernel reads
-    bool range = false;                  // point[j] = point[0] + j (the loop over them then vectorises)
+    std::size_t point[pair_batch_size];  // the points, by index into the cloud the kernel reads (point_of)
+    bool range = false;                  // pair j is point point[0] + j, and only point[0] is set
+    std::size_t point_of(std::size_t j) const { return range ? point[0] + j : point[j]; }
     // pair()'s first tests, per pair: squared axis distance [m^2], L's majorant [m^2/s].
     Lanes D2, l_max;
     // The pairs that go to the ratio, packed: entry j is pair solved[j] of the batch.
