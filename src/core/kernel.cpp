@@ -343,15 +343,14 @@ struct Kernel {
         for (std::size_t group = 0; group < batch.m; group += 8) {
             const std::size_t lanes = std::min<std::size_t>(8, batch.m - group);
             unsigned want = detail::wanted_lanes(batch, group, best[k].delta, params.per_point);
-            solved_here += lanes - static_cast<std::size_t>(__builtin_popcount(want));  // unwanted: solved here
+            solved_here += lanes;  // less those that go to consider(), which counts them (no popcount: in the
+                                   // baseline build it is a library call)
             for (; want != 0; want &= want - 1) {
                 const std::size_t j = group + static_cast<std::size_t>(__builtin_ctz(want));
                 const bool solved = batch.end_state[j] == double(detail::end_solved);
                 const bool wanted = !solved | params.per_point | !(batch.end_delta[j] > best[k].delta);
-                if (!wanted) {
-                    ++solved_here;
-                    continue;
-                }
+                if (!wanted) continue;
+                --solved_here;
                 const std::size_t i = batch.point_of(batch.solved[j]);
                 if (solved)
                     consider(k, i, {batch.end_delta[j], batch.end_s[j], false, true, 0, false});
