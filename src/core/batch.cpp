@@ -106,9 +106,9 @@ COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, 
     }
 }
 
-// pair()'s order: pure PFL or inside the capsule (state 2, listed in b.singles), then moving away (1), then the
-// ratio, whose pairs are packed with their points, without a branch (each written to the next free entry, which
-// only a ratio pair keeps). Returns the number packed.
+// pair()'s order: pure PFL or inside the capsule (listed in b.singles), then moving away (neither listed nor
+// packed), then the ratio, whose pairs are packed with their points, without a branch (each written to the next
+// free entry, which only a ratio pair keeps). Returns the number packed.
 template <bool Ssm>
 std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
     std::size_t m = 0, singles = 0;
@@ -116,7 +116,6 @@ std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairS
         const double D2 = b.D2[i];
         const bool special = in_contact_zone(D2, seg.radius, min_distance, Ssm);
         const bool away = b.l_max[i] <= 0.0;
-        b.state[i] = special ? pair_single : (away ? pair_away : pair_solved);
         b.singles[singles] = i;
         singles += special ? 1 : 0;
         const std::size_t point = b.point_of(i);
@@ -140,7 +139,7 @@ struct PackConstants {
     // The x, y and z of eight points from their 24 interleaved doubles (v0, v1, v2): first from v0 and v1, then
     // the rest from v2.
     __m512i x01, x2, y01, y2, z01, z2;
-    __m512i lane, single, away_state;
+    __m512i lane;
 };
 
 __attribute__((target("avx512f"))) inline __mmask8 first_lanes(std::size_t count) {
@@ -196,16 +195,6 @@ __attribute__((target("avx512f"), always_inline)) inline void pack_group(const P
                                  : static_cast<__mmask8>(_mm512_cmp_pd_mask(D2, k.zone2, _CMP_LT_OQ) |
                                                          _mm512_cmp_pd_mask(D2, k.inside2, _CMP_LE_OQ));
     const __mmask8 away = _mm512_cmp_pd_mask(l_max, k.zero, _CMP_LE_OQ);
-    __m512i state = _mm512_mask_blend_epi64(away, _mm512_setzero_si512(), k.away_state);
-    state = _mm512_mask_blend_epi64(special, state, k.single);
-    const __m256i state32 = _mm512_mask_cvtepi64_epi32(_mm256_setzero_si256(), 0xFF, state);
-    if constexpr (Full) {
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(b.state + i), state32);
-    } else {  // stored one by one, so nothing is written past the batch's n
-        int states[8];
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(states), state32);
-        for (std::size_t q = 0; q < left; ++q) b.state[i + q] = states[q];
-    }
     const __m512i index = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(i)), k.lane);
     const __mmask8 zone = static_cast<__mmask8>(special & valid);
     const int zone_count = __builtin_popcount(zone);
@@ -249,7 +238,6 @@ __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(co
     k.y01 = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0), k.y2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
     k.z01 = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), k.z2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
     k.lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
-    k.single = _mm512_set1_epi64(pair_single), k.away_state = _mm512_set1_epi64(pair_away);
     std::size_t m = 0, singles = 0, i = 0;
     for (; i + 8 <= n; i += 8) pack_group<Ssm, true>(k, pts, cs, hs, n, i, b, m, singles);
     if (i < n) pack_group<Ssm, false>(k, pts, cs, hs, n, i, b, m, singles);

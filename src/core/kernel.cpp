@@ -359,8 +359,8 @@ struct Kernel {
             }
         }
         result.pairs_solved += solved_here;
-        // The contact zone's pairs (pure PFL, or inside the capsule): the one-pair code. (pair_away: an infinite
-        // value, which consider() would leave.)
+        // The contact zone's pairs (pure PFL, or inside the capsule): the one-pair code. (Those moving away have an
+        // infinite value, which consider() would leave.)
         for (std::size_t q = 0; q < batch.n_single; ++q) {
             const std::size_t i = batch.point_of(batch.singles[q]);
             consider(k, i, pair(k, i, point_threshold(k, i), prune));

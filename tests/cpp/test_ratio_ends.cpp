@@ -166,12 +166,10 @@ TEST(RatioEnds, RangePackingMatchesIndexedPacking) {
                     for (std::size_t j = 0; j < count; ++j) b->point[j] = first + j;
                     cobotsafe::detail::exact_pairs(seg, 1.0 / sc.stop_time, sc.min_distance, ssm, source, *b);
                 }
-                for (std::size_t j = 0; j < count; ++j) {
-                    ASSERT_EQ(range->state[j], listed->state[j]) << "pair " << j << " of segment " << k;
-                    zone += range->state[j] == cobotsafe::detail::pair_single;
-                    away += range->state[j] == cobotsafe::detail::pair_away;
-                }
+                // The contact zone's pairs listed, the ratio's packed, the rest moving away: the same lists.
                 ASSERT_EQ(range->n_single, listed->n_single) << "segment " << k;
+                zone += range->n_single;
+                away += count - range->n_single - range->m;
                 for (std::size_t q = 0; q < range->n_single; ++q) ASSERT_EQ(range->singles[q], listed->singles[q]);
                 ASSERT_EQ(range->m, listed->m) << "segment " << k;
                 for (std::size_t j = 0; j < range->m; ++j) {

@@ -91,11 +91,6 @@ struct SegmentBest {
 // structure of arrays. Large enough that the pairs whose minimum needs Newton (a tenth of a
 // close person's) fill vectors too.
 constexpr std::size_t pair_batch_size = 256;
-enum PairState : int {
-    pair_solved = 0,  // it goes to the ratio (packed; its result in end_state, end_delta, end_s)
-    pair_away = 1,    // the point sees the whole segment moving away: it cannot limit
-    pair_single = 2,  // for the one-pair code: pure PFL or inside the capsule
-};
 struct PairBatch {
     using Lanes = double[pair_batch_size];
     std::size_t n = 0;
@@ -115,9 +110,8 @@ struct PairBatch {
     // What end_decision makes of them, and the output: per packed pair j, end_state[j] is end_solved, with
     // end_delta[j] [-] and end_s[j] [-] bit for bit pair()'s delta and s, or end_windows (for the one-pair code).
     Lanes end_delta, end_s, end_state;
-    // Per pair, its PairState after the first tests (pair_solved: it went to the ratio, and is packed); the
-    // pair_single ones (pure PFL or inside the capsule, for the one-pair code) also listed, in order.
-    int state[pair_batch_size];
+    // After the first tests a pair goes to the ratio (packed, above), or is listed here for the one-pair code
+    // (pure PFL or inside the capsule: the contact zone), in order, or is neither (moving away: it cannot limit).
     std::size_t n_single = 0;
     std::size_t singles[pair_batch_size];
     // The packed pairs whose minimum lies inside {L > 0}, packed again with their problems (contiguous: the
