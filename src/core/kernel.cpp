@@ -105,8 +105,10 @@ struct SphereTest {
 // (bitwise, not logical, operators; built like the block filter). For a sphere of radius R at axis distance
 // D_c the point bound is evaluated at D = D_c - R, with L's affine majorant maximised over the sphere's box;
 // a sphere is pruned where the bound reaches the threshold; distance is from the axis to the sphere.
+// The test by reference (the __restrict outputs cannot alias it): by value, each of P's ~110 calls a cycle
+// copied its 30 doubles (P -1.5 %, W -5 %, N -6 % by reference; A/B, 2026-12-17).
 template <bool Ssm>
-COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest k, std::size_t n, const double* __restrict x,
+COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest& k, std::size_t n, const double* __restrict x,
                                              const double* __restrict y, const double* __restrict z,
                                              const double* __restrict radius, const double* __restrict hx,
                                              const double* __restrict hy, const double* __restrict hz,
