@@ -598,9 +598,10 @@ struct Kernel {
     // -1 with per-point deltas, whose threshold of 1 no tie can change).
     // The count is rounded up to whole vectors of SphereArrays::lanes: the spheres after `end` that this computes
     // (past the last one, the arrays' spare entries) get this segment's test at this threshold, which is also right
-    // for them (every caller tests a range again before it reads its results, and a threshold only falls while a
-    // segment is scanned); with ranges of a few spheres (a brick's cells, a cell's blocks) the remainder loop took
-    // half of this function's time on scene P.
+    // for them: the callers test a range again before they read it, except run_pairs' scan of the cells, which
+    // skips a cell found pruned, and a cell pruned at the current best stays pruned at every later one (docs/
+    // design.md §8). With ranges of a few spheres (a brick's cells, a cell's blocks) the remainder loop took half
+    // of this function's time on scene P.
     template <bool Ssm>
     void sphere_filter(const SegmentSetup& seg, SphereArrays& sp, std::size_t begin, std::size_t end,
                        double threshold, double best_point) const {
