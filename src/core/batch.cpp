@@ -197,10 +197,12 @@ __attribute__((target("avx512f"), always_inline)) inline void pack_group(const P
     const __mmask8 away = _mm512_cmp_pd_mask(l_max, k.zero, _CMP_LE_OQ);
     const __m512i index = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(i)), k.lane);
     const __mmask8 zone = static_cast<__mmask8>(special & valid);
-    const int zone_count = __builtin_popcount(zone);
-    _mm512_mask_storeu_epi64(b.singles + singles, static_cast<__mmask8>((1u << zone_count) - 1u),
-                             _mm512_maskz_compress_epi64(zone, index));
-    singles += static_cast<std::size_t>(zone_count);
+    if (zone != 0) {  // rare where a person keeps d_min from the robot (W: never)
+        const int zone_count = __builtin_popcount(zone);
+        _mm512_mask_storeu_epi64(b.singles + singles, static_cast<__mmask8>((1u << zone_count) - 1u),
+                                 _mm512_maskz_compress_epi64(zone, index));
+        singles += static_cast<std::size_t>(zone_count);
+    }
     const __mmask8 keep = static_cast<__mmask8>(~(special | away) & valid);
     const int count = __builtin_popcount(keep);
     const __mmask8 head = static_cast<__mmask8>((1u << count) - 1u);
