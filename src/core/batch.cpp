@@ -267,6 +267,16 @@ __attribute__((target("avx512f"))) std::size_t list_inside_avx512(PairBatch& b) 
     return left;
 }
 
+// wanted_lanes (below) for eight packed pairs with masked compares.
+__attribute__((target("avx512f"))) unsigned wanted_lanes_avx512(const PairBatch& b, std::size_t j, double threshold) {
+    const __mmask8 valid = first_lanes(b.m - j);
+    const __m512d state = _mm512_maskz_loadu_pd(valid, b.end_state + j);
+    const __m512d delta = _mm512_maskz_loadu_pd(valid, b.end_delta + j);
+    const __mmask8 unsolved = _mm512_mask_cmp_pd_mask(valid, state, _mm512_set1_pd(double(end_solved)), _CMP_NEQ_UQ);
+    const __mmask8 low = _mm512_mask_cmp_pd_mask(valid, delta, _mm512_set1_pd(threshold), _CMP_NGT_UQ);
+    return static_cast<unsigned>(unsolved | low);
+}
+
 bool cpu_has_avx512f() {
     static const bool has = __builtin_cpu_supports("avx512f");
     return has;
@@ -343,19 +353,6 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
 }
 
 }  // namespace
-
-#if COBOTSAFE_AVX512_PACK
-namespace {
-__attribute__((target("avx512f"))) unsigned wanted_lanes_avx512(const PairBatch& b, std::size_t j, double threshold) {
-    const __mmask8 valid = first_lanes(b.m - j);
-    const __m512d state = _mm512_maskz_loadu_pd(valid, b.end_state + j);
-    const __m512d delta = _mm512_maskz_loadu_pd(valid, b.end_delta + j);
-    const __mmask8 unsolved = _mm512_mask_cmp_pd_mask(valid, state, _mm512_set1_pd(double(end_solved)), _CMP_NEQ_UQ);
-    const __mmask8 low = _mm512_mask_cmp_pd_mask(valid, delta, _mm512_set1_pd(threshold), _CMP_NGT_UQ);
-    return static_cast<unsigned>(unsolved | low);
-}
-}  // namespace
-#endif
 
 unsigned wanted_lanes(const PairBatch& b, std::size_t j, double threshold, bool per_point) noexcept {
     const std::size_t lanes = b.m - j < 8 ? b.m - j : 8;

@@ -338,9 +338,9 @@ struct Kernel {
                     {human.points, human.c, human.inv_human_mass}, batch);
         // The ratio's pairs, in packed order (consider() keeps the lowest value and, of equal ones, the lowest
         // point index, whatever the order). consider() only where the value may change something (NaN included,
-        // which it makes 0), with one branch, rarely taken, a pair; the windows' pairs to the one-pair code.
-        // Eight pairs a step are tested against the best value at the step's start (wanted_lanes): a pair not
-        // wanted then is not later (the best only falls); a wanted one is tested again as the best stands now.
+        // which it makes 0); the windows' pairs to the one-pair code. Eight pairs a step are tested against the
+        // best value at the step's start (wanted_lanes): a pair not wanted then is not later (the best only
+        // falls); a wanted one is tested again as the best stands now.
         std::size_t solved_here = 0;  // a local count: a count in memory chains every pair to the last
         for (std::size_t group = 0; group < batch.m; group += 8) {
             const std::size_t lanes = std::min<std::size_t>(8, batch.m - group);

@@ -63,11 +63,12 @@ long first_negative(const double* x, std::size_t n) {
     return -1;
 }
 
-// The symmetric part of a row-major 3x3, as check_psd takes it.
-void symmetrise3(const double* m, double* out) {
-    for (int i = 0; i < 3; ++i) {
-        out[3 * i + i] = m[3 * i + i];
-        for (int j = i + 1; j < 3; ++j) out[3 * i + j] = out[3 * j + i] = 0.5 * (m[3 * i + j] + m[3 * j + i]);
+// The symmetric part of a row-major n x n: a slightly asymmetric maa passed the symmetry check and is used
+// through its symmetric part.
+void symmetrise(const double* m, int n, double* out) {
+    for (int i = 0; i < n; ++i) {
+        out[i * n + i] = m[i * n + i];
+        for (int j = i + 1; j < n; ++j) out[i * n + j] = out[j * n + i] = 0.5 * (m[i * n + j] + m[j * n + i]);
     }
 }
 
@@ -85,22 +86,15 @@ InputIssue check_psd(const double* m, int n, const char* name, long k) {
     double trace = 0.0;
     for (int i = 0; i < n; ++i) trace += m[i * n + i];
     const double tol = psd_tolerance * std::max(trace, 0.0);
-    // Symmetrised: a slightly asymmetric maa passed the symmetry check and is used through its symmetric part.
-    const auto symmetrise = [m, n](double* out) {
-        for (int i = 0; i < n; ++i) {
-            out[i * n + i] = m[i * n + i];
-            for (int j = i + 1; j < n; ++j) out[i * n + j] = out[j * n + i] = 0.5 * (m[i * n + j] + m[j * n + i]);
-        }
-    };
     double work[36];
-    symmetrise(work);
+    symmetrise(m, n, work);
     double worst = 0.0;
     const auto psd = [&] {  // n is 3 (maa, mbb) or 6 (the joint block)
         return n == 3 ? detail::psd_within<3>(work, tol, &worst) : detail::psd_within<6>(work, tol, &worst);
     };
     if (trace >= 0.0 && psd()) return {};
     double sym[36];  // for the message only (the test overwrote work)
-    symmetrise(sym);
+    symmetrise(m, n, sym);
     return issue(Status::error_not_psd, name, k, detail::jacobi_lambda_min(sym, n), -tol);
 }
 
@@ -137,8 +131,8 @@ InputIssue check_segments(const SegmentsView& s) noexcept {
         // The PSD tests: a block that is clearly definite (definite_ldlt3) and a 6x6 whose Schur complement passes
         // (schur_psd6) are accepted at once; the rest, and every failure and its message, are check_psd's.
         double maa_s[9], mbb_s[9];
-        symmetrise3(maa, maa_s);
-        symmetrise3(mbb, mbb_s);
+        symmetrise(maa, 3, maa_s);
+        symmetrise(mbb, 3, mbb_s);
         detail::Ldlt3 maa_f, mbb_f;
         const bool maa_definite = detail::definite_ldlt3(maa_s, &maa_f);
         const bool mbb_definite = detail::definite_ldlt3(mbb_s, &mbb_f);
