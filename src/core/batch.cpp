@@ -48,7 +48,25 @@ inline void move_search(PairBatch& b, std::size_t q, std::size_t from) {
     b.n_L0[q] = b.n_L0[from], b.n_l1[q] = b.n_l1[from], b.n_Q0[q] = b.n_Q0[from], b.n_Q1[q] = b.n_Q1[from];
     b.n_Q2[q] = b.n_Q2[from], b.n_eps[q] = b.n_eps[from], b.n_c[q] = b.n_c[from];
     b.n_lo[q] = b.n_lo[from], b.n_hi[q] = b.n_hi[from], b.n_s[q] = b.n_s[from], b.n_step[q] = b.n_step[from];
-    b.n_final[q] = b.n_final[from];
+    b.n_phi_lo[q] = b.n_phi_lo[from], b.n_phi_hi[q] = b.n_phi_hi[from], b.n_final[q] = b.n_final[from];
+}
+
+// second_end for the listed pairs, as one loop the compiler vectorises: the other end's test, and the Newton
+// searches' start where the minimum is not there either.
+COBOTSAFE_HOT_CLONES void second_ends(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
+    const SegmentSetup seg = segment;
+    for (std::size_t q = 0; q < left; ++q) {
+        RatioProblem p{};
+        p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
+        p.s_line = b.n_s_line[q], p.m2 = b.n_m2[q], p.s0 = b.n_s0[q], p.L0 = b.n_L0[q], p.l1 = b.n_l1[q];
+        p.Q0 = b.n_Q0[q], p.Q1 = b.n_Q1[q], p.Q2 = b.n_Q2[q], p.eps = b.n_eps[q], p.c = b.n_c[q];
+        const double lo = b.n_lo[q], hi = b.n_hi[q];
+        const SecondEnd e = second_end(p, lo, hi, b.n_first_lo[q], b.n_phi_lo[q]);  // phi at the first end, so far
+        b.n_phi_lo[q] = e.phi_lo, b.n_phi_hi[q] = e.phi_hi;
+        b.n_done[q] = e.done, b.n_value[q] = e.value, b.n_s[q] = e.s;
+        b.n_step[q] = hi - lo;  // newton_start's last step
+        b.n_final[q] = 0.0;
+    }
 }
 
 // One newton_lane_step of every search left, as one loop the compiler vectorises.
@@ -95,13 +113,13 @@ COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, 
         b.s_line[j] = p.s_line, b.m2[j] = p.m2, b.s0[j] = p.s0, b.L0[j] = p.L0, b.l1[j] = p.l1;
         b.Q0[j] = p.Q0, b.Q1[j] = p.Q1, b.Q2[j] = p.Q2, b.eps[j] = p.eps;
         const EndValues e = end_values(p);
-        b.lo[j] = e.lo, b.hi[j] = e.hi, b.phi_lo[j] = e.phi_lo, b.phi_hi[j] = e.phi_hi, b.value[j] = e.value;
+        b.lo[j] = e.lo, b.hi[j] = e.hi, b.first_lo[j] = e.first_lo, b.phi_first[j] = e.phi_first, b.value[j] = e.value;
     }
     // In a loop of its own: in the one above, it keeps GCC 12 from vectorising the mixed criterion's.
     for (std::size_t j = 0; j < m; ++j) {
         RatioProblem p{};
         p.L0 = b.L0[j], p.l1 = b.l1[j], p.s0 = b.s0[j], p.eps = b.eps[j], p.c = Ssm ? 0.0 : b.pc[j];
-        const EndDecision d = end_decision(p, {b.lo[j], b.hi[j], b.phi_lo[j], b.phi_hi[j], b.value[j]});
+        const EndDecision d = end_decision(p, {b.lo[j], b.hi[j], b.first_lo[j], b.phi_first[j], b.value[j]});
         b.end_delta[j] = d.delta, b.end_s[j] = d.s, b.end_state[j] = d.state;
     }
 }
@@ -247,11 +265,11 @@ __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(co
     return m;
 }
 
-// solve()'s list of the packed pairs whose minimum lies inside (end_state == end_inside), in order, eight pairs a
-// step with compresses (the portable loop, a store and a dependent count a pair, took a third of solve()'s time
-// on W without pruning). Returns their count.
-__attribute__((target("avx512f"))) std::size_t list_inside_avx512(PairBatch& b) {
-    const __m512d inside = _mm512_set1_pd(double(end_inside));
+// solve()'s list of the packed pairs whose minimum is not at the end tested first (end_state == end_second), in
+// order, eight pairs a step with compresses (the portable loop, a store and a dependent count a pair, took a third
+// of solve()'s time on W without pruning). Returns their count.
+__attribute__((target("avx512f"))) std::size_t list_second_avx512(PairBatch& b) {
+    const __m512d inside = _mm512_set1_pd(double(end_second));
     const __m512i lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
     std::size_t left = 0;
     for (std::size_t j = 0; j < b.m; j += 8) {
@@ -304,42 +322,30 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
         b.end_delta[j] = uniform.delta;
         b.end_s[j] = uniform.s;
     };
-    // The pairs whose minimum lies inside to the Newton lanes (the others' results stay where end_decision put
-    // them, in packed order).
+    // The pairs whose minimum is not at the end tested first to the lanes of the second ends and of the Newton
+    // searches (the others' results stay where end_decision put them, in packed order).
     std::size_t left = 0;
 #if COBOTSAFE_AVX512_PACK
     if (b.range && cpu_has_avx512f())  // as the packing: the indexed batches keep the portable loop (tested against)
-        left = list_inside_avx512(b);
+        left = list_second_avx512(b);
     else
 #endif
         for (std::size_t j = 0; j < b.m; ++j) {
             b.searched[left] = j;
-            left += b.end_state[j] == end_inside ? 1 : 0;
+            left += b.end_state[j] == end_second ? 1 : 0;
         }
     for (std::size_t q = 0; q < left; ++q) {
         const std::size_t j = b.searched[q];
         const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
-        const NewtonStart start = newton_start(b.lo[j], b.hi[j], b.phi_lo[j], b.phi_hi[j]);
         b.n_s_line[q] = p.s_line, b.n_m2[q] = p.m2, b.n_s0[q] = p.s0, b.n_L0[q] = p.L0, b.n_l1[q] = p.l1;
         b.n_Q0[q] = p.Q0, b.n_Q1[q] = p.Q1, b.n_Q2[q] = p.Q2, b.n_eps[q] = p.eps, b.n_c[q] = p.c;
-        b.n_lo[q] = b.lo[j], b.n_hi[q] = b.hi[j], b.n_s[q] = start.s, b.n_step[q] = start.last_step;
-        b.n_final[q] = 0.0;
+        b.n_lo[q] = b.lo[j], b.n_hi[q] = b.hi[j], b.n_first_lo[q] = b.first_lo[j];
+        b.n_phi_lo[q] = b.phi_first[j];  // until second_ends puts phi at both ends
     }
-    // Rounds of one step of every search, the finished ones dropped, until none is left; a search still going
-    // after max_rounds (none on scene W takes 20) is finished by newton_minimum, which gives the same iterates.
-    constexpr int max_rounds = 40;
-    for (int round = 0; left > 0; ++round) {
-        if (round == max_rounds) {
-            for (std::size_t q = 0; q < left; ++q) {
-                const std::size_t j = b.searched[q];
-                const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
-                finish(j, p, newton_minimum(p, b.lo[j], b.hi[j], b.phi_lo[j], b.phi_hi[j]));
-            }
-            break;
-        }
-        newton_round(seg, inv_T, b, whole_vectors(left));
+    // The finished searches' results to their packed pairs, the others moved up; returns how many are left.
+    const auto retire = [&](std::size_t count) {
         std::size_t kept = 0;
-        for (std::size_t q = 0; q < left; ++q) {
+        for (std::size_t q = 0; q < count; ++q) {
             const std::size_t j = b.searched[q];
             if (b.n_done[q] != 0.0) {
                 finish(j, packed_problem(b, j, seg, inv_T, Ssm), {b.n_value[q], b.n_s[q]});
@@ -348,7 +354,25 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
             if (kept != q) move_search(b, kept, q);
             ++kept;
         }
-        left = kept;
+        return kept;
+    };
+    if (left == 0) return;
+    second_ends(seg, inv_T, b, whole_vectors(left));
+    left = retire(left);
+    // Rounds of one step of every search, the finished ones dropped, until none is left; a search still going
+    // after max_rounds (none on scene W takes 20) is finished by newton_minimum, which gives the same iterates.
+    constexpr int max_rounds = 40;
+    for (int round = 0; left > 0; ++round) {
+        if (round == max_rounds) {
+            for (std::size_t q = 0; q < left; ++q) {
+                const std::size_t j = b.searched[q];
+                const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
+                finish(j, p, newton_minimum(p, b.lo[j], b.hi[j], b.n_phi_lo[q], b.n_phi_hi[q]));
+            }
+            break;
+        }
+        newton_round(seg, inv_T, b, whole_vectors(left));
+        left = retire(left);
     }
 }
 

@@ -364,6 +364,18 @@ COBOTSAFE_ALWAYS_INLINE void newton_lane_step(const RatioProblem& p, NewtonLane&
     n.s = stop ? n.s : next;
 }
 
+// Which end of [lo, hi] minimise_ratio_on tests first: lo where D^2/L, the ratio's leading part without a square
+// root or a division, is not larger there. Either order gives the same minimum (up to rounding where phi vanishes
+// at both ends); this one saves the second end's square roots and divisions for most pairs whose minimum lies at
+// an end (on scene W the end it names is that of the minimum for 99.3 % of them, and 88 % of the solved pairs
+// need one end only). A NaN names hi.
+COBOTSAFE_ALWAYS_INLINE bool lower_end_first(const RatioProblem& p, double lo, double hi) {
+    const double e_lo = lo - p.s_line, e_hi = hi - p.s_line;
+    const double D2_lo = p.m2 + p.d2 * e_lo * e_lo, D2_hi = p.m2 + p.d2 * e_hi * e_hi;
+    const double L_lo = p.L0 + p.l1 * (lo - p.s0), L_hi = p.L0 + p.l1 * (hi - p.s0);
+    return D2_lo * L_hi <= D2_hi * L_lo;
+}
+
 // Exact global minimum of A/L over {s in [s_lo, s_hi] : L(s) > 0}.
 inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double s_hi) {
     double lo, hi;
@@ -371,13 +383,17 @@ inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double
     lo = std::max(lo, s_lo);
     hi = std::min(hi, s_hi);
     if (!(lo < hi)) return {infinity, 0.0};
-    const RatioPoint vlo = evaluate(p, lo);
-    const double phi_lo = vlo.A1 * vlo.L - vlo.A * p.l1;
-    if (phi_lo >= 0.0) return {ratio_at(vlo), lo};
-    const RatioPoint vhi = evaluate(p, hi);
-    const double phi_hi = vhi.A1 * vhi.L - vhi.A * p.l1;
-    if (phi_hi <= 0.0) return {ratio_at(vhi), hi};
-    return newton_minimum(p, lo, hi, phi_lo, phi_hi);
+    // The end that lower_end_first names is tested first, the other only where the minimum is not there
+    // (pseudo-convexity: phi >= 0 at lo, or phi <= 0 at hi, makes that end the minimum).
+    const bool lo_first = lower_end_first(p, lo, hi);
+    const double first = lo_first ? lo : hi, second = lo_first ? hi : lo;
+    const RatioPoint v1 = evaluate(p, first);
+    const double phi1 = v1.A1 * v1.L - v1.A * p.l1;
+    if (lo_first ? phi1 >= 0.0 : phi1 <= 0.0) return {ratio_at(v1), first};
+    const RatioPoint v2 = evaluate(p, second);
+    const double phi2 = v2.A1 * v2.L - v2.A * p.l1;
+    if (lo_first ? phi2 <= 0.0 : phi2 >= 0.0) return {ratio_at(v2), second};
+    return newton_minimum(p, lo, hi, lo_first ? phi1 : phi2, lo_first ? phi2 : phi1);
 }
 
 // Whether minimise_ratio's windows about the axis point may raise the value `uniform` found with the uniform
@@ -431,16 +447,17 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
     return best.delta > uniform.delta ? best : uniform;
 }
 
-// minimise_ratio in parts, for loops of pairs that the compiler vectorises (batch.cpp): the arithmetic at the ends
-// of {L > 0}, as selects of doubles (end_values), then what minimise_ratio makes of them (end_decision). The same
-// operations as positive_interval and minimise_ratio_on, so the value is bit for bit minimise_ratio's wherever the
-// minimum lies at an end and windows_may_gain is false: on scene W 89 % of the solved pairs (or there is no
-// L > 0). The others go on to newton_minimum from the same ends. max_of and min_of are std::max and std::min
-// by value: selects of references to temporaries stop the vectoriser.
+// minimise_ratio in parts, for loops of pairs that the compiler vectorises (batch.cpp): the arithmetic at the end
+// of {L > 0} tested first, as selects of doubles (end_values), then what minimise_ratio makes of it (end_decision).
+// The same operations as positive_interval and minimise_ratio_on, so the value is bit for bit minimise_ratio's
+// wherever the minimum lies at that end and windows_may_gain is false: on scene W 88 % of the solved pairs (or
+// there is no L > 0). The others go on to the other end (second_end) and, 11 %, newton_minimum from both. max_of
+// and min_of are std::max and std::min by value: selects of references to temporaries stop the vectoriser.
 struct EndValues {
-    double lo, hi;          // [-] [0, 1] cut to L > 0, where end_decision finds it not empty
-    double phi_lo, phi_hi;  // [m^4/s^2] phi = A'L - A L' at the ends
-    double value;           // [-] the ratio at lo where phi_lo >= 0, else at hi
+    double lo, hi;     // [-] [0, 1] cut to L > 0, where end_decision finds it not empty
+    double first_lo;   // [-] 1 where the end tested first (lower_end_first) is lo, 0 where it is hi
+    double phi_first;  // [m^4/s^2] phi = A'L - A L' at that end
+    double value;      // [-] the ratio there
 };
 
 COBOTSAFE_ALWAYS_INLINE EndValues end_values(const RatioProblem& p) {
@@ -449,23 +466,21 @@ COBOTSAFE_ALWAYS_INLINE EndValues end_values(const RatioProblem& p) {
     EndValues e;
     e.lo = max_of(p.l1 > 0.0 ? max_of(0.0, root) : 0.0, 0.0);
     e.hi = min_of(p.l1 < 0.0 ? min_of(1.0, root) : 1.0, 1.0);
-    const RatioPoint vlo = evaluate(p, e.lo), vhi = evaluate(p, e.hi);
-    e.phi_lo = vlo.A1 * vlo.L - vlo.A * p.l1;
-    e.phi_hi = vhi.A1 * vhi.L - vhi.A * p.l1;
-    // ratio_at of the end that minimise_ratio_on would return, with one division.
-    const bool at_lo = e.phi_lo >= 0.0;
-    const RatioPoint end{at_lo ? vlo.A : vhi.A, 0.0, 0.0, at_lo ? vlo.L : vhi.L};
-    e.value = ratio_at(end);
+    const bool lo_first = lower_end_first(p, e.lo, e.hi);
+    const RatioPoint v = evaluate(p, lo_first ? e.lo : e.hi);
+    e.first_lo = lo_first ? 1.0 : 0.0;
+    e.phi_first = v.A1 * v.L - v.A * p.l1;
+    e.value = ratio_at(v);  // with one division
     return e;
 }
 
 // What minimise_ratio makes of the ends, as selects a loop of pairs vectorises (booleans combined only by & and
 // |, never selected: GCC 12 does not vectorise that): positive_interval's result and minimise_ratio_on's
-// lo < hi, its tests of phi at the ends, and minimise_ratio's windows_may_gain.
+// lo < hi, its test of phi at the end tested first, and minimise_ratio's windows_may_gain.
 enum EndState : int {
     end_solved = 0,   // (delta, s) is minimise_ratio's value, bit for bit
     end_windows = 2,  // (delta, s) is minimise_ratio_on's, but the windows about the axis point may gain
-    end_inside = 3,   // the minimum lies inside (lo, hi): newton_minimum from the ends, then windows_may_gain
+    end_second = 3,   // the minimum is not at the end tested first: second_end, then newton_minimum from the ends
 };
 
 struct EndDecision {
@@ -478,8 +493,9 @@ COBOTSAFE_ALWAYS_INLINE EndDecision end_decision(const RatioProblem& p, const En
     const bool flat = p.l1 == 0.0, rising = p.l1 > 0.0, nonempty = e.lo < e.hi;
     const bool open = (flat & (p.L0 > 0.0)) | (!flat & rising & (root < 1.0) & nonempty) |
                       (!flat & !rising & (root > 0.0) & nonempty);
-    const bool at_lo = e.phi_lo >= 0.0, at_hi = e.phi_hi <= 0.0;
-    const double s_end = at_lo ? e.lo : e.hi;
+    const bool lo_first = e.first_lo != 0.0;
+    const bool at_first = (lo_first ? e.phi_first : -e.phi_first) >= 0.0;  // phi >= 0 at lo, or <= 0 at hi
+    const double s_end = lo_first ? e.lo : e.hi;
     const bool windows = (p.eps > 0.0) & (p.c > 0.0) & (e.value > 0.0) & (e.value < infinity) &
                          (p.c * p.eps > 1e-7 * e.value * (p.L0 + p.l1 * (s_end - p.s0)));
     const bool ok = open & nonempty;  // else no L > 0 on [0, 1]: +inf, as minimise_ratio_on
@@ -487,9 +503,37 @@ COBOTSAFE_ALWAYS_INLINE EndDecision end_decision(const RatioProblem& p, const En
     d.delta = ok ? e.value : infinity;
     d.s = ok ? s_end : 0.0;
     const double end_state = windows ? double(end_windows) : double(end_solved);
-    const double inner = (at_lo | at_hi) ? end_state : double(end_inside);
+    const double inner = at_first ? end_state : double(end_second);
     d.state = ok ? inner : double(end_solved);
     return d;
+}
+
+// minimise_ratio_on's test at the other end, for a pair end_decision left at end_second (as selects: batch.cpp
+// runs it for many pairs in one vectorised loop): done = 1 where the minimum lies there, with its value and s;
+// else done = 0 and s is newton_minimum's first iterate. phi at both ends either way.
+struct SecondEnd {
+    double phi_lo, phi_hi;  // [m^4/s^2]
+    double done;            // 1 or 0
+    double value;           // [-] where done
+    double s;               // [-]
+};
+
+COBOTSAFE_ALWAYS_INLINE SecondEnd second_end(const RatioProblem& p, double lo, double hi, double first_lo,
+                                             double phi_first) {
+    const bool lo_first = first_lo != 0.0;
+    const double other = lo_first ? hi : lo;
+    const RatioPoint v = evaluate(p, other);
+    const double phi = v.A1 * v.L - v.A * p.l1;
+    // phi <= 0 at hi, or >= 0 at lo, as a compare of a select of doubles (a select of booleans does not vectorise)
+    const bool at_other = (lo_first ? -phi : phi) >= 0.0;
+    SecondEnd out;
+    out.phi_lo = lo_first ? phi_first : phi;
+    out.phi_hi = lo_first ? phi : phi_first;
+    const NewtonStart start = newton_start(lo, hi, out.phi_lo, out.phi_hi);
+    out.done = at_other ? 1.0 : 0.0;
+    out.value = ratio_at(v);
+    out.s = at_other ? other : start.s;
+    return out;
 }
 
 // Whether delta satisfies A(s) - delta*L(s) >= 0 for all s in [0,1] (convex in s), up to rounding.

@@ -1,6 +1,7 @@
 // The batched exact solve (src/core/batch.cpp) against minimise_ratio one pair at a time, bit for bit. The batch
-// computes the ratio's ends in a loop the compiler vectorises (end_values), decides the pairs whose minimum lies
-// at an end (end_decision) and runs the Newton searches of the rest in vectorised rounds (newton_lane_step); all
+// computes the ratio at the end it tests first in a loop the compiler vectorises (end_values), decides the pairs
+// whose minimum lies there (end_decision), tests the other end of the rest (second_end) and runs the Newton
+// searches of those whose minimum lies inside in vectorised rounds (newton_lane_step); all
 // of it must give exactly the value of minimise_ratio, the solver the reference tests check (test_kernel.cpp).
 // Reaches into the kernel's internals (src/core/ratio.hpp, segment.hpp), as test_mass_bound.cpp does.
 #include <gtest/gtest.h>
@@ -51,7 +52,7 @@ Scene random_case(std::mt19937_64& rng, std::size_t n, int max_points, bool beyo
 // The parts the batch is made of, one pair at a time: the same value and s as minimise_ratio_on, bit for bit,
 // and minimise_ratio adds nothing where windows_may_gain is false.
 TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
-    std::size_t at_end = 0, inside = 0, no_interval = 0, windows_count = 0;
+    std::size_t at_first = 0, at_second = 0, inside = 0, no_interval = 0, windows_count = 0;
     for (std::size_t n = 0; n < cases(); ++n) {
         const std::uint64_t seed = support::case_seed(900, n);
         std::mt19937_64 rng(seed);
@@ -68,20 +69,31 @@ TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
                     const cobotsafe::detail::EndValues e = cobotsafe::detail::end_values(p);
                     const cobotsafe::detail::EndDecision d = cobotsafe::detail::end_decision(p, e);
                     RatioMinimum got{d.delta, d.s};
-                    if (d.state == cobotsafe::detail::end_inside) {
-                        ++inside;
-                        got = cobotsafe::detail::newton_minimum(p, e.lo, e.hi, e.phi_lo, e.phi_hi);
+                    const bool second = d.state == cobotsafe::detail::end_second;
+                    if (second) {
+                        const cobotsafe::detail::SecondEnd o =
+                            cobotsafe::detail::second_end(p, e.lo, e.hi, e.first_lo, e.phi_first);
+                        ASSERT_EQ(bits(e.first_lo != 0.0 ? o.phi_lo : o.phi_hi), bits(e.phi_first));
+                        if (o.done != 0.0) {
+                            ++at_second;
+                            got = {o.value, o.s};
+                        } else {
+                            ++inside;
+                            // newton_minimum starts where second_end says (newton_start), and the batch's rounds
+                            // repeat it (KernelBatchesMatchOnePairAtATime)
+                            ASSERT_EQ(bits(o.s), bits(cobotsafe::detail::newton_start(e.lo, e.hi, o.phi_lo, o.phi_hi).s));
+                            got = cobotsafe::detail::newton_minimum(p, e.lo, e.hi, o.phi_lo, o.phi_hi);
+                        }
                     } else {
-                        ++(got.delta == cobotsafe::detail::infinity ? no_interval : at_end);
+                        ++(got.delta == cobotsafe::detail::infinity ? no_interval : at_first);
                     }
                     ASSERT_EQ(bits(got.delta), bits(want.delta)) << "segment " << k << " point " << i << " c " << c
                                                                  << ": " << got.delta << " vs " << want.delta;
                     ASSERT_EQ(bits(got.s), bits(want.s)) << "segment " << k << " point " << i << " c " << c;
                     // The windows: end_decision's own test where the minimum is at an end, windows_may_gain's after
                     // Newton; both are minimise_ratio's.
-                    const bool windows = d.state == cobotsafe::detail::end_inside
-                                             ? cobotsafe::detail::windows_may_gain(p, got)
-                                             : d.state == cobotsafe::detail::end_windows;
+                    const bool windows = second ? cobotsafe::detail::windows_may_gain(p, got)
+                                                : d.state == cobotsafe::detail::end_windows;
                     ASSERT_EQ(windows, cobotsafe::detail::windows_may_gain(p, want));
                     if (windows) {
                         ++windows_count;
@@ -94,11 +106,13 @@ TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
         }
     }
     // Every branch was taken (the test would pass vacuously otherwise).
-    EXPECT_GT(at_end, 1000u);
+    EXPECT_GT(at_first, 1000u);
+    EXPECT_GT(at_second, 100u);
     EXPECT_GT(inside, 1000u);
     EXPECT_GT(no_interval, 1000u);
-    std::printf("  pairs: %zu with the minimum at an end, %zu inside, %zu with no L > 0; %zu for the windows\n",
-                at_end, inside, no_interval, windows_count);
+    std::printf("  pairs: %zu with the minimum at the end tested first, %zu at the other, %zu inside, %zu with no "
+                "L > 0; %zu for the windows\n",
+                at_first, at_second, inside, no_interval, windows_count);
 }
 
 // The whole kernel without pruning (every pair through the batches of 64 and the vectorised clones that the
@@ -173,10 +187,11 @@ TEST(RatioEnds, RangePackingMatchesIndexedPacking) {
                 for (std::size_t q = 0; q < range->n_single; ++q) ASSERT_EQ(range->singles[q], listed->singles[q]);
                 ASSERT_EQ(range->m, listed->m) << "segment " << k;
                 for (std::size_t j = 0; j < range->m; ++j) {
-                    // Every pair whose minimum lies inside went to the Newton lanes (a pair left out of their list
-                    // would keep end_inside, and the kernel would give it to the one-pair code: the same value).
-                    ASSERT_NE(range->end_state[j], double(cobotsafe::detail::end_inside)) << "packed pair " << j;
-                    ASSERT_NE(listed->end_state[j], double(cobotsafe::detail::end_inside)) << "packed pair " << j;
+                    // Every pair whose minimum is not at the end tested first went to the second ends' lanes (a pair
+                    // left out of their list would keep end_second, and the kernel would give it to the one-pair
+                    // code: the same value).
+                    ASSERT_NE(range->end_state[j], double(cobotsafe::detail::end_second)) << "packed pair " << j;
+                    ASSERT_NE(listed->end_state[j], double(cobotsafe::detail::end_second)) << "packed pair " << j;
                     ASSERT_EQ(range->solved[j], listed->solved[j]) << "packed pair " << j << " of segment " << k;
                     ASSERT_EQ(bits(range->end_state[j]), bits(listed->end_state[j])) << "packed pair " << j;
                     ASSERT_EQ(bits(range->end_delta[j]), bits(listed->end_delta[j])) << "packed pair " << j;

@@ -106,7 +106,7 @@ struct PairBatch {
     // Their problems, as far as evaluate() and end_decision() read them (RatioProblem's fields, same units),
     // the ends of {L > 0} (EndValues) and what end_decision makes of them.
     Lanes s_line, m2, s0, L0, l1, Q0, Q1, Q2, eps;
-    Lanes lo, hi, phi_lo, phi_hi, value;
+    Lanes lo, hi, first_lo, phi_first, value;
     // What end_decision makes of them, and the output: per packed pair j, end_state[j] is end_solved, with
     // end_delta[j] [-] and end_s[j] [-] bit for bit pair()'s delta and s, or end_windows (for the one-pair code).
     Lanes end_delta, end_s, end_state;
@@ -114,11 +114,12 @@ struct PairBatch {
     // (pure PFL or inside the capsule: the contact zone), in order, or is neither (moving away: it cannot limit).
     std::size_t n_single = 0;
     std::size_t singles[pair_batch_size];
-    // The packed pairs whose minimum lies inside {L > 0}, packed again with their problems (contiguous: the
-    // vectoriser does not gather them): their Newton searches (NewtonLane).
+    // The packed pairs whose minimum is not at the end tested first, packed again with their problems (contiguous:
+    // the vectoriser does not gather them): their other end (SecondEnd), then the Newton searches (NewtonLane) of
+    // those whose minimum lies inside.
     std::size_t searched[pair_batch_size];  // entry into the packed pairs
     Lanes n_s_line, n_m2, n_s0, n_L0, n_l1, n_Q0, n_Q1, n_Q2, n_eps, n_c;
-    Lanes n_lo, n_hi, n_s, n_step, n_final, n_done, n_value;
+    Lanes n_lo, n_hi, n_first_lo, n_phi_lo, n_phi_hi, n_s, n_step, n_final, n_done, n_value;
 };
 
 constexpr std::size_t block_size = 16;     // points per pruning block
