@@ -708,31 +708,34 @@ def _chunk_deltas(S, pts, c, h, ssm, ev, min_distance):
         if (nu > 0.0).any():  # rigidity slack of sqrt(Q): zero for exactly rigid mass blocks
             s0 = p.s0
             t0 = 1.0 - s0
-            # |x^|^2 at s = 0 and s = 1 (make_problem: x0 - s0 x1 and x0 + (1-s0) x1) is
-            # D2 + d2 ((s0 t0)^2 + s0^4) and D2 + d2 ((s0 t0)^2 + t0^4) up to +-2 s0 t0 w0.r_ba, which is
-            # rounding (w0 is perpendicular to r_ba where 0 < s0 < 1): x_max to rounding.
-            st = s0 * t0
-            st *= st
-            big = np.maximum(s0, t0)
-            big *= big
-            big *= big
-            big += st
-            big *= p.d2
-            big += D2
-            eta = nu * (2.0 * np.sqrt(big) + per_pair(np.sqrt(2.0 * S.rba2)))
-            # q_min = min of Q over u in [-s0, 1 - s0]: the ends and the interior vertex.
-            q_min = np.minimum(Q0 - s0 * Q1 + s0 * s0 * Q2, Q0 + t0 * (Q1 + t0 * Q2))
-            u = -Q1 / (2.0 * Q2)
-            vertex = (Q2 > 0.0) & (u > -s0) & (u < t0)
-            np.minimum(q_min, Q0 + u * (Q1 + u * Q2), out=q_min, where=vertex)
+            # make_problem's: eta^2 <= nu^2 (16 |w0|^2 + 13 d2) (|x^|^2 at either end <= 2 |w0|^2 + 9/8 d2), q_min =
+            # num / den (the smaller end value of Q, or the interior vertex's), and eta / sqrt(q_min) rounded up
+            # from the bits of eta^2 den and num where q_min > eta, else the segment's slack.
+            eta2 = (nu * nu) * (16.0 * D2 + 13.0 * p.d2)
+            q_ends = np.minimum(Q0 - s0 * Q1 + s0 * s0 * Q2, Q0 + t0 * (Q1 + t0 * Q2))
+            vertex = (Q2 > 0.0) & (-Q1 > -2.0 * s0 * Q2) & (-Q1 < 2.0 * t0 * Q2)
+            num = np.where(vertex, 4.0 * Q0 * Q2 - Q1 * Q1, q_ends)
+            den = np.where(vertex, 4.0 * Q2, 1.0)
+            tight = (num > 0.0) & (num * num > eta2 * (den * den))
             seg_eps = per_pair(S.eps)
-            p.eps = np.where(q_min > eta, np.minimum(seg_eps, eta / np.sqrt(q_min)), seg_eps)
+            p.eps = np.where(tight, np.fmin(seg_eps, _sqrt_ratio_bound(eta2 * den, num)), seg_eps)
             p.eps[nu == 0.0] = 0.0
     vals, P = _endpoint_stage(p, ev, idx.shape)
     out.reshape(-1)[idx] = vals
     if P.shape[1]:
         P[_ROW["idx"]] = idx[P[_ROW["idx"]].astype(np.intp)]
     return out, P
+
+
+def _sqrt_ratio_bound(x, y):
+    """ratio.hpp's sqrt_ratio_bound on arrays: an upper bound of sqrt(x / y) from the bits of x and y (NaN where the
+    kernel's is; np.fmin with the segment's slack then takes that slack, as the kernel's min_of does)."""
+    bits = (np.ascontiguousarray(x, dtype=np.float64).view(np.int64) >> 1) - (
+        np.ascontiguousarray(y, dtype=np.float64).view(np.int64) >> 1)
+    bits += (1023 << 52) + 193880000000000 + 2
+    out = bits.view(np.float64)
+    tiny = np.finfo(np.float64).tiny
+    return np.where(out < tiny, tiny, out)
 
 
 # --------------------------------------------------------------------------------------------

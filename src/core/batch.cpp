@@ -113,13 +113,15 @@ COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, 
         b.s_line[j] = p.s_line, b.m2[j] = p.m2, b.s0[j] = p.s0, b.L0[j] = p.L0, b.l1[j] = p.l1;
         b.Q0[j] = p.Q0, b.Q1[j] = p.Q1, b.Q2[j] = p.Q2, b.eps[j] = p.eps;
         const EndValues e = end_values(p);
-        b.lo[j] = e.lo, b.hi[j] = e.hi, b.first_lo[j] = e.first_lo, b.phi_first[j] = e.phi_first, b.value[j] = e.value;
+        b.root[j] = e.root, b.lo[j] = e.lo, b.hi[j] = e.hi, b.first_lo[j] = e.first_lo, b.phi_first[j] = e.phi_first;
+        b.value[j] = e.value;
     }
     // In a loop of its own: in the one above, it keeps GCC 12 from vectorising the mixed criterion's.
     for (std::size_t j = 0; j < m; ++j) {
         RatioProblem p{};
         p.L0 = b.L0[j], p.l1 = b.l1[j], p.s0 = b.s0[j], p.eps = b.eps[j], p.c = Ssm ? 0.0 : b.pc[j];
-        const EndDecision d = end_decision(p, {b.lo[j], b.hi[j], b.first_lo[j], b.phi_first[j], b.value[j]});
+        const EndDecision d =
+            end_decision(p, {b.root[j], b.lo[j], b.hi[j], b.first_lo[j], b.phi_first[j], b.value[j]});
         b.end_delta[j] = d.delta, b.end_s[j] = d.s, b.end_state[j] = d.state;
     }
 }

@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 
 #include "cobotsafe/detail/setup.hpp"
@@ -108,6 +110,28 @@ COBOTSAFE_ALWAYS_INLINE double l_max_at(const SegmentSetup& seg, const double* r
     return std::max(l0, l0 + dot3(seg.dv, r) + seg.l1_const);
 }
 
+// An upper bound of sqrt(x / y) for finite x >= 0 and normal y > 0 with integer operations on their bits (no
+// division or square root, which would take the divider that the pair's ends keep busy; the same bits in every
+// build). For a positive double with bits B, B 2^-52 - 1023 <= log2 <= B 2^-52 - 1023 + 0.0861 (subnormals too:
+// log2(1 + f) - f lies in [0, 0.0861] for f in [0, 1]), so U = (B_x - B_y + 0.0861 2^52) 2^-53 is an upper bound
+// of log2 sqrt(x / y); and the double whose bits are (U + 1023) 2^52, rounded up, is 2^floor(U) (1 + frac U) >=
+// 2^U. For a normal x at most 2^0.1722 = 1.127 times the value (U by 0.0861 at most, the rebuilt power by as
+// much); a subnormal x gives a looser bound. Bits of a subnormal result give the smallest normal double; negative
+// bits (x / y below about 2^-2046) and bits past the largest double give a NaN or infinity, which the caller's
+// min_of with the segment's slack turns into that slack.
+COBOTSAFE_ALWAYS_INLINE double sqrt_ratio_bound(double x, double y) {
+    std::int64_t bx, by;
+    std::memcpy(&bx, &x, sizeof bx);
+    std::memcpy(&by, &y, sizeof by);
+    // 0.0861 2^51 (the log2 slack, halved), rounded up, and 2 for the floors of the halvings.
+    constexpr std::int64_t slack = 193880000000000 + 2;
+    const std::int64_t bits = (bx >> 1) - (by >> 1) + (std::int64_t{1023} << 52) + slack;
+    double out;
+    std::memcpy(&out, &bits, sizeof out);
+    // In doubles: a compare of 64-bit integers would keep the baseline build's loop from vectorising.
+    return max_of(out, std::numeric_limits<double>::min());
+}
+
 // Coefficients for the point `pt` against segment `seg`, with human inverse mass h [1/kg].
 COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const double* pt, double c, double h,
                                                   double inv_T) {
@@ -166,7 +190,9 @@ COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const
     // sqrt(Q) >= sqrt(Q^) - eta/sqrt(Q^_min): a rounding-level slack for real data.
     p.eps = 0.0;
     p.eta_x = p.eta_z = p.q_min = 0.0;
-    if (seg.nu > 0.0) {
+    // Without a contact term (ssm, or c = 0) nothing reads the slack: evaluate(), end_decision() and the windows
+    // test it only where c > 0.
+    if ((seg.nu > 0.0) & (c > 0.0)) {
         // |x^| is largest at an end: x^(0) = [w0 + s0 (1-s0) r_ba; s0^2 r_ba], x^(1) = [-(1-s0)^2 r_ba;
         // w0 - s0 (1-s0) r_ba]. Their middle terms vanish (w0 is normal to r_ba unless s0 is 0 or 1), so the
         // sums below do not cancel.
@@ -174,18 +200,20 @@ COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const
         const double xa2 = w0w0 + 2.0 * ab * w0rba + (ab * ab + b2 * b2) * p.d2;
         const double xb2 = w0w0 - 2.0 * ab * w0rba + (a2 * a2 + ab * ab) * p.d2;
         const double x_max2 = max_of(xa2, xb2);
-        // eps = eta / sqrt(q_min) with one division and one square root, as the batched solve runs it for every
-        // pair (it had four): eta^2 <= nu^2 (8 x_max^2 + 4 d2), since (2 x_max + sqrt(2 d2))^2 <= 2 (4 x_max^2 + 2 d2),
-        // and q_min = num / den, the smaller end value of Q^ or, where the vertex u = -Q1 / (2 Q2) lies inside
+        // eps = eta / sqrt(q_min), rounded up to a power of two (sqrt_ratio_bound: no division or square root, as
+        // the batched solve runs it for every pair; it had four, then one of each). eta^2 <= nu^2 (8 x_max^2 + 4 d2),
+        // since (2 x_max + sqrt(2 d2))^2 <= 2 (4 x_max^2 + 2 d2), and x_max^2 <= 2 |w0|^2 + (2 ab^2 + b2^2) d2 <=
+        // 2 |w0|^2 + 9/8 d2 (2 ab w0.r_ba <= |w0|^2 + ab^2 d2, ab <= 1/4, b2 <= 1, and the same at the other end),
+        // so eta^2 <= nu^2 (16 |w0|^2 + 13 d2) with three operations a pair. q_min = num / den, the smaller end value of Q^ or, where the vertex u = -Q1 / (2 Q2) lies inside
         // (-s0, 1 - s0), its value (4 Q0 Q2 - Q1^2) / (4 Q2), the smallest of the parabola. q_min > eta is
         // tested as num^2 > eta^2 den^2, which an underflow can only fail (then eps is the segment's).
-        const double eta2 = seg.nu * seg.nu * (8.0 * x_max2 + 4.0 * p.d2);
+        const double eta2 = seg.nu * seg.nu * (16.0 * w0w0 + 13.0 * p.d2);
         const double q_ends = min_of(p.Q0 - s0 * p.Q1 + s0 * s0 * p.Q2, p.Q0 + (1.0 - s0) * (p.Q1 + (1.0 - s0) * p.Q2));
         const bool vertex = (p.Q2 > 0.0) & (-p.Q1 > -2.0 * s0 * p.Q2) & (-p.Q1 < 2.0 * (1.0 - s0) * p.Q2);
         const double num = vertex ? 4.0 * p.Q0 * p.Q2 - p.Q1 * p.Q1 : q_ends;
         const double den = vertex ? 4.0 * p.Q2 : 1.0;
         const bool tight = (num > 0.0) & (num * num > eta2 * (den * den));
-        p.eps = tight ? min_of(seg.eps, std::sqrt(eta2 * den / num)) : seg.eps;
+        p.eps = tight ? min_of(seg.eps, sqrt_ratio_bound(eta2 * den, num)) : seg.eps;
         // The windows about the axis point (minimise_ratio, one pair at a time) bound the slack on their parts
         // from eta's terms and q_min themselves (the batched solve leaves these unused).
         p.eta_x = seg.nu * 2.0 * std::sqrt(x_max2);
@@ -454,6 +482,7 @@ inline RatioMinimum minimise_ratio(const RatioProblem& p) {
 // there is no L > 0). The others go on to the other end (second_end) and, 11 %, newton_minimum from both. max_of
 // and min_of are std::max and std::min by value: selects of references to temporaries stop the vectoriser.
 struct EndValues {
+    double root;       // [-] where the affine L vanishes (s0 - L0 / l1; unused where l1 = 0)
     double lo, hi;     // [-] [0, 1] cut to L > 0, where end_decision finds it not empty
     double first_lo;   // [-] 1 where the end tested first (lower_end_first) is lo, 0 where it is hi
     double phi_first;  // [m^4/s^2] phi = A'L - A L' at that end
@@ -462,8 +491,9 @@ struct EndValues {
 
 COBOTSAFE_ALWAYS_INLINE EndValues end_values(const RatioProblem& p) {
     // positive_interval(p.L0, p.l1, p.s0), then clipped to [0, 1] as minimise_ratio_on(p, 0, 1) does.
-    const double root = p.s0 - p.L0 / p.l1;  // unused where l1 = 0
     EndValues e;
+    const double root = p.s0 - p.L0 / p.l1;
+    e.root = root;
     e.lo = max_of(p.l1 > 0.0 ? max_of(0.0, root) : 0.0, 0.0);
     e.hi = min_of(p.l1 < 0.0 ? min_of(1.0, root) : 1.0, 1.0);
     const bool lo_first = lower_end_first(p, e.lo, e.hi);
@@ -489,7 +519,7 @@ struct EndDecision {
 };
 
 COBOTSAFE_ALWAYS_INLINE EndDecision end_decision(const RatioProblem& p, const EndValues& e) {
-    const double root = p.s0 - p.L0 / p.l1;
+    const double root = e.root;
     const bool flat = p.l1 == 0.0, rising = p.l1 > 0.0, nonempty = e.lo < e.hi;
     const bool open = (flat & (p.L0 > 0.0)) | (!flat & rising & (root < 1.0) & nonempty) |
                       (!flat & !rising & (root > 0.0) & nonempty);

@@ -6,6 +6,8 @@
 // Reaches into the kernel's internals (src/core/ratio.hpp, segment.hpp), as test_mass_bound.cpp does.
 #include <gtest/gtest.h>
 
+#include <cfloat>
+#include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <memory>
@@ -113,6 +115,35 @@ TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
     std::printf("  pairs: %zu with the minimum at the end tested first, %zu at the other, %zu inside, %zu with no "
                 "L > 0; %zu for the windows\n",
                 at_first, at_second, inside, no_interval, windows_count);
+}
+
+// The rigidity slack's bound from the bits of x and y (make_problem): above sqrt(x / y), and within 1.127 of it
+// for a normal x (tested in long double), over 2^-1074 .. 2^1023 for both; a NaN or infinity (which
+// make_problem's min_of replaces by the segment's slack) only where the ratio is out of range.
+TEST(RatioEnds, SqrtRatioBoundHolds) {
+    std::mt19937_64 rng(support::case_seed(908, 0));
+    std::uniform_real_distribution<double> mantissa(1.0, 2.0);
+    std::uniform_int_distribution<int> exponent(-1074, 1023);
+    std::size_t checked = 0;
+    for (std::size_t n = 0; n < 200 * cases(); ++n) {
+        const double x = std::ldexp(mantissa(rng), exponent(rng)), y = std::ldexp(mantissa(rng), exponent(rng));
+        if (!(std::isfinite(x) && std::isnormal(y))) continue;
+        const double bound = cobotsafe::detail::sqrt_ratio_bound(x, y);
+        const long double exact = std::sqrt(static_cast<long double>(x) / static_cast<long double>(y));
+        if (!(bound < cobotsafe::detail::infinity)) {  // only where x / y is out of range
+            ASSERT_TRUE(exact > 1e300L || exact < 1e-300L) << x << " / " << y << " gave " << bound;
+            continue;
+        }
+        ASSERT_GE(static_cast<long double>(bound), exact) << x << " / " << y;
+        if (std::isnormal(x)) {  // a subnormal x gives a looser bound (its bits are no longer a log-linear code)
+            ASSERT_LE(static_cast<long double>(bound),
+                      std::max(1.127L * exact, static_cast<long double>(DBL_MIN) * 1.127L))
+                << x << " / " << y;
+        }
+        ++checked;
+    }
+    for (const double x : {0.0, 1e-320, 1.0}) ASSERT_GE(cobotsafe::detail::sqrt_ratio_bound(x, 1.0), std::sqrt(x));
+    EXPECT_GT(checked, 100000u);
 }
 
 // The whole kernel without pruning (every pair through the batches of 64 and the vectorised clones that the

@@ -106,7 +106,7 @@ struct PairBatch {
     // Their problems, as far as evaluate() and end_decision() read them (RatioProblem's fields, same units),
     // the ends of {L > 0} (EndValues) and what end_decision makes of them.
     Lanes s_line, m2, s0, L0, l1, Q0, Q1, Q2, eps;
-    Lanes lo, hi, first_lo, phi_first, value;
+    Lanes root, lo, hi, first_lo, phi_first, value;
     // What end_decision makes of them, and the output: per packed pair j, end_state[j] is end_solved, with
     // end_delta[j] [-] and end_s[j] [-] bit for bit pair()'s delta and s, or end_windows (for the one-pair code).
     Lanes end_delta, end_s, end_state;
