@@ -51,6 +51,20 @@ inline void move_search(PairBatch& b, std::size_t q, std::size_t from) {
     b.n_phi_lo[q] = b.n_phi_lo[from], b.n_phi_hi[q] = b.n_phi_hi[from], b.n_final[q] = b.n_final[from];
 }
 
+// The listed pairs' problems and ends (packed_problem's fields) into the searches' lanes (AVX-512F: with gathers,
+// gather_searches_avx512).
+template <bool Ssm>
+void gather_searches(PairBatch& b, std::size_t left) {
+    for (std::size_t q = 0; q < left; ++q) {
+        const std::size_t j = b.searched[q];
+        b.n_s_line[q] = b.s_line[j], b.n_m2[q] = b.m2[j], b.n_s0[q] = b.s0[j], b.n_L0[q] = b.L0[j];
+        b.n_l1[q] = b.l1[j], b.n_Q0[q] = b.Q0[j], b.n_Q1[q] = b.Q1[j], b.n_Q2[q] = b.Q2[j], b.n_eps[q] = b.eps[j];
+        b.n_c[q] = Ssm ? 0.0 : b.pc[j];
+        b.n_lo[q] = b.lo[j], b.n_hi[q] = b.hi[j], b.n_first_lo[q] = b.first_lo[j];
+        b.n_phi_lo[q] = b.phi_first[j];  // until second_ends puts phi at both ends
+    }
+}
+
 // second_end for the listed pairs, as one loop the compiler vectorises: the other end's test, and the Newton
 // searches' start where the minimum is not there either.
 COBOTSAFE_HOT_CLONES void second_ends(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
@@ -287,6 +301,33 @@ __attribute__((target("avx512f"))) std::size_t list_second_avx512(PairBatch& b) 
     return left;
 }
 
+// gather_searches eight searches a step with gathers (GCC does not emit them for a portable loop): W without
+// pruning spent 5 % of its time in the scalar copy.
+__attribute__((target("avx512f"), always_inline)) inline void gather_lanes(const double* from, double* to,
+                                                                            __m512i j, __mmask8 valid) {
+    _mm512_mask_storeu_pd(to, valid, _mm512_mask_i64gather_pd(_mm512_setzero_pd(), valid, j, from, 8));
+}
+
+template <bool Ssm>
+__attribute__((target("avx512f"))) void gather_searches_avx512(PairBatch& b, std::size_t left) {
+    for (std::size_t q = 0; q < left; q += 8) {
+        const __mmask8 valid = first_lanes(left - q);
+        const __m512i j = _mm512_maskz_loadu_epi64(valid, b.searched + q);
+        gather_lanes(b.s_line, b.n_s_line + q, j, valid), gather_lanes(b.m2, b.n_m2 + q, j, valid);
+        gather_lanes(b.s0, b.n_s0 + q, j, valid), gather_lanes(b.L0, b.n_L0 + q, j, valid);
+        gather_lanes(b.l1, b.n_l1 + q, j, valid), gather_lanes(b.Q0, b.n_Q0 + q, j, valid);
+        gather_lanes(b.Q1, b.n_Q1 + q, j, valid), gather_lanes(b.Q2, b.n_Q2 + q, j, valid);
+        gather_lanes(b.eps, b.n_eps + q, j, valid);
+        if constexpr (Ssm)
+            _mm512_mask_storeu_pd(b.n_c + q, valid, _mm512_setzero_pd());
+        else
+            gather_lanes(b.pc, b.n_c + q, j, valid);
+        gather_lanes(b.lo, b.n_lo + q, j, valid), gather_lanes(b.hi, b.n_hi + q, j, valid);
+        gather_lanes(b.first_lo, b.n_first_lo + q, j, valid);
+        gather_lanes(b.phi_first, b.n_phi_lo + q, j, valid);  // until second_ends puts phi at both ends
+    }
+}
+
 // wanted_lanes (below) for eight packed pairs with masked compares.
 __attribute__((target("avx512f"))) unsigned wanted_lanes_avx512(const PairBatch& b, std::size_t j, double threshold) {
     const __mmask8 valid = first_lanes(b.m - j);
@@ -336,14 +377,12 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
             b.searched[left] = j;
             left += b.end_state[j] == end_second ? 1 : 0;
         }
-    for (std::size_t q = 0; q < left; ++q) {
-        const std::size_t j = b.searched[q];
-        const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
-        b.n_s_line[q] = p.s_line, b.n_m2[q] = p.m2, b.n_s0[q] = p.s0, b.n_L0[q] = p.L0, b.n_l1[q] = p.l1;
-        b.n_Q0[q] = p.Q0, b.n_Q1[q] = p.Q1, b.n_Q2[q] = p.Q2, b.n_eps[q] = p.eps, b.n_c[q] = p.c;
-        b.n_lo[q] = b.lo[j], b.n_hi[q] = b.hi[j], b.n_first_lo[q] = b.first_lo[j];
-        b.n_phi_lo[q] = b.phi_first[j];  // until second_ends puts phi at both ends
-    }
+#if COBOTSAFE_AVX512_PACK
+    if (b.range && cpu_has_avx512f())  // as the list
+        gather_searches_avx512<Ssm>(b, left);
+    else
+#endif
+        gather_searches<Ssm>(b, left);
     // The finished searches' results to their packed pairs, the others moved up; returns how many are left.
     const auto retire = [&](std::size_t count) {
         std::size_t kept = 0;
