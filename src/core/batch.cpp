@@ -77,7 +77,7 @@ COBOTSAFE_HOT_CLONES void second_ends(const SegmentSetup& segment, double inv_T,
         const double lo = b.n_lo[q], hi = b.n_hi[q];
         const SecondEnd e = second_end(p, lo, hi, b.n_first_lo[q], b.n_phi_lo[q]);  // phi at the first end, so far
         b.n_phi_lo[q] = e.phi_lo, b.n_phi_hi[q] = e.phi_hi;
-        b.n_done[q] = e.done, b.n_value[q] = e.value, b.n_s[q] = e.s;
+        b.n_done[q] = e.done, b.n_A[q] = e.A, b.n_L[q] = e.L, b.n_s[q] = e.s;
         b.n_step[q] = hi - lo;  // newton_start's last step
         b.n_final[q] = 0.0;
     }
@@ -91,10 +91,10 @@ COBOTSAFE_HOT_CLONES void newton_round(const SegmentSetup& segment, double inv_T
         p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
         p.s_line = b.n_s_line[q], p.m2 = b.n_m2[q], p.s0 = b.n_s0[q], p.L0 = b.n_L0[q], p.l1 = b.n_l1[q];
         p.Q0 = b.n_Q0[q], p.Q1 = b.n_Q1[q], p.Q2 = b.n_Q2[q], p.eps = b.n_eps[q], p.c = b.n_c[q];
-        NewtonLane n{b.n_lo[q], b.n_hi[q], b.n_s[q], b.n_step[q], b.n_final[q], 0.0, 0.0};
+        NewtonLane n{b.n_lo[q], b.n_hi[q], b.n_s[q], b.n_step[q], b.n_final[q], 0.0, 0.0, 0.0};
         newton_lane_step(p, n);
         b.n_lo[q] = n.lo, b.n_hi[q] = n.hi, b.n_s[q] = n.s, b.n_step[q] = n.last_step;
-        b.n_final[q] = n.final, b.n_done[q] = n.done, b.n_value[q] = n.value;
+        b.n_final[q] = n.final, b.n_done[q] = n.done, b.n_A[q] = n.A, b.n_L[q] = n.L;
     }
 }
 
@@ -389,7 +389,8 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
         for (std::size_t q = 0; q < count; ++q) {
             const std::size_t j = b.searched[q];
             if (b.n_done[q] != 0.0) {
-                finish(j, packed_problem(b, j, seg, inv_T, Ssm), {b.n_value[q], b.n_s[q]});
+                const double value = ratio_at({b.n_A[q], 0.0, 0.0, b.n_L[q]});
+                finish(j, packed_problem(b, j, seg, inv_T, Ssm), {value, b.n_s[q]});
                 continue;
             }
             if (kept != q) move_search(b, kept, q);

@@ -363,12 +363,13 @@ inline RatioMinimum newton_minimum(const RatioProblem& p, double lo, double hi, 
 
 // One iteration of newton_minimum as selects, for a loop over many searches that the compiler vectorises
 // (batch.cpp): bit for bit its iterates and result. A search whose bracket narrowed below 1e-15 is marked `final`
-// (newton_minimum evaluates once more at once; this does it in the next round). Sets done to 1 with the result
-// in value and s. The 100-iteration cap is the caller's (it hands a long search to newton_minimum).
+// (newton_minimum evaluates once more at once; this does it in the next round). Sets done to 1 with the result at
+// s: A and L there, whose ratio_at is the value (taken by the caller once done: a division a step saved).
+// The 100-iteration cap is the caller's (it hands a long search to newton_minimum).
 struct NewtonLane {
     double lo, hi, s, last_step;  // [-] bracket, next iterate, last step
     double final, done;           // 1 or 0
-    double value;                 // [-] once done
+    double A, L;                  // [m^2/s], [m^2/s] at s, once done
 };
 
 COBOTSAFE_ALWAYS_INLINE void newton_lane_step(const RatioProblem& p, NewtonLane& n) {
@@ -384,7 +385,7 @@ COBOTSAFE_ALWAYS_INLINE void newton_lane_step(const RatioProblem& p, NewtonLane&
     const double newton = df > 0.0 ? n.s - f / df : mid;
     const bool inside = (newton > lo) & (newton < hi) & !(std::abs(newton - n.s) > 0.5 * n.last_step);
     const double next = inside ? newton : mid;
-    n.value = ratio_at(v);
+    n.A = v.A, n.L = v.L;
     n.done = stop ? 1.0 : 0.0;
     n.final = hi - lo <= 1e-15 ? 1.0 : 0.0;
     n.lo = lo, n.hi = hi;
@@ -540,11 +541,12 @@ COBOTSAFE_ALWAYS_INLINE EndDecision end_decision(const RatioProblem& p, const En
 
 // minimise_ratio_on's test at the other end, for a pair end_decision left at end_second (as selects: batch.cpp
 // runs it for many pairs in one vectorised loop): done = 1 where the minimum lies there, with its value and s;
-// else done = 0 and s is newton_minimum's first iterate. phi at both ends either way.
+// else done = 0 and s is newton_minimum's first iterate. phi at both ends either way; A and L at the other end,
+// whose ratio_at is the value where done (taken by the caller for those only).
 struct SecondEnd {
     double phi_lo, phi_hi;  // [m^4/s^2]
     double done;            // 1 or 0
-    double value;           // [-] where done
+    double A, L;            // [m^2/s]
     double s;               // [-]
 };
 
@@ -561,7 +563,7 @@ COBOTSAFE_ALWAYS_INLINE SecondEnd second_end(const RatioProblem& p, double lo, d
     out.phi_hi = lo_first ? phi : phi_first;
     const NewtonStart start = newton_start(lo, hi, out.phi_lo, out.phi_hi);
     out.done = at_other ? 1.0 : 0.0;
-    out.value = ratio_at(v);
+    out.A = v.A, out.L = v.L;
     out.s = at_other ? other : start.s;
     return out;
 }

@@ -78,7 +78,7 @@ TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
                         ASSERT_EQ(bits(e.first_lo != 0.0 ? o.phi_lo : o.phi_hi), bits(e.phi_first));
                         if (o.done != 0.0) {
                             ++at_second;
-                            got = {o.value, o.s};
+                            got = {cobotsafe::detail::ratio_at({o.A, 0.0, 0.0, o.L}), o.s};
                         } else {
                             ++inside;
                             // newton_minimum starts where second_end says (newton_start), and the batch's rounds
