@@ -79,7 +79,11 @@ COBOTSAFE_HOT_CLONES void second_ends(const SegmentSetup& segment, double inv_T,
         b.n_phi_lo[q] = e.phi_lo, b.n_phi_hi[q] = e.phi_hi;
         b.n_done[q] = e.done, b.n_A[q] = e.A, b.n_L[q] = e.L, b.n_s[q] = e.s;
         b.n_step[q] = hi - lo;  // newton_start's last step
-        b.n_final[q] = 0.0;
+        // A search done here becomes one that newton_lane_step leaves as it is (bracket [s, s], final), should it
+        // stay in the lanes for a round or two (solve()'s retire): it evaluates at s again, the same A and L.
+        const bool done = e.done != 0.0;
+        b.n_lo[q] = done ? e.s : lo, b.n_hi[q] = done ? e.s : hi;
+        b.n_final[q] = e.done;
     }
 }
 
@@ -383,8 +387,13 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
     else
 #endif
         gather_searches<Ssm>(b, left);
-    // The finished searches' results to their packed pairs, the others moved up; returns how many are left.
+    // The finished searches' results to their packed pairs, the others moved up; returns how many are left. Only
+    // once a quarter of them are finished: until then they stay, and newton_lane_step leaves them as they are
+    // (stopped at the same s, with the same A and L), so that each move of the searches left retires many.
     const auto retire = [&](std::size_t count) {
+        std::size_t finished = 0;
+        for (std::size_t q = 0; q < count; ++q) finished += b.n_done[q] != 0.0 ? 1 : 0;
+        if (4 * finished < count) return count;
         std::size_t kept = 0;
         for (std::size_t q = 0; q < count; ++q) {
             const std::size_t j = b.searched[q];
