@@ -87,6 +87,27 @@ COBOTSAFE_HOT_CLONES void second_ends(const SegmentSetup& segment, double inv_T,
     }
 }
 
+// What a finished search gives its packed pair (solve()'s finish, the same operations), for every search lane, as
+// one loop the compiler vectorises: the value from A and L, and end_windows where windows_may_gain, else
+// end_solved (only the finished searches' are read).
+COBOTSAFE_HOT_CLONES void search_results(PairBatch& b, std::size_t left) {
+    for (std::size_t q = 0; q < left; ++q) {
+        RatioProblem p{};
+        p.s0 = b.n_s0[q], p.L0 = b.n_L0[q], p.l1 = b.n_l1[q], p.eps = b.n_eps[q], p.c = b.n_c[q];
+        const double value = ratio_at({b.n_A[q], 0.0, 0.0, b.n_L[q]});
+        b.n_value[q] = value;
+        b.n_state[q] = windows_may_gain(p, {value, b.n_s[q]}) ? double(end_windows) : double(end_solved);
+    }
+}
+
+// How many of the first n searches are done, as one loop the compiler vectorises (the scalar loop, reading the
+// flags right after the vector stores of newton_round, took as long as the round itself on W).
+COBOTSAFE_HOT_CLONES std::size_t searches_done(const PairBatch& b, std::size_t n) {
+    std::size_t done = 0;
+    for (std::size_t q = 0; q < n; ++q) done += b.n_done[q] != 0.0 ? 1 : 0;
+    return done;
+}
+
 // One newton_lane_step of every search left, as one loop the compiler vectorises.
 COBOTSAFE_HOT_CLONES void newton_round(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
     const SegmentSetup seg = segment;
@@ -391,15 +412,13 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
     // once a quarter of them are finished: until then they stay, and newton_lane_step leaves them as they are
     // (stopped at the same s, with the same A and L), so that each move of the searches left retires many.
     const auto retire = [&](std::size_t count) {
-        std::size_t finished = 0;
-        for (std::size_t q = 0; q < count; ++q) finished += b.n_done[q] != 0.0 ? 1 : 0;
-        if (4 * finished < count) return count;
+        if (4 * searches_done(b, count) < count) return count;
+        search_results(b, whole_vectors(count));
         std::size_t kept = 0;
         for (std::size_t q = 0; q < count; ++q) {
-            const std::size_t j = b.searched[q];
             if (b.n_done[q] != 0.0) {
-                const double value = ratio_at({b.n_A[q], 0.0, 0.0, b.n_L[q]});
-                finish(j, packed_problem(b, j, seg, inv_T, Ssm), {value, b.n_s[q]});
+                const std::size_t j = b.searched[q];
+                b.end_delta[j] = b.n_value[q], b.end_s[j] = b.n_s[q], b.end_state[j] = b.n_state[q];
                 continue;
             }
             if (kept != q) move_search(b, kept, q);

@@ -429,9 +429,10 @@ inline RatioMinimum minimise_ratio_on(const RatioProblem& p, double s_lo, double
 // slack eps: only where there is a slack, a contact term and a finite positive value, and where the slack
 // costs more than 1e-7 relative (A = delta L at the minimum, so c eps <= 1e-7 A bounds it, with no second
 // evaluation of A on the per-pair path).
-inline bool windows_may_gain(const RatioProblem& p, const RatioMinimum& uniform) {
-    if (!(p.eps > 0.0) || !(p.c > 0.0) || !(uniform.delta > 0.0) || !(uniform.delta < infinity)) return false;
-    return p.c * p.eps > 1e-7 * uniform.delta * (p.L0 + p.l1 * (uniform.s - p.s0));
+// (The same test as end_decision's, with & for ||: a loop of searches vectorises it, batch.cpp.)
+COBOTSAFE_ALWAYS_INLINE bool windows_may_gain(const RatioProblem& p, const RatioMinimum& uniform) {
+    return (p.eps > 0.0) & (p.c > 0.0) & (uniform.delta > 0.0) & (uniform.delta < infinity) &
+           (p.c * p.eps > 1e-7 * uniform.delta * (p.L0 + p.l1 * (uniform.s - p.s0)));
 }
 
 // Exact global minimum of A/L over {s in [0,1] : L(s) > 0}, with the rigidity slack tightened near the axis.

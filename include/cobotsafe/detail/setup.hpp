@@ -120,6 +120,7 @@ struct PairBatch {
     std::size_t searched[pair_batch_size];  // entry into the packed pairs
     Lanes n_s_line, n_m2, n_s0, n_L0, n_l1, n_Q0, n_Q1, n_Q2, n_eps, n_c;
     Lanes n_lo, n_hi, n_first_lo, n_phi_lo, n_phi_hi, n_s, n_step, n_final, n_done, n_A, n_L;
+    Lanes n_value, n_state;  // a finished search's result: its delta [-] and EndState, for its packed pair
 };
 
 constexpr std::size_t block_size = 16;     // points per pruning block
