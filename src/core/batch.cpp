@@ -101,7 +101,7 @@ COBOTSAFE_HOT_CLONES void search_results(PairBatch& b, std::size_t left) {
 }
 
 // How many of the first n searches are done, as one loop the compiler vectorises (the scalar loop, reading the
-// flags right after the vector stores of newton_round, took as long as the round itself on W).
+// flags right after newton_round's vector stores, took a fifth of the searches' time on W without pruning).
 COBOTSAFE_HOT_CLONES std::size_t searches_done(const PairBatch& b, std::size_t n) {
     std::size_t done = 0;
     for (std::size_t q = 0; q < n; ++q) done += b.n_done[q] != 0.0 ? 1 : 0;
