@@ -10,7 +10,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Debian packages the C++ tests need (GoogleTest, a JSON reader for the shared test vectors).
 APT_PACKAGES := cmake ninja-build g++ googletest libgtest-dev nlohmann-json3-dev libusb-1.0-0 chromium
 
-.PHONY: all demo test test-cpp test-python test-long examples bench system-deps python clean
+.PHONY: all demo test test-cpp test-cpp-rounds test-python test-long examples bench system-deps python clean
 
 all: python cpp
 
@@ -35,6 +35,16 @@ cpp: system-deps
 test-cpp: cpp
 	$(BUILD)/cobotsafe_tests --gtest_brief=1
 
+# The kernel's tests again with the batched Newton searches cut off after 2 rounds, so that the path that finishes
+# them one pair at a time (newton_minimum) is taken for real (no benchmark scene reaches the 40 rounds).
+ROUNDS_BUILD := build/cpp-rounds2
+test-cpp-rounds: system-deps
+	cmake -S . -B $(ROUNDS_BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release -DCOBOTSAFE_BUILD_TESTS=ON \
+	  -DCMAKE_CXX_FLAGS=-DCOBOTSAFE_NEWTON_ROUNDS=2 >/dev/null
+	cmake --build $(ROUNDS_BUILD) -j $(JOBS) --target cobotsafe_tests
+	$(ROUNDS_BUILD)/cobotsafe_tests --gtest_brief=1 \
+	  --gtest_filter='RatioEnds.*:Kernel*:Invariants.*:TestVectors.*:RankDeficientMass.*:NearTheAxis.*'
+
 test-python: python
 	$(PY) -m pytest -q
 
@@ -47,7 +57,7 @@ examples: cpp python
 	build/consumer/consumer
 	$(PY) examples/minimal.py
 
-test: test-cpp test-python examples
+test: test-cpp test-cpp-rounds test-python examples
 
 # Long randomized runs (millions of cases): make test-long CASES=1000000
 CASES ?= 200000

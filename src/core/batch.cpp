@@ -18,6 +18,12 @@
 #define COBOTSAFE_AVX512_PACK 0
 #endif
 
+// Rounds of the vectorised Newton searches before newton_minimum finishes the rest (a test build sets it low, so
+// that the tests reach that path).
+#ifndef COBOTSAFE_NEWTON_ROUNDS
+#define COBOTSAFE_NEWTON_ROUNDS 40
+#endif
+
 namespace cobotsafe::detail {
 
 namespace {
@@ -49,6 +55,7 @@ inline void move_search(PairBatch& b, std::size_t q, std::size_t from) {
     b.n_Q2[q] = b.n_Q2[from], b.n_eps[q] = b.n_eps[from], b.n_c[q] = b.n_c[from];
     b.n_lo[q] = b.n_lo[from], b.n_hi[q] = b.n_hi[from], b.n_s[q] = b.n_s[from], b.n_step[q] = b.n_step[from];
     b.n_phi_lo[q] = b.n_phi_lo[from], b.n_phi_hi[q] = b.n_phi_hi[from], b.n_final[q] = b.n_final[from];
+    b.n_done[q] = b.n_done[from];  // read again before the next round where max_rounds ends the searches
 }
 
 // The listed pairs' problems and ends (packed_problem's fields) into the searches' lanes (AVX-512F: with gathers,
@@ -411,14 +418,17 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
     // The finished searches' results to their packed pairs, the others moved up; returns how many are left. Only
     // once a quarter of them are finished: until then they stay, and newton_lane_step leaves them as they are
     // (stopped at the same s, with the same A and L), so that each move of the searches left retires many.
+    const auto take_result = [&b](std::size_t q) {  // of a finished search, after search_results
+        const std::size_t j = b.searched[q];
+        b.end_delta[j] = b.n_value[q], b.end_s[j] = b.n_s[q], b.end_state[j] = b.n_state[q];
+    };
     const auto retire = [&](std::size_t count) {
         if (4 * searches_done(b, count) < count) return count;
         search_results(b, whole_vectors(count));
         std::size_t kept = 0;
         for (std::size_t q = 0; q < count; ++q) {
             if (b.n_done[q] != 0.0) {
-                const std::size_t j = b.searched[q];
-                b.end_delta[j] = b.n_value[q], b.end_s[j] = b.n_s[q], b.end_state[j] = b.n_state[q];
+                take_result(q);
                 continue;
             }
             if (kept != q) move_search(b, kept, q);
@@ -430,11 +440,17 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
     second_ends(seg, inv_T, b, whole_vectors(left));
     left = retire(left);
     // Rounds of one step of every search, the finished ones dropped, until none is left; a search still going
-    // after max_rounds (none on scene W takes 20) is finished by newton_minimum, which gives the same iterates.
-    constexpr int max_rounds = 40;
+    // after max_rounds (none on scene W takes 20) is finished by newton_minimum, which gives the same iterates (the
+    // finished ones not yet retired keep their results).
+    constexpr int max_rounds = COBOTSAFE_NEWTON_ROUNDS;
     for (int round = 0; left > 0; ++round) {
         if (round == max_rounds) {
+            search_results(b, whole_vectors(left));
             for (std::size_t q = 0; q < left; ++q) {
+                if (b.n_done[q] != 0.0) {
+                    take_result(q);
+                    continue;
+                }
                 const std::size_t j = b.searched[q];
                 const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
                 finish(j, p, newton_minimum(p, b.lo[j], b.hi[j], b.n_phi_lo[q], b.n_phi_hi[q]));
