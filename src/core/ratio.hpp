@@ -200,13 +200,15 @@ COBOTSAFE_ALWAYS_INLINE RatioProblem make_problem(const SegmentSetup& seg, const
         const double xa2 = w0w0 + 2.0 * ab * w0rba + (ab * ab + b2 * b2) * p.d2;
         const double xb2 = w0w0 - 2.0 * ab * w0rba + (a2 * a2 + ab * ab) * p.d2;
         const double x_max2 = max_of(xa2, xb2);
-        // eps = eta / sqrt(q_min), rounded up to a power of two (sqrt_ratio_bound: no division or square root, as
-        // the batched solve runs it for every pair; it had four, then one of each). eta^2 <= nu^2 (8 x_max^2 + 4 d2),
-        // since (2 x_max + sqrt(2 d2))^2 <= 2 (4 x_max^2 + 2 d2), and x_max^2 <= 2 |w0|^2 + (2 ab^2 + b2^2) d2 <=
-        // 2 |w0|^2 + 9/8 d2 (2 ab w0.r_ba <= |w0|^2 + ab^2 d2, ab <= 1/4, b2 <= 1, and the same at the other end),
-        // so eta^2 <= nu^2 (16 |w0|^2 + 13 d2) with three operations a pair. q_min = num / den, the smaller end value of Q^ or, where the vertex u = -Q1 / (2 Q2) lies inside
-        // (-s0, 1 - s0), its value (4 Q0 Q2 - Q1^2) / (4 Q2), the smallest of the parabola. q_min > eta is
-        // tested as num^2 > eta^2 den^2, which an underflow can only fail (then eps is the segment's).
+        // eps = eta / sqrt(q_min), rounded up from the bits of eta^2 den and num (sqrt_ratio_bound, within 1.127:
+        // no division or square root, as the batched solve runs it for every pair; it had four, then one of
+        // each). eta^2 <= nu^2 (8 x_max^2 + 4 d2), since (2 x_max + sqrt(2 d2))^2 <= 2 (4 x_max^2 + 2 d2), and
+        // x_max^2 <= 2 |w0|^2 + (2 ab^2 + b2^2) d2 <= 2 |w0|^2 + 9/8 d2 (2 ab w0.r_ba <= |w0|^2 + ab^2 d2,
+        // ab <= 1/4, b2 <= 1, and the same at the other end), so eta^2 <= nu^2 (16 |w0|^2 + 13 d2) with three
+        // operations a pair. q_min = num / den, the smaller end value of Q^ or, where the vertex u = -Q1 / (2 Q2)
+        // lies inside (-s0, 1 - s0), its value (4 Q0 Q2 - Q1^2) / (4 Q2), the smallest of the parabola.
+        // q_min > eta is tested as num^2 > eta^2 den^2, which an underflow can only fail (then eps is the
+        // segment's).
         const double eta2 = seg.nu * seg.nu * (16.0 * w0w0 + 13.0 * p.d2);
         const double q_ends = min_of(p.Q0 - s0 * p.Q1 + s0 * s0 * p.Q2, p.Q0 + (1.0 - s0) * (p.Q1 + (1.0 - s0) * p.Q2));
         const bool vertex = (p.Q2 > 0.0) & (-p.Q1 > -2.0 * s0 * p.Q2) & (-p.Q1 < 2.0 * (1.0 - s0) * p.Q2);

@@ -83,7 +83,8 @@ TEST(RatioEnds, PartsMatchMinimiseRatioBitForBit) {
                             ++inside;
                             // newton_minimum starts where second_end says (newton_start), and the batch's rounds
                             // repeat it (KernelBatchesMatchOnePairAtATime)
-                            ASSERT_EQ(bits(o.s), bits(cobotsafe::detail::newton_start(e.lo, e.hi, o.phi_lo, o.phi_hi).s));
+                            const double start = cobotsafe::detail::newton_start(e.lo, e.hi, o.phi_lo, o.phi_hi).s;
+                            ASSERT_EQ(bits(o.s), bits(start));
                             got = cobotsafe::detail::newton_minimum(p, e.lo, e.hi, o.phi_lo, o.phi_hi);
                         }
                     } else {
