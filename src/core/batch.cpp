@@ -47,6 +47,16 @@ COBOTSAFE_ALWAYS_INLINE RatioProblem packed_problem(const PairBatch& b, std::siz
     return p;
 }
 
+// The problem of search q (packed_problem's fields, from the searches' lanes).
+COBOTSAFE_ALWAYS_INLINE RatioProblem search_problem(const PairBatch& b, std::size_t q, const SegmentSetup& seg,
+                                                    double inv_T) {
+    RatioProblem p{};
+    p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
+    p.s_line = b.n_s_line[q], p.m2 = b.n_m2[q], p.s0 = b.n_s0[q], p.L0 = b.n_L0[q], p.l1 = b.n_l1[q];
+    p.Q0 = b.n_Q0[q], p.Q1 = b.n_Q1[q], p.Q2 = b.n_Q2[q], p.eps = b.n_eps[q], p.c = b.n_c[q];
+    return p;
+}
+
 // Search q's entries of the Newton lanes from entry `from` (q <= from): the problem and the search.
 inline void move_search(PairBatch& b, std::size_t q, std::size_t from) {
     b.searched[q] = b.searched[from];
@@ -77,10 +87,7 @@ void gather_searches(PairBatch& b, std::size_t left) {
 COBOTSAFE_HOT_CLONES void second_ends(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
     const SegmentSetup seg = segment;
     for (std::size_t q = 0; q < left; ++q) {
-        RatioProblem p{};
-        p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
-        p.s_line = b.n_s_line[q], p.m2 = b.n_m2[q], p.s0 = b.n_s0[q], p.L0 = b.n_L0[q], p.l1 = b.n_l1[q];
-        p.Q0 = b.n_Q0[q], p.Q1 = b.n_Q1[q], p.Q2 = b.n_Q2[q], p.eps = b.n_eps[q], p.c = b.n_c[q];
+        const RatioProblem p = search_problem(b, q, seg, inv_T);
         const double lo = b.n_lo[q], hi = b.n_hi[q];
         const SecondEnd e = second_end(p, lo, hi, b.n_first_lo[q], b.n_phi_lo[q]);  // phi at the first end, so far
         b.n_phi_lo[q] = e.phi_lo, b.n_phi_hi[q] = e.phi_hi;
@@ -119,10 +126,7 @@ COBOTSAFE_HOT_CLONES std::size_t searches_done(const PairBatch& b, std::size_t n
 COBOTSAFE_HOT_CLONES void newton_round(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
     const SegmentSetup seg = segment;
     for (std::size_t q = 0; q < left; ++q) {
-        RatioProblem p{};
-        p.d2 = seg.rba2, p.rho = seg.radius, p.inv_T = inv_T;
-        p.s_line = b.n_s_line[q], p.m2 = b.n_m2[q], p.s0 = b.n_s0[q], p.L0 = b.n_L0[q], p.l1 = b.n_l1[q];
-        p.Q0 = b.n_Q0[q], p.Q1 = b.n_Q1[q], p.Q2 = b.n_Q2[q], p.eps = b.n_eps[q], p.c = b.n_c[q];
+        const RatioProblem p = search_problem(b, q, seg, inv_T);
         NewtonLane n{b.n_lo[q], b.n_hi[q], b.n_s[q], b.n_step[q], b.n_final[q], 0.0, 0.0, 0.0};
         newton_lane_step(p, n);
         b.n_lo[q] = n.lo, b.n_hi[q] = n.hi, b.n_s[q] = n.s, b.n_step[q] = n.last_step;
