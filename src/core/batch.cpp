@@ -396,11 +396,6 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
         b.m = pack_pairs<Ssm>(seg, min_distance, cloud, b);
     }
     ratio_ends<Ssm>(seg, inv_T, b);
-    const auto finish = [&b](std::size_t j, const RatioProblem& problem, const RatioMinimum& uniform) {
-        b.end_state[j] = windows_may_gain(problem, uniform) ? double(end_windows) : double(end_solved);
-        b.end_delta[j] = uniform.delta;
-        b.end_s[j] = uniform.s;
-    };
     // The pairs whose minimum is not at the end tested first to the lanes of the second ends and of the Newton
     // searches (the others' results stay where end_decision put them, in packed order).
     std::size_t left = 0;
@@ -413,6 +408,7 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
             b.searched[left] = j;
             left += b.end_state[j] == end_second ? 1 : 0;
         }
+    if (left == 0) return;
 #if COBOTSAFE_AVX512_PACK
     if (b.range && cpu_has_avx512f())  // as the list
         gather_searches_avx512<Ssm>(b, left);
@@ -440,7 +436,6 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
         }
         return kept;
     };
-    if (left == 0) return;
     second_ends(seg, inv_T, b, whole_vectors(left));
     left = retire(left);
     // Rounds of one step of every search, the finished ones dropped, until none is left; a search still going
@@ -457,7 +452,9 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
                 }
                 const std::size_t j = b.searched[q];
                 const RatioProblem p = packed_problem(b, j, seg, inv_T, Ssm);
-                finish(j, p, newton_minimum(p, b.lo[j], b.hi[j], b.n_phi_lo[q], b.n_phi_hi[q]));
+                const RatioMinimum m = newton_minimum(p, b.lo[j], b.hi[j], b.n_phi_lo[q], b.n_phi_hi[q]);
+                b.end_delta[j] = m.delta, b.end_s[j] = m.s;
+                b.end_state[j] = windows_may_gain(p, m) ? double(end_windows) : double(end_solved);
             }
             break;
         }
