@@ -14,6 +14,7 @@
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(COBOTSAFE_NO_CLONES)
 #include <immintrin.h>
 #define COBOTSAFE_AVX512_PACK 1
+#include "ratio_ends_avx512.hpp"
 #else
 #define COBOTSAFE_AVX512_PACK 0
 #endif
@@ -247,9 +248,9 @@ __attribute__((target("avx512f"), always_inline)) inline void pack_group(const P
     const __m512d proj = _mm512_mul_pd(
         _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(rx, k.bx), _mm512_mul_pd(ry, k.by)), _mm512_mul_pd(rz, k.bz)),
         k.inv_rba2);
-    // std::clamp(proj, 0, 1): (proj < 0) ? 0 : ((1 < proj) ? 1 : proj), NaN kept
-    __m512d t = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(k.one, proj, _CMP_LT_OQ), proj, k.one);
-    t = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(proj, k.zero, _CMP_LT_OQ), t, k.zero);
+    // std::clamp(proj, 0, 1) = (proj < 0) ? 0 : ((1 < proj) ? 1 : proj), NaN kept, as in ratio_ends_avx512.hpp:
+    // max_of(min_of(proj, 1), 0)
+    const __m512d t = avx512::max_of(avx512::min_of(proj, k.one), k.zero);
     const __m512d wx = _mm512_sub_pd(rx, _mm512_mul_pd(t, k.bx));
     const __m512d wy = _mm512_sub_pd(ry, _mm512_mul_pd(t, k.by));
     const __m512d wz = _mm512_sub_pd(rz, _mm512_mul_pd(t, k.bz));
@@ -374,6 +375,14 @@ __attribute__((target("avx512f"))) unsigned wanted_lanes_avx512(const PairBatch&
     return static_cast<unsigned>(unsolved | low);
 }
 
+// ratio_ends eight pairs a step (ratio_ends_avx512.hpp): the whole vectors of whole_vectors(b.m).
+template <bool Ssm>
+__attribute__((target("avx512f"))) void ratio_ends_avx512(const SegmentSetup& seg, double inv_T, PairBatch& b) {
+    const avx512::RatioConstants k = avx512::ratio_constants(seg, inv_T);
+    const std::size_t m = whole_vectors(b.m);
+    for (std::size_t j = 0; j < m; j += 8) avx512::problem_group<Ssm>(k, b, j), avx512::ends_group<Ssm>(k, b, j);
+}
+
 bool cpu_has_avx512f() {
     static const bool has = __builtin_cpu_supports("avx512f");
     return has;
@@ -395,7 +404,12 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
             classify_pairs<false>(seg, cloud.points, b);
         b.m = pack_pairs<Ssm>(seg, min_distance, cloud, b);
     }
-    ratio_ends<Ssm>(seg, inv_T, b);
+#if COBOTSAFE_AVX512_PACK
+    if (b.range && cpu_has_avx512f())  // as the packing: the indexed batches keep the portable loop (tested against)
+        ratio_ends_avx512<Ssm>(seg, inv_T, b);
+    else
+#endif
+        ratio_ends<Ssm>(seg, inv_T, b);
     // The pairs whose minimum is not at the end tested first to the lanes of the second ends and of the Newton
     // searches (the others' results stay where end_decision put them, in packed order).
     std::size_t left = 0;

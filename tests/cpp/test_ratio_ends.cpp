@@ -187,57 +187,120 @@ TEST(RatioEnds, KernelBatchesMatchOnePairAtATime) {
 // for pairs in the contact zone, moving away and on the ratio, ranges of every length mod 8 and both criteria. A
 // wrong lane in the de-interleaving of x, y and z, a packed entry out of place, or L's majorant taken from its
 // value at a alone, changes a state or a value (checked).
-TEST(RatioEnds, RangePackingMatchesIndexedPacking) {
-    using cobotsafe::detail::PairBatch;
-    auto range = std::make_unique<PairBatch>(), listed = std::make_unique<PairBatch>();
+// What compare_range_with_listed saw.
+struct PackingCounts {
     std::size_t compared = 0, zone = 0, away = 0, solved = 0;
+};
+
+// The batch of points [first, first + count) of scene sc, every segment and both criteria, as a range (the AVX-512F
+// loops where the CPU has them) and listed by index (the portable loops): the same lists, states, values and s.
+void compare_range_with_listed(const Scene& sc, std::size_t first, std::size_t count, PackingCounts& counts) {
+    using cobotsafe::detail::PairBatch;
+    static auto range = std::make_unique<PairBatch>(), listed = std::make_unique<PairBatch>();
+    const cobotsafe::SegmentsView view = sc.segments_view();
+    const cobotsafe::detail::PairSource source{sc.points.data(), sc.c.data(),
+                                               sc.inv_human_mass.empty() ? nullptr : sc.inv_human_mass.data()};
+    for (std::size_t k = 0; k < sc.segment_count(); ++k) {
+        SegmentSetup seg;
+        cobotsafe::detail::setup_segment(view, k, seg);
+        for (const bool ssm : {false, true}) {
+            for (PairBatch* b : {range.get(), listed.get()}) {
+                b->n = count;
+                b->range = b == range.get();
+                for (std::size_t j = 0; j < count; ++j) b->point[j] = first + j;
+                cobotsafe::detail::exact_pairs(seg, 1.0 / sc.stop_time, sc.min_distance, ssm, source, *b);
+            }
+            // The contact zone's pairs listed, the ratio's packed, the rest moving away: the same lists.
+            ASSERT_EQ(range->n_single, listed->n_single) << "segment " << k;
+            counts.zone += range->n_single;
+            counts.away += count - range->n_single - range->m;
+            for (std::size_t q = 0; q < range->n_single; ++q) ASSERT_EQ(range->singles[q], listed->singles[q]);
+            ASSERT_EQ(range->m, listed->m) << "segment " << k;
+            for (std::size_t j = 0; j < range->m; ++j) {
+                // Every pair whose minimum is not at the end tested first went to the second ends' lanes (a pair
+                // left out of their list would keep end_second, and the kernel would give it to the one-pair
+                // code: the same value).
+                ASSERT_NE(range->end_state[j], double(cobotsafe::detail::end_second)) << "packed pair " << j;
+                ASSERT_NE(listed->end_state[j], double(cobotsafe::detail::end_second)) << "packed pair " << j;
+                ASSERT_EQ(range->solved[j], listed->solved[j]) << "packed pair " << j << " of segment " << k;
+                ASSERT_EQ(bits(range->end_state[j]), bits(listed->end_state[j])) << "packed pair " << j;
+                ASSERT_EQ(bits(range->end_delta[j]), bits(listed->end_delta[j])) << "packed pair " << j;
+                ASSERT_EQ(bits(range->end_s[j]), bits(listed->end_s[j])) << "packed pair " << j;
+                ++counts.solved;
+            }
+            counts.compared += count;
+        }
+    }
+}
+
+// The first tests, the packing and the ends of a range of points (the batches without pruning; AVX-512F where the
+// CPU has it) against the portable loops of the same points listed by index, bit for bit, for pairs in the contact
+// zone, moving away and on the ratio, ranges of every length mod 8 and both criteria. A wrong lane in the
+// de-interleaving of x, y and z, a packed entry out of place, L's majorant taken from its value at a alone, or a
+// wrong operand in the ends' loop (ratio_ends_avx512.hpp) changes a state or a value (checked).
+TEST(RatioEnds, RangePackingMatchesIndexedPacking) {
+    PackingCounts counts;
     for (std::size_t n = 0; n < cases() / 10 + 1; ++n) {
         const std::uint64_t seed = support::case_seed(907, n);
         std::mt19937_64 rng(seed);
         const Scene sc = random_case(rng, n, 300);
         SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
-        const cobotsafe::SegmentsView view = sc.segments_view();
-        const cobotsafe::detail::PairSource source{sc.points.data(), sc.c.data(),
-                                                   sc.inv_human_mass.empty() ? nullptr : sc.inv_human_mass.data()};
         const std::size_t N = sc.point_count();
         const std::size_t first = N > 1 ? rng() % (N / 2) : 0;
-        const std::size_t count = std::min(N - first, cobotsafe::detail::pair_batch_size);
-        for (std::size_t k = 0; k < sc.segment_count(); ++k) {
-            SegmentSetup seg;
-            cobotsafe::detail::setup_segment(view, k, seg);
-            for (const bool ssm : {false, true}) {
-                for (PairBatch* b : {range.get(), listed.get()}) {
-                    b->n = count;
-                    b->range = b == range.get();
-                    for (std::size_t j = 0; j < count; ++j) b->point[j] = first + j;
-                    cobotsafe::detail::exact_pairs(seg, 1.0 / sc.stop_time, sc.min_distance, ssm, source, *b);
-                }
-                // The contact zone's pairs listed, the ratio's packed, the rest moving away: the same lists.
-                ASSERT_EQ(range->n_single, listed->n_single) << "segment " << k;
-                zone += range->n_single;
-                away += count - range->n_single - range->m;
-                for (std::size_t q = 0; q < range->n_single; ++q) ASSERT_EQ(range->singles[q], listed->singles[q]);
-                ASSERT_EQ(range->m, listed->m) << "segment " << k;
-                for (std::size_t j = 0; j < range->m; ++j) {
-                    // Every pair whose minimum is not at the end tested first went to the second ends' lanes (a pair
-                    // left out of their list would keep end_second, and the kernel would give it to the one-pair
-                    // code: the same value).
-                    ASSERT_NE(range->end_state[j], double(cobotsafe::detail::end_second)) << "packed pair " << j;
-                    ASSERT_NE(listed->end_state[j], double(cobotsafe::detail::end_second)) << "packed pair " << j;
-                    ASSERT_EQ(range->solved[j], listed->solved[j]) << "packed pair " << j << " of segment " << k;
-                    ASSERT_EQ(bits(range->end_state[j]), bits(listed->end_state[j])) << "packed pair " << j;
-                    ASSERT_EQ(bits(range->end_delta[j]), bits(listed->end_delta[j])) << "packed pair " << j;
-                    ASSERT_EQ(bits(range->end_s[j]), bits(listed->end_s[j])) << "packed pair " << j;
-                    ++solved;
-                }
-                compared += count;
-            }
+        compare_range_with_listed(sc, first, std::min(N - first, cobotsafe::detail::pair_batch_size), counts);
+        if (HasFatalFailure()) return;
+    }
+    EXPECT_GT(counts.compared, 10000u);
+    EXPECT_GT(counts.zone, 100u);
+    EXPECT_GT(counts.away, 100u);
+    EXPECT_GT(counts.solved, 1000u);
+}
+
+// The same where the reflected inverse mass nearly vanishes at an end: one-joint links (M(s) of rank 1) and points
+// beside a, off the axis, nearly normal to J_a (a tilt of 1e-11 to 1e-7 rad toward J_a's side that approaches), with
+// no human mass, so that sqrt(Q) at s = 0 is at most about the rigidity slack eps while L > 0: there the contact term
+// drops out (S <= eps with c > 0). The ends' AVX-512 loop adds c (S - eps) and c S' only where S > eps, as
+// evaluate() does; adding them wherever c > 0 fails this test (checked).
+TEST(RatioEnds, RangeEndsMatchWhereTheMassVanishes) {
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    PackingCounts counts;
+    std::size_t vanishing = 0;
+    for (std::size_t n = 0; n < cases() / 30 + 1; ++n) {
+        const std::uint64_t seed = support::case_seed(911, n);
+        std::mt19937_64 rng(seed);
+        SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
+        Scene sc;
+        sc.stop_time = 0.5;
+        sc.min_distance = 0.0;
+        const reference::Vec3 a = {u(rng), u(rng), u(rng)};
+        const reference::Vec3 r_ba = reference::scaled(0.1 + 0.4 * u(rng), reference::random_direction(rng));
+        const reference::Link link = reference::random_link(rng, r_ba, 1, 1.0);
+        reference::append_segment(sc, link, a, reference::add(a, r_ba), n % 2 == 0 ? 0.0 : 0.02 * u(rng), true);
+        const reference::Vec3 va = Scene::vec(sc.va, 0);
+        const reference::Vec3 toward = reference::scaled(1.0 / reference::norm(va), va);
+        for (int i = 0; i < 64; ++i) {
+            // Normal to J_a (and so to va), turned away from b so that a is the closest axis point (s0 = 0).
+            reference::Vec3 d = reference::cross(toward, reference::random_direction(rng));
+            d = reference::scaled(1.0 / reference::norm(d), d);
+            if (reference::dot(d, r_ba) > 0.0) d = reference::scaled(-1.0, d);
+            d = reference::add(d, reference::scaled(std::pow(10.0, -11.0 + 4.0 * u(rng)), toward));
+            const reference::Vec3 p = reference::add(a, reference::scaled(sc.rho(0) + 0.01 + 0.5 * u(rng), d));
+            sc.points.insert(sc.points.end(), p.begin(), p.end());
+            sc.c.push_back(0.1 + u(rng));
+            sc.inv_human_mass.push_back(0.0);
+        }
+        compare_range_with_listed(sc, 0, sc.point_count(), counts);
+        if (HasFatalFailure()) return;
+        SegmentSetup seg;
+        cobotsafe::detail::setup_segment(sc.segments_view(), 0, seg);
+        for (std::size_t i = 0; i < sc.point_count(); ++i) {
+            const RatioProblem p = problem_of(sc, seg, i, sc.c[i]);
+            const double S = std::sqrt(std::max(p.Q0 - p.s0 * p.Q1 + p.s0 * p.s0 * p.Q2, 0.0));  // at s = 0
+            vanishing += (p.L0 + p.l1 * (0.0 - p.s0) > 0.0) & (S <= p.eps) ? 1 : 0;
         }
     }
-    EXPECT_GT(compared, 10000u);
-    EXPECT_GT(zone, 100u);
-    EXPECT_GT(away, 100u);
-    EXPECT_GT(solved, 1000u);
+    EXPECT_GT(counts.solved, 1000u);
+    EXPECT_GT(vanishing, counts.solved / 8) << "the contact term must drop out at s = 0, where L > 0, for many pairs";
 }
 
 }  // namespace
