@@ -11,7 +11,7 @@
 // The first tests and the packing of a range of points (every batch without pruning) have an AVX-512F version
 // beside the portable loops: GCC does not vectorise the branch-free packing (each pair written to the next free
 // entry). It does the same operations in the same order, so the two give the same batch to the bit.
-#if defined(__x86_64__) && defined(__GNUC__) && !defined(COBOTSAFE_NO_CLONES)
+#if COBOTSAFE_AVX512_INTRINSICS
 #include <immintrin.h>
 #define COBOTSAFE_AVX512_PACK 1
 #include "ratio_ends_avx512.hpp"
@@ -383,10 +383,6 @@ __attribute__((target("avx512f"))) void ratio_ends_avx512(const SegmentSetup& se
     for (std::size_t j = 0; j < m; j += 8) avx512::problem_group<Ssm>(k, b, j), avx512::ends_group<Ssm>(k, b, j);
 }
 
-bool cpu_has_avx512f() {
-    static const bool has = __builtin_cpu_supports("avx512f");
-    return has;
-}
 #endif
 
 template <bool Ssm>

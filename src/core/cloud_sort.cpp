@@ -8,6 +8,10 @@
 
 #include "clones.hpp"
 
+#if COBOTSAFE_AVX512_INTRINSICS
+#include <immintrin.h>
+#endif
+
 namespace cobotsafe::detail {
 
 SortGrid::SortGrid(const double* box_lo, const double* box_hi, double min_cell, int max_side) {
@@ -53,6 +57,54 @@ COBOTSAFE_HOT_CLONES void keys(const KeyConstants k, const double* __restrict po
     }
 }
 
+#if COBOTSAFE_AVX512_INTRINSICS
+// keys eight points a step: the coordinates de-interleaved with permutes (GCC vectorises the portable loop's
+// stride-3 loads with many more), the select before the conversion as vminpd ((t < below) ? t : below, whose
+// conversion is last itself: below is an integer), the cell arithmetic in 32-bit lanes. The same keys (a test
+// compares them with SortGrid::key). P: keys took 17 % of the call.
+__attribute__((target("avx512f"))) void keys_avx512(const KeyConstants k, const double* __restrict points,
+                                                    std::size_t n, std::uint32_t* __restrict key) {
+    constexpr int bits = SortGrid::brick_bits;
+    constexpr __mmask8 all = 0xFF;  // the zero-masked forms: the plain ones pass GCC 12 an undefined operand
+    const __m512d lo_x = _mm512_set1_pd(k.lo[0]), lo_y = _mm512_set1_pd(k.lo[1]), lo_z = _mm512_set1_pd(k.lo[2]);
+    const __m512d inv_x = _mm512_set1_pd(k.inv_cell[0]), inv_y = _mm512_set1_pd(k.inv_cell[1]);
+    const __m512d inv_z = _mm512_set1_pd(k.inv_cell[2]);
+    const __m512d below_x = _mm512_set1_pd(static_cast<double>(k.last[0]));
+    const __m512d below_y = _mm512_set1_pd(static_cast<double>(k.last[1]));
+    const __m512d below_z = _mm512_set1_pd(static_cast<double>(k.last[2]));
+    // x, y and z of eight points from their 24 interleaved doubles (as batch.cpp's packing)
+    const __m512i x01 = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), x2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
+    const __m512i y01 = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0), y2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
+    const __m512i z01 = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), z2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
+    const __m256i mask = _mm256_set1_epi32(SortGrid::brick - 1);
+    const __m256i bricks_x = _mm256_set1_epi32(k.bricks_x), bricks_xy = _mm256_set1_epi32(k.bricks_xy);
+    std::size_t i = 0;
+    for (; i + 8 <= n; i += 8) {
+        const double* p = points + 3 * i;
+        const __m512d v0 = _mm512_loadu_pd(p), v1 = _mm512_loadu_pd(p + 8), v2 = _mm512_loadu_pd(p + 16);
+        const __m512d x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, x01, v1), x2, v2);
+        const __m512d y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, y01, v1), y2, v2);
+        const __m512d z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, z01, v1), z2, v2);
+        const __m512d tx = _mm512_mul_pd(_mm512_sub_pd(x, lo_x), inv_x);
+        const __m512d ty = _mm512_mul_pd(_mm512_sub_pd(y, lo_y), inv_y);
+        const __m512d tz = _mm512_mul_pd(_mm512_sub_pd(z, lo_z), inv_z);
+        const __m256i ix = _mm512_maskz_cvttpd_epi32(all, _mm512_maskz_min_pd(all, tx, below_x));
+        const __m256i iy = _mm512_maskz_cvttpd_epi32(all, _mm512_maskz_min_pd(all, ty, below_y));
+        const __m256i iz = _mm512_maskz_cvttpd_epi32(all, _mm512_maskz_min_pd(all, tz, below_z));
+        const __m256i b = _mm256_add_epi32(_mm256_add_epi32(_mm256_mullo_epi32(_mm256_srai_epi32(iz, bits), bricks_xy),
+                                                            _mm256_mullo_epi32(_mm256_srai_epi32(iy, bits), bricks_x)),
+                                           _mm256_srai_epi32(ix, bits));
+        const __m256i local = _mm256_or_si256(
+            _mm256_or_si256(_mm256_slli_epi32(_mm256_and_si256(iz, mask), 2 * bits),
+                            _mm256_slli_epi32(_mm256_and_si256(iy, mask), bits)),
+            _mm256_and_si256(ix, mask));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(key + i),
+                            _mm256_or_si256(_mm256_slli_epi32(b, 3 * bits), local));
+    }
+    if (i < n) keys(k, points + 3 * i, n - i, key + i);
+}
+#endif
+
 }  // namespace
 
 void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::uint32_t* key) noexcept {
@@ -63,6 +115,9 @@ void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::u
         k.last[a] = grid.dims[a] - 1;
     }
     k.bricks_x = grid.bricks[0], k.bricks_xy = grid.bricks[0] * grid.bricks[1];
+#if COBOTSAFE_AVX512_INTRINSICS
+    if (cpu_has_avx512f()) return keys_avx512(k, points, n, key);
+#endif
     keys(k, points, n, key);
 }
 
