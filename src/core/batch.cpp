@@ -14,7 +14,7 @@
 #if COBOTSAFE_AVX512_INTRINSICS
 #include <immintrin.h>
 #define COBOTSAFE_AVX512_PACK 1
-#include "ratio_ends_avx512.hpp"
+#include "batch_avx512.hpp"
 #else
 #define COBOTSAFE_AVX512_PACK 0
 #endif
@@ -248,7 +248,7 @@ __attribute__((target("avx512f"), always_inline)) inline void pack_group(const P
     const __m512d proj = _mm512_mul_pd(
         _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(rx, k.bx), _mm512_mul_pd(ry, k.by)), _mm512_mul_pd(rz, k.bz)),
         k.inv_rba2);
-    // std::clamp(proj, 0, 1) = (proj < 0) ? 0 : ((1 < proj) ? 1 : proj), NaN kept, as in ratio_ends_avx512.hpp:
+    // std::clamp(proj, 0, 1) = (proj < 0) ? 0 : ((1 < proj) ? 1 : proj), NaN kept, as in batch_avx512.hpp:
     // max_of(min_of(proj, 1), 0)
     const __m512d t = avx512::max_of(avx512::min_of(proj, k.one), k.zero);
     const __m512d wx = _mm512_sub_pd(rx, _mm512_mul_pd(t, k.bx));
@@ -375,12 +375,25 @@ __attribute__((target("avx512f"))) unsigned wanted_lanes_avx512(const PairBatch&
     return static_cast<unsigned>(unsolved | low);
 }
 
-// ratio_ends eight pairs a step (ratio_ends_avx512.hpp): the whole vectors of whole_vectors(b.m).
+// ratio_ends eight pairs a step (batch_avx512.hpp): the whole vectors of whole_vectors(b.m).
 template <bool Ssm>
 __attribute__((target("avx512f"))) void ratio_ends_avx512(const SegmentSetup& seg, double inv_T, PairBatch& b) {
     const avx512::RatioConstants k = avx512::ratio_constants(seg, inv_T);
     const std::size_t m = whole_vectors(b.m);
     for (std::size_t j = 0; j < m; j += 8) avx512::problem_group<Ssm>(k, b, j), avx512::ends_group<Ssm>(k, b, j);
+}
+
+// second_ends and newton_round eight searches a step (batch_avx512.hpp), over the same whole vectors.
+__attribute__((target("avx512f"))) void second_ends_avx512(const SegmentSetup& seg, double inv_T, PairBatch& b,
+                                                           std::size_t left) {
+    const avx512::RatioConstants k = avx512::ratio_constants(seg, inv_T);
+    for (std::size_t q = 0; q < left; q += 8) avx512::second_end_group(k, b, q);
+}
+
+__attribute__((target("avx512f"))) void newton_round_avx512(const SegmentSetup& seg, double inv_T, PairBatch& b,
+                                                            std::size_t left) {
+    const avx512::RatioConstants k = avx512::ratio_constants(seg, inv_T);  // some 60 broadcasts: a few ns a round
+    for (std::size_t q = 0; q < left; q += 8) avx512::newton_group(k, b, q);
 }
 
 #endif
@@ -446,7 +459,12 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
         }
         return kept;
     };
-    second_ends(seg, inv_T, b, whole_vectors(left));
+#if COBOTSAFE_AVX512_PACK
+    if (b.range && cpu_has_avx512f())  // as the list
+        second_ends_avx512(seg, inv_T, b, whole_vectors(left));
+    else
+#endif
+        second_ends(seg, inv_T, b, whole_vectors(left));
     left = retire(left);
     // Rounds of one step of every search, the finished ones dropped, until none is left; a search still going
     // after max_rounds (none on scene W takes 20) is finished by newton_minimum, which gives the same iterates (the
@@ -468,7 +486,12 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
             }
             break;
         }
-        newton_round(seg, inv_T, b, whole_vectors(left));
+#if COBOTSAFE_AVX512_PACK
+        if (b.range && cpu_has_avx512f())  // as the list
+            newton_round_avx512(seg, inv_T, b, whole_vectors(left));
+        else
+#endif
+            newton_round(seg, inv_T, b, whole_vectors(left));
         left = retire(left);
     }
 }

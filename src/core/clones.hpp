@@ -20,7 +20,7 @@
 #define COBOTSAFE_HOT_CLONES
 #endif
 
-// The loops written with AVX-512F intrinsics (batch.cpp, ratio_ends_avx512.hpp, cloud_sort.cpp) beside portable
+// The loops written with AVX-512F intrinsics (batch.cpp, batch_avx512.hpp, cloud_sort.cpp) beside portable
 // ones, picked at run time by cpu_has_avx512f() (a CPU test made once): GCC or Clang on x86-64.
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(COBOTSAFE_NO_CLONES)
 #define COBOTSAFE_AVX512_INTRINSICS 1

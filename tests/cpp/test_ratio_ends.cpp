@@ -237,7 +237,7 @@ void compare_range_with_listed(const Scene& sc, std::size_t first, std::size_t c
 // CPU has it) against the portable loops of the same points listed by index, bit for bit, for pairs in the contact
 // zone, moving away and on the ratio, ranges of every length mod 8 and both criteria. A wrong lane in the
 // de-interleaving of x, y and z, a packed entry out of place, L's majorant taken from its value at a alone, or a
-// wrong operand in the ends' loop (ratio_ends_avx512.hpp) changes a state or a value (checked).
+// wrong operand in the ends' loop (batch_avx512.hpp) changes a state or a value (checked).
 TEST(RatioEnds, RangePackingMatchesIndexedPacking) {
     PackingCounts counts;
     for (std::size_t n = 0; n < cases() / 10 + 1; ++n) {

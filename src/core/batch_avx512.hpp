@@ -58,6 +58,7 @@ struct RatioConstants {
     V ax, ay, az, bx, by, bz, dvx, dvy, dvz, vax, vay, vaz;
     V d2, inv_rba2, l1_const, residual, residual_part, rho, inv_T;
     V k0[6], k1[6], k2[6], k0r[3], k1r[3], k2r[3], h0r[3], rkr[3];
+    V two_d2;  // 2 |r_ba|^2 [m^2] (evaluate's 2 d2, the same product)
     V nu2, seg_eps, d2_13;  // nu^2 [m^2/kg^2], the segment's slack, 13 |r_ba|^2 (make_problem's, the same product)
     bool capsule;  // rho > 0
     bool slack;    // nu > 0: make_problem's slack (with c > 0 per pair)
@@ -71,7 +72,7 @@ COBOTSAFE_AVX512_INLINE RatioConstants ratio_constants(const SegmentSetup& seg, 
     k.bx = broadcast(seg.rba[0]), k.by = broadcast(seg.rba[1]), k.bz = broadcast(seg.rba[2]);
     k.dvx = broadcast(seg.dv[0]), k.dvy = broadcast(seg.dv[1]), k.dvz = broadcast(seg.dv[2]);
     k.vax = broadcast(seg.va[0]), k.vay = broadcast(seg.va[1]), k.vaz = broadcast(seg.va[2]);
-    k.d2 = broadcast(seg.rba2), k.inv_rba2 = broadcast(seg.inv_rba2), k.l1_const = broadcast(seg.l1_const);
+    k.d2 = broadcast(seg.rba2), k.two_d2 = broadcast(2.0 * seg.rba2), k.inv_rba2 = broadcast(seg.inv_rba2), k.l1_const = broadcast(seg.l1_const);
     const double residual = dot3(seg.dv, seg.rba);  // make_problem's, per segment
     k.residual = broadcast(residual), k.residual_part = broadcast(std::max(0.0, -residual));
     k.rho = broadcast(seg.radius), k.inv_T = broadcast(inv_T);
@@ -159,6 +160,56 @@ COBOTSAFE_AVX512_INLINE void problem_group(const RatioConstants& k, PairBatch& b
     store(b.Q0 + j, Q0), store(b.Q1 + j, Q1), store(b.Q2 + j, Q2), store(b.eps + j, eps);
 }
 
+// A search's or an end's problem, as far as evaluate() reads it (RatioProblem's fields), in eight lanes.
+struct LaneProblem {
+    V s_line, m2, s0, L0, l1, Q0, Q1, Q2, eps, c;
+    Mask contact_term;  // c > 0
+};
+
+struct LanePoint {
+    V A, A1, A2, L;  // RatioPoint's
+};
+
+// evaluate() in eight lanes, A'' only With_A2: the selects of the capsule and of the contact term as masked
+// subtractions and additions, the contact term skipped where no lane has c > 0 (ssm).
+template <bool With_A2>
+COBOTSAFE_AVX512_INLINE LanePoint evaluate(const RatioConstants& k, const LaneProblem& p, V s) {
+    const V e = sub(s, p.s_line);
+    const V de = mul(k.d2, e);
+    const V D2 = add(p.m2, mul(de, e));
+    V G = D2, G1 = mul(k.two, de), G2 = k.two_d2;
+    if (k.capsule) {  // capsule = (rho > 0) & (D > 0)
+        const V D = sqrt(D2);
+        const V inv_D = div(k.one, D);
+        const V D1 = mul(de, inv_D);
+        const Mask capsule = _mm512_cmp_pd_mask(D, k.zero, _CMP_GT_OQ);
+        G = _mm512_mask_sub_pd(G, capsule, D2, mul(k.rho, D));
+        G1 = _mm512_mask_sub_pd(G1, capsule, G1, mul(k.rho, D1));
+        if (With_A2) {
+            const V Dss = mul(sub(k.d2, mul(D1, D1)), inv_D);
+            G2 = _mm512_mask_sub_pd(G2, capsule, G2, mul(k.rho, Dss));
+        }
+    }
+    LanePoint v;
+    v.A = mul(G, k.inv_T), v.A1 = mul(G1, k.inv_T), v.A2 = With_A2 ? mul(G2, k.inv_T) : k.zero;
+    const V u = sub(s, p.s0);
+    if (p.contact_term != 0) {  // contact = (c > 0) & (S > eps)
+        const V Q = max_of(add(p.Q0, mul(u, add(p.Q1, mul(u, p.Q2)))), k.zero);
+        const V S = sqrt(Q);
+        const V inv_S = div(k.one, S);
+        const V S1 = mul(add(mul(k.half, p.Q1), mul(p.Q2, u)), inv_S);
+        const Mask contact = static_cast<Mask>(p.contact_term & _mm512_cmp_pd_mask(S, p.eps, _CMP_GT_OQ));
+        v.A = _mm512_mask_add_pd(v.A, contact, v.A, mul(p.c, sub(S, p.eps)));
+        v.A1 = _mm512_mask_add_pd(v.A1, contact, v.A1, mul(p.c, S1));
+        if (With_A2) {
+            const V S2 = max_of(mul(sub(p.Q2, mul(S1, S1)), inv_S), k.zero);
+            v.A2 = _mm512_mask_add_pd(v.A2, contact, v.A2, mul(p.c, S2));
+        }
+    }
+    v.L = add(p.L0, mul(p.l1, u));
+    return v;
+}
+
 template <bool Ssm>
 COBOTSAFE_AVX512_INLINE void ends_group(const RatioConstants& k, PairBatch& b, std::size_t j) {
     const V s_line = load(b.s_line + j), m2 = load(b.m2 + j), s0 = load(b.s0 + j), L0 = load(b.L0 + j);
@@ -177,29 +228,9 @@ COBOTSAFE_AVX512_INLINE void ends_group(const RatioConstants& k, PairBatch& b, s
     const V L_lo = add(L0, mul(l1, sub(lo, s0))), L_hi = add(L0, mul(l1, sub(hi, s0)));
     const Mask lo_first = less_equal(mul(D2_lo, L_hi), mul(D2_hi, L_lo));
     const V s = select(lo_first, lo, hi);
-    // evaluate(s): A, A' and L (A'' is not read at the first end)
-    const V e = sub(s, s_line);
-    const V de = mul(k.d2, e);
-    const V D2 = add(m2, mul(de, e));
-    V G = D2, G1 = mul(k.two, de);
-    if (k.capsule) {  // (rho > 0) & (D > 0)
-        const V D = sqrt(D2);
-        const V D1 = mul(de, div(k.one, D));
-        const Mask capsule = _mm512_cmp_pd_mask(D, k.zero, _CMP_GT_OQ);
-        G = _mm512_mask_sub_pd(G, capsule, D2, mul(k.rho, D));
-        G1 = _mm512_mask_sub_pd(G1, capsule, G1, mul(k.rho, D1));
-    }
-    V A = mul(G, k.inv_T), A1 = mul(G1, k.inv_T);
-    const V L = add(L0, mul(l1, sub(s, s0)));
-    if (!Ssm) {  // contact = (c > 0) & (S > eps); c = 0 for ssm
-        const V u = sub(s, s0);
-        const V Q = max_of(add(Q0, mul(u, add(Q1, mul(u, Q2)))), k.zero);
-        const V S = sqrt(Q);
-        const V S1 = mul(add(mul(k.half, Q1), mul(Q2, u)), div(k.one, S));
-        const Mask contact = static_cast<Mask>(contact_term & _mm512_cmp_pd_mask(S, eps, _CMP_GT_OQ));
-        A = _mm512_mask_add_pd(A, contact, A, mul(c, sub(S, eps)));
-        A1 = _mm512_mask_add_pd(A1, contact, A1, mul(c, S1));
-    }
+    const LaneProblem p{s_line, m2, s0, L0, l1, Q0, Q1, Q2, eps, c, contact_term};
+    const LanePoint v = evaluate<false>(k, p, s);  // A'' is not read at the first end
+    const V A = v.A, A1 = v.A1, L = v.L;
     const V phi = sub(mul(A1, L), mul(A, l1));
     // ratio_at: L > 0 ? max_of(A, 0) / L : (A > 0 ? inf : 0)
     const Mask A_positive = _mm512_cmp_pd_mask(A, k.zero, _CMP_GT_OQ);
@@ -227,6 +258,72 @@ COBOTSAFE_AVX512_INLINE void ends_group(const RatioConstants& k, PairBatch& b, s
     store(b.end_delta + j, _mm512_mask_mov_pd(k.inf, ok, value));
     store(b.end_s + j, _mm512_maskz_mov_pd(ok, s));
     store(b.end_state + j, state);
+}
+
+// The problem of searches q to q + 7 (batch.cpp's search_problem).
+COBOTSAFE_AVX512_INLINE LaneProblem search_problem(const RatioConstants& k, const PairBatch& b, std::size_t q) {
+    LaneProblem p;
+    p.s_line = load(b.n_s_line + q), p.m2 = load(b.n_m2 + q), p.s0 = load(b.n_s0 + q), p.L0 = load(b.n_L0 + q);
+    p.l1 = load(b.n_l1 + q), p.Q0 = load(b.n_Q0 + q), p.Q1 = load(b.n_Q1 + q), p.Q2 = load(b.n_Q2 + q);
+    p.eps = load(b.n_eps + q), p.c = load(b.n_c + q);
+    p.contact_term = _mm512_cmp_pd_mask(p.c, k.zero, _CMP_GT_OQ);
+    return p;
+}
+
+// batch.cpp's second_ends (second_end, then the lanes' start) for searches q to q + 7.
+COBOTSAFE_AVX512_INLINE void second_end_group(const RatioConstants& k, PairBatch& b, std::size_t q) {
+    const LaneProblem p = search_problem(k, b, q);
+    const V lo = load(b.n_lo + q), hi = load(b.n_hi + q), phi_first = load(b.n_phi_lo + q);
+    const Mask lo_first = _mm512_cmp_pd_mask(load(b.n_first_lo + q), k.zero, _CMP_NEQ_UQ);
+    const V other = select(lo_first, hi, lo);
+    const LanePoint v = evaluate<false>(k, p, other);
+    const V phi = sub(mul(v.A1, v.L), mul(v.A, p.l1));
+    // (lo_first ? -phi : phi) >= 0: phi <= 0 at hi, or >= 0 at lo (zeros of either sign too)
+    const Mask at_other = static_cast<Mask>((lo_first & less_equal(phi, k.zero)) |
+                                            (~lo_first & _mm512_cmp_pd_mask(phi, k.zero, _CMP_GE_OQ)));
+    const V phi_lo = select(lo_first, phi_first, phi), phi_hi = select(lo_first, phi, phi_first);
+    // newton_start
+    const V regula = add(lo, mul(sub(hi, lo), div(phi_lo, sub(phi_lo, phi_hi))));
+    const Mask inside = static_cast<Mask>(_mm512_cmp_pd_mask(regula, lo, _CMP_GT_OQ) & less(regula, hi));
+    const V s = select(at_other, other, select(inside, regula, mul(k.half, add(lo, hi))));
+    const V done = _mm512_maskz_mov_pd(at_other, k.one);
+    store(b.n_phi_lo + q, phi_lo), store(b.n_phi_hi + q, phi_hi);
+    store(b.n_done + q, done), store(b.n_A + q, v.A), store(b.n_L + q, v.L), store(b.n_s + q, s);
+    store(b.n_step + q, sub(hi, lo));
+    store(b.n_lo + q, select(at_other, s, lo)), store(b.n_hi + q, select(at_other, s, hi));
+    store(b.n_final + q, done);
+}
+
+// newton_lane_step for searches q to q + 7 (batch.cpp's newton_round).
+COBOTSAFE_AVX512_INLINE void newton_group(const RatioConstants& k, PairBatch& b, std::size_t q) {
+    const LaneProblem p = search_problem(k, b, q);
+    const V s = load(b.n_s + q), last_step = load(b.n_step + q);
+    const LanePoint v = evaluate<true>(k, p, s);
+    const V f = sub(mul(v.A1, v.L), mul(v.A, p.l1));
+    const V df = mul(v.A2, v.L);
+    // newton_step_converged, and newton_minimum's order of tests
+    const V rhs = mul(mul(mul(broadcast(2e-16), max_of(_mm512_abs_pd(v.A), broadcast(1e-300))), df), df);
+    const Mask df_positive = _mm512_cmp_pd_mask(df, k.zero, _CMP_GT_OQ);
+    const Mask converged = static_cast<Mask>(df_positive & _mm512_cmp_pd_mask(v.A2, k.zero, _CMP_GT_OQ) &
+                                             _mm512_cmp_pd_mask(rhs, k.zero, _CMP_GT_OQ) &
+                                             less_equal(mul(mul(f, f), v.A2), rhs));
+    const Mask stop = static_cast<Mask>(_mm512_cmp_pd_mask(load(b.n_final + q), k.zero, _CMP_GT_OQ) |
+                                        equal(f, k.zero) | converged);
+    const Mask below = less(f, k.zero);
+    const V lo = select(below, s, load(b.n_lo + q)), hi = select(below, load(b.n_hi + q), s);
+    const V mid = mul(k.half, add(lo, hi));
+    const V newton = _mm512_mask_sub_pd(mid, df_positive, s, div(f, df));  // df > 0 ? s - f / df : mid
+    // (newton > lo) & (newton < hi) & !(|newton - s| > last_step / 2), a NaN step not greater
+    const Mask inside = static_cast<Mask>(
+        _mm512_cmp_pd_mask(newton, lo, _CMP_GT_OQ) & less(newton, hi) &
+        _mm512_cmp_pd_mask(_mm512_abs_pd(sub(newton, s)), mul(k.half, last_step), _CMP_NGT_UQ));
+    const V next = select(inside, newton, mid);
+    store(b.n_A + q, v.A), store(b.n_L + q, v.L);
+    store(b.n_done + q, _mm512_maskz_mov_pd(stop, k.one));
+    store(b.n_final + q, _mm512_maskz_mov_pd(less_equal(sub(hi, lo), broadcast(1e-15)), k.one));
+    store(b.n_lo + q, lo), store(b.n_hi + q, hi);
+    store(b.n_step + q, _mm512_abs_pd(sub(next, s)));
+    store(b.n_s + q, select(stop, s, next));
 }
 
 #undef COBOTSAFE_AVX512_INLINE
