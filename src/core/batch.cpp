@@ -398,46 +398,67 @@ __attribute__((target("avx512f"))) void newton_round_avx512(const SegmentSetup& 
 
 #endif
 
-template <bool Ssm>
-void solve(const SegmentSetup& seg, double inv_T, double min_distance, const PairSource& cloud, PairBatch& b) {
-    if (b.n == 0) return;
-#if COBOTSAFE_AVX512_PACK
-    if (b.range && cpu_has_avx512f())
-        b.m = classify_and_pack_range_avx512<Ssm>(seg, min_distance, cloud, b);
-    else
-#endif
-    {
+// The loops of a batch's solve, for solve_with: the portable ones (vectorised by the compiler, in clones) ...
+struct PortableLoops {
+    template <bool Ssm>
+    static std::size_t pack(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
         if (b.range)
             classify_pairs<true>(seg, cloud.points, b);
         else
             classify_pairs<false>(seg, cloud.points, b);
-        b.m = pack_pairs<Ssm>(seg, min_distance, cloud, b);
+        return pack_pairs<Ssm>(seg, min_distance, cloud, b);
     }
-#if COBOTSAFE_AVX512_PACK
-    if (b.range && cpu_has_avx512f())  // as the packing: the indexed batches keep the portable loop (tested against)
-        ratio_ends_avx512<Ssm>(seg, inv_T, b);
-    else
-#endif
-        ratio_ends<Ssm>(seg, inv_T, b);
-    // The pairs whose minimum is not at the end tested first to the lanes of the second ends and of the Newton
-    // searches (the others' results stay where end_decision put them, in packed order).
-    std::size_t left = 0;
-#if COBOTSAFE_AVX512_PACK
-    if (b.range && cpu_has_avx512f())  // as the packing: the indexed batches keep the portable loop (tested against)
-        left = list_second_avx512(b);
-    else
-#endif
+    template <bool Ssm>
+    static void ends(const SegmentSetup& seg, double inv_T, PairBatch& b) { ratio_ends<Ssm>(seg, inv_T, b); }
+    static std::size_t list_second(PairBatch& b) {
+        std::size_t left = 0;
         for (std::size_t j = 0; j < b.m; ++j) {
             b.searched[left] = j;
             left += b.end_state[j] == end_second ? 1 : 0;
         }
-    if (left == 0) return;
+        return left;
+    }
+    template <bool Ssm>
+    static void gather(PairBatch& b, std::size_t left) { gather_searches<Ssm>(b, left); }
+    static void second_ends(const SegmentSetup& seg, double inv_T, PairBatch& b, std::size_t left) {
+        detail::second_ends(seg, inv_T, b, left);
+    }
+    static void newton_round(const SegmentSetup& seg, double inv_T, PairBatch& b, std::size_t left) {
+        detail::newton_round(seg, inv_T, b, left);
+    }
+};
+
 #if COBOTSAFE_AVX512_PACK
-    if (b.range && cpu_has_avx512f())  // as the list
-        gather_searches_avx512<Ssm>(b, left);
-    else
+// ... and the AVX-512F ones, for a range batch on a CPU that has them (the indexed batches keep the portable
+// loops, which the tests compare them with on the same points).
+struct Avx512Loops {
+    template <bool Ssm>
+    static std::size_t pack(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
+        return classify_and_pack_range_avx512<Ssm>(seg, min_distance, cloud, b);
+    }
+    template <bool Ssm>
+    static void ends(const SegmentSetup& seg, double inv_T, PairBatch& b) { ratio_ends_avx512<Ssm>(seg, inv_T, b); }
+    static std::size_t list_second(PairBatch& b) { return list_second_avx512(b); }
+    template <bool Ssm>
+    static void gather(PairBatch& b, std::size_t left) { gather_searches_avx512<Ssm>(b, left); }
+    static void second_ends(const SegmentSetup& seg, double inv_T, PairBatch& b, std::size_t left) {
+        second_ends_avx512(seg, inv_T, b, left);
+    }
+    static void newton_round(const SegmentSetup& seg, double inv_T, PairBatch& b, std::size_t left) {
+        newton_round_avx512(seg, inv_T, b, left);
+    }
+};
 #endif
-        gather_searches<Ssm>(b, left);
+
+template <bool Ssm, class Loops>
+void solve_with(const SegmentSetup& seg, double inv_T, double min_distance, const PairSource& cloud, PairBatch& b) {
+    b.m = Loops::template pack<Ssm>(seg, min_distance, cloud, b);
+    Loops::template ends<Ssm>(seg, inv_T, b);
+    // The pairs whose minimum is not at the end tested first to the lanes of the second ends and of the Newton
+    // searches (the others' results stay where end_decision put them, in packed order).
+    std::size_t left = Loops::list_second(b);
+    if (left == 0) return;
+    Loops::template gather<Ssm>(b, left);
     // The finished searches' results to their packed pairs, the others moved up; returns how many are left. Only
     // once a quarter of them are finished: until then they stay, and newton_lane_step leaves them as they are
     // (stopped at the same s, with the same A and L), so that each move of the searches left retires many.
@@ -459,12 +480,7 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
         }
         return kept;
     };
-#if COBOTSAFE_AVX512_PACK
-    if (b.range && cpu_has_avx512f())  // as the list
-        second_ends_avx512(seg, inv_T, b, whole_vectors(left));
-    else
-#endif
-        second_ends(seg, inv_T, b, whole_vectors(left));
+    Loops::second_ends(seg, inv_T, b, whole_vectors(left));
     left = retire(left);
     // Rounds of one step of every search, the finished ones dropped, until none is left; a search still going
     // after max_rounds (none on scene W takes 20) is finished by newton_minimum, which gives the same iterates (the
@@ -486,14 +502,18 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
             }
             break;
         }
-#if COBOTSAFE_AVX512_PACK
-        if (b.range && cpu_has_avx512f())  // as the list
-            newton_round_avx512(seg, inv_T, b, whole_vectors(left));
-        else
-#endif
-            newton_round(seg, inv_T, b, whole_vectors(left));
+        Loops::newton_round(seg, inv_T, b, whole_vectors(left));
         left = retire(left);
     }
+}
+
+template <bool Ssm>
+void solve(const SegmentSetup& seg, double inv_T, double min_distance, const PairSource& cloud, PairBatch& b) {
+    if (b.n == 0) return;
+#if COBOTSAFE_AVX512_PACK
+    if (b.range && cpu_has_avx512f()) return solve_with<Ssm, Avx512Loops>(seg, inv_T, min_distance, cloud, b);
+#endif
+    solve_with<Ssm, PortableLoops>(seg, inv_T, min_distance, cloud, b);
 }
 
 }  // namespace
