@@ -1,18 +1,19 @@
-// ratio_ends (batch.cpp) eight pairs a step with AVX-512F intrinsics: make_problem, end_values and end_decision
-// of ratio.hpp, the same operations in the same order (no contraction), so every lane is bit for bit the portable
-// loop's. Included by batch.cpp only, inside its AVX-512 section (x86-64 GCC or Clang).
+// The batched solve's loops (batch.cpp) eight pairs or searches a step with AVX-512F intrinsics, for a range batch
+// on a CPU that has them: make_problem, end_values and end_decision (problem_group, ends_group), second_end
+// (second_end_group) and newton_lane_step (newton_group), with one evaluate() for the three, all of ratio.hpp. The
+// same operations in the same order (no contraction), so every lane is bit for bit the portable loops'. Included
+// by batch.cpp only, inside its AVX-512 section (x86-64 GCC or Clang).
 //
-// Why intrinsics: GCC 12 vectorises the portable loop, but it writes every max_of, min_of and std::clamp, and
-// every select, as a compare and a blend, and the loop is bound by the two vector ports of an AVX-512 core
-// (about 320 of its 360 instructions a step go there). Here a max_of or min_of is one vmaxpd or vminpd (their
-// NaN and signed-zero rules are those of the selects, below), a select that keeps a value or adds to it is one
-// masked operation, and the two loops of the portable code are one (W without pruning: docs/benchmarks.md).
+// Why intrinsics: GCC 12 vectorises the portable loops, but it writes every max_of, min_of and std::clamp, and
+// every select, as a compare and a blend, and the loops are bound by the two vector ports of an AVX-512 core
+// (about 320 of the ends' 360 instructions a step go there). Here a max_of or min_of is one vmaxpd or vminpd
+// (their NaN and signed-zero rules are those of the selects, below), a select that keeps a value or adds to it is
+// one masked operation, and the two loops of the portable ends are one (W without pruning: docs/benchmarks.md).
 #pragma once
 
 #include <immintrin.h>
 
 #include <cstdint>
-#include <cstring>
 #include <limits>
 
 #include "ratio.hpp"
@@ -72,12 +73,14 @@ COBOTSAFE_AVX512_INLINE RatioConstants ratio_constants(const SegmentSetup& seg, 
     k.bx = broadcast(seg.rba[0]), k.by = broadcast(seg.rba[1]), k.bz = broadcast(seg.rba[2]);
     k.dvx = broadcast(seg.dv[0]), k.dvy = broadcast(seg.dv[1]), k.dvz = broadcast(seg.dv[2]);
     k.vax = broadcast(seg.va[0]), k.vay = broadcast(seg.va[1]), k.vaz = broadcast(seg.va[2]);
-    k.d2 = broadcast(seg.rba2), k.two_d2 = broadcast(2.0 * seg.rba2), k.inv_rba2 = broadcast(seg.inv_rba2), k.l1_const = broadcast(seg.l1_const);
+    k.d2 = broadcast(seg.rba2), k.two_d2 = broadcast(2.0 * seg.rba2), k.inv_rba2 = broadcast(seg.inv_rba2);
+    k.l1_const = broadcast(seg.l1_const);
     const double residual = dot3(seg.dv, seg.rba);  // make_problem's, per segment
     k.residual = broadcast(residual), k.residual_part = broadcast(std::max(0.0, -residual));
     k.rho = broadcast(seg.radius), k.inv_T = broadcast(inv_T);
     for (int i = 0; i < 6; ++i)
-        k.k0[i] = broadcast(seg.k0_form[i]), k.k1[i] = broadcast(seg.k1_half_form[i]), k.k2[i] = broadcast(seg.k2_form[i]);
+        k.k0[i] = broadcast(seg.k0_form[i]), k.k1[i] = broadcast(seg.k1_half_form[i]),
+        k.k2[i] = broadcast(seg.k2_form[i]);
     for (int i = 0; i < 3; ++i) {
         k.k0r[i] = broadcast(seg.k0_rba[i]), k.k1r[i] = broadcast(seg.k1_rba[i]), k.k2r[i] = broadcast(seg.k2_rba[i]);
         k.h0r[i] = broadcast(seg.h0_rba[i]), k.rkr[i] = broadcast(seg.rba_k_rba[i]);
@@ -98,17 +101,15 @@ COBOTSAFE_AVX512_INLINE V form6(const V* k, const V* mono) {
 // sqrt_ratio_bound on the bits of eight lanes (the same integer operations: the sum of the two constants is
 // exact, and so is every step for the operands make_problem gives).
 COBOTSAFE_AVX512_INLINE V sqrt_ratio_bound(V x, V y) {
-    constexpr std::int64_t slack = 193880000000000 + 2;  // ratio.hpp's
     const __m512i bits = _mm512_add_epi64(
         _mm512_sub_epi64(_mm512_maskz_srai_epi64(all, _mm512_castpd_si512(x), 1),
                          _mm512_maskz_srai_epi64(all, _mm512_castpd_si512(y), 1)),
-        _mm512_set1_epi64((std::int64_t{1023} << 52) + slack));
+        _mm512_set1_epi64((std::int64_t{1023} << 52) + sqrt_ratio_slack_bits));
     return max_of(_mm512_castsi512_pd(bits), broadcast(std::numeric_limits<double>::min()));
 }
 
-// ratio_ends for the eight packed pairs from j: the problem's fields, the ends (lo, hi, first_lo, phi_first) and
-// end_decision's delta, s and state into the batch. (root and value, which only the portable loop's second pass
-// reads, are not stored.)
+// make_problem for the eight packed pairs from j: the problem's fields that evaluate(), end_decision() and the
+// searches read, into the batch (ratio_ends' first loop without the ends).
 template <bool Ssm>
 COBOTSAFE_AVX512_INLINE void problem_group(const RatioConstants& k, PairBatch& b, std::size_t j) {
     // make_problem
@@ -210,6 +211,9 @@ COBOTSAFE_AVX512_INLINE LanePoint evaluate(const RatioConstants& k, const LanePr
     return v;
 }
 
+// end_values and end_decision for the eight packed pairs from j, from problem_group's fields: the ends (lo, hi,
+// first_lo, phi_first) and end_decision's delta, s and state into the batch (root and value, which only the
+// portable loop's second pass reads, are not stored).
 template <bool Ssm>
 COBOTSAFE_AVX512_INLINE void ends_group(const RatioConstants& k, PairBatch& b, std::size_t j) {
     const V s_line = load(b.s_line + j), m2 = load(b.m2 + j), s0 = load(b.s0 + j), L0 = load(b.L0 + j);

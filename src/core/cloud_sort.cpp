@@ -61,7 +61,7 @@ COBOTSAFE_HOT_CLONES void keys(const KeyConstants k, const double* __restrict po
 // keys eight points a step: the coordinates de-interleaved with permutes (GCC vectorises the portable loop's
 // stride-3 loads with many more), the select before the conversion as vminpd ((t < below) ? t : below, whose
 // conversion is last itself: below is an integer), the cell arithmetic in 32-bit lanes. The same keys (a test
-// compares them with SortGrid::key). P: keys took 17 % of the call.
+// compares them with SortGrid::key). P 23.6 -> 22.2 us in an A/B run (docs/benchmarks.md).
 __attribute__((target("avx512f"))) void keys_avx512(const KeyConstants k, const double* __restrict points,
                                                     std::size_t n, std::uint32_t* __restrict key) {
     constexpr int bits = SortGrid::brick_bits;

@@ -118,13 +118,14 @@ COBOTSAFE_ALWAYS_INLINE double l_max_at(const SegmentSetup& seg, const double* r
 // much); a subnormal x gives a looser bound. Bits of a subnormal result give the smallest normal double; negative
 // bits (x / y below about 2^-2046) and bits past the largest double give a NaN or infinity, which the caller's
 // min_of with the segment's slack turns into that slack.
+// 0.0861 2^51 (the log2 slack, halved), rounded up, and 2 for the floors of the halvings.
+constexpr std::int64_t sqrt_ratio_slack_bits = 193880000000000 + 2;
+
 COBOTSAFE_ALWAYS_INLINE double sqrt_ratio_bound(double x, double y) {
     std::int64_t bx, by;
     std::memcpy(&bx, &x, sizeof bx);
     std::memcpy(&by, &y, sizeof by);
-    // 0.0861 2^51 (the log2 slack, halved), rounded up, and 2 for the floors of the halvings.
-    constexpr std::int64_t slack = 193880000000000 + 2;
-    const std::int64_t bits = (bx >> 1) - (by >> 1) + (std::int64_t{1023} << 52) + slack;
+    const std::int64_t bits = (bx >> 1) - (by >> 1) + (std::int64_t{1023} << 52) + sqrt_ratio_slack_bits;
     double out;
     std::memcpy(&out, &bits, sizeof out);
     // In doubles: a compare of 64-bit integers would keep the baseline build's loop from vectorising.
