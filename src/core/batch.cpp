@@ -278,9 +278,14 @@ __attribute__((target("avx512f"), always_inline)) inline void pack_group(const P
     const int count = __builtin_popcount(keep);
     const __mmask8 head = static_cast<__mmask8>((1u << count) - 1u);
     _mm512_mask_storeu_epi64(b.solved + m, head, _mm512_maskz_compress_epi64(keep, index));
-    _mm512_mask_storeu_pd(b.px + m, head, _mm512_maskz_compress_pd(keep, x));
-    _mm512_mask_storeu_pd(b.py + m, head, _mm512_maskz_compress_pd(keep, y));
-    _mm512_mask_storeu_pd(b.pz + m, head, _mm512_maskz_compress_pd(keep, z));
+    // For the ends' loop (problem_group): r = point - a in px, py, pz, and make_problem's s_line, l1 and |w0|^2,
+    // which are proj, dvr + l1_const and D2 here (the same operations), in s_line, l1 and D2.
+    _mm512_mask_storeu_pd(b.px + m, head, _mm512_maskz_compress_pd(keep, rx));
+    _mm512_mask_storeu_pd(b.py + m, head, _mm512_maskz_compress_pd(keep, ry));
+    _mm512_mask_storeu_pd(b.pz + m, head, _mm512_maskz_compress_pd(keep, rz));
+    _mm512_mask_storeu_pd(b.s_line + m, head, _mm512_maskz_compress_pd(keep, proj));
+    _mm512_mask_storeu_pd(b.l1 + m, head, _mm512_maskz_compress_pd(keep, _mm512_add_pd(dvr, k.l1_const)));
+    _mm512_mask_storeu_pd(b.D2 + m, head, _mm512_maskz_compress_pd(keep, D2));
     _mm512_mask_storeu_pd(b.pc + m, head, _mm512_maskz_compress_pd(keep, c));
     _mm512_mask_storeu_pd(b.ph + m, head, _mm512_maskz_compress_pd(keep, h));
     m += static_cast<std::size_t>(count);

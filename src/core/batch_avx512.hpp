@@ -109,16 +109,17 @@ COBOTSAFE_AVX512_INLINE V sqrt_ratio_bound(V x, V y) {
 }
 
 // make_problem for the eight packed pairs from j: the problem's fields that evaluate(), end_decision() and the
-// searches read, into the batch (ratio_ends' first loop without the ends).
+// searches read, into the batch (ratio_ends' first loop without the ends). The AVX-512 packing (batch.cpp's
+// pack_group) left r = point - a in px, py and pz, and s_line, l1 and |w0|^2 (its D2) in s_line, l1 and D2: the
+// same operations as make_problem's, done once for every pair of the range.
 template <bool Ssm>
 COBOTSAFE_AVX512_INLINE void problem_group(const RatioConstants& k, PairBatch& b, std::size_t j) {
     // make_problem
-    const V rx = sub(load(b.px + j), k.ax), ry = sub(load(b.py + j), k.ay), rz = sub(load(b.pz + j), k.az);
+    const V rx = load(b.px + j), ry = load(b.py + j), rz = load(b.pz + j);
     const V c = Ssm ? k.zero : load(b.pc + j), h = load(b.ph + j);
-    const V s_line = mul(dot(rx, ry, rz, k.bx, k.by, k.bz), k.inv_rba2);
+    const V s_line = load(b.s_line + j);
     const V px = sub(rx, mul(s_line, k.bx)), py = sub(ry, mul(s_line, k.by)), pz = sub(rz, mul(s_line, k.bz));
     const V m2 = dot(px, py, pz, px, py, pz);
-    const V l1 = add(dot(k.dvx, k.dvy, k.dvz, rx, ry, rz), k.l1_const);
     // std::clamp(s_line, 0, 1) = (s_line < 0) ? 0 : ((1 < s_line) ? 1 : s_line): where s_line < 0 the inner
     // select is s_line itself, so the outer one is max_of(inner, 0) (a NaN stays, as in the selects).
     const V s0 = max_of(min_of(s_line, k.one), k.zero);
@@ -131,7 +132,7 @@ COBOTSAFE_AVX512_INLINE void problem_group(const RatioConstants& k, PairBatch& b
     const V m_rba_w0 = add(dot(k.k0r[0], k.k0r[1], k.k0r[2], wx, wy, wz),
                            mul(s0, add(dot(k.k1r[0], k.k1r[1], k.k1r[2], wx, wy, wz), mul(s0, g2))));
     const V rba_m_rba = add(k.rkr[0], mul(s0, add(k.rkr[1], mul(s0, k.rkr[2]))));
-    const V w0w0 = dot(wx, wy, wz, wx, wy, wz), w0rba = dot(wx, wy, wz, k.bx, k.by, k.bz);
+    const V w0w0 = load(b.D2 + j), w0rba = dot(wx, wy, wz, k.bx, k.by, k.bz);
     const V Q0 = add(add(f0, mul(s0, add(mul(k.two, f1), mul(s0, f2)))), mul(h, w0w0));
     const V Q1 = sub(mul(k.two, sub(add(f1, mul(s0, f2)), m_rba_w0)), mul(mul(k.two, h), w0rba));
     const V Q2 = add(add(sub(f2, mul(k.two, add(dot(k.h0r[0], k.h0r[1], k.h0r[2], wx, wy, wz), mul(s0, g2)))),
@@ -157,7 +158,7 @@ COBOTSAFE_AVX512_INLINE void problem_group(const RatioConstants& k, PairBatch& b
         const V pair_eps = _mm512_mask_min_pd(k.seg_eps, tight, sqrt_ratio_bound(mul(eta2, den), num), k.seg_eps);
         eps = _mm512_maskz_mov_pd(contact_term, pair_eps);
     }
-    store(b.s_line + j, s_line), store(b.m2 + j, m2), store(b.s0 + j, s0), store(b.L0 + j, L0), store(b.l1 + j, l1);
+    store(b.m2 + j, m2), store(b.s0 + j, s0), store(b.L0 + j, L0);
     store(b.Q0 + j, Q0), store(b.Q1 + j, Q1), store(b.Q2 + j, Q2), store(b.eps + j, eps);
 }
 

@@ -97,9 +97,11 @@ struct PairBatch {
     std::size_t point[pair_batch_size];  // the points, by index into the cloud the kernel reads (point_of)
     bool range = false;                  // pair j is point point[0] + j, and only point[0] is set
     std::size_t point_of(std::size_t j) const { return range ? point[0] + j : point[j]; }
-    // pair()'s first tests, per pair: squared axis distance [m^2], L's majorant [m^2/s].
+    // pair()'s first tests, per pair: squared axis distance [m^2], L's majorant [m^2/s]. (The AVX-512 packing of a
+    // range batch does not store them per pair: it keeps D2, make_problem's |w0|^2, per packed pair.)
     Lanes D2, l_max;
-    // The pairs that go to the ratio, packed: entry j is pair solved[j] of the batch.
+    // The pairs that go to the ratio, packed: entry j is pair solved[j] of the batch, with its point [m] (the AVX-512
+    // packing: r = point - a), c [sqrt(N*m)] and 1/m_H [1/kg].
     std::size_t m = 0;
     std::size_t solved[pair_batch_size];
     Lanes px, py, pz, pc, ph;
