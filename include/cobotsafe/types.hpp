@@ -76,7 +76,8 @@ struct Parameters {
     bool per_point = false;                 // also compute the delta of every human point (slower)
     // [s] >= 0: when the call has run this long it stops with Status::stopped_time_budget and delta = 0,
     // so a monitor's protective stop goes out on time instead of after a slow cycle; 0: no budget. Checked
-    // between groups of pairs, so the call may overrun the budget by a few microseconds.
+    // between groups of pairs, so the call may overrun the budget by a few microseconds, and once more at the
+    // end: a call that took longer than its budget never returns ok.
     double time_budget = 0.0;
 };
 

@@ -993,6 +993,10 @@ struct KernelAccess {
         } else {
             kernel.run_pairs();
         }
+        // A scan that finished between two of its clock reads after the budget ran out is as late: the same stop
+        // (the caller's latency allowance assumed the budget; and a 1 us budget must stop a call of 145 points).
+        if (kernel.budgeted && !kernel.out_of_time)
+            kernel.out_of_time = std::chrono::steady_clock::now() >= kernel.deadline;
         if (kernel.out_of_time) {
             // An unfinished scan proves nothing: the protective stop, as for invalid input.
             result = Result{};
