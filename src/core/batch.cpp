@@ -8,15 +8,15 @@
 #include "linalg.hpp"
 #include "ratio.hpp"
 
-// The first tests and the packing of a range of points (every batch without pruning) have an AVX-512F version
-// beside the portable loops: GCC does not vectorise the branch-free packing (each pair written to the next free
-// entry). It does the same operations in the same order, so the two give the same batch to the bit.
+// A range batch (every batch without pruning) has AVX-512F versions of the loops beside the portable ones
+// (Avx512Loops, below): the first tests and the packing, which GCC does not vectorise (each pair written to the
+// next free entry), the ends, the list and gather of the searches, the second ends and the Newton rounds. They do
+// the same operations in the same order, so the two give the same batch to the bit.
 #if COBOTSAFE_AVX512_INTRINSICS
 #include <immintrin.h>
-#define COBOTSAFE_AVX512_PACK 1
+
+#include "avx512_points.hpp"
 #include "batch_avx512.hpp"
-#else
-#define COBOTSAFE_AVX512_PACK 0
 #endif
 
 // Rounds of the vectorised Newton searches before newton_minimum finishes the rest (a test build sets it low, so
@@ -200,16 +200,14 @@ std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairS
     return m;
 }
 
-#if COBOTSAFE_AVX512_PACK
+#if COBOTSAFE_AVX512_INTRINSICS
 // What the groups of classify_and_pack_range_avx512 share: the segment's numbers and the lane patterns.
 struct PackConstants {
     __m512d inside2, zone2, zero, one;   // rho^2, (rho + d_min)^2 [m^2]; 0, 1
     __m512d ax, ay, az, bx, by, bz;      // [m] a, r_ba
     __m512d vx, vy, vz, dx, dy, dz;      // [m/s] va, vb - va
     __m512d inv_rba2, l1_const;          // [1/m^2], [m^2/s]
-    // The x, y and z of eight points from their 24 interleaved doubles (v0, v1, v2): first from v0 and v1, then
-    // the rest from v2.
-    __m512i x01, x2, y01, y2, z01, z2;
+    avx512::XyzPermutes xyz;
     __m512i lane;
 };
 
@@ -240,9 +238,8 @@ __attribute__((target("avx512f"), always_inline)) inline void pack_group(const P
         c = _mm512_maskz_loadu_pd(valid, cs + i);
         h = hs ? _mm512_maskz_loadu_pd(valid, hs + i) : k.zero;
     }
-    const __m512d x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, k.x01, v1), k.x2, v2);
-    const __m512d y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, k.y01, v1), k.y2, v2);
-    const __m512d z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, k.z01, v1), k.z2, v2);
+    __m512d x, y, z;
+    avx512::deinterleave_xyz(k.xyz, v0, v1, v2, x, y, z);
     // axis_distance2 and l_max_at, r = point - a.
     const __m512d rx = _mm512_sub_pd(x, k.ax), ry = _mm512_sub_pd(y, k.ay), rz = _mm512_sub_pd(z, k.az);
     const __m512d proj = _mm512_mul_pd(
@@ -292,7 +289,8 @@ __attribute__((target("avx512f"), always_inline)) inline void pack_group(const P
 }
 
 // classify_pairs and pack_pairs for a range of points, eight pairs a step: the same operations in the same
-// order (axis_distance2's clamp and l_max_at's max as compares and blends, no contraction) and the same tests
+// order (axis_distance2's clamp as vminpd and vmaxpd, l_max_at's max as a compare and a blend, no contraction)
+// and the same tests
 // (in_contact_zone's comparisons of the same products, l_max <= 0). Returns the number packed.
 template <bool Ssm>
 __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(const SegmentSetup& seg,
@@ -312,9 +310,7 @@ __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(co
     k.vx = _mm512_set1_pd(seg.va[0]), k.vy = _mm512_set1_pd(seg.va[1]), k.vz = _mm512_set1_pd(seg.va[2]);
     k.dx = _mm512_set1_pd(seg.dv[0]), k.dy = _mm512_set1_pd(seg.dv[1]), k.dz = _mm512_set1_pd(seg.dv[2]);
     k.inv_rba2 = _mm512_set1_pd(seg.inv_rba2), k.l1_const = _mm512_set1_pd(seg.l1_const);
-    k.x01 = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), k.x2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
-    k.y01 = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0), k.y2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
-    k.z01 = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), k.z2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
+    k.xyz = avx512::xyz_permutes();
     k.lane = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 6, 7);
     std::size_t m = 0, singles = 0, i = 0;
     for (; i + 8 <= n; i += 8) pack_group<Ssm, true>(k, pts, cs, hs, n, i, b, m, singles);
@@ -433,7 +429,7 @@ struct PortableLoops {
     }
 };
 
-#if COBOTSAFE_AVX512_PACK
+#if COBOTSAFE_AVX512_INTRINSICS
 // ... and the AVX-512F ones, for a range batch on a CPU that has them (the indexed batches keep the portable
 // loops, which the tests compare them with on the same points).
 struct Avx512Loops {
@@ -515,7 +511,7 @@ void solve_with(const SegmentSetup& seg, double inv_T, double min_distance, cons
 template <bool Ssm>
 void solve(const SegmentSetup& seg, double inv_T, double min_distance, const PairSource& cloud, PairBatch& b) {
     if (b.n == 0) return;
-#if COBOTSAFE_AVX512_PACK
+#if COBOTSAFE_AVX512_INTRINSICS
     if (b.range && cpu_has_avx512f()) return solve_with<Ssm, Avx512Loops>(seg, inv_T, min_distance, cloud, b);
 #endif
     solve_with<Ssm, PortableLoops>(seg, inv_T, min_distance, cloud, b);
@@ -526,7 +522,7 @@ void solve(const SegmentSetup& seg, double inv_T, double min_distance, const Pai
 unsigned wanted_lanes(const PairBatch& b, std::size_t j, double threshold, bool per_point) noexcept {
     const std::size_t lanes = b.m - j < 8 ? b.m - j : 8;
     if (per_point) return (1u << lanes) - 1u;
-#if COBOTSAFE_AVX512_PACK
+#if COBOTSAFE_AVX512_INTRINSICS
     if (cpu_has_avx512f()) return wanted_lanes_avx512(b, j, threshold);
 #endif
     unsigned want = 0;

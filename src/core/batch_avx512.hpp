@@ -56,8 +56,8 @@ COBOTSAFE_AVX512_INLINE void store(double* p, V x) { _mm512_storeu_pd(p, x); }
 // The segment's numbers that make_problem and evaluate read, and the constants, broadcast once a batch.
 struct RatioConstants {
     V zero, one, two, half, inf;
-    V ax, ay, az, bx, by, bz, dvx, dvy, dvz, vax, vay, vaz;
-    V d2, inv_rba2, l1_const, residual, residual_part, rho, inv_T;
+    V bx, by, bz, dvx, dvy, dvz, vax, vay, vaz;  // r_ba [m], vb - va, va [m/s]
+    V d2, residual, residual_part, rho, inv_T;
     V k0[6], k1[6], k2[6], k0r[3], k1r[3], k2r[3], h0r[3], rkr[3];
     V two_d2;  // 2 |r_ba|^2 [m^2] (evaluate's 2 d2, the same product)
     V nu2, seg_eps, d2_13;  // nu^2 [m^2/kg^2], the segment's slack, 13 |r_ba|^2 (make_problem's, the same product)
@@ -69,12 +69,10 @@ COBOTSAFE_AVX512_INLINE RatioConstants ratio_constants(const SegmentSetup& seg, 
     RatioConstants k;
     k.zero = _mm512_setzero_pd(), k.one = broadcast(1.0), k.two = broadcast(2.0), k.half = broadcast(0.5);
     k.inf = broadcast(infinity);
-    k.ax = broadcast(seg.a[0]), k.ay = broadcast(seg.a[1]), k.az = broadcast(seg.a[2]);
     k.bx = broadcast(seg.rba[0]), k.by = broadcast(seg.rba[1]), k.bz = broadcast(seg.rba[2]);
     k.dvx = broadcast(seg.dv[0]), k.dvy = broadcast(seg.dv[1]), k.dvz = broadcast(seg.dv[2]);
     k.vax = broadcast(seg.va[0]), k.vay = broadcast(seg.va[1]), k.vaz = broadcast(seg.va[2]);
-    k.d2 = broadcast(seg.rba2), k.two_d2 = broadcast(2.0 * seg.rba2), k.inv_rba2 = broadcast(seg.inv_rba2);
-    k.l1_const = broadcast(seg.l1_const);
+    k.d2 = broadcast(seg.rba2), k.two_d2 = broadcast(2.0 * seg.rba2);
     const double residual = dot3(seg.dv, seg.rba);  // make_problem's, per segment
     k.residual = broadcast(residual), k.residual_part = broadcast(std::max(0.0, -residual));
     k.rho = broadcast(seg.radius), k.inv_T = broadcast(inv_T);

@@ -10,6 +10,8 @@
 
 #if COBOTSAFE_AVX512_INTRINSICS
 #include <immintrin.h>
+
+#include "avx512_points.hpp"
 #endif
 
 namespace cobotsafe::detail {
@@ -72,19 +74,15 @@ __attribute__((target("avx512f"))) void keys_avx512(const KeyConstants k, const 
     const __m512d below_x = _mm512_set1_pd(static_cast<double>(k.last[0]));
     const __m512d below_y = _mm512_set1_pd(static_cast<double>(k.last[1]));
     const __m512d below_z = _mm512_set1_pd(static_cast<double>(k.last[2]));
-    // x, y and z of eight points from their 24 interleaved doubles (as batch.cpp's packing)
-    const __m512i x01 = _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), x2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13);
-    const __m512i y01 = _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0), y2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14);
-    const __m512i z01 = _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0), z2 = _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15);
+    const avx512::XyzPermutes xyz = avx512::xyz_permutes();
     const __m256i mask = _mm256_set1_epi32(SortGrid::brick - 1);
     const __m256i bricks_x = _mm256_set1_epi32(k.bricks_x), bricks_xy = _mm256_set1_epi32(k.bricks_xy);
     std::size_t i = 0;
     for (; i + 8 <= n; i += 8) {
         const double* p = points + 3 * i;
         const __m512d v0 = _mm512_loadu_pd(p), v1 = _mm512_loadu_pd(p + 8), v2 = _mm512_loadu_pd(p + 16);
-        const __m512d x = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, x01, v1), x2, v2);
-        const __m512d y = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, y01, v1), y2, v2);
-        const __m512d z = _mm512_permutex2var_pd(_mm512_permutex2var_pd(v0, z01, v1), z2, v2);
+        __m512d x, y, z;
+        avx512::deinterleave_xyz(xyz, v0, v1, v2, x, y, z);
         const __m512d tx = _mm512_mul_pd(_mm512_sub_pd(x, lo_x), inv_x);
         const __m512d ty = _mm512_mul_pd(_mm512_sub_pd(y, lo_y), inv_y);
         const __m512d tz = _mm512_mul_pd(_mm512_sub_pd(z, lo_z), inv_z);

@@ -110,17 +110,18 @@ COBOTSAFE_ALWAYS_INLINE double l_max_at(const SegmentSetup& seg, const double* r
     return std::max(l0, l0 + dot3(seg.dv, r) + seg.l1_const);
 }
 
+// sqrt_ratio_bound's slack: 0.0861 2^51 (the log2 slack, halved), rounded up, and 2 for the floors of the halvings.
+constexpr std::int64_t sqrt_ratio_slack_bits = 193880000000000 + 2;
+
 // An upper bound of sqrt(x / y) for finite x >= 0 and normal y > 0 with integer operations on their bits (no
-// division or square root: with them the slack cost W without pruning 3 % more; the same bits in every build). For a positive double with bits B, B 2^-52 - 1023 <= log2 <= B 2^-52 - 1023 + 0.0861 (subnormals too:
+// division or square root: with them the slack cost W without pruning 3 % more; the same bits in every build).
+// For a positive double with bits B, B 2^-52 - 1023 <= log2 <= B 2^-52 - 1023 + 0.0861 (subnormals too:
 // log2(1 + f) - f lies in [0, 0.0861] for f in [0, 1]), so U = (B_x - B_y + 0.0861 2^52) 2^-53 is an upper bound
 // of log2 sqrt(x / y); and the double whose bits are (U + 1023) 2^52, rounded up, is 2^floor(U) (1 + frac U) >=
 // 2^U. For a normal x at most 2^0.1722 = 1.127 times the value (U by 0.0861 at most, the rebuilt power by as
 // much); a subnormal x gives a looser bound. Bits of a subnormal result give the smallest normal double; negative
 // bits (x / y below about 2^-2046) and bits past the largest double give a NaN or infinity, which the caller's
 // min_of with the segment's slack turns into that slack.
-// 0.0861 2^51 (the log2 slack, halved), rounded up, and 2 for the floors of the halvings.
-constexpr std::int64_t sqrt_ratio_slack_bits = 193880000000000 + 2;
-
 COBOTSAFE_ALWAYS_INLINE double sqrt_ratio_bound(double x, double y) {
     std::int64_t bx, by;
     std::memcpy(&bx, &x, sizeof bx);
