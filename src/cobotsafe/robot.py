@@ -23,7 +23,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from . import _core
+from . import _core, urdf_check
 from .kernel import ScaleResult, Segments, scale
 
 INERTIA_MODELS = ("exact", "constant")
@@ -333,10 +333,14 @@ def build_model(urdf: Union[str, os.PathLike], profile: Mapping, *, with_geometr
     _known_keys(where, profile, _PROFILE_KEYS)
     if not urdf.is_file():
         raise ValueError(f"URDF file {urdf} does not exist")
+    # urdfdom drops a bad <inertial> with only a message on the terminal (a lighter robot, a higher
+    # δ): check the XML's inertials first, then that all of them reached Pinocchio's model.
+    inertials = urdf_check.read_inertials(urdf)
     try:
         full = pin.buildModelFromUrdf(str(urdf))
     except Exception as exc:  # Pinocchio raises plain RuntimeError/ValueError with the parser's text
         raise ValueError(f"URDF file {urdf} could not be read by Pinocchio: {exc}") from None
+    urdf_check.check_model(urdf, full, inertials)
     geometry = None
     if with_geometry:
         dirs = list(package_dirs) if package_dirs is not None else default_package_dirs(urdf)
