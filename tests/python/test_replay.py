@@ -283,3 +283,111 @@ def test_command_line_with_the_view(bags, tmp_path, capsys):
     assert (plain / "delta.csv").read_text() != "" and \
         [r.split(",")[1] for r in (plain / "delta.csv").read_text().splitlines()] == \
         [r.split(",")[1] for r in (viewed / "delta.csv").read_text().splitlines()]
+
+
+def _pushed(bag, path, ahead_s, storage):
+    """A copy of `bag` in which one message in the middle has its log time pushed `ahead_s` seconds into the
+    future (a corrupted timestamp); written in the original order, the reader sorts it to the end."""
+    from cobotsafe.monitor.bag import BagWriter
+
+    with BagReader(bag) as r, BagWriter(path, storage=storage) as w:
+        for topic, msgtype in r.topics.items():
+            w.add_topic(topic, msgtype)
+        msgs = list(r.messages())
+        k = len(msgs) // 2
+        for i, m in enumerate(msgs):
+            w.write_raw(m.topic, m.time_ns + (round(ahead_s * 1e9) if i == k else 0), m.raw)
+    return path, msgs, k
+
+
+def _bounded(mon, limit):
+    """`mon` failing fast instead of running for hours: at most `limit` cycles may be run."""
+    from cobotsafe.view.follow import watch
+
+    calls = []
+
+    def count(_):
+        calls.append(1)
+        assert len(calls) <= limit, f"replay ran more than {limit} monitor cycles: it grows with the stamps' span"
+
+    return watch(mon, count), calls
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+@pytest.mark.parametrize("ahead", [1e6, 1e9])
+def test_one_stamp_far_in_the_future_is_one_fault_span(bags, tmp_path, storage, ahead):
+    import time
+
+    bag, msgs, k = _pushed(bags[storage], tmp_path / "pushed", ahead, storage)
+    cfg = cell()
+    mon, calls = _bounded(steady(cfg), 20 * len(msgs))
+    t0 = time.perf_counter()
+    res = replay(bag, cfg, tmp_path / "out", monitor=mon)
+    wall = time.perf_counter() - t0
+    assert wall < 30.0, wall     # about 0.3 s here; every cycle of the gap would be 1e8 cycles or more
+    assert len(calls) < 20 * len(msgs) and len(res.delta) <= len(calls)
+    period = 1.0 / cfg.cycle.rate
+    last_normal = max(m.time_ns for i, m in enumerate(msgs) if i != k) * 1e-9
+    pushed = msgs[k].time_ns * 1e-9 + ahead
+    assert len(res.spans) == 1
+    sp = res.spans[0]
+    # the span starts once the joint state is too old, within a cycle, and runs to the last cycle before the
+    # pushed message; it stands for every cycle in between
+    assert last_normal < sp.start <= last_normal + cfg.watchdog.max_joint_age + 2 * period
+    assert pushed - period < sp.end <= pushed
+    assert sp.cycles == pytest.approx((sp.end - sp.start) / period + 1, abs=1e-3 * ahead / 1e6 + 1)
+    assert sp.reason == "stale_joint_state" and "old" in sp.detail
+    assert res.cycles == int(res.counts.sum()) > sp.cycles
+    assert sum(res.stops.values()) == int(res.counts[~res.ok].sum())     # nothing dropped from the counts
+    row = res.stamps.tolist().index(sp.start)
+    assert res.delta[row] == 0 and not res.ok[row] and res.reasons[row] == sp.reason
+    assert res.until[row] == sp.end and res.counts[row] == sp.cycles
+    cols = read_csv(res.csv_path)
+    assert len(cols["delta"]) == len(res.delta)
+    assert cols["until"][row] == sp.end and cols["cycles"][row] == sp.cycles and cols["reason"][row] == sp.reason
+    assert cols["delta"][row] == 0 and not cols["ok"][row]
+    np.testing.assert_array_equal(cols["cycles"], res.counts)
+    with BagReader(res.bag_path) as r:        # delta 0 at the span's first and last cycle
+        out = [(m.time_ns, m.msg.data) for m in r.messages()]
+    assert len(out) == len(res.delta) + 1
+    assert (round(sp.start * 1e9), 0.0) in out and (round(sp.end * 1e9), 0.0) in out
+    summary = res.summary()
+    assert f"{res.cycles} monitor cycles ({len(res.delta)} rows)" in summary
+    assert f"fault span: stale_joint_state from {sp.start:.6f} s to {sp.end:.6f} s ({sp.cycles} cycles" in summary
+
+
+def test_a_fault_span_stands_for_every_one_of_its_cycles(recording, tmp_path, monkeypatch):
+    """A 5 s dropout in the middle of the scene (stamps and log times after it shifted): the replay with the
+    span equals, cycle by cycle, the replay that runs every cycle of the dropout, and recovers after it."""
+    import cobotsafe.monitor.replay as replay_module
+
+    shift = 5_000_000_000  # [ns]
+    mid = recording.joints[0].stamp_ns + 1_200_000_000
+
+    def moved(item):
+        return dataclasses.replace(item, stamp_ns=item.stamp_ns + shift, log_ns=item.log_ns + shift) \
+            if item.stamp_ns >= mid else item
+
+    rec = dataclasses.replace(recording, joints=[moved(j) for j in recording.joints],
+                              frames=[moved(f) for f in recording.frames])
+    bag = write_bag(rec, tmp_path / "dropout", storage="sqlite3")
+    cfg = cell()
+    res = replay(bag, cfg, None, monitor=steady(cfg))
+    monkeypatch.setattr(replay_module, "SPAN_MIN_CYCLES", 10**12)      # every cycle run and written
+    every = replay(bag, cfg, None, monitor=steady(cfg))
+    assert len(res.spans) == 1 and every.spans == [] and (every.counts == 1).all()
+    sp = res.spans[0]
+    assert sp.cycles > 450 and sp.reason == "stale_joint_state"
+    assert res.cycles == every.cycles and res.stops == every.stops and res.rejected == every.rejected
+    # expand the rows: a span's cycles are on its grid, start + k / rate
+    period = 1.0 / cfg.cycle.rate
+    stamps = np.concatenate([s + period * np.arange(n) for s, n in zip(res.stamps, res.counts)])
+    delta = np.repeat(res.delta, res.counts)
+    reasons = np.repeat(np.array(res.reasons, dtype=object), res.counts)
+    np.testing.assert_allclose(stamps, every.stamps, rtol=0, atol=1e-9)
+    assert list(reasons) == every.reasons
+    # after the span its grid is start + n / rate, one multiplication instead of n additions: the cycle times,
+    # and so the ramp's value, differ by rounding (~1e-12)
+    np.testing.assert_allclose(delta, every.delta, rtol=0, atol=1e-9)
+    after = every.stamps > sp.end
+    assert (every.delta[after] > 0).any()          # the monitor recovers once messages come again

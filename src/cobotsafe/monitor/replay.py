@@ -10,6 +10,13 @@ Outputs in DIR: the CSV (outputs type "csv", default delta.csv; columns cobotsaf
 rosbag2 folder (outputs type "bag", default delta_bag, MCAP, control_msgs/SpeedScalingFactor on
 /cobotsafe/speed_scaling) with one message per cycle at the cycle's time. Live outputs of the config
 (speed_scaling, float64, override, ur_rtde) are for `cobotsafe monitor` and are listed, not used.
+
+A long silence in the bag (a dropout, or one message whose log time is corrupted far into the future) would be
+millions of identical stopped cycles: once the joint state is unusable (invalid, or older than max_joint_age)
+every cycle until the next message stops for the same reason. At least SPAN_MIN_CYCLES of them are run as the
+first and the last cycle only and written as one fault span: one CSV row (stamp = its first cycle, until = its
+last, cycles = how many it stands for; delta 0 and the reason of its first cycle) and two bag messages (delta 0
+at its first and its last cycle). Time and memory then grow with the messages, not with the span of the stamps.
 """
 
 from __future__ import annotations
@@ -30,6 +37,22 @@ from .config import CellConfig, OutputConfig, resolve_config
 from .monitor import CSV_FIELDS, Monitor, MonitorOutput
 from .ros_msgs import MSGTYPES, MessageFeeder, delta_msg, seconds_to_ns
 
+# Fewer settled stopped cycles than this between two messages are written one by one (short dropouts keep their
+# per-cycle rows, as the view and the recording draw them); this many or more become one fault span.
+SPAN_MIN_CYCLES = 100
+REPLAY_CSV_FIELDS = CSV_FIELDS + ("until", "cycles")
+
+
+@dataclass(frozen=True)
+class FaultSpan:
+    """Consecutive stopped cycles between two messages, written as one row (see the module docstring)."""
+
+    start: float        # [s] the first cycle's time
+    end: float          # [s] the last cycle's time
+    cycles: int         # [-] cycles it stands for (start, start + 1/rate, ..., end)
+    reason: str         # cobotsafe.monitor.watchdog reason, the same for every one of its cycles
+    detail: str         # the first cycle's detail
+
 
 @dataclass
 class ReplayResult:
@@ -43,21 +66,25 @@ class ReplayResult:
     rejected: Dict[str, int]                 # "<stream>.<reason>" -> inputs rejected
     stops: Dict[str, int]                    # reason -> cycles with delta = 0 for it
     frames: int                              # [-] cloud messages read
-    cycles: int                              # [-] monitor cycles run
-    delta: np.ndarray                        # (cycles,) [-] emitted delta per cycle
-    stamps: np.ndarray                       # (cycles,) [s] cycle times
-    ok: np.ndarray                           # (cycles,) bool
-    reasons: List[str]                       # (cycles,) reason per cycle ("" when ok)
-    compute_time: np.ndarray                 # (cycles,) [s]
-    cloud_cycles: np.ndarray                 # (frames accepted,) indices of the cycles run right after a cloud
-    outputs: List[MonitorOutput] = field(default_factory=list, repr=False)  # every cycle (keep_outputs=True)
+    cycles: int                              # [-] monitor cycles, those in fault spans included (= counts.sum())
+    delta: np.ndarray                        # (rows,) [-] emitted delta per row: one cycle, or a fault span
+    stamps: np.ndarray                       # (rows,) [s] cycle times (a span's first cycle)
+    ok: np.ndarray                           # (rows,) bool
+    reasons: List[str]                       # (rows,) reason per row ("" when ok)
+    compute_time: np.ndarray                 # (rows,) [s]
+    cloud_cycles: np.ndarray                 # (frames accepted,) indices of the rows of the cycles right after a cloud
+    outputs: List[MonitorOutput] = field(default_factory=list, repr=False)  # every row (keep_outputs=True)
     damage: Optional[str] = None             # why the bag could not be read to its end (None: read entirely)
     lost: Optional[int] = None               # [-] messages the metadata lists that could not be read
     unused_outputs: List[str] = field(default_factory=list)   # live outputs of the config, not used by replay
+    until: np.ndarray = field(default_factory=lambda: np.empty(0))              # (rows,) [s] a row's last cycle
+    counts: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))  # (rows,) cycles per row
+    spans: List[FaultSpan] = field(default_factory=list)                        # the fault spans, in time order
 
     def summary(self) -> str:
         d = self.delta
-        lines = [f"replay of {self.bag}: {self.frames} cloud frames, {self.cycles} monitor cycles"]
+        lines = [f"replay of {self.bag}: {self.frames} cloud frames, {self.cycles} monitor cycles"
+                 + (f" ({len(d)} rows)" if self.spans else "")]
         lines.append("  messages: " + (", ".join(f"{t} {n}" for t, n in sorted(self.messages.items())) or "none"))
         if self.unused_topics:
             lines.append("  not read (topics the config does not map): " +
@@ -66,10 +93,18 @@ class ReplayResult:
         lines.append("  rejected: " + (", ".join(f"{k} {v}" for k, v in sorted(self.rejected.items())) or "none"))
         lines.append("  stopped cycles (delta = 0): " +
                      (", ".join(f"{k} {v}" for k, v in sorted(self.stops.items())) or "none"))
+        for sp in self.spans:
+            lines.append(f"  fault span: {sp.reason} from {sp.start:.6f} s to {sp.end:.6f} s ({sp.cycles} cycles, "
+                         f"delta = 0): {sp.detail}")
         if len(d):
             ok = self.ok
-            lines.append(f"  delta: min {d.min():.4f}, mean {d.mean():.4f}, median {np.median(d):.4f}, max {d.max():.4f}; "
-                         f"{100.0 * (d == 0).mean():.1f} % of cycles at 0, {100.0 * ok.mean():.1f} % ok")
+            w = self.counts if len(self.counts) == len(d) else np.ones(len(d), dtype=np.int64)  # cycles per row
+            total = float(w.sum())
+            order = np.argsort(d, kind="stable")
+            median = d[order][np.searchsorted(np.cumsum(w[order]), 0.5 * total)]
+            lines.append(f"  delta: min {d.min():.4f}, mean {float(w @ d) / total:.4f}, median {median:.4f}, "
+                         f"max {d.max():.4f}; {100.0 * w[d == 0].sum() / total:.1f} % of cycles at 0, "
+                         f"{100.0 * w[ok].sum() / total:.1f} % ok")
             ct = self.compute_time[ok] * 1e3 if ok.any() else self.compute_time * 1e3
             lines.append(f"  compute time [ms]: p50 {np.percentile(ct, 50):.3f}, p99 {np.percentile(ct, 99):.3f}, "
                          f"worst {ct.max():.3f}")
@@ -119,24 +154,48 @@ class _Sinks:
                 raise ValueError(f"output {p} exists already: expected a new --out folder (or remove it)")
         self._file = self.csv_path.open("w", newline="")
         self._csv = csv.writer(self._file)
-        self._csv.writerow(CSV_FIELDS)
+        self._csv.writerow(REPLAY_CSV_FIELDS)
         self._bag = BagWriter(self.bag_path, storage=bag_cfg.storage, distro=cfg.ros.distro)
         self._bag.__enter__()
         self._topic, self._msgtype = bag_cfg.topic, bag_cfg.msgtype
         self._bag.add_topic(self._topic, MSGTYPES[self._msgtype])
 
-    def write(self, out: MonitorOutput) -> None:
+    def write(self, out: MonitorOutput, until: Optional[float] = None, cycles: int = 1) -> None:
+        """One cycle, or (until, cycles given) a fault span from out.stamp to until: delta 0 at both ends."""
         if self._csv is None:
             return
         row = out.row()
-        self._csv.writerow([_fmt(row[k]) for k in CSV_FIELDS])
+        end = out.stamp if until is None else until
+        self._csv.writerow([_fmt(row[k]) for k in CSV_FIELDS] + [end, cycles])
         self._bag.write(self._topic, seconds_to_ns(out.stamp), delta_msg(self._bag.store, self._msgtype, out.delta))
+        if until is not None:
+            self._bag.write(self._topic, seconds_to_ns(until), delta_msg(self._bag.store, self._msgtype, out.delta))
 
     def close(self) -> None:
         if self._file is not None:
             self._file.close()
         if self._bag is not None:
             self._bag.__exit__(None, None, None)
+
+
+def _settled(mon, now: float) -> bool:
+    """True when every cycle from `now` on stops for one and the same reason until an input arrives: the joint
+    state is unusable (invalid, none yet, or older than max_joint_age). Watchdog.check tests the joint stream
+    first and returns its fault (or stale_joint_state) whatever the cloud is; without inputs the stream does not
+    change and its age only grows. (Keep in step with Watchdog.check; test_replay checks a span against every
+    one of its cycles.)"""
+    joint = mon.watchdog.joint
+    return not joint.valid or now - joint.stamp > mon.config.watchdog.max_joint_age
+
+
+def _span_ticks(first: float, period: float, now: float) -> int:
+    """How many of the cycles first, first + period, ... are at or before `now`."""
+    k = math.floor((now - first) / period)
+    while k >= 0 and first + k * period > now:     # floor of a rounded quotient: make it exact
+        k -= 1
+    while first + (k + 1) * period <= now:
+        k += 1
+    return k + 1
 
 
 def replay(bag, config, out=None, *, rate: Optional[float] = None, progress: bool = False, monitor: Optional[Monitor] = None,
@@ -160,20 +219,40 @@ def replay(bag, config, out=None, *, rate: Optional[float] = None, progress: boo
     accepted: Counter = Counter()
     outputs: List[MonitorOutput] = []
     stamps, deltas, oks, reasons, computes, cloud_cycles = [], [], [], [], [], []
+    untils: List[float] = []
+    row_counts: List[int] = []          # cycles each row stands for
+    spans: List[FaultSpan] = []
     frames = 0
     damage = lost = None
     sinks = None
 
-    def cycle(now: float) -> None:
-        o = mon.step(now)
-        sinks.write(o)
+    def record(o: MonitorOutput, until: float, n: int) -> None:
         stamps.append(o.stamp)
         deltas.append(o.delta)
         oks.append(o.ok)
         reasons.append(o.reason)
         computes.append(o.compute_time)
+        untils.append(until)
+        row_counts.append(n)
         if keep_outputs:
             outputs.append(o)
+
+    def cycle(now: float) -> None:
+        o = mon.step(now)
+        sinks.write(o)
+        record(o, o.stamp, 1)
+
+    def span(first: float, n: int) -> None:
+        """n >= 2 settled cycles from `first` on: the first and the last are run, the others counted."""
+        last = first + (n - 1) * period
+        o, end = mon.step(first), mon.step(last)
+        if o.ok or end.ok or o.reason != end.reason:   # _settled promised one stop reason throughout
+            raise RuntimeError(f"replay: the fault span from {first!r} s to {last!r} s is not one stop "
+                               f"({o.reason!r} ... {end.reason!r}): _settled disagrees with the watchdog")
+        mon.watchdog.stops[o.reason] += n - 2          # the cycles in between, not run: the same stop
+        sinks.write(o, until=last, cycles=n)
+        record(o, last, n)
+        spans.append(FaultSpan(start=first, end=last, cycles=n, reason=o.reason, detail=o.detail))
 
     with BagReader(bag, distro=cfg.ros.distro) as reader:
         counts = reader.counts()
@@ -194,6 +273,12 @@ def replay(bag, config, out=None, *, rate: Optional[float] = None, progress: boo
                     if next_tick is None:
                         next_tick = now + period
                     while next_tick <= now:          # the watchdog's cycles between messages
+                        if _settled(mon, next_tick):
+                            n = _span_ticks(next_tick, period, now)
+                            if n >= SPAN_MIN_CYCLES:
+                                span(next_tick, n)
+                                next_tick += n * period
+                                break
                         cycle(next_tick)
                         next_tick += period
                     messages[m.topic] += 1
@@ -223,10 +308,10 @@ def replay(bag, config, out=None, *, rate: Optional[float] = None, progress: boo
         csv_path=None if sinks.csv_path is None else str(sinks.csv_path),
         bag_path=None if sinks.bag_path is None else str(sinks.bag_path),
         messages=dict(messages), unused_topics=unused, accepted=dict(accepted), rejected=mon.rejected,
-        stops=mon.stops, frames=frames, cycles=len(stamps), delta=np.array(deltas), stamps=np.array(stamps),
+        stops=mon.stops, frames=frames, cycles=int(sum(row_counts)), delta=np.array(deltas), stamps=np.array(stamps),
         ok=np.array(oks, dtype=bool), reasons=reasons, compute_time=np.array(computes),
         cloud_cycles=np.array(cloud_cycles, dtype=int), outputs=outputs, damage=damage, lost=lost,
-        unused_outputs=live)
+        unused_outputs=live, until=np.array(untils), counts=np.array(row_counts, dtype=np.int64), spans=spans)
     if damage is not None and strict:
         raise BagDamaged(damage, result)
     return result
