@@ -25,7 +25,7 @@ $(PY):
 
 # The package with its extension, and the extras tests and tools need (listed in pyproject.toml).
 python: $(PY)
-	$(PIP) install -q -e ".[test,tools,monitor,view]"
+	$(PIP) install -q -e ".[test,tools,monitor,view,physics]"
 
 cpp: system-deps
 	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release \
