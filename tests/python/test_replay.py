@@ -391,3 +391,62 @@ def test_a_fault_span_stands_for_every_one_of_its_cycles(recording, tmp_path, mo
     np.testing.assert_allclose(delta, every.delta, rtol=0, atol=1e-9)
     after = every.stamps > sp.end
     assert (every.delta[after] > 0).any()          # the monitor recovers once messages come again
+
+
+def _retyped(bag, path, storage, case):
+    """A copy of `bag` with a topic of the wrong type: case "float64_cloud" (std_msgs/Float64 on the cloud
+    topic), "cloud_on_joints" (the clouds on /joint_states, typed PointCloud2, instead of the joint states) or
+    "second_type" (the nominal topic also recorded once as Float64: two connections on one topic)."""
+    from cobotsafe.monitor.bag import BagWriter
+    from cobotsafe.monitor.ros_msgs import FLOAT64, POINT_CLOUD2, delta_msg
+
+    cloud, joints, nominal = "/cobotsafe/human_cloud", "/joint_states", "/cobotsafe/nominal_joint_states"
+    with BagReader(bag) as r, BagWriter(path, storage=storage) as w:
+        msgs = list(r.messages())
+        for topic, msgtype in r.topics.items():
+            if case == "float64_cloud" and topic == cloud:
+                msgtype = FLOAT64
+            if case == "cloud_on_joints" and topic == joints:
+                msgtype = POINT_CLOUD2
+            w.add_topic(topic, msgtype)
+        for m in msgs:
+            if case == "float64_cloud" and m.topic == cloud:
+                w.write(cloud, m.time_ns, delta_msg(w.store, "float64", 0.5))
+            elif case == "cloud_on_joints" and m.topic == joints:
+                continue
+            else:
+                w.write_raw(m.topic, m.time_ns, m.raw)
+                if case == "cloud_on_joints" and m.topic == cloud:
+                    w.write_raw(joints, m.time_ns, m.raw)
+        if case == "second_type":   # BagWriter keeps one connection per topic: add the second one below it
+            conn = w._writer.add_connection(nominal, FLOAT64, typestore=w.store)
+            w._writer.write(conn, msgs[-1].time_ns, w.store.serialize_cdr(delta_msg(w.store, "float64", 1.0), FLOAT64))
+    return path
+
+
+WRONG_TYPES = {"float64_cloud": ("/cobotsafe/human_cloud", "inputs.cloud_topic", "std_msgs/msg/Float64",
+                                 "sensor_msgs/msg/PointCloud2"),
+               "cloud_on_joints": ("/joint_states", "inputs.joint_state_topic", "sensor_msgs/msg/PointCloud2",
+                                   "sensor_msgs/msg/JointState"),
+               "second_type": ("/cobotsafe/nominal_joint_states", "inputs.nominal_topic", "std_msgs/msg/Float64",
+                               "sensor_msgs/msg/JointState")}
+
+
+@pytest.mark.parametrize("storage", ["sqlite3", "mcap"])
+@pytest.mark.parametrize("case", list(WRONG_TYPES))
+def test_a_topic_of_the_wrong_type_is_refused_before_replay(bags, tmp_path, capsys, storage, case):
+    from cobotsafe.monitor.replay import TopicTypeError
+
+    topic, key, found, expected = WRONG_TYPES[case]
+    bag = _retyped(bags[storage], tmp_path / "retyped", storage, case)
+    message = f"topic {topic} ({key}) has messages of type {found}: expected {expected}; nothing was replayed"
+    with pytest.raises(TopicTypeError) as err:
+        replay(bag, cell(), tmp_path / "out")
+    assert message in str(err.value) and str(bag) in str(err.value)
+    assert (err.value.topic, err.value.found, err.value.expected) == (topic, found, expected)
+    assert not (tmp_path / "out").exists()          # refused before any output was written
+    code = main([str(bag), "--config", str(cell_path("baxter")), "--out", str(tmp_path / "cli"), "--no-progress"])
+    captured = capsys.readouterr()
+    assert code == 3
+    assert captured.err.strip() == f"cobotsafe replay: bag {bag}: {message}" and "Traceback" not in captured.err
+    assert captured.out == "" and not (tmp_path / "cli").exists()

@@ -19,7 +19,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, Iterable, Iterator, Optional, Union
+from typing import Dict, Iterable, Iterator, Optional, Tuple, Union
 
 from .ros_msgs import typestore
 
@@ -146,6 +146,13 @@ class BagReader:
     def topics(self) -> Dict[str, str]:
         """topic -> message type."""
         return {c.topic: c.msgtype for c in self._reader.connections}
+
+    def topic_types(self) -> Dict[str, Tuple[str, ...]]:
+        """topic -> every message type recorded on it (a topic can have several connections), sorted."""
+        out: Dict[str, set] = {}
+        for c in self._reader.connections:
+            out.setdefault(c.topic, set()).add(c.msgtype)
+        return {t: tuple(sorted(types)) for t, types in out.items()}
 
     def counts(self) -> Dict[str, int]:
         """topic -> message count from the bag's metadata."""

@@ -3,6 +3,10 @@
     cobotsafe replay BAG --config cell.toml [--out DIR] [--rate HZ] [--no-progress]
     result = replay(bag, config, out)          # ReplayResult; result.summary() is what the command prints
 
+Exit status of the command: 0 replayed; 1 a config error, a bag that cannot be opened or an existing output;
+2 a bag damaged mid-way (the outputs cover what was read); 3 a topic the config reads carries messages of
+another type (TopicTypeError, checked when the bag is opened: nothing is replayed or written).
+
 Messages are read in log-time order; each is offered to the Monitor at its log time (its receipt time, the
 monitor's clock). The monitor cycles after each cloud message (cycle.step_on_cloud) and at cycle.rate between
 messages (the watchdog's cycles: a dropped cloud stops the robot within one period even when nothing arrives).
@@ -119,6 +123,30 @@ class ReplayResult:
         return "\n".join(lines)
 
 
+class TopicTypeError(ValueError):
+    """A topic the config reads carries messages of another type in the bag (checked before anything is
+    replayed; the command exits with status 3)."""
+
+    def __init__(self, message: str, *, topic: str, found: str, expected: str):
+        super().__init__(message)
+        self.topic = topic          # the topic
+        self.found = found          # the (first) wrong message type recorded on it
+        self.expected = expected    # the type the config's input needs
+
+
+def check_topic_types(reader: BagReader, feeder: MessageFeeder) -> None:
+    """Raise TopicTypeError when a topic of the config carries a message type its input cannot decode."""
+    for topic, types in sorted(reader.topic_types().items()):
+        if topic not in feeder.types:
+            continue
+        key, expected = feeder.types[topic]
+        wrong = [t for t in types if t != expected]
+        if wrong:
+            raise TopicTypeError(
+                f"bag {reader.path}: topic {topic} ({key}) has messages of type {', '.join(wrong)}: expected "
+                f"{expected}; nothing was replayed", topic=topic, found=wrong[0], expected=expected)
+
+
 class BagDamaged(BagError):
     """The bag could not be read to its end; `result` holds what was replayed (its outputs were written)."""
 
@@ -203,7 +231,8 @@ def replay(bag, config, out=None, *, rate: Optional[float] = None, progress: boo
     """Replay `bag` (a rosbag2 folder) through the Monitor of `config` (a CellConfig, mapping, TOML path or
     bundled cell name); write the CSV and the delta bag into `out` (None: write nothing). rate [Hz] overrides
     cycle.rate (0: cycle on clouds only). A bag that cannot be read to its end raises BagDamaged after the
-    outputs of what was read are written (strict=False: returns the result with `damage` set instead)."""
+    outputs of what was read are written (strict=False: returns the result with `damage` set instead). A topic
+    of the config that carries messages of another type raises TopicTypeError before anything is replayed."""
     cfg = resolve_config(config)
     mon = monitor if monitor is not None else Monitor.from_config(cfg)
     feeder = MessageFeeder(mon, cfg)
@@ -255,6 +284,7 @@ def replay(bag, config, out=None, *, rate: Optional[float] = None, progress: boo
         spans.append(FaultSpan(start=first, end=last, cycles=n, reason=o.reason, detail=o.detail))
 
     with BagReader(bag, distro=cfg.ros.distro) as reader:
+        check_topic_types(reader, feeder)      # before any output is written or any cycle run
         counts = reader.counts()
         unused = {t: n for t, n in counts.items() if t not in feeder.topics}
         sinks = _Sinks(cfg, out_dir)
@@ -382,12 +412,12 @@ def run_from_args(args) -> int:
                 print(f"cobotsafe replay: view at {view.url}", file=sys.stderr)
             monitor = watch(mon, lambda out: [cb(out) for cb in callbacks])
         result = replay(bag, cfg, out, rate=args.rate, progress=not args.no_progress, strict=False, monitor=monitor)
-    except ValueError as exc:    # config, bag that cannot be opened, existing outputs
+    except ValueError as exc:    # config, bag that cannot be opened, a topic of the wrong type, existing outputs
         print(f"cobotsafe replay: {exc}", file=sys.stderr)
         if recorder is not None and recorder.outputs == 0:
             recorder.close()
             recorder.path.unlink(missing_ok=True)   # nothing was replayed: leave no empty recording behind
-        return 1
+        return 3 if isinstance(exc, TopicTypeError) else 1
     finally:
         if view is not None:
             view.close()

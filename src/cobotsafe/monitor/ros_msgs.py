@@ -299,9 +299,12 @@ class MessageFeeder:
         self._fed: Optional[float] = None    # [s] stamp of the last joint state offered
         self._last_position: Optional[float] = None   # [s] stamp of the last measured message (valid or not)
         self._last_nominal: Optional[float] = None    # [s] stamp of the last nominal message
-        self.topics = {cfg.inputs.joint_state_topic, cfg.inputs.cloud_topic}
+        # topic -> (config key, message type) of every input topic: a bag is checked against it before replay
+        self.types = {cfg.inputs.joint_state_topic: ("inputs.joint_state_topic", JOINT_STATE),
+                      cfg.inputs.cloud_topic: ("inputs.cloud_topic", POINT_CLOUD2)}
         if cfg.inputs.nominal_source == "topic":
-            self.topics.add(cfg.inputs.nominal_topic)
+            self.types[cfg.inputs.nominal_topic] = ("inputs.nominal_topic", JOINT_STATE)
+        self.topics = set(self.types)
 
     def handle(self, topic: str, msg, now: float) -> Optional[str]:
         """Offer one message received at `now` [s]; returns "cloud" / "joint_state" when an input was accepted
