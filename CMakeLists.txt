@@ -24,6 +24,7 @@ add_library(cobotsafe
   src/core/cloud_sort.cpp
   src/core/kernel.cpp
   src/core/segment.cpp
+  src/core/simd.cpp
   src/core/validate.cpp)
 add_library(cobotsafe::cobotsafe ALIAS cobotsafe)
 target_include_directories(cobotsafe PUBLIC
@@ -63,7 +64,9 @@ if(COBOTSAFE_BUILD_TESTS)
     tests/cpp/test_mass_bound.cpp
     tests/cpp/test_ratio_ends.cpp
     tests/cpp/test_cloud_sort.cpp
-    tests/cpp/test_psd_fast.cpp)
+    tests/cpp/test_psd_fast.cpp
+    tests/cpp/test_zone_boundary.cpp
+    tests/cpp/test_simd.cpp)
   # Only the public headers: the tests must not lean on the kernel's internals (src/core) ...
   target_include_directories(cobotsafe_tests PRIVATE tests/cpp)
   # ... except the unit tests of the reflected-mass bounds, of the batched ratio solve and of the validation's

@@ -3,6 +3,7 @@
 
 #include "cobotsafe/cloud.hpp"
 #include "cobotsafe/scale.hpp"
+#include "cobotsafe/simd.hpp"
 #include "cobotsafe/types.hpp"
 #include "cobotsafe/version.hpp"
 #include "cobotsafe/workspace.hpp"

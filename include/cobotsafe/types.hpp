@@ -79,6 +79,10 @@ struct Parameters {
     // between groups of pairs, so the call may overrun the budget by a few microseconds, and once more at the
     // end: a call that took longer than its budget never returns ok.
     double time_budget = 0.0;
+    // [s] The monotonic clock time_budget is measured by, read at the call's start and at its checks; nullptr:
+    // std::chrono::steady_clock. For a controller's own time base, and for tests that must not depend on how
+    // busy the machine is. It must not throw.
+    double (*clock)() = nullptr;
 };
 
 // The pair that sets delta.

@@ -85,7 +85,7 @@ void gather_searches(PairBatch& b, std::size_t left) {
 
 // second_end for the listed pairs, as one loop the compiler vectorises: the other end's test, and the Newton
 // searches' start where the minimum is not there either.
-COBOTSAFE_HOT_CLONES void second_ends(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
+COBOTSAFE_HOT_BODY void second_ends_body(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
     const SegmentSetup seg = segment;
     for (std::size_t q = 0; q < left; ++q) {
         const RatioProblem p = search_problem(b, q, seg, inv_T);
@@ -102,10 +102,14 @@ COBOTSAFE_HOT_CLONES void second_ends(const SegmentSetup& segment, double inv_T,
     }
 }
 
+void second_ends(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
+    with_simd([&]() COBOTSAFE_HOT_LAMBDA { second_ends_body(segment, inv_T, b, left); });
+}
+
 // What a finished search gives its packed pair (solve()'s finish, the same operations), for every search lane, as
 // one loop the compiler vectorises: the value from A and L, and end_windows where windows_may_gain, else
 // end_solved (only the finished searches' are read).
-COBOTSAFE_HOT_CLONES void search_results(PairBatch& b, std::size_t left) {
+COBOTSAFE_HOT_BODY void search_results_body(PairBatch& b, std::size_t left) {
     for (std::size_t q = 0; q < left; ++q) {
         RatioProblem p{};
         p.s0 = b.n_s0[q], p.L0 = b.n_L0[q], p.l1 = b.n_l1[q], p.eps = b.n_eps[q], p.c = b.n_c[q];
@@ -115,16 +119,25 @@ COBOTSAFE_HOT_CLONES void search_results(PairBatch& b, std::size_t left) {
     }
 }
 
+void search_results(PairBatch& b, std::size_t left) {
+    with_simd([&]() COBOTSAFE_HOT_LAMBDA { search_results_body(b, left); });
+}
+
 // How many of the first n searches are done, as one loop the compiler vectorises (the scalar loop, reading the
 // flags right after newton_round's vector stores, took a fifth of the searches' time on W without pruning).
-COBOTSAFE_HOT_CLONES std::size_t searches_done(const PairBatch& b, std::size_t n) {
+COBOTSAFE_HOT_BODY std::size_t searches_done_body(const PairBatch& b, std::size_t n) {
     std::size_t done = 0;
     for (std::size_t q = 0; q < n; ++q) done += b.n_done[q] != 0.0 ? 1 : 0;
     return done;
 }
 
+std::size_t searches_done(const PairBatch& b, std::size_t n) {
+    return with_simd([&]() COBOTSAFE_HOT_LAMBDA { return searches_done_body(b, n); });
+}
+
 // One newton_lane_step of every search left, as one loop the compiler vectorises.
-COBOTSAFE_HOT_CLONES void newton_round(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
+COBOTSAFE_HOT_BODY void newton_round_body(const SegmentSetup& segment, double inv_T, PairBatch& b,
+                                          std::size_t left) {
     const SegmentSetup seg = segment;
     for (std::size_t q = 0; q < left; ++q) {
         const RatioProblem p = search_problem(b, q, seg, inv_T);
@@ -135,10 +148,14 @@ COBOTSAFE_HOT_CLONES void newton_round(const SegmentSetup& segment, double inv_T
     }
 }
 
+void newton_round(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
+    with_simd([&]() COBOTSAFE_HOT_LAMBDA { newton_round_body(segment, inv_T, b, left); });
+}
+
 // pair()'s first tests for every pair of the batch; a range of points is read in place, with no index.
 template <bool Range>
-COBOTSAFE_HOT_CLONES void classify_pairs(const SegmentSetup& segment, const double* __restrict points,
-                                         PairBatch& b) {
+COBOTSAFE_HOT_BODY void classify_pairs_body(const SegmentSetup& segment, const double* __restrict points,
+                                            PairBatch& b) {
     const SegmentSetup seg = segment;  // a local copy, which the stores cannot alias
     const std::size_t n = b.n;
     const double* pts = Range ? points + 3 * b.point[0] : points;
@@ -151,11 +168,16 @@ COBOTSAFE_HOT_CLONES void classify_pairs(const SegmentSetup& segment, const doub
     }
 }
 
+template <bool Range>
+void classify_pairs(const SegmentSetup& segment, const double* points, PairBatch& b) {
+    with_simd([&]() COBOTSAFE_HOT_LAMBDA { classify_pairs_body<Range>(segment, points, b); });
+}
+
 // make_problem and end_values (the same inline functions, no contraction) for the packed pairs, as one loop the
 // compiler vectorises. One pair at a time this took 89 ns a solved pair on scene W, most of it the latency of
 // square roots and divisions.
 template <bool Ssm>
-COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, PairBatch& b) {
+COBOTSAFE_HOT_BODY void ratio_ends_body(const SegmentSetup& segment, double inv_T, PairBatch& b) {
     const SegmentSetup seg = segment;
     const std::size_t m = whole_vectors(b.m);
     for (std::size_t j = 0; j < m; ++j) {
@@ -177,15 +199,20 @@ COBOTSAFE_HOT_CLONES void ratio_ends(const SegmentSetup& segment, double inv_T, 
     }
 }
 
+template <bool Ssm>
+void ratio_ends(const SegmentSetup& segment, double inv_T, PairBatch& b) {
+    with_simd([&]() COBOTSAFE_HOT_LAMBDA { ratio_ends_body<Ssm>(segment, inv_T, b); });
+}
+
 // pair()'s order: pure PFL or inside the capsule (listed in b.singles), then moving away (neither listed nor
 // packed), then the ratio, whose pairs are packed with their points, without a branch (each written to the next
 // free entry, which only a ratio pair keeps). Returns the number packed.
 template <bool Ssm>
-std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
+std::size_t pack_pairs(const SegmentSetup& seg, const PairSource& cloud, PairBatch& b) {
     std::size_t m = 0, singles = 0;
     for (std::size_t i = 0; i < b.n; ++i) {
         const double D2 = b.D2[i];
-        const bool special = in_contact_zone(D2, seg.radius, min_distance, Ssm);
+        const bool special = in_contact_zone(D2, seg, Ssm);
         const bool away = b.l_max[i] <= 0.0;
         b.singles[singles] = i;
         singles += special ? 1 : 0;
@@ -203,7 +230,7 @@ std::size_t pack_pairs(const SegmentSetup& seg, double min_distance, const PairS
 #if COBOTSAFE_AVX512_INTRINSICS
 // What the groups of classify_and_pack_range_avx512 share: the segment's numbers and the lane patterns.
 struct PackConstants {
-    __m512d inside2, zone2, zero, one;   // rho^2, (rho + d_min)^2 [m^2]; 0, 1
+    __m512d inside2, zone2, zero, one;   // SegmentSetup's contact2, zone2 [m^2]; 0, 1
     __m512d ax, ay, az, bx, by, bz;      // [m] a, r_ba
     __m512d vx, vy, vz, dx, dy, dz;      // [m/s] va, vb - va
     __m512d inv_rba2, l1_const;          // [1/m^2], [m^2/s]
@@ -259,9 +286,7 @@ __attribute__((target("avx512f"), always_inline)) inline void pack_group(const P
         _mm512_add_pd(_mm512_add_pd(_mm512_mul_pd(k.dx, rx), _mm512_mul_pd(k.dy, ry)), _mm512_mul_pd(k.dz, rz));
     const __m512d l1 = _mm512_add_pd(_mm512_add_pd(l0, dvr), k.l1_const);
     const __m512d l_max = _mm512_mask_blend_pd(_mm512_cmp_pd_mask(l0, l1, _CMP_LT_OQ), l0, l1);  // std::max
-    const __mmask8 special = Ssm ? _mm512_cmp_pd_mask(D2, k.inside2, _CMP_LE_OQ)
-                                 : static_cast<__mmask8>(_mm512_cmp_pd_mask(D2, k.zone2, _CMP_LT_OQ) |
-                                                         _mm512_cmp_pd_mask(D2, k.inside2, _CMP_LE_OQ));
+    const __mmask8 special = _mm512_cmp_pd_mask(D2, Ssm ? k.inside2 : k.zone2, _CMP_LE_OQ);  // in_contact_zone
     const __mmask8 away = _mm512_cmp_pd_mask(l_max, k.zero, _CMP_LE_OQ);
     const __m512i index = _mm512_add_epi64(_mm512_set1_epi64(static_cast<long long>(i)), k.lane);
     const __mmask8 zone = static_cast<__mmask8>(special & valid);
@@ -294,16 +319,14 @@ __attribute__((target("avx512f"), always_inline)) inline void pack_group(const P
 // (in_contact_zone's comparisons of the same products, l_max <= 0). Returns the number packed.
 template <bool Ssm>
 __attribute__((target("avx512f"))) std::size_t classify_and_pack_range_avx512(const SegmentSetup& seg,
-                                                                              double min_distance,
                                                                               const PairSource& cloud, PairBatch& b) {
     const std::size_t n = b.n, first = b.point[0];
     const double* pts = cloud.points + 3 * first;
     const double* cs = cloud.c + first;
     const double* hs = cloud.h ? cloud.h + first : nullptr;
-    const double rho = seg.radius;
     PackConstants k;
-    k.inside2 = _mm512_set1_pd(rho * rho);
-    k.zone2 = _mm512_set1_pd((rho + min_distance) * (rho + min_distance));
+    k.inside2 = _mm512_set1_pd(seg.contact2);
+    k.zone2 = _mm512_set1_pd(seg.zone2);
     k.zero = _mm512_setzero_pd(), k.one = _mm512_set1_pd(1.0);
     k.ax = _mm512_set1_pd(seg.a[0]), k.ay = _mm512_set1_pd(seg.a[1]), k.az = _mm512_set1_pd(seg.a[2]);
     k.bx = _mm512_set1_pd(seg.rba[0]), k.by = _mm512_set1_pd(seg.rba[1]), k.bz = _mm512_set1_pd(seg.rba[2]);
@@ -402,12 +425,12 @@ __attribute__((target("avx512f"))) void newton_round_avx512(const SegmentSetup& 
 // The loops of a batch's solve, for solve_with: the portable ones (vectorised by the compiler, in clones) ...
 struct PortableLoops {
     template <bool Ssm>
-    static std::size_t pack(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
+    static std::size_t pack(const SegmentSetup& seg, const PairSource& cloud, PairBatch& b) {
         if (b.range)
             classify_pairs<true>(seg, cloud.points, b);
         else
             classify_pairs<false>(seg, cloud.points, b);
-        return pack_pairs<Ssm>(seg, min_distance, cloud, b);
+        return pack_pairs<Ssm>(seg, cloud, b);
     }
     template <bool Ssm>
     static void ends(const SegmentSetup& seg, double inv_T, PairBatch& b) { ratio_ends<Ssm>(seg, inv_T, b); }
@@ -434,8 +457,8 @@ struct PortableLoops {
 // loops, which the tests compare them with on the same points).
 struct Avx512Loops {
     template <bool Ssm>
-    static std::size_t pack(const SegmentSetup& seg, double min_distance, const PairSource& cloud, PairBatch& b) {
-        return classify_and_pack_range_avx512<Ssm>(seg, min_distance, cloud, b);
+    static std::size_t pack(const SegmentSetup& seg, const PairSource& cloud, PairBatch& b) {
+        return classify_and_pack_range_avx512<Ssm>(seg, cloud, b);
     }
     template <bool Ssm>
     static void ends(const SegmentSetup& seg, double inv_T, PairBatch& b) { ratio_ends_avx512<Ssm>(seg, inv_T, b); }
@@ -452,8 +475,8 @@ struct Avx512Loops {
 #endif
 
 template <bool Ssm, class Loops>
-void solve_with(const SegmentSetup& seg, double inv_T, double min_distance, const PairSource& cloud, PairBatch& b) {
-    b.m = Loops::template pack<Ssm>(seg, min_distance, cloud, b);
+void solve_with(const SegmentSetup& seg, double inv_T, const PairSource& cloud, PairBatch& b) {
+    b.m = Loops::template pack<Ssm>(seg, cloud, b);
     Loops::template ends<Ssm>(seg, inv_T, b);
     // The pairs whose minimum is not at the end tested first to the lanes of the second ends and of the Newton
     // searches (the others' results stay where end_decision put them, in packed order).
@@ -509,12 +532,12 @@ void solve_with(const SegmentSetup& seg, double inv_T, double min_distance, cons
 }
 
 template <bool Ssm>
-void solve(const SegmentSetup& seg, double inv_T, double min_distance, const PairSource& cloud, PairBatch& b) {
+void solve(const SegmentSetup& seg, double inv_T, const PairSource& cloud, PairBatch& b) {
     if (b.n == 0) return;
 #if COBOTSAFE_AVX512_INTRINSICS
-    if (b.range && cpu_has_avx512f()) return solve_with<Ssm, Avx512Loops>(seg, inv_T, min_distance, cloud, b);
+    if (b.range && on_avx512_path()) return solve_with<Ssm, Avx512Loops>(seg, inv_T, cloud, b);
 #endif
-    solve_with<Ssm, PortableLoops>(seg, inv_T, min_distance, cloud, b);
+    solve_with<Ssm, PortableLoops>(seg, inv_T, cloud, b);
 }
 
 }  // namespace
@@ -523,7 +546,7 @@ unsigned wanted_lanes(const PairBatch& b, std::size_t j, double threshold, bool 
     const std::size_t lanes = b.m - j < 8 ? b.m - j : 8;
     if (per_point) return (1u << lanes) - 1u;
 #if COBOTSAFE_AVX512_INTRINSICS
-    if (cpu_has_avx512f()) return wanted_lanes_avx512(b, j, threshold);
+    if (on_avx512_path()) return wanted_lanes_avx512(b, j, threshold);
 #endif
     unsigned want = 0;
     for (std::size_t q = 0; q < lanes; ++q) {
@@ -533,12 +556,12 @@ unsigned wanted_lanes(const PairBatch& b, std::size_t j, double threshold, bool 
     return want;
 }
 
-void exact_pairs(const SegmentSetup& seg, double inv_T, double min_distance, bool ssm, const PairSource& cloud,
+void exact_pairs(const SegmentSetup& seg, double inv_T, bool ssm, const PairSource& cloud,
                  PairBatch& batch) noexcept {
     if (ssm)
-        solve<true>(seg, inv_T, min_distance, cloud, batch);
+        solve<true>(seg, inv_T, cloud, batch);
     else
-        solve<false>(seg, inv_T, min_distance, cloud, batch);
+        solve<false>(seg, inv_T, cloud, batch);
 }
 
 }  // namespace cobotsafe::detail

@@ -38,8 +38,8 @@ struct KeyConstants {
     int bricks_xy;   // bricks in a layer of constant z
 };
 
-COBOTSAFE_HOT_CLONES void keys(const KeyConstants k, const double* __restrict points, std::size_t n,
-                               std::uint32_t* __restrict key) {
+COBOTSAFE_HOT_BODY void keys_body(const KeyConstants k, const double* __restrict points, std::size_t n,
+                                   std::uint32_t* __restrict key) {
     constexpr int bits = SortGrid::brick_bits, mask = SortGrid::brick - 1;
     // (p - lo) * inv_cell lies in [0, dims] for a point of a finite box (the caller's); compared before the
     // conversion, so that no value of it could index outside the grid.
@@ -57,6 +57,10 @@ COBOTSAFE_HOT_CLONES void keys(const KeyConstants k, const double* __restrict po
         const int local = ((iz & mask) << (2 * bits)) | ((iy & mask) << bits) | (ix & mask);
         key[i] = static_cast<std::uint32_t>((b << (3 * bits)) | local);
     }
+}
+
+void keys(const KeyConstants k, const double* points, std::size_t n, std::uint32_t* key) {
+    with_simd([&]() COBOTSAFE_HOT_LAMBDA { keys_body(k, points, n, key); });
 }
 
 #if COBOTSAFE_AVX512_INTRINSICS
@@ -114,7 +118,7 @@ void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::u
     }
     k.bricks_x = grid.bricks[0], k.bricks_xy = grid.bricks[0] * grid.bricks[1];
 #if COBOTSAFE_AVX512_INTRINSICS
-    if (cpu_has_avx512f()) return keys_avx512(k, points, n, key);
+    if (on_avx512_path()) return keys_avx512(k, points, n, key);
 #endif
     keys(k, points, n, key);
 }
@@ -131,8 +135,8 @@ __attribute__((always_inline)) inline void load(Lanes& v, const double* p) { std
 // The three coordinates of eight points are 24 doubles: lane i of vector k (k = 0, 1, 2, and on) holds coordinate
 // (8k + i) mod 3, the same for every run of eight points, so lane-wise minima, maxima and the validity sum
 // (x * 0 over every value: +-0 while all are finite, NaN at a NaN or inf) need no shuffle until the end.
-COBOTSAFE_HOT_CLONES Extent extent_lanes(const double* __restrict points, const double* __restrict c,
-                                         const double* __restrict h, std::size_t n) {
+COBOTSAFE_HOT_BODY Extent extent_lanes(const double* __restrict points, const double* __restrict c,
+                                       const double* __restrict h, std::size_t n) {
     constexpr double inf = std::numeric_limits<double>::infinity();
     // Sixteen points a step, each vector with accumulators of its own: a min, max or sum carried from step to
     // step waits on its latency (with eight points a step and c's and 1/m_H's sums in one chain, the pass ran
@@ -204,7 +208,7 @@ COBOTSAFE_HOT_CLONES Extent extent_lanes(const double* __restrict points, const 
 }  // namespace
 
 Extent cloud_extent(const double* points, const double* c, const double* h, std::size_t n) noexcept {
-    return extent_lanes(points, c, h, n);
+    return with_simd([&]() COBOTSAFE_HOT_LAMBDA { return extent_lanes(points, c, h, n); });
 }
 
 #else

@@ -60,6 +60,12 @@ namespace {
 
 using namespace detail;
 
+// [s] The call's clock: Parameters::clock, or the steady clock.
+double now(const Parameters& params) noexcept {
+    if (params.clock != nullptr) return params.clock();
+    return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
 struct PairValue {
     double delta;     // [-] uncapped pair delta; +inf when the pair cannot limit (or was pruned)
     double s;         // [-]
@@ -89,6 +95,7 @@ struct SphereTest {
     double abs_va[3], abs_vb[3];                    // [m/s] their absolute components
     double l1_const, l_slack, vmax, mu, eps, rho;   // as in SegmentSetup
     double dmin, inv_T, threshold;                  // [m], [1/s], [-]
+    double contact, zone;                           // [m] the widened zone radii (SegmentSetup)
     double best_point;                              // [-] index of the best point so far, -1 if none
 
     SphereTest(const SegmentSetup& seg, double min_distance, double inv_stop_time, double threshold_,
@@ -98,7 +105,7 @@ struct SphereTest {
           vby(seg.va[1] + seg.dv[1]), vbz(seg.va[2] + seg.dv[2]), abs_va{std::abs(vax), std::abs(vay), std::abs(vaz)},
           abs_vb{std::abs(vbx), std::abs(vby), std::abs(vbz)}, l1_const(seg.l1_const), l_slack(seg.l_slack),
           vmax(seg.vmax), mu(seg.mu), eps(seg.eps), rho(seg.radius), dmin(min_distance), inv_T(inv_stop_time),
-          threshold(threshold_), best_point(best_point_) {}
+          threshold(threshold_), contact(seg.contact_radius), zone(seg.zone_radius), best_point(best_point_) {}
 };
 
 // The bound of docs/design.md §8 for n cell or block spheres as one branch-free loop the compiler vectorises
@@ -108,7 +115,7 @@ struct SphereTest {
 // The test by reference (the __restrict outputs cannot alias it): by value, each of P's ~110 calls a cycle
 // copied its 30 doubles (P -1.5 %, W -5 %, N -6 % by reference; A/B, 2026-12-17).
 template <bool Ssm>
-COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest& k, std::size_t n, const double* __restrict x,
+COBOTSAFE_HOT_BODY void sphere_filter_body(const SphereTest& k, std::size_t n, const double* __restrict x,
                                              const double* __restrict y, const double* __restrict z,
                                              const double* __restrict radius, const double* __restrict hx,
                                              const double* __restrict hy, const double* __restrict hz,
@@ -135,14 +142,14 @@ COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest& k, std::size_t n,
         bool extra;
         if (Ssm) {
             Dp = D, cs = 0.0, c_eps2 = 0.0;
-            extra = D > k.rho;  // may hold a point inside the capsule (delta 0)
+            extra = D > k.contact;  // else it may hold a point inside the capsule (delta 0)
         } else {
             const double root = std::sqrt(k.mu + h_min[i]);
             cs = c_min[i] * root;
             c_eps2 = 2.0 * c_max[i] * k.eps;
             // Some points may be in the pure-PFL zone (any direction), the others beyond it. Theirs is
             // c sqrt(mu + h) / vmax, at least this (the block filter's formula: monotone rounding).
-            const bool near = (D - k.rho < k.dmin) | (D - k.rho <= 0.0);
+            const bool near = D <= k.zone;  // the widened zone of pair() (in_contact_zone)
             const double zone_value = cs / k.vmax;
             Dp = D > k.rho + k.dmin ? D : k.rho + k.dmin;
             extra = !near | (zone_value > k.threshold) | ((zone_value == k.threshold) & ties_lose);
@@ -156,6 +163,16 @@ COBOTSAFE_HOT_CLONES void sphere_filter_loop(const SphereTest& k, std::size_t n,
         const bool zero_tie = (k.threshold == 0.0) & ties_lose;
         pruned[i] = ((reaches & extra) | zero_tie) ? 1.0 : 0.0;
     }
+}
+
+template <bool Ssm>
+void sphere_filter_loop(const SphereTest& k, std::size_t n, const double* x, const double* y, const double* z,
+                        const double* radius, const double* hx, const double* hy, const double* hz,
+                        const double* c_min, const double* c_max, const double* h_min, const double* first,
+                        double* pruned, double* distance) {
+    with_simd([&]() COBOTSAFE_HOT_LAMBDA {
+        sphere_filter_body<Ssm>(k, n, x, y, z, radius, hx, hy, hz, c_min, c_max, h_min, first, pruned, distance);
+    });
 }
 
 // A regular grid over a box, the keys of the counting sort that groups blocks into cells: at most max_side
@@ -227,7 +244,7 @@ struct Kernel {
     // Parameters::time_budget: the clock is read every time_check_period-th check (steady_clock::now() costs
     // tens of nanoseconds; a check comes before every segment, point block or 64 unpruned points).
     bool budgeted = false;
-    std::chrono::steady_clock::time_point deadline{};
+    double deadline = 0.0;  // [s] on the call's clock (Parameters::clock)
     bool out_of_time = false;
     std::uint32_t checks = 0;
     static constexpr std::uint32_t time_check_period = 16;
@@ -235,7 +252,7 @@ struct Kernel {
     bool time_is_up() noexcept {
         if (!budgeted || out_of_time) return out_of_time;
         if (checks++ % time_check_period != 0) return false;  // the first check reads the clock
-        out_of_time = std::chrono::steady_clock::now() >= deadline;
+        out_of_time = now(params) >= deadline;
         return out_of_time;
     }
 
@@ -250,7 +267,7 @@ struct Kernel {
         // Cheap tests first: squared distances and the direction of motion need no square root.
         const double D2 = axis_distance2(seg, r, &t);
         const double rho = seg.radius;
-        const bool zone = in_contact_zone(D2, rho, params.min_distance, ssm);
+        const bool zone = in_contact_zone(D2, seg, ssm);
         if (ssm && zone) return {0.0, t, false, false, 0, false};  // on or inside the capsule
         const double h = h_of(i);
         // Closer than d_min, or on or inside the capsule even when d_min = 0: pure PFL.
@@ -334,7 +351,7 @@ struct Kernel {
 
     // The batch's pairs in order, as pair() would give them (exact solver, mixed or ssm).
     void solve_batch(std::size_t k, PairBatch& batch, bool prune) {
-        exact_pairs(setup[k], inv_T, params.min_distance, params.criterion == Criterion::ssm,
+        exact_pairs(setup[k], inv_T, params.criterion == Criterion::ssm,
                     {human.points, human.c, human.inv_human_mass}, batch);
         // The ratio's pairs, in packed order (consider() keeps the lowest value and, of equal ones, the lowest
         // point index, whatever the order). consider() only where the value may change something (NaN included,
@@ -372,7 +389,7 @@ struct Kernel {
     // The pair bound of docs/design.md §8 for one block of at most block_size points, as one
     // branch-free loop the compiler vectorises (loop-invariant choices are template parameters);
     // keep[i] != 0 marks the points it cannot rule out, and the count of them is returned. The hottest loop of
-    // a large cloud: built three times (COBOTSAFE_HOT_CLONES), for the baseline, AVX2 and AVX-512F.
+    // a large cloud: built for every SIMD path (block_filter, with_simd).
     // `root` = sqrt(mu + the block's smallest 1/m_H) bounds every point's sqrt(mu + h) from below.
     // The pure-PFL (mixed) or inside-the-capsule (ssm) points are kept only when their pair value could
     // limit: it does not depend on where such a point is, c * sqrt(mu + h) / vmax (0 for ssm), and `root`
@@ -386,7 +403,7 @@ struct Kernel {
     // otherwise it is its position (no load: the loop is limited by memory traffic on a large cloud).
     // Full: the block has block_size points, a count known at compile time (no remainder loop).
     template <bool PerPoint, bool Ssm, bool Sorted, bool Full>
-    COBOTSAFE_HOT_CLONES int block_filter(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2,
+    COBOTSAFE_HOT_BODY int block_filter_body(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2,
                                           double block_threshold, double best_point, double* __restrict keep) const {
         static_assert(block_size == 16, "lane[] lists the offsets of a block's points");
         static constexpr double lane[block_size] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15};
@@ -397,9 +414,8 @@ struct Kernel {
         const double* cs = human.c + blk.begin;
         const double* pd = point_delta + blk.begin;
         const double rho = seg.radius;
-        const double rho2 = rho * rho;
         const double shell = 1.0 - 1e-9;  // the zone's edge, kept whatever the value
-        const double sure_zone2 = Ssm ? rho2 * shell : zone2 * shell, sure_inside2 = rho2 * shell;
+        const double sure_zone2 = zone2 * shell;  // zone2: the widened zone of the criterion (in_contact_zone)
         const bool ties_lose = !PerPoint;  // with per-point deltas every point's own value is wanted
         int count = 0;                     // of points kept
         for (std::size_t i = 0; i < n; ++i) {
@@ -424,7 +440,7 @@ struct Kernel {
             // A product by a reciprocal rounded down is also a lower bound, but misses the exact ties and sent
             // thousands of zone points to pair() on scene N (measured, 2026-12-16).
             const double zone_value = Ssm ? 0.0 : c * root / seg.vmax;
-            const bool sure_zone = Ssm ? (D2 <= sure_zone2) : ((D2 < sure_zone2) | (D2 <= sure_inside2));
+            const bool sure_zone = D2 < sure_zone2;
             const double input_index = Sorted ? idx[i] : first + lane[i];
             const bool tie_loses = ties_lose & ((best_point < 0.0) | (input_index > best_point));
             const bool zone_cannot_limit =
@@ -434,6 +450,15 @@ struct Kernel {
             count += kept ? 1 : 0;
         }
         return count;
+    }
+
+    template <bool PerPoint, bool Ssm, bool Sorted, bool Full>
+    int block_filter(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2,
+                     double block_threshold, double best_point, double* keep) const {
+        return with_simd([&]() COBOTSAFE_HOT_LAMBDA {
+            return block_filter_body<PerPoint, Ssm, Sorted, Full>(seg, blk, root, zone2, block_threshold, best_point,
+                                                                 keep);
+        });
     }
 
     template <bool PerPoint, bool Ssm, bool Sorted>
@@ -464,12 +489,12 @@ struct Kernel {
     void scan_block(std::size_t k, const PointBlock& blk, double gap) {
         const SegmentSetup& seg = setup[k];
         const bool ssm = params.criterion == Criterion::ssm;
-        const double zone = ssm ? seg.radius : seg.radius + params.min_distance;
+        const double zone = ssm ? seg.contact_radius : seg.zone_radius;
         double keep[block_size];
         // One square root a block instead of one a point (blk.h_min is 0 without 1/m_H).
         const double root = blk.h_min > 0.0 ? std::sqrt(seg.mu + blk.h_min) : seg.sqrt_mu;
         const double threshold = best[k].delta, best_point = static_cast<double>(best[k].point);
-        const double zone2 = zone * zone;
+        const double zone2 = ssm ? seg.contact2 : seg.zone2;
         const int kept = sorted ? filter_any<true>(seg, blk, root, zone2, threshold, best_point, keep)
                                 : filter_any<false>(seg, blk, root, zone2, threshold, best_point, keep);
         if (kept == 0) return;  // the usual case: the block costs no scalar pass
@@ -913,8 +938,7 @@ struct Kernel {
 struct KernelAccess {
     static Status run(const SegmentsView& segments, const HumanView& human, const Parameters& params, Workspace& ws,
                       Result& result) noexcept {
-        const auto start = params.time_budget > 0.0 ? std::chrono::steady_clock::now()
-                                                    : std::chrono::steady_clock::time_point{};
+        const double start = params.time_budget > 0.0 ? now(params) : 0.0;
         result = Result{};
         result.delta = 0.0;
         InputIssue found;
@@ -969,11 +993,13 @@ struct KernelAccess {
         }
         if (params.time_budget > 0.0) {
             kernel.budgeted = true;
-            kernel.deadline = start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                                          std::chrono::duration<double>(std::min(params.time_budget, 1e6)));
+            kernel.deadline = start + std::min(params.time_budget, 1e6);
         }
         ws.histogram_.fill(0);
-        for (std::size_t k = 0; k < segments.count; ++k) setup_segment(segments, k, ws.setup_[k]);
+        for (std::size_t k = 0; k < segments.count; ++k) {
+            setup_segment(segments, k, ws.setup_[k]);
+            set_zone_limits(ws.setup_[k], params.min_distance);
+        }
         // With pruning the cloud is re-ordered in space, without the cells that cannot limit, then blocked
         // (docs/design.md §8). A cloud whose box is too wide for doubles (coordinates near +-1e308: its extent
         // overflows) has no grid to sort by, and is blocked as given.
@@ -996,7 +1022,7 @@ struct KernelAccess {
         // A scan that finished between two of its clock reads after the budget ran out is as late: the same stop
         // (the caller's latency allowance assumed the budget; and a 1 us budget must stop a call of 145 points).
         if (kernel.budgeted && !kernel.out_of_time)
-            kernel.out_of_time = std::chrono::steady_clock::now() >= kernel.deadline;
+            kernel.out_of_time = now(params) >= kernel.deadline;
         if (kernel.out_of_time) {
             // An unfinished scan proves nothing: the protective stop, as for invalid input.
             result = Result{};

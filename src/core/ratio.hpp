@@ -96,12 +96,30 @@ COBOTSAFE_ALWAYS_INLINE double axis_distance2(const SegmentSetup& seg, const dou
     return dot3(w, w);
 }
 
+// How far the computed axis distance of a point may exceed the true one where the true one is at most Z [m], for
+// a segment of length |r_ba| (docs/design.md §7, "Zone boundaries"): r = p - a, the clamped projection t, w = r -
+// t r_ba, its squared norm and the compare against a rounded square leave D^ <= D + u (10 Z + 8 |r_ba|) + O(u^2)
+// (u = 2^-53); the margin is three times that, so that a point the float test cannot place goes to the zone.
+inline double zone_margin(double Z, double length) {
+    constexpr double u = std::numeric_limits<double>::epsilon() / 2.0;
+    return 32.0 * u * (Z + length);
+}
+
+// The segment's widened zone limits for this call's d_min (SegmentSetup::contact2, zone2).
+inline void set_zone_limits(SegmentSetup& seg, double min_distance) {
+    const double length = std::sqrt(seg.rba2);
+    const double zone = seg.radius + min_distance;
+    seg.contact_radius = seg.radius + zone_margin(seg.radius, length);
+    seg.zone_radius = zone + zone_margin(zone, length);
+    seg.contact2 = seg.contact_radius * seg.contact_radius;
+    seg.zone2 = seg.zone_radius * seg.zone_radius;
+}
+
 // Whether a pair at squared axis distance D2 is decided without the ratio: on or inside the capsule (ssm, delta
-// 0), or closer than min_distance to it or inside it even when min_distance = 0 (mixed, pure PFL). One test for
-// pair() and the batched solve, which must agree on it.
-COBOTSAFE_ALWAYS_INLINE bool in_contact_zone(double D2, double rho, double min_distance, bool ssm) {
-    if (ssm) return D2 <= rho * rho;
-    return (D2 < (rho + min_distance) * (rho + min_distance)) | (D2 <= rho * rho);
+// 0), or within min_distance of it, inside it included (mixed, pure PFL; zone2 >= contact2 since d_min >= 0).
+// One test for pair() and the batched solve, which must agree on it; a tie goes to the zone.
+COBOTSAFE_ALWAYS_INLINE bool in_contact_zone(double D2, const SegmentSetup& seg, bool ssm) {
+    return D2 <= (ssm ? seg.contact2 : seg.zone2);
 }
 
 // Upper bound of L(s) = v_s.(p - r_s) over s in [0,1] for p = a + r: the affine majorant at its ends.

@@ -46,26 +46,41 @@ TEST(TimeBudget, RunningOutGivesAProtectiveStop) {
     }
 }
 
-// Only the calls are timed (the workspace is built before): its setup is not the call's to budget. A scene
-// of thousands of points, so that the call's fixed costs (validation, setup) are small beside the budget.
-TEST(TimeBudget, StopsSoonAfterTheBudget) {
+// A clock that advances by one microsecond at every read (Parameters::clock): when the call stops is set by its
+// checks, not by how busy the machine is (a wall-clock version of this test failed under load).
+constexpr double clock_step = 1e-6;  // [s]
+long clock_reads = 0;
+double stepping_clock() { return clock_step * static_cast<double>(++clock_reads); }
+
+// The call reads the clock at its start and then at every time_check_period-th check, and stops at the first read
+// at or past its budget: with a budget of 3.5 steps, the fourth read after the start, and no scan beyond it.
+TEST(TimeBudget, StopsAtTheFirstClockReadPastTheBudget) {
     std::uint64_t seed = 7;
     while (heavy_scene(seed).point_count() < 3000 || heavy_scene(seed).segment_count() < 6) ++seed;
     const reference::Scene sc = heavy_scene(seed);
-    Parameters params = sc.parameters(Criterion::mixed);
-    params.prune = false;
-    cobotsafe::Workspace ws(sc.segment_count(), sc.point_count());
-    cobotsafe::Result result;
-    ASSERT_EQ(cobotsafe::scale(sc.segments_view(), sc.human_view(), params, ws, result), Status::ok);  // warm
-    const auto t0 = std::chrono::steady_clock::now();
-    ASSERT_EQ(cobotsafe::scale(sc.segments_view(), sc.human_view(), params, ws, result), Status::ok);
-    const double unbounded = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    params.time_budget = unbounded / 10.0;
-    const auto t1 = std::chrono::steady_clock::now();
-    const Status cut = cobotsafe::scale(sc.segments_view(), sc.human_view(), params, ws, result);
-    const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-    ASSERT_EQ(cut, Status::stopped_time_budget);
-    EXPECT_LT(took, 0.6 * unbounded) << "budget " << params.time_budget << " s, unbounded " << unbounded << " s";
+    for (const Criterion criterion : {Criterion::mixed, Criterion::ssm}) {
+        Parameters params = sc.parameters(criterion);
+        params.prune = false;
+        params.clock = stepping_clock;
+        params.time_budget = 1e6;  // ample: the number of reads of a whole scan
+        clock_reads = 0;
+        const support::Run whole = support::run(sc, params);
+        ASSERT_EQ(whole.status, Status::ok) << support::name(criterion);
+        const long reads_whole = clock_reads;
+        ASSERT_GT(reads_whole, 6) << "the scene must take more clock reads than the budget below";
+        params.time_budget = 3.5 * clock_step;
+        clock_reads = 0;
+        const support::Run cut = support::run(sc, params);
+        EXPECT_EQ(cut.status, Status::stopped_time_budget) << support::name(criterion);
+        EXPECT_EQ(cut.result.delta, 0.0);
+        EXPECT_EQ(clock_reads, 1 + 4) << support::name(criterion) << ": the start, then 4 reads to pass 3.5 steps";
+        // The same budget on the steady clock with a call that finishes inside it changes nothing.
+        params.clock = nullptr;
+        params.time_budget = 1e6;
+        const support::Run steady = support::run(sc, params);
+        EXPECT_EQ(steady.status, Status::ok);
+        EXPECT_EQ(steady.result.delta, whole.result.delta);
+    }
 }
 
 TEST(TimeBudget, AnAmpleBudgetChangesNothing) {

@@ -18,6 +18,11 @@ struct SegmentSetup {
     double l1_const;    // [m^2/s] s-coefficient of L(s) not depending on the point: -va.rba + max(0, -dv.rba)
     double l_slack;     // [m^2/s] |dv.rba|: how far the affine L(s) may exceed the true one (rigidity residual)
     double radius;      // [m]
+    // The zones of docs/design.md §2, widened by the rounding of the computed distance (zone_margin, §7): a pair
+    // whose computed squared axis distance is at most contact2 is on or inside the capsule; at most zone2 (mixed),
+    // within d_min of it (pure PFL). When the float test cannot tell, the pair is in the stricter zone.
+    double contact_radius, zone_radius;  // [m]   rho + margin, rho + d_min + margin
+    double contact2, zone2;              // [m^2] their squares
     double vmax;        // [m/s]  max(|va|, |vb|) = max over the segment of |v_s| (norm of an affine map)
     // The mass polynomial M(s) = J_s B^-1 J_s^T = K0 + s K1 + s^2 K2 (packed symmetric 3x3, off-diagonals doubled:
     // x^T K x is the dot product with x's monomials {xx, yy, zz, xy, xz, yz}), with K1 halved, and the products
