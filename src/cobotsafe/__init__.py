@@ -10,7 +10,11 @@ from .regions import BodyRegion, body_regions, load_table, region_names
 from .contact import ContactModel
 from .robot import INERTIA_MODELS, Payload, Robot, scale_robot
 from . import human, robots
+from .simd import SIMD_PATHS, available_simd_paths, best_simd_path, simd_path
+from .simd import _warn_about_request
+
+_warn_about_request()
 
 __all__ = ["CRITERIA", "SOLVERS", "ScaleResult", "Segments", "scale", "__version__", "BodyRegion", "body_regions",
            "load_table", "region_names", "ContactModel", "INERTIA_MODELS", "Payload", "Robot", "robots",
-           "scale_robot", "human"]
+           "scale_robot", "human", "SIMD_PATHS", "available_simd_paths", "best_simd_path", "simd_path"]
