@@ -1,0 +1,497 @@
+"""The impact audit (issue 20, part 2; docs/validation.md): does the PFL bound the kernel enforces hold
+when the impact is simulated in an independent multibody engine?
+
+For seeded random scenes (a robot configuration inside the limits, a nominal joint velocity, a segment and
+an axis point s on it, a contact direction n, a body region and a contact type), the human point of that
+region is put on the capsule surface along n, the kernel (cobotsafe.scale) is asked for delta with that one
+point, and the impact at delta * qdot_n is simulated in MuJoCo (cobotsafe.physics.impact) under each robot
+behaviour. One row per (scene, behaviour): the peak contact force against the region's limit, and the
+quantities that explain it.
+
+Which kernel term is audited: the criterion is "mixed" with min_distance = 0 and the point at
+EPSILON = 1e-9 m from the capsule surface, so the pair is beyond the pure-PFL zone and the kernel applies the
+two-body bound of the combined criterion, delta * v(s) <= d(s)/T_s + c*sqrt(n^T M(s) n + 1/m_H) over the
+whole segment (d/T_s is 2e-9 m/s at the contact). The kernel may be limited elsewhere on the segment, by
+another segment, or not at all (delta = 1): then the impact is slower than the bound and the row says so
+(`kernel_slack` = the bound at the contact / delta). `speed="bound"` instead runs each scene exactly at the
+two-body bound at the contact point (the sharpest test of the bound itself).
+
+    from cobotsafe.physics.audit import audit_impacts, write_outputs
+    rows = audit_impacts("panda", cases=200, seed=1, workers=2)
+    write_outputs(rows, "out/")        # impacts.parquet (and .csv), report.md, ratios.png
+
+CLI: cobotsafe audit-impacts --robot panda --cases 200 --out out/ (cobotsafe/audit_cli.py).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from .impact import DEFAULT_BEHAVIOURS, DEFAULT_DT, Behaviour, ImpactSimulator, brake_time
+
+EPSILON = 1e-9            # [m] the kernel's point lies this far outside the capsule surface
+STOP_TIME = 0.5           # [s] T_s of the kernel call; also the braking time from the velocity limits
+OBLIQUE_MAX = math.radians(60.0)
+MIN_APPROACH = 0.02       # [m/s] nominal approach speed below which a scene is drawn again
+CLEARANCE = 1e-3          # [m] the point must be this far outside every other capsule
+CAP_PROBABILITY = (0.1, 0.15)
+NOMINAL_APPROACH = 5.0    # [m/s] the nominal joint velocity is scaled so that the contact approaches at this speed  # probability of a contact on the cap at a (s = 0) and at b (s = 1)
+ABLATION_WARNING = ("inertia='constant' (M/2, the ISO/TS 15066 rough model) is an ablation: the kernel then uses a "
+                    "reflected mass that can be smaller than the true one, and its impacts can exceed the limit")
+
+
+def _regions():
+    from ..regions import body_regions
+
+    return body_regions()
+
+
+# -- scenes ----------------------------------------------------------------------------------------
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _perp(u: np.ndarray, rng) -> np.ndarray:
+    """A random unit vector perpendicular to the unit vector u."""
+    while True:
+        x = rng.normal(size=3)
+        x -= (x @ u) * u
+        nx = np.linalg.norm(x)
+        if nx > 1e-6:
+            return x / nx
+
+
+def _point_segment_distance(p, a, b) -> float:
+    ba = b - a
+    L2 = ba @ ba
+    s = 0.0 if L2 == 0 else min(1.0, max(0.0, (p - a) @ ba / L2))
+    return float(np.linalg.norm(p - (a + s * ba)))
+
+
+def draw_scene(robot, index: int, seed: int, region_names: Sequence[str], max_tries: int = 200) -> Dict:
+    """Scene `index` of the campaign `seed` (independent of the worker that draws it): region
+    region_names[index % R], contact "quasi-static" for even index // R, "transient" for odd; direction
+    head-on for even index, oblique (uniform within 60 degrees of head-on) for odd."""
+    from ..regions import CONTACTS
+
+    rng = np.random.default_rng([int(seed), int(index)])
+    R = len(region_names)
+    region = region_names[index % R]
+    contact = CONTACTS[(index // R) % 2]
+    direction = "head_on" if index % 2 == 0 else "oblique"
+    for _ in range(max_tries):
+        q = robot.random_configuration(rng)
+        qd = robot.random_velocity(rng)
+        seg = robot.segments(q, qd, validate=False)
+        k = int(rng.integers(len(seg)))
+        u_draw = rng.random()
+        s = 0.0 if u_draw < CAP_PROBABILITY[0] else (1.0 if u_draw < sum(CAP_PROBABILITY) else float(rng.random()))
+        a, b, rho = seg.a[k], seg.b[k], float(seg.radius[k])
+        ba = b - a
+        L = float(np.linalg.norm(ba))
+        r = a + s * ba
+        v = seg.va[k] + s * (seg.vb[k] - seg.va[k])
+        if np.linalg.norm(v) < MIN_APPROACH:
+            continue
+        interior = L > 1e-9 and 0.0 < s < 1.0
+        u = ba / L if L > 1e-9 else None
+        outward = None if u is None or interior else (u if s == 1.0 else -u)
+        if interior:
+            vp = v - (v @ u) * u
+            if np.linalg.norm(vp) < MIN_APPROACH:
+                continue
+            h = _unit(vp)
+            theta = 0.0 if direction == "head_on" else float(rng.uniform(-OBLIQUE_MAX, OBLIQUE_MAX))
+            n = math.cos(theta) * h + math.sin(theta) * _unit(np.cross(u, h))
+        else:
+            h = _unit(v)
+            if outward is not None and h @ outward < 0.0:  # the cap's hemisphere only
+                h = v - (v @ outward) * outward
+                if np.linalg.norm(h) < MIN_APPROACH:
+                    continue
+                h = _unit(h)
+            if direction == "head_on":
+                n = h
+            else:
+                theta = float(rng.uniform(0.0, OBLIQUE_MAX))
+                n = math.cos(theta) * h + math.sin(theta) * _perp(h, rng)
+                if outward is not None and n @ outward < 0.0:
+                    n = n - (n @ outward) * outward
+                    if np.linalg.norm(n) < 1e-6:
+                        continue
+                    n = _unit(n)
+        vn = float(v @ n)
+        if vn < MIN_APPROACH:
+            continue
+        p = r + rho * n
+        clear = all(_point_segment_distance(p, seg.a[j], seg.b[j]) - seg.radius[j] >= CLEARANCE
+                    for j in range(len(seg)) if j != k)
+        if not clear:
+            continue
+        # the nominal velocity: the drawn direction at the robot's full speed (its largest joint at its velocity
+        # limit), so that the kernel's delta sets the impact speed wherever the bound is below full speed
+        scale = 1.0 / float(np.max(np.abs(qd) / robot.velocity_limit))
+        qd, vn, v = qd * scale, vn * scale, v * scale
+        return dict(index=int(index), seed=int(seed), region=region, contact=contact, direction=direction,
+                    q=q, qd_nominal=qd, segment=k, segment_name=robot.segment_names[k], s=s, n=n, point=p,
+                    approach_nominal=vn, speed_nominal=float(np.linalg.norm(v)),
+                    angle_deg=float(np.degrees(np.arccos(np.clip(n @ _unit(v), -1.0, 1.0)))))
+    raise RuntimeError(f"scene {index}: no admissible contact in {max_tries} draws")
+
+
+# -- one scene, every behaviour -------------------------------------------------------------------
+class _Worker:
+    """Per process: the robot (exact inertia for the physics; the kernel's robot per `inertia`) and its
+    impact simulator."""
+
+    def __init__(self, robot_name: str, inertia: str, dt: float):
+        import cobotsafe as cs
+
+        self.robot = cs.robots.load(robot_name)
+        self.kernel_robot = self.robot if inertia == "exact" else cs.robots.load(robot_name, inertia=inertia)
+        self.inertia = inertia
+        self.sim = ImpactSimulator.for_robot(self.robot, timestep=dt)
+        self.mj = self.sim.mujoco_robot
+        self.regions = _regions()
+        self.region_names = tuple(self.regions)
+
+    def scene_rows(self, index: int, seed: int, behaviours: Sequence[Behaviour], speed: str,
+                   stop_time: float) -> List[Dict]:
+        import cobotsafe as cs
+        import mujoco
+
+        sc = draw_scene(self.robot, index, seed, self.region_names)
+        reg = self.regions[sc["region"]]
+        eff = reg.effective_contact(sc["contact"])
+        c, h, limit = reg.c(eff), reg.inv_mass(eff), reg.force_limit(eff)
+        q, qdn, n, k, s = sc["q"], sc["qd_nominal"], sc["n"], sc["segment"], sc["s"]
+        kpt = (sc["point"] + EPSILON * n)[None, :]
+        t0 = time.perf_counter()
+        res = cs.scale(self.kernel_robot.segments(q, qdn), kpt, c, stop_time=stop_time, min_distance=0.0,
+                       criterion="mixed", inv_human_mass=h)
+        kernel_s = time.perf_counter() - t0
+        # the two-body bound at the contact itself, with MuJoCo's reflected mass
+        self.mj.set_state(q, qdn)
+        inv_mR = self.mj.reflected_inverse_mass(k, s, n)
+        bound = c * math.sqrt(inv_mR + h) / sc["approach_nominal"]
+        delta = res.delta if speed == "kernel" else min(1.0, bound)
+        qd0 = delta * qdn
+        vn = delta * sc["approach_nominal"]
+        # onset accelerations of the contact (free motion, no torque): n^T Jdot qdot, n^T (J qddot + Jdot qdot)
+        self.mj.set_state(q, qd0)
+        m, d = self.mj.model, self.mj.data
+        seg = self.mj.segments[k]
+        r = self.mj.point_position(seg.body_a, seg.axis_point(s))
+        J = self.mj.point_jacobian(seg.body_a, r, world=True, full=True)
+        Jd = np.zeros((3, m.nv))
+        mujoco.mj_jacDot(m, d, Jd, None, r, seg.body_a)
+        acc_jdot = float(n @ (Jd @ d.qvel))
+        acc_free = float(n @ (J @ d.qacc + Jd @ d.qvel))
+        v_s = J @ d.qvel
+        u = None
+        a_w, b_w = self.mj.point_position(seg.body_a, seg.a_local), self.mj.point_position(seg.body_b, seg.b_local)
+        vt = v_s - (v_s @ n) * n
+        if np.linalg.norm(b_w - a_w) > 1e-9 and 0.0 < s < 1.0:
+            u = _unit(b_w - a_w)
+            vt = vt - (vt @ u) * u
+        rho = float(self.robot.radius[k])
+        acc_curv = -float(vt @ vt) / rho
+        inv_eff = inv_mR + h
+        k_spring = reg.k
+        omega = math.sqrt(k_spring * inv_eff) if inv_eff > 0 else 0.0
+        f2 = vn * math.sqrt(k_spring / inv_eff) if inv_eff > 0 else math.inf
+        ke = 0.5 * float(qd0 @ self.mj.mass_matrix() @ qd0)
+        tb = brake_time(qd0, self.robot.velocity_limit, stop_time)
+        base = dict(robot=self.robot.name, inertia=self.inertia, speed_mode=speed, index=sc["index"],
+                    seed=sc["seed"], region=sc["region"], contact=sc["contact"], effective_contact=eff,
+                    direction=sc["direction"], angle_deg=sc["angle_deg"], segment=sc["segment_name"], s=s,
+                    force_limit=limit, k=k_spring, human_mass=(1.0 / h if h > 0 else math.inf), c=c,
+                    delta=delta, delta_kernel=res.delta, delta_bound=bound, kernel_slack=bound / res.delta
+                    if res.delta > 0 else math.inf, kernel_limited_here=bool(res.segment == k),
+                    approach_speed=vn, mR=(1.0 / inv_mR if inv_mR > 0 else math.inf), m_eff=1.0 / inv_eff,
+                    force_two_body=f2, ratio_two_body=f2 / limit, omega=omega, acc_jdot=acc_jdot,
+                    acc_free=acc_free, acc_curv=acc_curv,
+                    accel_number=(acc_free + acc_curv) / (vn * omega) if vn * omega > 0 else 0.0,
+                    kinetic_energy=ke, energy_two_body=0.5 * vn * vn / inv_eff, energy_limit=0.5 * limit ** 2 / k_spring,
+                    brake_time=tb, joint_speed_fraction=float(np.max(np.abs(qd0) / self.robot.velocity_limit)),
+                    kernel_seconds=kernel_s)
+        rows = []
+        for beh in behaviours:
+            t1 = time.perf_counter()
+            out = self.sim.run(q, qd0, sc["point"], k_spring, None if h == 0 else 1.0 / h, beh, brake=tb, n0=n)
+            wall = time.perf_counter() - t1
+            row = dict(base, behaviour=beh.name, t_react=beh.t_react, after=beh.after,
+                       peak_force=out["peak_force"], ratio=out["peak_force"] / limit,
+                       excess_two_body=out["peak_force"] / f2 if f2 > 0 else math.nan,
+                       peak_time=out["peak_time"], duration=out["duration"], impulse=out["impulse"],
+                       peak_pen=out["peak_pen"], peak_energy=out["peak_energy"], final_force=out["final_force"],
+                       status=out["status"], steps=out["steps"], sim_seconds=wall)
+            # the reflected mass at the peak (configuration, contact point and normal of the peak)
+            if out["peak_segment"] >= 0:
+                self.mj.set_state(out["q_peak"], np.zeros(self.robot.nv))
+                inv_pk = self.mj.reflected_inverse_mass(out["peak_segment"], out["peak_s"], out["peak_n"])
+                row["mR_peak"] = 1.0 / inv_pk if inv_pk > 0 else math.inf
+                row["mR_change"] = row["mR_peak"] / row["mR"] - 1.0 if math.isfinite(row["mR"]) else math.nan
+                row["peak_segment"] = self.robot.segment_names[out["peak_segment"]]
+            else:
+                row.update(mR_peak=math.nan, mR_change=math.nan, peak_segment="")
+            rows.append(row)
+        return rows
+
+
+_WORKER: Optional[_Worker] = None
+
+
+def _init(robot_name: str, inertia: str, dt: float) -> None:
+    global _WORKER
+    import warnings
+
+    warnings.filterwarnings("ignore")
+    _WORKER = _Worker(robot_name, inertia, dt)
+
+
+def _chunk(args) -> List[Dict]:
+    indices, seed, behaviours, speed, stop_time = args
+    rows = []
+    for i in indices:
+        rows.extend(_WORKER.scene_rows(i, seed, behaviours, speed, stop_time))
+    return rows
+
+
+def audit_impacts(robot: str, cases: int = 100, *, seed: int = 2020, workers: Optional[int] = None,
+                  behaviours: Sequence[Behaviour] = DEFAULT_BEHAVIOURS, inertia: str = "exact", speed: str = "kernel",
+                  dt: float = DEFAULT_DT, stop_time: float = STOP_TIME, start: int = 0, progress: bool = False
+                  ) -> List[Dict]:
+    """The impact audit of one bundled robot: scenes start .. start + cases - 1 of campaign `seed`, each
+    simulated under every behaviour; a list of row dicts (one per scene and behaviour). workers: processes
+    (None: os.cpu_count(); 1: this process). inertia: the kernel's robot model ("exact", or "constant", the
+    M/2 ablation; the physics is always the true multibody model). speed: "kernel" (delta of cs.scale) or
+    "bound" (the two-body bound at the contact point). The rows do not depend on `workers`."""
+    if inertia not in ("exact", "constant"):
+        raise ValueError(f"inertia = {inertia!r}: expected 'exact' or 'constant'")
+    if speed not in ("kernel", "bound"):
+        raise ValueError(f"speed = {speed!r}: expected 'kernel' or 'bound'")
+    if not (isinstance(cases, int) and cases >= 1):
+        raise ValueError(f"cases = {cases!r}: expected an integer >= 1")
+    behaviours = tuple(behaviours)
+    workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    indices = list(range(start, start + cases))
+    if workers <= 1:
+        _init(robot, inertia, dt)
+        rows = []
+        for i in indices:
+            rows.extend(_WORKER.scene_rows(i, seed, behaviours, speed, stop_time))
+        return rows
+    import multiprocessing as mp
+
+    size = max(1, min(25, len(indices) // (4 * workers) or 1))
+    chunks = [indices[i:i + size] for i in range(0, len(indices), size)]
+    rows = []
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init,
+                             initargs=(robot, inertia, dt)) as pool:
+        done = 0
+        for part in pool.map(_chunk, [(c, seed, behaviours, speed, stop_time) for c in chunks]):
+            rows.extend(part)
+            done += 1
+            if progress:
+                print(f"  {robot}: {done}/{len(chunks)} chunks", flush=True)
+    return rows
+
+
+# -- outputs ---------------------------------------------------------------------------------------
+def _columns(rows: List[Dict]) -> Dict[str, list]:
+    keys = list(rows[0])
+    for r in rows[1:]:
+        for k in r:
+            if k not in keys:
+                keys.append(k)
+    return {k: [r.get(k) for r in rows] for k in keys}
+
+
+def write_table(rows: List[Dict], path_stem: Union[str, Path]) -> List[Path]:
+    """impacts.parquet (when pyarrow is installed) and impacts.csv, one row per impact."""
+    import csv
+
+    path_stem = Path(path_stem)
+    out = []
+    cols = _columns(rows)
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        pq.write_table(pa.table(cols), str(path_stem.with_suffix(".parquet")))
+        out.append(path_stem.with_suffix(".parquet"))
+    except ImportError:  # pragma: no cover
+        pass
+    with open(path_stem.with_suffix(".csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for i in range(len(rows)):
+            w.writerow([cols[k][i] for k in cols])
+    out.append(path_stem.with_suffix(".csv"))
+    return out
+
+
+def read_table(path: Union[str, Path]) -> List[Dict]:
+    """Rows back from an impacts.parquet written by write_table."""
+    import pyarrow.parquet as pq
+
+    return pq.read_table(str(path)).to_pylist()
+
+
+def _group(rows, keys) -> Dict[Tuple, List[Dict]]:
+    out: Dict[Tuple, List[Dict]] = {}
+    for r in rows:
+        out.setdefault(tuple(r[k] for k in keys), []).append(r)
+    return out
+
+
+def _behaviour_order(rows) -> List[str]:
+    seen = []
+    for r in rows:
+        if r["behaviour"] not in seen:
+            seen.append(r["behaviour"])
+    return seen
+
+
+def summary(rows: List[Dict], keys: Sequence[str] = ("robot", "behaviour")) -> List[Dict]:
+    """Per group: count, max and median ratio (peak/limit), share above 1.00, median duration."""
+    out = []
+    for key, group in _group(rows, keys).items():
+        ratio = np.array([g["ratio"] for g in group])
+        dur = np.array([g["duration"] for g in group])
+        out.append(dict(zip(keys, key), n=len(group), max_ratio=float(ratio.max()),
+                        median_ratio=float(np.median(ratio)), above=int((ratio > 1.0).sum()),
+                        median_duration_ms=float(np.nanmedian(dur) * 1000)))
+    return out
+
+
+def _md_table(stats: List[Dict], keys: Sequence[str]) -> List[str]:
+    head = "| " + " | ".join(keys) + " | n | max ratio | median ratio | > 1.00 | median duration [ms] |"
+    lines = [head, "|" + " --- |" * (len(keys) + 5)]
+    for s in stats:
+        lines.append("| " + " | ".join(str(s[k]) for k in keys) +
+                     f" | {s['n']} | {s['max_ratio']:.3f} | {s['median_ratio']:.3f} | {s['above']} | "
+                     f"{s['median_duration_ms']:.1f} |")
+    return lines
+
+
+def _corr(x, y) -> float:
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 3 or np.std(x[ok]) == 0 or np.std(y[ok]) == 0:
+        return math.nan
+    return float(np.corrcoef(x[ok], y[ok])[0, 1])
+
+
+def report(rows: List[Dict], *, title: str = "Impact audit", wall_seconds: Optional[float] = None,
+           machine: Optional[str] = None, figure: Optional[str] = None) -> str:
+    """The markdown report: ratios (peak force / limit) per robot and behaviour, per contact type, per
+    region, and the diagnostics of the coasting excess."""
+    lines = [f"# {title}", ""]
+    if any(r["inertia"] == "constant" for r in rows):
+        lines += [f"**Warning:** {ABLATION_WARNING}.", ""]
+    robots = sorted({r["robot"] for r in rows})
+    scenes = len({(r["robot"], r["index"]) for r in rows})
+    lines.append(f"{scenes} scenes ({', '.join(robots)}), {len(rows)} impacts; speed: "
+                 f"{', '.join(sorted({r['speed_mode'] for r in rows}))}; kernel inertia: "
+                 f"{', '.join(sorted({r['inertia'] for r in rows}))}.")
+    if wall_seconds is not None:
+        lines.append(f"Wall time {wall_seconds:.1f} s" + (f" on {machine}." if machine else "."))
+    lines += ["", "Ratio = peak contact force / the region's limit (quasi-static F_max; transient 2 F_max). "
+              "Behaviours: coast (torque-free from onset), reaction_brake_T (ideal drive keeps qdot for T, then "
+              "ramps to rest over the braking time), reaction_free_T (ideal drive for T, then torque-free).", ""]
+    order = _behaviour_order(rows)
+    sort = lambda st, k: sorted(st, key=lambda s: tuple(order.index(s[x]) if x == "behaviour" else str(s[x]) for x in k))
+    keys = ("robot", "behaviour")
+    lines += ["## Per robot and behaviour", ""] + _md_table(sort(summary(rows, keys), keys), keys) + [""]
+    keys = ("robot", "behaviour", "effective_contact")
+    lines += ["## Per contact type (effective: skull and face transient contacts are clamped)", ""]
+    lines += _md_table(sort(summary(rows, keys), keys), keys) + [""]
+    keys = ("robot", "behaviour", "direction")
+    lines += ["## Head-on and oblique", ""] + _md_table(sort(summary(rows, keys), keys), keys) + [""]
+    coast = [r for r in rows if r["behaviour"] == "coast"]
+    if coast:
+        keys = ("robot", "region")
+        lines += ["## Coasting, per region", ""] + _md_table(sort(summary(coast, keys), keys), keys) + [""]
+        ex = np.array([r["excess_two_body"] for r in coast])
+        lines += ["## Why coasting exceeds the two-body bound", "",
+                  "excess = peak force / v_n*sqrt(k*m_eff) (the two-body prediction at the simulated speed and the "
+                  "reflected mass at onset); correlations over the coasting impacts:", "",
+                  f"- excess: median {np.nanmedian(ex):.4f}, min {np.nanmin(ex):.4f}, max {np.nanmax(ex):.4f}",
+                  f"- with the contact duration: r = {_corr([r['duration'] for r in coast], ex):.3f}",
+                  f"- with the change of m_R (onset to peak) m_R,peak/m_R - 1: r = "
+                  f"{_corr([r['mR_change'] for r in coast], ex):.3f}",
+                  f"- with the onset acceleration number (a_free + a_curv)/(v_n*omega): r = "
+                  f"{_corr([r['accel_number'] for r in coast], ex):.3f}",
+                  f"- with n^T Jdot qdot/(v_n*omega): r = "
+                  f"{_corr([r['acc_jdot'] / (r['approach_speed'] * r['omega']) for r in coast], ex):.3f}",
+                  f"- with the kernel's slack (bound at the contact / delta): r = "
+                  f"{_corr([r['kernel_slack'] for r in coast], ex):.3f}",
+                  f"- scenes where the kernel's limiting pair is the contact's segment: "
+                  f"{sum(r['kernel_limited_here'] for r in coast)} of {len(coast)}; kernel slack median "
+                  f"{np.median([r['kernel_slack'] for r in coast]):.3f}", ""]
+    st = {}
+    for r in rows:
+        st[r["status"]] = st.get(r["status"], 0) + 1
+    lines += [f"End of the simulations: {', '.join(f'{k} {v}' for k, v in sorted(st.items()))} "
+              "(at_rest: clamped and the drive at rest, the force constant from then on).", ""]
+    if figure:
+        lines += [f"![ratios]({figure})", ""]
+    return "\n".join(lines)
+
+
+def figure(rows: List[Dict], path: Union[str, Path]) -> Path:
+    """Ratio distributions: one panel per robot, boxes per behaviour, split by effective contact type."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    robots = sorted({r["robot"] for r in rows})
+    order = _behaviour_order(rows)
+    fig, axes = plt.subplots(len(robots), 1, figsize=(max(8, 1.6 * len(order)), 3.2 * len(robots)), squeeze=False)
+    for ax, robot in zip(axes[:, 0], robots):
+        data, labels, pos = [], [], []
+        for i, b in enumerate(order):
+            for j, ct in enumerate(("quasi-static", "transient")):
+                v = [r["ratio"] for r in rows if r["robot"] == robot and r["behaviour"] == b
+                     and r["effective_contact"] == ct]
+                if v:
+                    data.append(v)
+                    pos.append(3 * i + j)
+                    labels.append(f"{b}\n{'qs' if ct == 'quasi-static' else 'tr'}")
+        bp = ax.boxplot(data, positions=pos, widths=0.8, whis=(0, 100), patch_artist=True)
+        for patch, lab in zip(bp["boxes"], labels):
+            patch.set_facecolor("#9ecae1" if lab.endswith("qs") else "#fdae6b")
+        ax.axhline(1.0, color="red", lw=1)
+        ax.set_xticks(pos)
+        ax.set_xticklabels(labels, fontsize=7)
+        ax.set_yscale("log")
+        ax.set_ylabel("peak force / limit")
+        ax.set_title(f"{robot}: {len({r['index'] for r in rows if r['robot'] == robot})} scenes "
+                     f"(whiskers: min-max; blue quasi-static, orange transient)", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_outputs(rows: List[Dict], out: Union[str, Path], *, wall_seconds: Optional[float] = None,
+                  machine: Optional[str] = None) -> Dict[str, Path]:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {"table": write_table(rows, out / "impacts")}
+    files["figure"] = figure(rows, out / "ratios.png")
+    text = report(rows, wall_seconds=wall_seconds, machine=machine, figure="ratios.png")
+    (out / "report.md").write_text(text)
+    files["report"] = out / "report.md"
+    return files
