@@ -2,6 +2,7 @@
 
     pytest                                   CI: every randomized check on --cases cases (default 300)
     pytest --cases 2000                      the same checks on more cases
+    pytest --fuzz-examples 5000 -k fuzz      the parser fuzz tests with 5000 examples per target (make fuzz-long)
     pytest --runslow --cases 1000000         also the long runs (marked slow), --cases cases in all,
                                              chunked so memory stays small; the CI-sized checks keep
                                              their default count then, hypothesis draws 3000 examples
@@ -29,9 +30,14 @@ def pytest_addoption(parser):
     parser.addoption("--cases", type=int, default=None,
                      help=f"random cases: per check in the default run (default {DEFAULT_CASES}); "
                           f"with --runslow, in all for the long runs (default {DEFAULT_LONG_CASES})")
+    parser.addoption("--fuzz-examples", type=int, default=None,
+                     help="examples per target of the parser fuzz tests (test_fuzz_*.py; default: their own "
+                          "bounded counts); the long run of `make fuzz-long`")
 
 
 def pytest_configure(config):
+    if config.getoption("--fuzz-examples") is not None:   # read by fuzzing.budget() when the modules load
+        os.environ["COBOTSAFE_FUZZ_EXAMPLES"] = str(config.getoption("--fuzz-examples"))
     config.addinivalue_line("markers", "slow: long randomized runs (enable with --runslow)")
     # Hypothesis: deterministic (a failure reproduces on rerun), no deadline (a call takes
     # microseconds, but a busy CI machine can stall one); many more examples in long runs.

@@ -74,14 +74,18 @@ def typestore(distro: str = "jazzy"):
 # Time
 # ---------------------------------------------------------------------------------------------
 def stamp_seconds(header) -> float:
-    """[s] header.stamp as seconds."""
-    st = header.stamp
-    return (int(st.sec) * 1_000_000_000 + int(st.nanosec)) * 1e-9   # as ns * 1e-9, like the bag's log times
+    """[s] header.stamp as seconds (MessageError "stamp" for a nanosec outside 0 .. 999999999)."""
+    return stamp_ns(header) * 1e-9   # as ns * 1e-9, like the bag's log times
 
 
 def stamp_ns(header) -> int:
+    """[ns] header.stamp; builtin_interfaces/Time keeps nanosec in [0, 1e9): one past it is a malformed stamp,
+    not extra seconds."""
     st = header.stamp
-    return int(st.sec) * 1_000_000_000 + int(st.nanosec)
+    ns = int(st.nanosec)
+    if not 0 <= ns < 1_000_000_000:
+        raise MessageError("stamp", f"header.stamp.nanosec = {ns}: expected 0 .. 999999999 (builtin_interfaces/Time)")
+    return int(st.sec) * 1_000_000_000 + ns
 
 
 def time_msg(store, t_ns: int):
@@ -104,16 +108,21 @@ def seconds_to_ns(t: float) -> int:
 # ---------------------------------------------------------------------------------------------
 def cloud_dtype(fields, point_step: int, is_bigendian: bool, label_field: str) -> np.dtype:
     """The structured dtype of one point: x, y, z and the label field at their offsets, itemsize point_step."""
+    fields = list(fields)
     by_name = {}
-    for f in fields:
-        by_name.setdefault(f.name, f)
+    for i, f in enumerate(fields):
+        by_name.setdefault(f.name, []).append(i)
     endian = ">" if is_bigendian else "<"
-    names, formats, offsets = [], [], []
+    names, formats, offsets, sizes = [], [], [], []
     for name in ("x", "y", "z", label_field):
-        f = by_name.get(name)
-        if f is None:
+        where = by_name.get(name)
+        if where is None:
             raise MessageError("fields", f"PointCloud2 has no field {name!r}: it has "
                                          f"{', '.join(repr(x.name) for x in fields) or 'no fields'}")
+        if len(where) > 1:   # which one the sensor meant is unknowable (PCL's readers take the first)
+            raise MessageError("fields", f"PointCloud2 has {len(where)} fields named {name!r} (fields "
+                                         f"{', '.join(map(str, where[:-1]))} and {where[-1]}): expected one")
+        f = fields[where[0]]
         if f.datatype not in _DATATYPES:
             raise MessageError("fields", f"PointCloud2 field {name!r} has datatype {f.datatype}: expected 1..8 "
                                          f"(sensor_msgs/PointField)")
@@ -130,8 +139,14 @@ def cloud_dtype(fields, point_step: int, is_bigendian: bool, label_field: str) -
         names.append(name)
         formats.append(endian + kind)
         offsets.append(f.offset)
+        sizes.append(size)
     if len(set(names)) != 4:
         raise MessageError("fields", f"label field {label_field!r} is one of x, y, z")
+    spans = sorted(zip(offsets, sizes, names))
+    for (a, na, an), (b, nb, bn) in zip(spans, spans[1:]):
+        if b < a + na:       # e.g. the label read from z's bytes
+            raise MessageError("fields", f"PointCloud2 fields {an!r} (bytes {a}..{a + na - 1}) and {bn!r} (bytes "
+                                         f"{b}..{b + nb - 1}) overlap: expected disjoint fields")
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
 
 
@@ -327,24 +342,27 @@ class MessageFeeder:
                 raise MessageError("frame", f"PointCloud2 frame_id {msg.header.frame_id!r}: expected "
                                             f"inputs.cloud_frame = {self.inputs.cloud_frame!r}")
             points, labels = cloud_arrays(msg, self.inputs.label_field)
+            stamp = stamp_seconds(msg.header)
         except MessageError as exc:
             mon.reject("cloud", exc.reason, str(exc))
             return False
-        return mon.cloud(stamp_seconds(msg.header), points, labels, received=now)
+        return mon.cloud(stamp, points, labels, received=now)
 
     def _single(self, msg, now: float) -> bool:
         mon = self.monitor
         try:
             q, dq = self.mapper.positions(msg), self.mapper.velocities(msg)
+            stamp = stamp_seconds(msg.header)
         except MessageError as exc:
             mon.reject("joint_state", exc.reason, str(exc))
             return False
-        return mon.joint_state(stamp_seconds(msg.header), q, dq, received=now)
+        return mon.joint_state(stamp, q, dq, received=now)
 
     def _half(self, msg, now: float, *, nominal: bool) -> bool:
         mon = self.monitor
         try:
             values = self.mapper.velocities(msg) if nominal else self.mapper.positions(msg)
+            stamp = stamp_seconds(msg.header)
         except MessageError as exc:
             if nominal:
                 self._dq = None
@@ -352,7 +370,7 @@ class MessageFeeder:
                 self._q = None
             mon.reject("joint_state", ("nominal_" if nominal else "") + exc.reason, str(exc))
             return False
-        half = (stamp_seconds(msg.header), values)
+        half = (stamp, values)
         last = self._last_nominal if nominal else self._last_position
         if last is not None and not half[0] > last:
             # older than (or as old as) the previous message of the same topic: out of order
