@@ -107,7 +107,8 @@ reference::Scene boundary_scene(std::mt19937_64& rng, std::size_t n) {
 
 TEST(ZoneBoundary, UndecidablePointsGoToTheStricterZone) {
     std::size_t contact = 0, zone = 0, beyond_contact = 0, checked = 0;
-    for (std::size_t n = 0; n < 300; ++n) {
+    const std::size_t cases = support::case_count(300);
+    for (std::size_t n = 0; n < cases; ++n) {
         const std::uint64_t seed = support::case_seed(1900, n);
         std::mt19937_64 rng(seed);
         const reference::Scene sc = boundary_scene(rng, n);
@@ -167,9 +168,9 @@ TEST(ZoneBoundary, UndecidablePointsGoToTheStricterZone) {
     }
     std::printf("  %zu point checks: %zu on or inside a capsule (ssm), %zu within d_min (mixed), %zu just outside\n",
                 checked, contact, zone, beyond_contact);
-    EXPECT_GT(contact, 1000u);
-    EXPECT_GT(zone, 2000u);
-    EXPECT_GT(beyond_contact, 1000u);
+    EXPECT_GT(contact, 3 * cases);
+    EXPECT_GT(zone, 6 * cases);
+    EXPECT_GT(beyond_contact, 3 * cases);
 }
 
 }  // namespace
