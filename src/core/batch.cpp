@@ -102,9 +102,9 @@ COBOTSAFE_HOT_BODY void second_ends_body(const SegmentSetup& segment, double inv
     }
 }
 
-void second_ends(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
-    with_simd([&]() COBOTSAFE_HOT_LAMBDA { second_ends_body(segment, inv_T, b, left); });
-}
+COBOTSAFE_SIMD_FUNCTION((), (), void, second_ends,
+                        (const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left),
+                        (segment, inv_T, b, left), )
 
 // What a finished search gives its packed pair (solve()'s finish, the same operations), for every search lane, as
 // one loop the compiler vectorises: the value from A and L, and end_windows where windows_may_gain, else
@@ -119,9 +119,7 @@ COBOTSAFE_HOT_BODY void search_results_body(PairBatch& b, std::size_t left) {
     }
 }
 
-void search_results(PairBatch& b, std::size_t left) {
-    with_simd([&]() COBOTSAFE_HOT_LAMBDA { search_results_body(b, left); });
-}
+COBOTSAFE_SIMD_FUNCTION((), (), void, search_results, (PairBatch& b, std::size_t left), (b, left), )
 
 // How many of the first n searches are done, as one loop the compiler vectorises (the scalar loop, reading the
 // flags right after newton_round's vector stores, took a fifth of the searches' time on W without pruning).
@@ -131,9 +129,7 @@ COBOTSAFE_HOT_BODY std::size_t searches_done_body(const PairBatch& b, std::size_
     return done;
 }
 
-std::size_t searches_done(const PairBatch& b, std::size_t n) {
-    return with_simd([&]() COBOTSAFE_HOT_LAMBDA { return searches_done_body(b, n); });
-}
+COBOTSAFE_SIMD_FUNCTION((), (), std::size_t, searches_done, (const PairBatch& b, std::size_t n), (b, n), )
 
 // One newton_lane_step of every search left, as one loop the compiler vectorises.
 COBOTSAFE_HOT_BODY void newton_round_body(const SegmentSetup& segment, double inv_T, PairBatch& b,
@@ -148,9 +144,9 @@ COBOTSAFE_HOT_BODY void newton_round_body(const SegmentSetup& segment, double in
     }
 }
 
-void newton_round(const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left) {
-    with_simd([&]() COBOTSAFE_HOT_LAMBDA { newton_round_body(segment, inv_T, b, left); });
-}
+COBOTSAFE_SIMD_FUNCTION((), (), void, newton_round,
+                        (const SegmentSetup& segment, double inv_T, PairBatch& b, std::size_t left),
+                        (segment, inv_T, b, left), )
 
 // pair()'s first tests for every pair of the batch; a range of points is read in place, with no index.
 template <bool Range>
@@ -168,10 +164,9 @@ COBOTSAFE_HOT_BODY void classify_pairs_body(const SegmentSetup& segment, const d
     }
 }
 
-template <bool Range>
-void classify_pairs(const SegmentSetup& segment, const double* points, PairBatch& b) {
-    with_simd([&]() COBOTSAFE_HOT_LAMBDA { classify_pairs_body<Range>(segment, points, b); });
-}
+COBOTSAFE_SIMD_FUNCTION((template <bool Range>), (<Range>), void, classify_pairs,
+                        (const SegmentSetup& segment, const double* __restrict points, PairBatch& b),
+                        (segment, points, b), )
 
 // make_problem and end_values (the same inline functions, no contraction) for the packed pairs, as one loop the
 // compiler vectorises. One pair at a time this took 89 ns a solved pair on scene W, most of it the latency of
@@ -199,10 +194,8 @@ COBOTSAFE_HOT_BODY void ratio_ends_body(const SegmentSetup& segment, double inv_
     }
 }
 
-template <bool Ssm>
-void ratio_ends(const SegmentSetup& segment, double inv_T, PairBatch& b) {
-    with_simd([&]() COBOTSAFE_HOT_LAMBDA { ratio_ends_body<Ssm>(segment, inv_T, b); });
-}
+COBOTSAFE_SIMD_FUNCTION((template <bool Ssm>), (<Ssm>), void, ratio_ends,
+                        (const SegmentSetup& segment, double inv_T, PairBatch& b), (segment, inv_T, b), )
 
 // pair()'s order: pure PFL or inside the capsule (listed in b.singles), then moving away (neither listed nor
 // packed), then the ratio, whose pairs are packed with their points, without a branch (each written to the next

@@ -4,8 +4,8 @@
 
 #include "cobotsafe/simd.hpp"
 
-// Each hot loop is written once, as an always-inline body, and run through with_simd(), which inlines it into one
-// of three wrappers compiled for the portable baseline (two doubles a lane), AVX2 (four) or AVX-512 (eight): the
+// Each hot loop is written once, as an always-inline body, which COBOTSAFE_SIMD_FUNCTION inlines into three
+// wrappers compiled for the portable baseline (two doubles a lane), AVX2 (four) or AVX-512 (eight): the
 // default flags stay portable, and the path is picked at run time by simd_path(), which COBOTSAFE_SIMD can force
 // to any path the CPU has, so that the tests run every one (an ELF ifunc of target_clones, used before, picked by
 // the CPU alone). The AVX-512 wrapper is GCC's x86-64-v4 (F, BW, CD, DQ, VL): its wider mask and integer
@@ -15,10 +15,8 @@
 // COBOTSAFE_NO_CLONES to build the portable path alone.
 #if defined(__GNUC__) || defined(__clang__)
 #define COBOTSAFE_HOT_BODY inline __attribute__((always_inline))
-#define COBOTSAFE_HOT_LAMBDA __attribute__((always_inline))
 #else
 #define COBOTSAFE_HOT_BODY inline
-#define COBOTSAFE_HOT_LAMBDA
 #endif
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__)) && !defined(COBOTSAFE_NO_CLONES)
@@ -34,40 +32,43 @@
 #endif
 
 namespace cobotsafe::detail {
-
-#if COBOTSAFE_SIMD_PATHS
-// One wrapper a path; the body, a lambda marked COBOTSAFE_HOT_LAMBDA that calls a COBOTSAFE_HOT_BODY function, is
-// inlined into each and compiled for its instruction set.
-template <class Body>
-COBOTSAFE_TARGET_AVX512 auto run_avx512(const Body& body) {
-    return body();
-}
-template <class Body>
-COBOTSAFE_TARGET_AVX2 auto run_avx2(const Body& body) {
-    return body();
-}
-template <class Body>
-__attribute__((noinline)) auto run_portable(const Body& body) {
-    return body();
-}
-
-template <class Body>
-COBOTSAFE_HOT_BODY auto with_simd(const Body& body) {
-    switch (simd_path()) {
-        case SimdPath::avx512: return run_avx512(body);
-        case SimdPath::avx2: return run_avx2(body);
-        case SimdPath::portable: break;
-    }
-    return run_portable(body);
-}
-#else
-template <class Body>
-COBOTSAFE_HOT_BODY auto with_simd(const Body& body) {
-    return body();
-}
-#endif
-
+// simd_path(), read once when the library is loaded (src/core/simd.cpp): a load, not a call, at every dispatch.
+// A call made before that (from another library's static initialiser) reads the zero of static initialisation:
+// the portable path, which every CPU runs.
+extern const SimdPath loaded_simd_path;
 }  // namespace cobotsafe::detail
+
+#define COBOTSAFE_STRIP(...) __VA_ARGS__
+
+// Defines NAME (a function, a function template with HEAD, or a member with QUAL) running NAME##_body, a
+// COBOTSAFE_HOT_BODY function of the same parameters, on the SIMD path: three wrappers, each inlining the body
+// compiled for its instruction set, and a switch on loaded_simd_path. HEAD and TARGS are parenthesised
+// (`(template <bool Ssm>)` and `(<Ssm>)`, or `()` and `()`); PARAMS and ARGS are the parameter and argument lists.
+// The arguments reach a wrapper in registers, as they reached a target_clones clone (a lambda's captures, which
+// went through memory, had made P 7 % and F 8 % slower; A/B, 2026-12-24).
+#if COBOTSAFE_SIMD_PATHS
+#define COBOTSAFE_SIMD_FUNCTION(HEAD, TARGS, RET, NAME, PARAMS, ARGS, QUAL)                                          \
+    COBOTSAFE_STRIP HEAD COBOTSAFE_TARGET_AVX512 RET NAME##_on_avx512 PARAMS QUAL {                                     \
+        return NAME##_body COBOTSAFE_STRIP TARGS ARGS;                                                               \
+    }                                                                                                                \
+    COBOTSAFE_STRIP HEAD COBOTSAFE_TARGET_AVX2 RET NAME##_on_avx2 PARAMS QUAL {                                         \
+        return NAME##_body COBOTSAFE_STRIP TARGS ARGS;                                                               \
+    }                                                                                                                \
+    COBOTSAFE_STRIP HEAD __attribute__((noinline)) RET NAME##_on_portable PARAMS QUAL {                                 \
+        return NAME##_body COBOTSAFE_STRIP TARGS ARGS;                                                               \
+    }                                                                                                                \
+    COBOTSAFE_STRIP HEAD inline RET NAME PARAMS QUAL {                                                               \
+        switch (::cobotsafe::detail::loaded_simd_path) {                                                             \
+            case ::cobotsafe::SimdPath::avx512: return NAME##_on_avx512 COBOTSAFE_STRIP TARGS ARGS;                     \
+            case ::cobotsafe::SimdPath::avx2: return NAME##_on_avx2 COBOTSAFE_STRIP TARGS ARGS;                         \
+            case ::cobotsafe::SimdPath::portable: break;                                                             \
+        }                                                                                                            \
+        return NAME##_on_portable COBOTSAFE_STRIP TARGS ARGS;                                                           \
+    }
+#else
+#define COBOTSAFE_SIMD_FUNCTION(HEAD, TARGS, RET, NAME, PARAMS, ARGS, QUAL) \
+    COBOTSAFE_STRIP HEAD inline RET NAME PARAMS QUAL { return NAME##_body COBOTSAFE_STRIP TARGS ARGS; }
+#endif
 
 // The loops written with AVX-512F intrinsics (batch.cpp, batch_avx512.hpp, cloud_sort.cpp) beside portable
 // ones, taken on the avx512 path: GCC or Clang on x86-64.
@@ -75,8 +76,7 @@ COBOTSAFE_HOT_BODY auto with_simd(const Body& body) {
 #define COBOTSAFE_AVX512_INTRINSICS 1
 namespace cobotsafe::detail {
 inline bool on_avx512_path() {
-    static const bool has = simd_path() == SimdPath::avx512;
-    return has;
+    return loaded_simd_path == SimdPath::avx512;
 }
 }  // namespace cobotsafe::detail
 #else

@@ -59,9 +59,10 @@ COBOTSAFE_HOT_BODY void keys_body(const KeyConstants k, const double* __restrict
     }
 }
 
-void keys(const KeyConstants k, const double* points, std::size_t n, std::uint32_t* key) {
-    with_simd([&]() COBOTSAFE_HOT_LAMBDA { keys_body(k, points, n, key); });
-}
+COBOTSAFE_SIMD_FUNCTION((), (), void, keys,
+                        (const KeyConstants k, const double* __restrict points, std::size_t n,
+                         std::uint32_t* __restrict key),
+                        (k, points, n, key), )
 
 #if COBOTSAFE_AVX512_INTRINSICS
 // keys eight points a step: the coordinates de-interleaved with permutes (GCC vectorises the portable loop's
@@ -135,8 +136,8 @@ __attribute__((always_inline)) inline void load(Lanes& v, const double* p) { std
 // The three coordinates of eight points are 24 doubles: lane i of vector k (k = 0, 1, 2, and on) holds coordinate
 // (8k + i) mod 3, the same for every run of eight points, so lane-wise minima, maxima and the validity sum
 // (x * 0 over every value: +-0 while all are finite, NaN at a NaN or inf) need no shuffle until the end.
-COBOTSAFE_HOT_BODY Extent extent_lanes(const double* __restrict points, const double* __restrict c,
-                                       const double* __restrict h, std::size_t n) {
+COBOTSAFE_HOT_BODY Extent extent_lanes_body(const double* __restrict points, const double* __restrict c,
+                                            const double* __restrict h, std::size_t n) {
     constexpr double inf = std::numeric_limits<double>::infinity();
     // Sixteen points a step, each vector with accumulators of its own: a min, max or sum carried from step to
     // step waits on its latency (with eight points a step and c's and 1/m_H's sums in one chain, the pass ran
@@ -205,10 +206,15 @@ COBOTSAFE_HOT_BODY Extent extent_lanes(const double* __restrict points, const do
     return e;
 }
 
+COBOTSAFE_SIMD_FUNCTION((), (), Extent, extent_lanes,
+                        (const double* __restrict points, const double* __restrict c, const double* __restrict h,
+                         std::size_t n),
+                        (points, c, h, n), )
+
 }  // namespace
 
 Extent cloud_extent(const double* points, const double* c, const double* h, std::size_t n) noexcept {
-    return with_simd([&]() COBOTSAFE_HOT_LAMBDA { return extent_lanes(points, c, h, n); });
+    return extent_lanes(points, c, h, n);
 }
 
 #else

@@ -115,7 +115,7 @@ struct SphereTest {
 // The test by reference (the __restrict outputs cannot alias it): by value, each of P's ~110 calls a cycle
 // copied its 30 doubles (P -1.5 %, W -5 %, N -6 % by reference; A/B, 2026-12-17).
 template <bool Ssm>
-COBOTSAFE_HOT_BODY void sphere_filter_body(const SphereTest& k, std::size_t n, const double* __restrict x,
+COBOTSAFE_HOT_BODY void sphere_filter_loop_body(const SphereTest& k, std::size_t n, const double* __restrict x,
                                              const double* __restrict y, const double* __restrict z,
                                              const double* __restrict radius, const double* __restrict hx,
                                              const double* __restrict hy, const double* __restrict hz,
@@ -165,15 +165,13 @@ COBOTSAFE_HOT_BODY void sphere_filter_body(const SphereTest& k, std::size_t n, c
     }
 }
 
-template <bool Ssm>
-void sphere_filter_loop(const SphereTest& k, std::size_t n, const double* x, const double* y, const double* z,
-                        const double* radius, const double* hx, const double* hy, const double* hz,
-                        const double* c_min, const double* c_max, const double* h_min, const double* first,
-                        double* pruned, double* distance) {
-    with_simd([&]() COBOTSAFE_HOT_LAMBDA {
-        sphere_filter_body<Ssm>(k, n, x, y, z, radius, hx, hy, hz, c_min, c_max, h_min, first, pruned, distance);
-    });
-}
+COBOTSAFE_SIMD_FUNCTION((template <bool Ssm>), (<Ssm>), void, sphere_filter_loop,
+                        (const SphereTest& k, std::size_t n, const double* __restrict x, const double* __restrict y,
+                         const double* __restrict z, const double* __restrict radius, const double* __restrict hx,
+                         const double* __restrict hy, const double* __restrict hz, const double* __restrict c_min,
+                         const double* __restrict c_max, const double* __restrict h_min,
+                         const double* __restrict first, double* __restrict pruned, double* __restrict distance),
+                        (k, n, x, y, z, radius, hx, hy, hz, c_min, c_max, h_min, first, pruned, distance), )
 
 // A regular grid over a box, the keys of the counting sort that groups blocks into cells: at most max_side
 // cells an axis, none smaller than min_cell, cells numbered x fastest (the cloud's own sort: SortGrid).
@@ -389,7 +387,7 @@ struct Kernel {
     // The pair bound of docs/design.md §8 for one block of at most block_size points, as one
     // branch-free loop the compiler vectorises (loop-invariant choices are template parameters);
     // keep[i] != 0 marks the points it cannot rule out, and the count of them is returned. The hottest loop of
-    // a large cloud: built for every SIMD path (block_filter, with_simd).
+    // a large cloud: built for every SIMD path (COBOTSAFE_SIMD_FUNCTION).
     // `root` = sqrt(mu + the block's smallest 1/m_H) bounds every point's sqrt(mu + h) from below.
     // The pure-PFL (mixed) or inside-the-capsule (ssm) points are kept only when their pair value could
     // limit: it does not depend on where such a point is, c * sqrt(mu + h) / vmax (0 for ssm), and `root`
@@ -452,14 +450,11 @@ struct Kernel {
         return count;
     }
 
-    template <bool PerPoint, bool Ssm, bool Sorted, bool Full>
-    int block_filter(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2,
-                     double block_threshold, double best_point, double* keep) const {
-        return with_simd([&]() COBOTSAFE_HOT_LAMBDA {
-            return block_filter_body<PerPoint, Ssm, Sorted, Full>(seg, blk, root, zone2, block_threshold, best_point,
-                                                                 keep);
-        });
-    }
+    COBOTSAFE_SIMD_FUNCTION((template <bool PerPoint, bool Ssm, bool Sorted, bool Full>),
+                            (<PerPoint, Ssm, Sorted, Full>), int, block_filter,
+                            (const SegmentSetup& seg, const PointBlock& blk, double root, double zone2,
+                             double block_threshold, double best_point, double* __restrict keep),
+                            (seg, blk, root, zone2, block_threshold, best_point, keep), const)
 
     template <bool PerPoint, bool Ssm, bool Sorted>
     int filter_block(const SegmentSetup& seg, const PointBlock& blk, double root, double zone2, double threshold,

@@ -49,6 +49,10 @@ SimdPath simd_path() noexcept { return choice().path; }
 
 SimdRequest simd_request() noexcept { return choice().request; }
 
+namespace detail {
+extern const SimdPath loaded_simd_path = simd_path();
+}  // namespace detail
+
 const char* simd_path_name(SimdPath path) noexcept {
     switch (path) {
         case SimdPath::avx2: return "avx2";
