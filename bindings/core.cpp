@@ -1,14 +1,19 @@
-// The one nanobind file: cobotsafe's C++ kernel as cobotsafe._core. Arrays are taken without copying
-// (C-contiguous float64, shapes checked by the Python layer); std::invalid_argument becomes ValueError.
+// The one nanobind file: cobotsafe's C++ kernel as cobotsafe._core. Arrays are taken without copying and
+// without conversion (C-contiguous float64 only, noconvert: any other dtype or layout is a TypeError, never a
+// silent cast such as complex -> real); their shapes are checked here against the segment and point counts,
+// whatever the Python layer checked, so that no call can make the kernel read or write out of bounds
+// (issue 19). std::invalid_argument becomes ValueError.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 
 #include <cstdint>
+#include <initializer_list>
 #include <memory>
 #include <optional>
 #include <stdexcept>
+#include <string>
 
 #include "cobotsafe/cobotsafe.hpp"
 
@@ -24,10 +29,54 @@ using OptArray = std::optional<Array>;
 
 namespace {
 
-SegmentsView segments_view(const Array& a, const Array& b, const Array& va, const Array& vb, const Array& maa,
-                           const Array& mab, const Array& mbb, const OptArray& radius) {
+template <class T>
+std::string shape_text(const T& x) {
+    std::string s = "(";
+    for (std::size_t i = 0; i < x.ndim(); ++i) s += (i ? ", " : "") + std::to_string(x.shape(i));
+    return s + (x.ndim() == 1 ? ",)" : ")");
+}
+
+// `x` must have exactly the shape `want`; `rows` says where its first length comes from, for the message.
+template <class T>
+void check_shape(const char* function, const char* name, const T& x, std::initializer_list<std::size_t> want,
+                 const char* rows) {
+    bool ok = x.ndim() == want.size();
+    for (std::size_t i = 0; ok && i < want.size(); ++i) ok = x.shape(i) == want.begin()[i];
+    if (ok) return;
+    std::string expected = "(";
+    for (std::size_t i = 0; i < want.size(); ++i) expected += (i ? ", " : "") + std::to_string(want.begin()[i]);
+    expected += want.size() == 1 ? ",)" : ")";
+    throw std::invalid_argument(std::string(function) + ": " + name + " has shape " + shape_text(x) + ": expected " +
+                                expected + " (" + rows + ")");
+}
+
+// An output buffer: `cols` columns (0: one dimension) and at least `rows` rows.
+template <class T>
+void check_buffer(const char* name, const T& x, std::size_t rows, std::size_t cols) {
+    const bool ok = cols == 0 ? x.ndim() == 1 && x.shape(0) >= rows
+                              : x.ndim() == 2 && x.shape(0) >= rows && x.shape(1) == cols;
+    if (!ok)
+        throw std::invalid_argument(std::string("load_cloud: ") + name + " has shape " + shape_text(x) +
+                                    ": expected (>= " + std::to_string(rows) +
+                                    (cols ? ", " + std::to_string(cols) + ")" : ",)") + " for " +
+                                    std::to_string(rows) + " points");
+}
+
+SegmentsView segments_view(const char* function, const Array& a, const Array& b, const Array& va, const Array& vb,
+                           const Array& maa, const Array& mab, const Array& mbb, const OptArray& radius) {
+    if (a.ndim() != 2 || a.shape(1) != 3)
+        throw std::invalid_argument(std::string(function) + ": a has shape " + shape_text(a) + ": expected (L, 3)");
+    const std::size_t L = a.shape(0);
+    const char* rows = "L rows, as a";
+    check_shape(function, "b", b, {L, 3}, rows);
+    check_shape(function, "va", va, {L, 3}, rows);
+    check_shape(function, "vb", vb, {L, 3}, rows);
+    check_shape(function, "maa", maa, {L, 3, 3}, rows);
+    check_shape(function, "mab", mab, {L, 3, 3}, rows);
+    check_shape(function, "mbb", mbb, {L, 3, 3}, rows);
+    if (radius) check_shape(function, "radius", *radius, {L}, rows);
     SegmentsView v;
-    v.count = a.shape(0);
+    v.count = L;
     v.a = a.data();
     v.b = b.data();
     v.va = va.data();
@@ -73,9 +122,20 @@ void def_load_cloud(nb::module_& m) {
            const OptArray& table_inv_mass, Out points_out, Out c_out, const OptOut& inv_mass_out,
            nb::ndarray<std::int32_t, nb::c_contig, nb::device::cpu> codes_out) {
             const std::size_t n = xyz.shape(0);
-            if (xyz.shape(1) != 3 || labels.shape(0) != n || points_out.shape(0) < n || c_out.shape(0) < n ||
-                codes_out.shape(0) < n || (inv_mass_out && inv_mass_out->shape(0) < n) || (table_inv_mass && table_inv_mass->shape(0) != table_c.shape(0)))
-                throw std::invalid_argument("load_cloud: inconsistent shapes");
+            if (xyz.shape(1) != 3)
+                throw std::invalid_argument("load_cloud: xyz has shape " + shape_text(xyz) + ": expected (N, 3)");
+            check_shape("load_cloud", "labels", labels, {n}, "N rows, as xyz");
+            if (table_c.ndim() != 1)
+                throw std::invalid_argument("load_cloud: table_c has shape " + shape_text(table_c) +
+                                            ": expected (R,), one c per region code");
+            if (table_inv_mass)
+                check_shape("load_cloud", "table_inv_mass", *table_inv_mass, {table_c.shape(0)}, "R, as table_c");
+            if (table_inv_mass.has_value() != inv_mass_out.has_value())
+                throw std::invalid_argument("load_cloud: table_inv_mass and inv_mass_out must be given together");
+            check_buffer("points_out", points_out, n, 3);
+            check_buffer("c_out", c_out, n, 0);
+            if (inv_mass_out) check_buffer("inv_mass_out", *inv_mass_out, n, 0);
+            check_buffer("codes_out", codes_out, n, 0);
             cobotsafe::Strided<Coord> coords{reinterpret_cast<const unsigned char*>(xyz.data()),
                                              static_cast<std::ptrdiff_t>(xyz.stride(0) * sizeof(Coord)),
                                              static_cast<std::ptrdiff_t>(xyz.stride(1) * sizeof(Coord))};
@@ -92,8 +152,10 @@ void def_load_cloud(nb::module_& m) {
             }
             return nb::make_tuple(static_cast<int>(check.issue), check.index);
         },
-        "xyz"_a.noconvert(), "labels"_a.noconvert(), "table_c"_a, "table_inv_mass"_a.none(), "points_out"_a,
-        "c_out"_a, "inv_mass_out"_a.none(), "codes_out"_a);
+        "xyz"_a.noconvert(), "labels"_a.noconvert(), "table_c"_a.noconvert(), "table_inv_mass"_a.noconvert().none(),
+        // outputs: a converted copy would be written and thrown away, so only the exact buffers are taken
+        "points_out"_a.noconvert(), "c_out"_a.noconvert(), "inv_mass_out"_a.noconvert().none(),
+        "codes_out"_a.noconvert());
 }
 
 template <class Coord>
@@ -158,9 +220,10 @@ NB_MODULE(_core, m) {
         "validate_segments",
         [](const Array& a, const Array& b, const Array& va, const Array& vb, const Array& maa, const Array& mab,
            const Array& mbb, const OptArray& radius) {
-            cobotsafe::validate_segments(segments_view(a, b, va, vb, maa, mab, mbb, radius));
+            cobotsafe::validate_segments(segments_view("validate_segments", a, b, va, vb, maa, mab, mbb, radius));
         },
-        "a"_a, "b"_a, "va"_a, "vb"_a, "maa"_a, "mab"_a, "mbb"_a, "radius"_a.none());
+        "a"_a.noconvert(), "b"_a.noconvert(), "va"_a.noconvert(), "vb"_a.noconvert(), "maa"_a.noconvert(),
+        "mab"_a.noconvert(), "mbb"_a.noconvert(), "radius"_a.noconvert().none());
 
     m.def("validate_parameters", &cobotsafe::validate_parameters, "params"_a);
 
@@ -169,7 +232,12 @@ NB_MODULE(_core, m) {
         [](const Array& a, const Array& b, const Array& va, const Array& vb, const Array& maa, const Array& mab,
            const Array& mbb, const OptArray& radius, const Array& points, const Array& c,
            const OptArray& inv_human_mass, const Parameters& params) {
-            const SegmentsView seg = segments_view(a, b, va, vb, maa, mab, mbb, radius);
+            const SegmentsView seg = segments_view("scale", a, b, va, vb, maa, mab, mbb, radius);
+            if (points.ndim() != 2 || points.shape(1) != 3)
+                throw std::invalid_argument("scale: points has shape " + shape_text(points) + ": expected (N, 3)");
+            const char* rows = "N rows, as points";
+            check_shape("scale", "c", c, {points.shape(0)}, rows);
+            if (inv_human_mass) check_shape("scale", "inv_human_mass", *inv_human_mass, {points.shape(0)}, rows);
             HumanView human;
             human.count = points.shape(0);
             human.points = points.data();
@@ -197,8 +265,9 @@ NB_MODULE(_core, m) {
             return nb::make_tuple(result, to_numpy(ws.segment_delta(), seg.count), point_delta,
                                   to_numpy(hist.data(), hist.size()));
         },
-        "a"_a, "b"_a, "va"_a, "vb"_a, "maa"_a, "mab"_a, "mbb"_a, "radius"_a.none(), "points"_a, "c"_a,
-        "inv_human_mass"_a.none(), "params"_a);
+        "a"_a.noconvert(), "b"_a.noconvert(), "va"_a.noconvert(), "vb"_a.noconvert(), "maa"_a.noconvert(),
+        "mab"_a.noconvert(), "mbb"_a.noconvert(), "radius"_a.noconvert().none(), "points"_a.noconvert(),
+        "c"_a.noconvert(), "inv_human_mass"_a.noconvert().none(), "params"_a);
 
     def_load_cloud_labels<float>(m);
     def_load_cloud_labels<double>(m);

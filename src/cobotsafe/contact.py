@@ -24,6 +24,7 @@ from typing import Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from .checks import real
 from .regions import CONTACTS, BodyRegion, body_regions
 
 Contact = Union[str, Mapping[str, str]]
@@ -79,8 +80,9 @@ class ContactModel:
             if isinstance(self.area, Mapping):
                 _check_names("ContactModel.area", areas, table)
             for name, a in areas.items():
-                if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a) or a <= 0:
-                    raise ValueError(f"ContactModel.area[{name!r}] = {a!r} m^2: expected a finite area > 0")
+                expect = "a finite area > 0 [m^2]"
+                if not (math.isfinite(real(f"ContactModel.area[{name!r}]", a, expect)) and a > 0):
+                    raise ValueError(f"ContactModel.area[{name!r}] = {a!r} m^2: expected {expect}")
                 if not table[name].pressure:
                     raise ValueError(f"ContactModel.area[{name!r}] is given but region {name!r} lists no pressure "
                                      f"limit in the table")
@@ -89,10 +91,11 @@ class ContactModel:
         for name, site in self.pressure_site.items():
             table[name].pressure_limit("quasi-static", site)  # raises naming the region and the sub-areas
         object.__setattr__(self, "pressure_site", dict(self.pressure_site))
-        s = self.scale
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s) or not 0.0 < s <= 1.0:
-            raise ValueError(f"ContactModel.scale = {s!r}: expected 0 < scale <= 1 (a factor that lowers the limits; "
-                             f"load a table of your own to raise them)")
+        expect = "0 < scale <= 1 (a factor that lowers the limits; load a table of your own to raise them)"
+        s = real("ContactModel.scale", self.scale, expect)
+        if not (math.isfinite(s) and 0.0 < s <= 1.0):
+            raise ValueError(f"ContactModel.scale = {self.scale!r}: expected {expect}")
+        object.__setattr__(self, "scale", s)
 
     # -- per region -----------------------------------------------------------------------------
     def region(self, name: str) -> BodyRegion:

@@ -12,27 +12,36 @@ from typing import Optional
 import numpy as np
 
 from . import _core
+from .checks import flag, integer, real, real_array
 
 CRITERIA = ("mixed", "ssm", "pfl")
 SOLVERS = ("exact", "paper")
 
 
-def _array(name: str, value, shape: tuple, count: Optional[int] = None, length: str = "L") -> np.ndarray:
-    """`value` as a C-contiguous float64 array of `shape` (None: any length, named `length` in messages,
-    that must equal `count` when given). No copy is made when the input already is C-contiguous float64.
-    """
-    try:
-        arr = np.ascontiguousarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} could not be read as an array of floats: {exc}") from None
-    if arr.size == 0 and shape[0] is None and all(s is not None for s in shape[1:]):
-        arr = arr.reshape((0,) + tuple(shape[1:]))  # an empty list is an empty cloud (or no segments)
-    expected = tuple(length if s is None else s for s in shape)
-    if arr.ndim != len(shape) or any(s is not None and arr.shape[i] != s for i, s in enumerate(shape)):
-        raise ValueError(f"{name} has shape {arr.shape}: expected {expected}".replace("'", ""))
-    if count is not None and arr.shape[0] != count:
-        raise ValueError(f"{name} has {arr.shape[0]} rows: expected {count} (one per entry of the first array)")
+def _owned(arr: np.ndarray) -> np.ndarray:
+    """A read-only copy of `arr`: the caller's array may change later, the segments' may not."""
+    arr = arr.copy()
+    arr.flags.writeable = False
     return arr
+
+
+# shape of each segment array; None is L, the segment count
+_SHAPES = {"a": (None, 3), "b": (None, 3), "va": (None, 3), "vb": (None, 3), "maa": (None, 3, 3),
+           "mab": (None, 3, 3), "mbb": (None, 3, 3), "radius": (None,)}
+
+
+def _segment_array(name: str) -> property:
+    slot = "_" + name
+
+    def get(self) -> np.ndarray:
+        return getattr(self, slot)
+
+    def set_(self, value) -> None:
+        # The kernel reads L rows of every array: a new array must have the shape of the old one (issue 19).
+        setattr(self, slot, self._checked(name, value, len(self)))
+
+    return property(get, set_, doc=f"({', '.join('L' if s is None else str(s) for s in _SHAPES[name])}) read-only "
+                                   f"array; assigning a new one checks its shape (the kernel checks the values)")
 
 
 class Segments:
@@ -46,30 +55,56 @@ class Segments:
     maa, mab, mbb : (L, 3, 3) [1/kg]  J_a B^-1 J_a^T, J_a B^-1 J_b^T, J_b B^-1 J_b^T
     radius : (L,) [m], optional (default 0)
 
-    Raises ValueError on wrong shapes, NaN/inf, negative radius, mass blocks that are not symmetric
+    Raises ValueError on wrong shapes or dtypes, NaN/inf, negative radius, mass blocks that are not symmetric
     positive semi-definite (maa, mbb and the 6x6 [[maa, mab], [mab^T, mbb]]) or that break rigidity.
+
+    The arrays are read-only copies owned by the object. Assigning a new array to an attribute
+    (``seg.radius = r``) checks its dtype and shape (L rows, L fixed at construction) and stores a copy;
+    its values are checked by the kernel at every :func:`scale` call, as all the others are.
     """
 
-    __slots__ = ("a", "b", "va", "vb", "maa", "mab", "mbb", "radius")
+    __slots__ = tuple("_" + name for name in _SHAPES)
+
+    a = _segment_array("a")
+    b = _segment_array("b")
+    va = _segment_array("va")
+    vb = _segment_array("vb")
+    maa = _segment_array("maa")
+    mab = _segment_array("mab")
+    mbb = _segment_array("mbb")
+    radius = _segment_array("radius")
 
     def __init__(self, a, b, va, vb, maa, mab, mbb, radius=None):
-        self.a = _array("a", a, (None, 3))
-        count = self.a.shape[0]
-        self.b = _array("b", b, (None, 3), count)
-        self.va = _array("va", va, (None, 3), count)
-        self.vb = _array("vb", vb, (None, 3), count)
-        self.maa = _array("maa", maa, (None, 3, 3), count)
-        self.mab = _array("mab", mab, (None, 3, 3), count)
-        self.mbb = _array("mbb", mbb, (None, 3, 3), count)
-        if radius is None:
-            radius = np.zeros(count)
-        elif np.ndim(radius) == 0:
-            radius = np.full(count, float(radius))
-        self.radius = _array("radius", radius, (None,), count)
+        self._a = _owned(real_array("a", a, _SHAPES["a"]))
+        count = self._a.shape[0]
+        for name, value in (("b", b), ("va", va), ("vb", vb), ("maa", maa), ("mab", mab), ("mbb", mbb),
+                            ("radius", radius)):
+            setattr(self, "_" + name, self._checked(name, value, count))
         _core.validate_segments(*self._arrays())
 
+    @staticmethod
+    def _checked(name: str, value, count: int) -> np.ndarray:
+        """A read-only float64 copy of segment array `name`, with `count` rows (radius: None is 0, a number is
+        every segment's)."""
+        if name == "radius":
+            if value is None:
+                value = np.zeros(count)
+            elif np.ndim(value) == 0:
+                value = np.full(count, real("radius", value))
+        return _owned(real_array(name, value, _SHAPES[name], count))
+
+    @classmethod
+    def _trusted(cls, a, b, va, vb, maa, mab, mbb, radius) -> "Segments":
+        """Segments of arrays already float64, C-contiguous and of the right shapes, which the caller (Robot's
+        per-call path) hands over and never writes again: made read-only here, not copied nor checked."""
+        seg = object.__new__(cls)
+        for slot, arr in zip(cls.__slots__, (a, b, va, vb, maa, mab, mbb, radius)):
+            arr.flags.writeable = False
+            setattr(seg, slot, arr)
+        return seg
+
     def _arrays(self):
-        return (self.a, self.b, self.va, self.vb, self.maa, self.mab, self.mbb, self.radius)
+        return (self._a, self._b, self._va, self._vb, self._maa, self._mab, self._mbb, self._radius)
 
     def __len__(self) -> int:
         return self.a.shape[0]
@@ -116,12 +151,12 @@ def _per_point(name: str, value, count: int, allow_none: bool) -> Optional[np.nd
             return None
         raise ValueError(f"{name} is missing: expected a value per point")
     if np.ndim(value) == 0:
-        return np.full(count, float(value))
-    return _array(name, value, (None,), count, length="N")
+        return np.full(count, real(name, value))
+    return real_array(name, value, (None,), count, length="N")
 
 
 def _choice(name: str, value, allowed: tuple) -> str:
-    if value not in allowed:
+    if not isinstance(value, str) or value not in allowed:
         raise ValueError(f"{name} = {value!r}: expected one of {', '.join(repr(a) for a in allowed)}")
     return value
 
@@ -151,26 +186,28 @@ def scale(
     """
     if not isinstance(segments, Segments):
         raise ValueError(f"segments is a {type(segments).__name__}: expected cobotsafe.Segments")
-    pts = _array("points", points, (None, 3), length="N")
+    pts = real_array("points", points, (None, 3), length="N")
     count = pts.shape[0]
     c_arr = _per_point("c", c, count, allow_none=False)
     h_arr = _per_point("inv_human_mass", inv_human_mass, count, allow_none=True)
     params = _core.Parameters()
-    try:
-        params.stop_time = float(stop_time)
-        params.min_distance = float(min_distance)
-        params.paper_max_iterations = int(paper_max_iterations)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"stop_time, min_distance and paper_max_iterations must be numbers: {exc}") from None
+    # types here (cobotsafe.checks), values (ranges, finiteness) in C++
+    params.stop_time = real("stop_time", stop_time, "a number of seconds (int or float, not bool)")
+    params.min_distance = real("min_distance", min_distance, "a number of metres (int or float, not bool)")
+    iterations = integer("paper_max_iterations", paper_max_iterations)
+    if not 1 <= iterations <= _core.max_paper_iterations:  # C++ has the same check, but not beyond C's int range
+        raise ValueError(f"paper_max_iterations = {iterations}: expected an integer in "
+                         f"[1, {_core.max_paper_iterations}]")
+    params.paper_max_iterations = iterations
     params.criterion = getattr(_core.Criterion, _choice("criterion", criterion, CRITERIA))
     params.solver = getattr(_core.Solver, _choice("solver", solver, SOLVERS))
-    params.prune = bool(prune)
-    params.per_point = bool(per_point)
+    params.prune = flag("prune", prune)
+    params.per_point = flag("per_point", per_point)
     if time_budget is not None:
-        budget = float(time_budget) if isinstance(time_budget, (int, float)) and not isinstance(time_budget, bool) \
-            else float("nan")
+        expected = "a number of seconds > 0 (int or float, not bool) or None (no budget)"
+        budget = real("time_budget", time_budget, expected)
         if not (np.isfinite(budget) and budget > 0):
-            raise ValueError(f"time_budget = {time_budget!r}: expected a number of seconds > 0 or None (no budget)")
+            raise ValueError(f"time_budget = {time_budget!r}: expected {expected}")
         params.time_budget = budget
     result, segment_delta, point_delta, histogram = _core.scale(
         *segments._arrays(), pts, c_arr, h_arr, params

@@ -21,6 +21,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Dict, Iterable, Mapping, Optional, Tuple, Union
 
+from .checks import real
+
 CONTACTS = ("quasi-static", "transient")
 
 # Fields of one region record [unit]; the CSV columns carry the same names.
@@ -84,9 +86,10 @@ class BodyRegion:
 
 
 def _positive(where: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+    number = real(where, value, "a finite number > 0")
+    if not (math.isfinite(number) and number > 0):
         raise ValueError(f"{where} = {value!r}: expected a finite number > 0")
-    return float(value)
+    return number
 
 
 def _toml_lines(text: str) -> Dict[Tuple[str, str], int]:

@@ -24,6 +24,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from . import _core, urdf_check
+from .checks import real, real_array
 from .kernel import ScaleResult, Segments, scale
 
 INERTIA_MODELS = ("exact", "constant")
@@ -51,8 +52,8 @@ def _pin():
 # ---------------------------------------------------------------------------------------------
 def _vector(where: str, value, size: int = 3) -> np.ndarray:
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+        arr = real_array(where, value)
+    except ValueError:
         raise ValueError(f"{where} = {value!r}: expected {size} numbers") from None
     if arr.shape != (size,):
         raise ValueError(f"{where} = {value!r}: expected {size} numbers")
@@ -62,9 +63,7 @@ def _vector(where: str, value, size: int = 3) -> np.ndarray:
 
 
 def _number(where: str, value, unit: str, minimum: Optional[float] = None, strict: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where} = {value!r}: expected a number [{unit}]")
-    value = float(value)
+    value = real(where, value, f"a number [{unit}]")
     if not math.isfinite(value):
         raise ValueError(f"{where} = {value} {unit}: expected a finite number")
     if minimum is not None and (value < minimum or (strict and value == minimum)):
@@ -144,8 +143,8 @@ class Payload:
 def _inertia_matrix(where: str, value) -> np.ndarray:
     """3x3 rotational inertia [kg*m^2] from 6 numbers (ixx, iyy, izz, ixy, ixz, iyz) or a 3x3 matrix."""
     try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+        arr = real_array(where, value)
+    except ValueError:
         raise ValueError(f"{where} = {value!r}: expected 6 numbers (ixx, iyy, izz, ixy, ixz, iyz) [kg*m^2]") from None
     if arr.shape == (6,):
         ixx, iyy, izz, ixy, ixz, iyz = arr
@@ -706,10 +705,7 @@ class Robot:
                          f"joint ({', '.join(self.joint_names)})")
 
     def _joint_vector(self, label: str, value) -> np.ndarray:
-        try:
-            value = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{label} could not be read as an array of floats: {exc}") from None
+        value = real_array(label, value)  # numbers only: no strings, booleans or complex values (issue 19)
         if value.shape != (self._nq,):
             self._bad_vector(label, value)
         return value
@@ -765,8 +761,8 @@ class Robot:
         compute_minverse, joint_jacobians = pin.computeMinverse, pin.computeJointJacobians
         update_frames = pin.updateFramePlacements
         model, data = self._hot_model, self._data
-        asarray, f64, dot, where = np.asarray, np.float64, np.dot, np.where
-        new = object.__new__
+        ndarray, f64, dot, where = np.ndarray, np.dtype(np.float64), np.dot, np.where
+        trusted = Segments._trusted
         shape = (self._nq,)
         limits = list(zip(self._mid.tolist(), self._half.tolist()))
         L, nv = self._L, self._nq
@@ -779,11 +775,11 @@ class Robot:
         check_q, check_dq, bad = self._check_q, self._check_dq, self._bad_vector
 
         def hot(q, dq, validate=True):
-            try:
-                q = asarray(q, f64)
-                dq = asarray(dq, f64)
-            except (TypeError, ValueError):
-                check_q(q), check_dq(dq)  # raise the detailed message
+            # float64 arrays pass at once; anything else gets the full check (no strings, booleans or complex)
+            if not (q.__class__ is ndarray and q.dtype is f64):
+                q = real_array("q", q)
+            if not (dq.__class__ is ndarray and dq.dtype is f64):
+                dq = real_array("dq", dq)
             if q.shape != shape:
                 bad("q", q)
             if dq.shape != shape:
@@ -823,9 +819,8 @@ class Robot:
                 maa = mab = mbb = const
             if validate:
                 validate_segments(a, b, va, vb, maa, mab, mbb, radius)
-            seg = new(Segments)  # the arrays have exactly the shapes and dtype Segments checks
-            seg.a, seg.b, seg.va, seg.vb, seg.maa, seg.mab, seg.mbb, seg.radius = a, b, va, vb, maa, mab, mbb, radius
-            return seg
+            # fresh arrays (radius and the constant blocks: the robot's read-only ones) of the checked shapes
+            return trusted(a, b, va, vb, maa, mab, mbb, radius)
 
         return hot
 

@@ -222,7 +222,7 @@ def test_unknown_names(name, value):
 
 
 def test_non_numeric_parameter():
-    raises(*base_scene(), "stop_time", "must be numbers", stop_time="fast")
+    raises(*base_scene(), "stop_time = 'fast'", "expected a number of seconds", stop_time="fast")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -145,8 +145,8 @@ def test_mass_matrix_and_blocks(name, loaded, independent, rng):
                             radius=seg.radius)
         for key in ("a", "b", "va", "vb", "maa", "mab", "mbb", "radius"):
             arr = getattr(seg, key)
-            assert arr.dtype == np.float64 and arr.flags.c_contiguous
-            assert getattr(again, key) is arr  # no copy needed
+            assert arr.dtype == np.float64 and arr.flags.c_contiguous and not arr.flags.writeable
+            assert np.array_equal(getattr(again, key), arr)  # Segments own read-only copies (issue 19)
 
 
 @pytest.mark.parametrize("name", NAMES)

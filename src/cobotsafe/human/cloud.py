@@ -12,6 +12,7 @@ from typing import Callable, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..checks import real_array
 from ..contact import ContactModel
 from ..regions import region_names
 
@@ -91,10 +92,10 @@ def validate(cloud: LabelledCloud, source: str, known: Optional[Sequence[str]] =
     set_ = lambda k, v: object.__setattr__(cloud, k, v)  # noqa: E731
     regions = check_regions(cloud.regions or region_names(), source, known)
     set_("regions", regions)
-    try:
-        pts = np.array(cloud.points, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{source}: points could not be read as floats: {exc}") from None
+    try:  # numbers only (cobotsafe.checks): strings, booleans, complex values are rejected, not converted
+        pts = real_array("points", cloud.points).copy()
+    except ValueError as exc:
+        raise ValueError(f"{source}: {exc}") from None
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"{source}: points have shape {pts.shape}: expected (N, 3) [m]")
     n = pts.shape[0]
@@ -120,7 +121,10 @@ def validate(cloud: LabelledCloud, source: str, known: Optional[Sequence[str]] =
     set_("points", pts)
     set_("labels", lab.astype(np.int32))
     if cloud.velocities is not None:
-        vel = np.array(cloud.velocities, dtype=np.float64)
+        try:
+            vel = real_array("velocities", cloud.velocities).copy()
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
         if vel.shape != (n, 3):
             raise ValueError(f"{source}: velocities have shape {vel.shape}: expected ({n}, 3) [m/s]")
         bad = ~np.isfinite(vel).all(axis=1)

@@ -28,6 +28,7 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from ..checks import flag, real
 from ..contact import ContactModel
 from .cloud import LabelledCloud
 
@@ -63,10 +64,13 @@ class SweptCloud:
 
 def allowance(reaction_time: float, stop_time: float, human_speed: float = ISO_13855_WALKING_SPEED) -> float:
     """[m] R = human_speed [m/s] * (reaction_time + stop_time) [s]."""
+    values = []
     for name, v in (("reaction_time", reaction_time), ("stop_time", stop_time), ("human_speed", human_speed)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+        values.append(real(name, v, "a finite number >= 0 [s, m/s]"))
+        if not (math.isfinite(values[-1]) and values[-1] >= 0):
             raise ValueError(f"{name} = {v!r}: expected a finite number >= 0 [s, m/s]")
-    return float(human_speed) * (float(reaction_time) + float(stop_time))
+    reaction, stop, speed = values
+    return speed * (reaction + stop)
 
 
 def swept(cloud: LabelledCloud, *, reaction_time: Optional[float] = None, stop_time: Optional[float] = None,
@@ -90,11 +94,11 @@ def swept(cloud: LabelledCloud, *, reaction_time: Optional[float] = None, stop_t
     else:
         if reaction_time is not None or stop_time is not None:
             raise ValueError("give either radius [m] or reaction_time and stop_time [s], not both")
-        if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not math.isfinite(radius) or radius < 0:
+        R = real("radius", radius, "a finite number >= 0 [m]")
+        if not (math.isfinite(R) and R >= 0):
             raise ValueError(f"radius = {radius!r}: expected a finite number >= 0 [m]")
-        R = float(radius)
     for name, v in (("spacing", spacing), ("min_distance", min_distance)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+        if not (math.isfinite(real(name, v, "a finite number > 0 [m]")) and v > 0):
             raise ValueError(f"{name} = {v!r}: expected a finite number > 0 [m]")
     h = float(spacing)
     a = h * math.sqrt(3.0) / 2.0
@@ -103,6 +107,7 @@ def swept(cloud: LabelledCloud, *, reaction_time: Optional[float] = None, stop_t
                          f"expected spacing <= {2 * min_distance / math.sqrt(3):.4f} m")
     model = ContactModel() if contact is None else contact
     c_reg, h_reg = model.coefficients(cloud.regions)
+    include_cloud = flag("include_cloud", include_cloud)
     n0 = len(cloud) if include_cloud else 0
     c0, h0 = (c_reg[cloud.labels], h_reg[cloud.labels]) if include_cloud else (np.zeros(0), np.zeros(0))
     if len(cloud) == 0:

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Dict, Mapping, Optional, Tuple, Union
 
 from .. import robots as _robots
+from ..checks import flag, integer, real
 from ..contact import ContactModel
 from ..kernel import CRITERIA, SOLVERS
 from ..regions import CONTACTS, BodyRegion, body_regions, load_table, parse_table, region_names
@@ -183,19 +184,19 @@ def _number(key: str, value, unit: str, *, minimum: Optional[float] = None, stri
     if maximum is not None:
         expect += f" and <= {maximum:g}" if minimum is not None else f" <= {maximum:g}"
     expect += f" [{unit}]"
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+    number = real(key, value, expect)
+    if not math.isfinite(number) or (minimum is not None and (number < minimum or (strict and number == minimum))) \
+            or (maximum is not None and number > maximum):
         raise ValueError(f"{key} = {value!r}: expected {expect}")
-    if minimum is not None and (value < minimum or (strict and value == minimum)):
-        raise ValueError(f"{key} = {value!r}: expected {expect}")
-    if maximum is not None and value > maximum:
-        raise ValueError(f"{key} = {value!r}: expected {expect}")
-    return float(value)
+    return number
 
 
 def _integer(key: str, value, *, minimum: int, maximum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not minimum <= value <= maximum:
-        raise ValueError(f"{key} = {value!r}: expected an integer in [{minimum}, {maximum}]")
-    return int(value)
+    expect = f"an integer in [{minimum}, {maximum}]"
+    number = integer(key, value, expect)
+    if not minimum <= number <= maximum:
+        raise ValueError(f"{key} = {value!r}: expected {expect}")
+    return number
 
 
 def _string(key: str, value, *, empty: bool = False) -> str:
@@ -218,9 +219,7 @@ def _choice(key: str, value, allowed) -> str:
 
 
 def _bool(key: str, value) -> bool:
-    if not isinstance(value, bool):
-        raise ValueError(f"{key} = {value!r}: expected true or false")
-    return value
+    return flag(key, value, "true or false")
 
 
 def _names(key: str, value) -> Tuple[str, ...]:

@@ -22,6 +22,7 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from .. import _core
+from ..checks import real_array
 from ..kernel import scale
 from . import watchdog as wd
 from .config import CellConfig, resolve_config
@@ -212,11 +213,11 @@ class Monitor:
 
     def _check_joints(self, q, dq):
         names = self.robot.joint_names
-        try:
-            q = np.array(q, dtype=np.float64)
-            dq = np.array(dq, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            return "shape", f"joint state could not be read as arrays of floats: {exc}"
+        try:  # numbers only (cobotsafe.checks): strings, booleans, complex values are rejected, not converted
+            q = real_array("q", q).copy()    # copies: the caller may reuse its buffers
+            dq = real_array("dq_nominal", dq).copy()
+        except ValueError as exc:
+            return "shape", f"joint state rejected: {exc}"
         for label, arr in (("q", q), ("dq_nominal", dq)):
             if arr.shape != (self._nq,):
                 return "shape", f"{label} has shape {arr.shape}: expected ({self._nq},), one per joint"

@@ -14,9 +14,11 @@ ramp_time (0: at once); the emitted delta is min(kernel delta, ramp), so it neve
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from typing import Optional, Tuple
 
+from ..checks import real
 from .config import WatchdogConfig
 
 # Reasons of a stopped cycle (MonitorOutput.reason)
@@ -70,8 +72,11 @@ class Watchdog:
     # -- inputs ------------------------------------------------------------------------------
     def check_stamp(self, stream: Stream, stamp, received: Optional[float]) -> Optional[Tuple[str, str]]:
         """(reason, detail) when the stamp must be rejected, else None."""
-        if isinstance(stamp, bool) or not isinstance(stamp, (int, float)) or stamp != stamp or \
-                stamp in (float("inf"), float("-inf")):
+        try:  # a real number, Python's or NumPy's, as everywhere (cobotsafe.checks)
+            number = real(f"{stream.kind} stamp", stamp, "a finite time [s]")
+        except ValueError as exc:
+            return "stamp", str(exc)
+        if not math.isfinite(number):
             return "stamp", f"{stream.kind} stamp = {stamp!r}: expected a finite time [s]"
         if stream.stamp is not None and stamp <= stream.stamp:
             return "out_of_order", (f"{stream.kind} stamp {stamp:.9f} s is not after the last accepted one "
