@@ -118,9 +118,13 @@ TEST(ZoneBoundary, UndecidablePointsGoToTheStricterZone) {
         const double vmax = std::max(reference::norm(reference::Scene::vec(sc.va, 0)),
                                      reference::norm(reference::Scene::vec(sc.vb, 0)));
         const double mu = reference::sampled_mu(sc, 0);  // sampled: at or above the certified bound
-        // Long double rounding of the distance, and how far beyond a boundary a point must be to count as outside.
-        const long double slack = 64 * std::numeric_limits<long double>::epsilon() * (rho + sc.min_distance + len + 1);
-        const double outside = 1e-12 * (rho + sc.min_distance + len + 1);
+        // Long double rounding of the distance (relative to the sizes of r = p - a and r_ba, which it is computed
+        // from: not to the coordinates, whose difference is exact), and how far beyond a boundary a point must be
+        // to count as outside. (An absolute slack of 7e-18 m, used first, took a point 4e-18 m beyond a d_min of
+        // 0.87 mm for one inside it: beyond the kernel's margin of 32 u (d_min + |r_ba|) = 3e-18 m there.)
+        const long double slack =
+            64 * std::numeric_limits<long double>::epsilon() * (rho + sc.min_distance + len);
+        const double outside = 1e-12 * (rho + sc.min_distance + len);
         for (const bool prune : {true, false}) {
             for (const Criterion criterion : {Criterion::ssm, Criterion::mixed}) {
                 cobotsafe::Parameters params = sc.parameters(criterion);
