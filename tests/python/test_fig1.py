@@ -53,10 +53,11 @@ def test_pfl_criterion_gives_the_paper_limit(length):
     assert allowed_speed(0.3, "pfl", length=length) == pytest.approx(PFL_LIMIT, abs=PAPER_DIGITS)
 
 
-@pytest.mark.parametrize("distance", (0.0, 0.01, 0.049))
+@pytest.mark.parametrize("distance", (0.0, 0.01, 0.049, 0.05))
 @pytest.mark.parametrize("length", (0.0, 0.1))
 def test_mixed_in_the_pure_pfl_zone_gives_the_paper_limit(distance, length):
-    # Closer than min_distance = 0.05 m the mixed criterion is pure PFL (eq. 5).
+    # Closer than min_distance = 0.05 m the mixed criterion is pure PFL (eq. 5); so is a point at d_min itself,
+    # where the float test cannot tell which side it is on (design §7, "Zone boundaries").
     assert allowed_speed(distance, "mixed", length=length) == pytest.approx(PFL_LIMIT, abs=PAPER_DIGITS)
 
 
@@ -84,7 +85,7 @@ def test_ssm_line_crosses_the_pfl_limit_at_the_paper_distance(solver, length):
 
 @pytest.mark.parametrize("solver", ("exact", "paper"))
 @pytest.mark.parametrize("length", (0.0, 0.1))
-@pytest.mark.parametrize("distance", (0.05, 0.08, 0.116, 0.2, 0.5, 1.0))
+@pytest.mark.parametrize("distance", (0.0500001, 0.08, 0.116, 0.2, 0.5, 1.0))
 def test_mixed_curve_is_ssm_line_plus_pfl_limit(distance, length, solver):
     speed = 3.0  # high enough that delta < 1 up to d = 1 m
     got = allowed_speed(distance, "mixed", speed=speed, length=length, solver=solver)

@@ -90,7 +90,11 @@ def check_agrees(seg, points, c, h, params, criterion, label, chunk_pairs=None, 
     # Another pair with the same delta (a tie) is as good; anything else is a disagreement.
     assert res.segment >= 0 and k >= 0, f"{label}: limiting pair ({k}, {i}) vs cs.scale ({res.segment}, {res.point})"
     if criterion == "pfl":
-        assert c[i] == c[res.point] and k == res.segment, f"{label}: pfl limiting point {i} vs {res.point}"
+        # The same point's c; the segment may be another whose delta ties (two segments sharing an endpoint
+        # have the same worst speed there: the kernel names the lower index, NumPy's rounding either).
+        assert c[i] == c[res.point], f"{label}: pfl limiting point {i} vs {res.point}"
+        assert abs(res.segment_delta[k] - res.delta) <= rel * res.delta, (
+            f"{label}: pfl limiting segment {k} (kernel delta {res.segment_delta[k]!r}) vs {res.segment}")
         return
     pairs = numpy_exact.numpy_pair_deltas(**seg, points=points, c=c, inv_human_mass=h, criterion=criterion, **params)
     tie = pairs[res.segment, res.point]
@@ -121,7 +125,12 @@ def test_kernel_vectors_agree():
                                               criterion=case["criterion"], **params)
         want = case["expected"]
         assert abs(delta - want["delta"]) <= REL * want["delta"], f"vector {index}: {delta!r} vs {want['delta']!r}"
-        assert (k, i) == (want["segment"], want["point"]), f"vector {index}: pair ({k}, {i}) vs {want}"
+        if (k, i) != (want["segment"], want["point"]):     # another pair with the same delta (a tie) is as good
+            assert k >= 0 and want["segment"] >= 0, f"vector {index}: pair ({k}, {i}) vs {want}"
+            pairs = numpy_exact.numpy_pair_deltas(**seg, points=points, c=c, inv_human_mass=h,
+                                                  criterion=case["criterion"], **params)
+            tie = pairs[want["segment"], want["point"]]
+            assert abs(tie - delta) <= REL * delta, f"vector {index}: pair ({k}, {i}) vs {want}, whose delta is {tie!r}"
         check_agrees(seg, points, c, h, params, case["criterion"], f"vector {index}")
 
 
