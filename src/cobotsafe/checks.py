@@ -32,7 +32,10 @@ def real(name: str, value, expected: str = REAL) -> float:
     """`value` as a float when it is a real number (see the module's rule), else ValueError."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} = {value!r}: expected {expected}")
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:   # an int beyond the float range (tomllib reads integers of any size)
+        raise ValueError(f"{name} = {value!r}: expected {expected} within the range of a float") from None
 
 
 def integer(name: str, value, expected: str = INTEGER) -> int:

@@ -274,7 +274,7 @@ def load_table(path: Union[str, os.PathLike], *, complete: bool = True) -> Dict[
     if suffix == ".toml":
         try:
             table = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
+        except ValueError as exc:   # TOMLDecodeError, an integer of more than 4300 digits
             raise ValueError(f"{path}: not valid TOML: {exc}") from None
         lines = _toml_lines(text)
     elif suffix == ".csv":

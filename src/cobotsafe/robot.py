@@ -102,7 +102,7 @@ def read_profile(source: Union[str, os.PathLike, Mapping]) -> Dict:
         try:
             with path.open("rb") as handle:
                 profile = tomllib.load(handle)
-        except tomllib.TOMLDecodeError as exc:
+        except ValueError as exc:   # TOMLDecodeError, UnicodeDecodeError, an integer of more than 4300 digits
             raise ValueError(f"profile file {path} is not valid TOML: {exc}") from None
         profile.setdefault("name", path.stem)
     return profile

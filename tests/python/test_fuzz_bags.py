@@ -156,7 +156,7 @@ def read_everything(bag: Path, panda, *, original=None) -> None:
 
 @pytest.mark.parametrize("kind", ["mcap", "mcap_crc", "sqlite3"])
 @given(data=st.data())
-@budget(60)
+@budget(100)
 def test_fuzz_bag_storage_file(seeds, panda, kind, data):
     folder, name, original = seeds[kind]
     content = data.draw(mutated([(folder / name).read_bytes()], max_ops=3), label="storage file")
@@ -174,7 +174,7 @@ YAML_VALUES = ("-1", "0", "null", "~", "abc", "[]", "{}", "999999999999999999999
 
 @pytest.mark.parametrize("kind", ["mcap", "sqlite3"])
 @given(data=st.data())
-@budget(60)
+@budget(100)
 def test_fuzz_bag_metadata(seeds, panda, kind, data):
     folder, _, _ = seeds[kind]
     text = data.draw(mutated_lines([(folder / "metadata.yaml").read_text()], values=YAML_VALUES), label="metadata.yaml")
@@ -187,7 +187,7 @@ def test_fuzz_bag_metadata(seeds, panda, kind, data):
 
 @pytest.mark.parametrize("kind", ["mcap", "sqlite3"])
 @given(data=st.data())
-@budget(25)
+@budget(40)
 def test_fuzz_replay_of_damaged_bags(seeds, cell, kind, data):
     folder, name, _ = seeds[kind]
     content = data.draw(mutated([(folder / name).read_bytes()], max_ops=2), label="storage file")

@@ -263,7 +263,7 @@ OVERLAPPING_LABEL = _cloud([("x", 0, 7), ("y", 4, 7), ("z", 8, 7), (LABEL, 10, 2
 @example(_cloud(XYZL, 16, P1 * 6, width=3, height=2, row_step=52, big=True))     # padded rows, big-endian
 @example(_cloud(XYZL, 16, [], width=0, height=2**32 - 1, row_step=0))             # no points, huge height
 @given(corrupted_clouds())
-@budget(300)
+@budget(500)
 def test_fuzz_pointcloud2_fields(panda, cell, msg):
     with no_hang():
         check_cloud(msg, panda, cell)
@@ -315,7 +315,7 @@ IN_PLACE = ("flip", "byte", "u32", "u32", "u64", "f64", "zero", "truncate", "ins
 
 
 @given(mutated(CLOUD_SEEDS, ops=IN_PLACE))
-@budget(300)
+@budget(500)
 def test_fuzz_pointcloud2_cdr_bytes(panda, cell, raw):
     msg = deserialised(raw, POINT_CLOUD2)
     if msg is not None:
@@ -414,7 +414,7 @@ PANDA_JOINTS = PANDA.joint_names
 @example(wire(STORE.types[JOINT_STATE](header=header(99, 1_000_000_000), name=list(PANDA_JOINTS),
                                        position=np.zeros(7), velocity=np.zeros(7), effort=np.zeros(0)), JOINT_STATE))
 @given(corrupted_joint_states(PANDA_JOINTS))
-@budget(300)
+@budget(500)
 def test_fuzz_joint_state_fields(panda, cell, msg):
     with no_hang():
         check_joint_state(msg, panda, cell)
@@ -431,7 +431,7 @@ def _joint_seeds():
 
 
 @given(mutated(_joint_seeds(), ops=IN_PLACE))
-@budget(300)
+@budget(500)
 def test_fuzz_joint_state_cdr_bytes(panda, cell, raw):
     msg = deserialised(raw, JOINT_STATE)
     if msg is not None:

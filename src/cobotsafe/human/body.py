@@ -87,7 +87,7 @@ def read_mapping(source: Union[str, Path, Mapping, None] = None) -> Tuple[Dict, 
             raise ValueError(f"region mapping file {path} does not exist")
         try:
             table = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        except ValueError as exc:   # TOMLDecodeError, UnicodeDecodeError, an integer of more than 4300 digits
             raise ValueError(f"{path}: not valid TOML: {exc}") from None
         name = str(path)
     unknown = sorted(set(table) - {"source", "urdf", "part"})

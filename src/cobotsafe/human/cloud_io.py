@@ -14,9 +14,11 @@ whole or not at all (nothing is dropped silently; see docs/human.md §6 for the 
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import struct
+import tokenize
 import zipfile
 import zlib
 from pathlib import Path
@@ -231,23 +233,30 @@ def _ply_ascii(data: bytes, offset: int, elements, _endian, source: str, header_
 
 
 def _parse_tokens(raw: List[str], ptype: str, source: str, line0: int, element: str, prop: str) -> np.ndarray:
-    if ptype[0] == "f":
-        try:
-            return np.array(raw, dtype=np.float64)
-        except ValueError:
-            pass
-    else:
-        try:
-            return np.array([int(t) for t in raw], dtype=np.int64)
-        except ValueError:
-            pass
+    # "1_0" is a Python literal (10), not a number of the file formats: refused, not read as 10
+    if not any("_" in t for t in raw):
+        if ptype[0] == "f":
+            try:
+                return np.array(raw, dtype=np.float64)
+            except ValueError:
+                pass
+        else:
+            try:
+                return np.array([int(t) for t in raw], dtype=np.int64)
+            except (ValueError, OverflowError):   # OverflowError: an integer beyond int64
+                pass
     for i, t in enumerate(raw):  # name the first bad token
+        kind = "a number" if ptype[0] == "f" else "an integer"
         try:
-            float(t) if ptype[0] == "f" else int(t)
+            if "_" in t:
+                raise ValueError(t)
+            value = float(t) if ptype[0] == "f" else int(t)
         except ValueError:
-            kind = "a number" if ptype[0] == "f" else "an integer"
             raise ValueError(f"{source} line {line0 + i}: {element} {i} property {prop!r} = {t!r}: expected {kind}") \
                 from None
+        if ptype[0] != "f" and not -2**63 <= value < 2**63:
+            raise ValueError(f"{source} line {line0 + i}: {element} {i} property {prop!r} = {t}: expected {kind} "
+                             f"within 64 bits")
     raise AssertionError("unreachable")  # pragma: no cover
 
 
@@ -303,6 +312,34 @@ def write_npz(path: PathLike, cloud: LabelledCloud) -> None:
         np.savez(fh, **arrays)
 
 
+# what NumPy raises for a damaged archive member; its header is a Python literal parsed by ast.literal_eval,
+# hence SyntaxError and TokenError for a garbled one
+_NPY_ERRORS = (zipfile.BadZipFile, EOFError, OSError, ValueError, zlib.error, SyntaxError, tokenize.TokenError,
+               RecursionError)
+
+
+def _npy_fits(zf: zipfile.ZipFile, key: str, source: str) -> None:
+    """Refuse an array whose header declares more bytes than its archive member holds, before NumPy allocates
+    them (a (10**12, 3) header: 22 TiB, MemoryError)."""
+    name = key + ".npy" if key + ".npy" in zf.namelist() else key
+    readers = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+    try:
+        with zf.open(name) as fp:
+            reader = readers.get(np.lib.format.read_magic(fp))
+            if reader is None:
+                return                      # another version: NumPy's own checks
+            shape, _, dtype = reader(fp)
+            header = fp.tell()
+    except _NPY_ERRORS as exc:
+        raise ValueError(f"{source}: array {key!r} could not be read (truncated or corrupt: "
+                         f"{type(exc).__name__}: {exc})") from None
+    need = math.prod(shape) * dtype.itemsize
+    have = zf.getinfo(name).file_size - header
+    if need > have:
+        raise ValueError(f"{source}: array {key!r} declares shape {shape} of {dtype} ({need} bytes) but holds "
+                         f"{have} bytes (truncated or corrupt)")
+
+
 def read_npz(path: PathLike, *, known: Optional[Sequence[str]] = None) -> LabelledCloud:
     """A labelled cloud from an NPZ archive written by write_npz (no pickled objects are loaded)."""
     source = str(path)
@@ -323,9 +360,10 @@ def read_npz(path: PathLike, *, known: Optional[Sequence[str]] = None) -> Labell
             raise ValueError(f"{source}: unexpected array(s) {', '.join(extra)}: expected only {', '.join(_NPZ_KEYS)}")
         arrays = {}
         for key in sorted(keys):
+            _npy_fits(archive.zip, key, source)
             try:
                 arrays[key] = archive[key]
-            except (zipfile.BadZipFile, EOFError, OSError, ValueError, zlib.error) as exc:
+            except _NPY_ERRORS as exc:
                 raise ValueError(f"{source}: array {key!r} could not be read (truncated or corrupt: "
                                  f"{type(exc).__name__}: {exc})") from None
     regions = region_names()
@@ -347,8 +385,14 @@ def read_npz(path: PathLike, *, known: Optional[Sequence[str]] = None) -> Labell
 _PCD_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT", "POINTS", "DATA")
 
 
+_LZF_MAX_RATIO = 88   # the longest back reference: 3 bytes -> 264 bytes
+
+
 def lzf_decompress(src: bytes, size: int, source: str = "LZF data") -> bytes:
     """Decompress LZF (liblzf's format, used by PCD's binary_compressed) to exactly `size` bytes."""
+    if size > _LZF_MAX_RATIO * len(src):     # checked before `size` bytes are allocated
+        raise ValueError(f"{source}: {len(src)} bytes of LZF data cannot decompress to {size} bytes (LZF expands "
+                         f"at most {_LZF_MAX_RATIO}-fold): the header declares more data than the file holds")
     out = bytearray(size)
     i = o = 0
     n = len(src)
@@ -378,9 +422,9 @@ def lzf_decompress(src: bytes, size: int, source: str = "LZF data") -> bytes:
                 raise ValueError(f"{source}: corrupt LZF data (back reference outside the output at input byte {i - 2})")
             if ref + length <= o:
                 out[o:o + length] = out[ref:ref + length]
-            else:                           # overlapping: byte by byte, as the format defines it
-                for k in range(length):
-                    out[o + k] = out[ref + k]
+            else:                           # overlapping: byte by byte as the format defines it, i.e. the
+                period = out[ref:o]         # o - ref bytes before o repeated (not a Python loop per byte)
+                out[o:o + length] = (period * (length // len(period) + 1))[:length]
             o += length
     if o != size:
         raise ValueError(f"{source}: the LZF data decompress to {o} bytes: expected {size}")
@@ -442,7 +486,7 @@ def read_pcd(path: PathLike, *, regions: Optional[Sequence[str]] = None, invalid
     names, fline = get("FIELDS")
     sizes, sline = get("SIZE")
     types, tline = get("TYPE")
-    counts, cline = get("COUNT", (["1"] * len(names), None))
+    counts, cline = get("COUNT", ["1"] * len(names))
     if not names:
         raise ValueError(f"{source} line {fline}: FIELDS lists no fields")
     for key, vals, line in (("SIZE", sizes, sline), ("TYPE", types, tline), ("COUNT", counts, cline)):
@@ -471,8 +515,8 @@ def read_pcd(path: PathLike, *, regions: Optional[Sequence[str]] = None, invalid
         raise ValueError(f"{source} line {tline}: field 'label' has TYPE F: expected an integer type (I or U)")
     try:
         width = int(get("WIDTH")[0][0])
-        height = int(get("HEIGHT", (["1"], None))[0][0])
-        n_points = int(get("POINTS", ([str(width * height)], None))[0][0])
+        height = int(get("HEIGHT", ["1"])[0][0])
+        n_points = int(get("POINTS", [str(width * height)])[0][0])
     except (ValueError, IndexError):
         raise ValueError(f"{source}: WIDTH, HEIGHT and POINTS must be integers") from None
     if width < 0 or height < 0 or n_points != width * height:
@@ -481,7 +525,10 @@ def read_pcd(path: PathLike, *, regions: Optional[Sequence[str]] = None, invalid
     if len(mode) != 1 or mode[0] not in ("ascii", "binary", "binary_compressed"):
         raise ValueError(f"{source} line {data_line}: DATA {' '.join(mode)}: expected ascii, binary or binary_compressed")
     mode = mode[0]
-    row_dtype = np.dtype([(n, d, (c,)) if c > 1 else (n, d) for n, d, c in zip(names, dtypes, counts_i)])
+    try:
+        row_dtype = np.dtype([(n, d, (c,)) if c > 1 else (n, d) for n, d, c in zip(names, dtypes, counts_i)])
+    except ValueError:   # a COUNT of 2**31 or more: NumPy cannot describe the field
+        raise ValueError(f"{source} line {cline}: COUNT {' '.join(counts)}: expected counts below 2**31") from None
     line0 = None
     if mode == "ascii":
         cols, line0 = _pcd_ascii(data, offset, names, dtypes, counts_i, n_points, source, data_line)

@@ -265,7 +265,10 @@ _OUTPUT_KEYS = {
 
 
 def _resolve(path: str, base: Optional[Path]) -> str:
-    p = Path(path).expanduser()
+    try:
+        p = Path(path).expanduser()
+    except RuntimeError:   # "~user/..." of an unknown user: taken literally (then reported as not found)
+        p = Path(path)
     if not p.is_absolute() and base is not None:
         p = base / p
     return str(p)
@@ -492,7 +495,7 @@ def load_config(source: Union[str, os.PathLike, Mapping]) -> CellConfig:
         raise ValueError(f"cell configuration {path} does not exist")
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except ValueError as exc:   # TOMLDecodeError, UnicodeDecodeError, an integer of more than 4300 digits
         raise ValueError(f"{path}: not valid TOML: {exc}") from None
     try:
         return parse_config(raw, base=path.resolve().parent, source=str(path))
