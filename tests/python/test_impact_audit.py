@@ -146,6 +146,9 @@ def test_small_audit_runs_and_the_kernel_meets_the_two_body_bound(robot):
     # EPSILON outside the capsule: d/T_s adds up to ~1e-8 relative)
     worst = max(rows, key=lambda r: r["ratio_two_body"])
     assert worst["ratio_two_body"] <= 1.0 + 1e-6, worst
+    # energy conservation while coasting: the spring never holds more than the robot's kinetic energy at onset
+    coast = [r for r in rows if r["behaviour"] == "coast"]
+    assert all(r["peak_energy"] <= r["kinetic_energy"] * (1 + 1e-3) for r in coast)
     # the kernel's delta is at most the two-body bound at the contact point (it minimises over the segment)
     assert all(r["delta"] <= min(1.0, r["delta_bound"]) * (1 + 1e-6) for r in rows)
 

@@ -391,6 +391,104 @@ def _corr(x, y) -> float:
     return float(np.corrcoef(x[ok], y[ok])[0, 1])
 
 
+def secondary(row: Dict) -> bool:
+    """The peak force came from another capsule than the one first touched (the point was hit again by a
+    link that the kernel bounded by its distance term, d/T_s: outside the PFL guarantee when the robot
+    does not stop)."""
+    return bool(row.get("peak_segment")) and row["peak_segment"] != row["segment"]
+
+
+def _bins(x, ex, edges, label, unit=""):
+    x, ex = np.asarray(x, float), np.asarray(ex, float)
+    out = [f"| {label} | n | median excess | max excess |", "| --- | --- | --- | --- |"]
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (x >= lo) & (x < hi) & np.isfinite(ex)
+        if sel.any():
+            out.append(f"| [{lo:g}, {hi:g}){unit} | {int(sel.sum())} | {np.median(ex[sel]):.4f} | {ex[sel].max():.4f} |")
+    return out + [""]
+
+
+def _why(coast: List[Dict]) -> List[str]:
+    """The diagnostics of the coasting impacts' excess over the two-body prediction."""
+    prim = [r for r in coast if not secondary(r)]
+    sec = [r for r in coast if secondary(r)]
+    ex = np.array([r["excess_two_body"] for r in prim])
+    er = np.array([r["peak_energy"] / r["kinetic_energy"] for r in coast if r["kinetic_energy"] > 0])
+    lines = ["## Why coasting exceeds the two-body bound", "",
+             "excess = peak force / v_n*sqrt(k*m_eff), the two-body prediction at the simulated approach speed v_n "
+             "with the reflected mass at onset (1 exactly for a constant reflected mass).", ""]
+    if sec:
+        rs = np.array([r["ratio"] for r in sec])
+        lines += [f"- **Secondary contacts**: in {len(sec)} of {len(coast)} coasting impacts the peak came from another "
+                  f"capsule than the one first touched (ratio max {rs.max():.3f}, median {np.median(rs):.3f}, "
+                  f"{int((rs > 1).sum())} above 1.00). The kernel bounds that capsule by its distance term d/T_s, "
+                  "which assumes the robot stops within T_s; a coasting robot does not. Excluded below.", ""]
+    if len(prim):
+        rp = np.array([r["ratio"] for r in prim])
+        lines += [f"Primary contacts: {len(prim)}; ratio max {rp.max():.4f}, median {np.median(rp):.4f}, "
+                  f"{int((rp > 1).sum())} above 1.00; excess median {np.nanmedian(ex):.4f}, min {np.nanmin(ex):.4f}, "
+                  f"max {np.nanmax(ex):.4f}.", "",
+                  "Correlation of the excess (primary contacts) with:", "",
+                  f"- the contact duration: r = {_corr([r['duration'] for r in prim], ex):.3f}",
+                  f"- the change of m_R from onset to the peak, m_R,peak/m_R - 1: r = "
+                  f"{_corr([r['mR_change'] for r in prim], ex):.3f}",
+                  f"- the onset acceleration number (a_free + a_curv)/(v_n*omega): r = "
+                  f"{_corr([r['accel_number'] for r in prim], ex):.3f} (a first-order model of the excess is "
+                  "1 + a/(v_n*omega): a constant extra acceleration a along n adds a/omega^2 to the compression v_n/omega)",
+                  f"- n^T Jdot qdot/(v_n*omega) alone: r = "
+                  f"{_corr([r['acc_jdot'] / (r['approach_speed'] * r['omega']) for r in prim], ex):.3f}",
+                  f"- the kernel's slack (the bound at the contact / delta): r = "
+                  f"{_corr([r['kernel_slack'] for r in prim], ex):.3f}", ""]
+        lines += _bins([r["duration"] * 1000 for r in prim], ex, [0, 10, 20, 50, 100, 200, 1e9], "duration", " ms")
+        lines += _bins([abs(r["mR_change"]) for r in prim], ex, [0, 0.01, 0.03, 0.1, 0.3, 1e9], "abs(m_R change)")
+        lines += _bins([r["accel_number"] for r in prim], ex, [-1e9, -0.1, -0.03, -0.01, 0.01, 0.03, 0.1, 1e9],
+                       "accel number")
+        ke = np.array([r["kinetic_energy"] / r["energy_two_body"] for r in prim])
+        lines += [f"The robot's whole kinetic energy at onset is {np.median(ke):.1f} times (median; max {ke.max():.0f}) "
+                  "the two-body energy m_eff v_n^2/2 that the bound accounts for; over a long contact the dynamics can "
+                  "pass part of the rest into the contact."]
+    if len(er):
+        lines += [f"Energy check (conservation, coasting): peak spring energy / the robot's kinetic energy at onset: max "
+                  f"{er.max():.4f} (must be <= 1).", ""]
+    return lines
+
+
+def reaction_model(row: Dict) -> float:
+    """[N] the closed-form peak of a reaction behaviour for a constant reflected mass and a contact point moving
+    straight along n at v_n: clamped with the ideal drive braking, k*v_n*(t_r + T_b/2) (the compression when
+    the drive is at rest; the peak of the spring-mass response instead if that is larger); torque-free after
+    t_r, k*sqrt((v_n t_r)^2 + v_n^2 m_eff/k) (a free oscillation from compression v_n t_r at speed v_n; with a
+    free m_H, the compression and closing speed the drive leaves after pushing m_H for t_r). For a transient
+    contact with braking, NaN (no closed form here)."""
+    v, k, tr, m = row["approach_speed"], row["k"], row["t_react"], row["m_eff"]
+    if row["after"] == "free":
+        if row["effective_contact"] == "quasi-static":
+            return k * math.hypot(v * tr, v * math.sqrt(m / k))
+        # the drive (an infinite mass) pushes the free m_H for t_r: compression x, closing speed u; then two bodies
+        wh = math.sqrt(k / row["human_mass"])
+        phase = min(wh * tr, math.pi / 2)
+        x, u = v * math.sin(phase) / wh, v * math.cos(phase)
+        return k * max(v * math.sin(phase) / wh, math.hypot(x, u * math.sqrt(m / k)))
+    if row["effective_contact"] == "quasi-static":
+        return k * v * (tr + 0.5 * row["brake_time"])
+    return math.nan
+
+
+def _reactions(rows: List[Dict]) -> List[str]:
+    react = [r for r in rows if r["behaviour"] != "coast" and not secondary(r)]
+    if not react:
+        return []
+    lines = ["## The reaction behaviours against their closed forms", "",
+             "measured / closed form (`reaction_model`: constant reflected mass, straight approach), primary contacts:", "",
+             "| behaviour | contact | n | median | max |", "| --- | --- | --- | --- | --- |"]
+    for (b, ct), g in _group(react, ("behaviour", "effective_contact")).items():
+        x = np.array([r["peak_force"] / reaction_model(r) for r in g])
+        x = x[np.isfinite(x)]
+        if len(x):
+            lines.append(f"| {b} | {ct} | {len(x)} | {np.median(x):.3f} | {x.max():.3f} |")
+    return lines + [""]
+
+
 def report(rows: List[Dict], *, title: str = "Impact audit", wall_seconds: Optional[float] = None,
            machine: Optional[str] = None, figure: Optional[str] = None) -> str:
     """The markdown report: ratios (peak force / limit) per robot and behaviour, per contact type, per
@@ -421,31 +519,22 @@ def report(rows: List[Dict], *, title: str = "Impact audit", wall_seconds: Optio
     if coast:
         keys = ("robot", "region")
         lines += ["## Coasting, per region", ""] + _md_table(sort(summary(coast, keys), keys), keys) + [""]
-        ex = np.array([r["excess_two_body"] for r in coast])
-        lines += ["## Why coasting exceeds the two-body bound", "",
-                  "excess = peak force / v_n*sqrt(k*m_eff) (the two-body prediction at the simulated speed and the "
-                  "reflected mass at onset); correlations over the coasting impacts:", "",
-                  f"- excess: median {np.nanmedian(ex):.4f}, min {np.nanmin(ex):.4f}, max {np.nanmax(ex):.4f}",
-                  f"- with the contact duration: r = {_corr([r['duration'] for r in coast], ex):.3f}",
-                  f"- with the change of m_R (onset to peak) m_R,peak/m_R - 1: r = "
-                  f"{_corr([r['mR_change'] for r in coast], ex):.3f}",
-                  f"- with the onset acceleration number (a_free + a_curv)/(v_n*omega): r = "
-                  f"{_corr([r['accel_number'] for r in coast], ex):.3f}",
-                  f"- with n^T Jdot qdot/(v_n*omega): r = "
-                  f"{_corr([r['acc_jdot'] / (r['approach_speed'] * r['omega']) for r in coast], ex):.3f}",
-                  f"- with the kernel's slack (bound at the contact / delta): r = "
-                  f"{_corr([r['kernel_slack'] for r in coast], ex):.3f}",
-                  f"- scenes where the kernel's limiting pair is the contact's segment: "
-                  f"{sum(r['kernel_limited_here'] for r in coast)} of {len(coast)}; kernel slack median "
-                  f"{np.median([r['kernel_slack'] for r in coast]):.3f}", ""]
+        lines += _why(coast)
+    lines += _reactions(rows)
     st = {}
     for r in rows:
         st[r["status"]] = st.get(r["status"], 0) + 1
     lines += [f"End of the simulations: {', '.join(f'{k} {v}' for k, v in sorted(st.items()))} "
               "(at_rest: clamped and the drive at rest, the force constant from then on).", ""]
     if figure:
-        lines += [f"![ratios]({figure})", ""]
+        lines += [f"![ratios]({figure})", "", "![per region](regions.png)", ""]
+        if coast:
+            lines += ["![coasting excess](excess.png)", ""]
     return "\n".join(lines)
+
+
+def _short(behaviour: str) -> str:
+    return behaviour.replace("reaction_", "").replace("_", " ")
 
 
 def figure(rows: List[Dict], path: Union[str, Path]) -> Path:
@@ -457,9 +546,9 @@ def figure(rows: List[Dict], path: Union[str, Path]) -> Path:
 
     robots = sorted({r["robot"] for r in rows})
     order = _behaviour_order(rows)
-    fig, axes = plt.subplots(len(robots), 1, figsize=(max(8, 1.6 * len(order)), 3.2 * len(robots)), squeeze=False)
+    fig, axes = plt.subplots(len(robots), 1, figsize=(max(8, 1.5 * len(order)), 3.0 * len(robots)), squeeze=False)
     for ax, robot in zip(axes[:, 0], robots):
-        data, labels, pos = [], [], []
+        data, labels, pos, colors = [], [], [], []
         for i, b in enumerate(order):
             for j, ct in enumerate(("quasi-static", "transient")):
                 v = [r["ratio"] for r in rows if r["robot"] == robot and r["behaviour"] == b
@@ -467,18 +556,89 @@ def figure(rows: List[Dict], path: Union[str, Path]) -> Path:
                 if v:
                     data.append(v)
                     pos.append(3 * i + j)
-                    labels.append(f"{b}\n{'qs' if ct == 'quasi-static' else 'tr'}")
+                    labels.append(f"{_short(b)}\n{'qs' if ct == 'quasi-static' else 'tr'}")
+                    colors.append("#9ecae1" if ct == "quasi-static" else "#fdae6b")
         bp = ax.boxplot(data, positions=pos, widths=0.8, whis=(0, 100), patch_artist=True)
-        for patch, lab in zip(bp["boxes"], labels):
-            patch.set_facecolor("#9ecae1" if lab.endswith("qs") else "#fdae6b")
+        for patch, col in zip(bp["boxes"], colors):
+            patch.set_facecolor(col)
         ax.axhline(1.0, color="red", lw=1)
         ax.set_xticks(pos)
         ax.set_xticklabels(labels, fontsize=7)
         ax.set_yscale("log")
         ax.set_ylabel("peak force / limit")
         ax.set_title(f"{robot}: {len({r['index'] for r in rows if r['robot'] == robot})} scenes "
-                     f"(whiskers: min-max; blue quasi-static, orange transient)", fontsize=9)
+                     f"(whiskers: min-max; blue quasi-static, orange transient; red: the limit)", fontsize=9)
     fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_regions(rows: List[Dict], path: Union[str, Path]) -> Path:
+    """Per region: the ratio of every impact, one panel per behaviour, robots side by side."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    robots = sorted({r["robot"] for r in rows})
+    regions = [n for n in _regions() if any(r["region"] == n for r in rows)]
+    order = _behaviour_order(rows)
+    fig, axes = plt.subplots(len(order), 1, figsize=(11, 2.4 * len(order)), squeeze=False, sharex=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    rng = np.random.default_rng(0)
+    for ax, b in zip(axes[:, 0], order):
+        for ri, robot in enumerate(robots):
+            for gi, reg in enumerate(regions):
+                v = np.array([r["ratio"] for r in rows if r["behaviour"] == b and r["robot"] == robot
+                              and r["region"] == reg])
+                if len(v):
+                    x = gi + (ri - (len(robots) - 1) / 2) * 0.25 + rng.uniform(-0.06, 0.06, len(v))
+                    ax.scatter(x, v, s=3, alpha=0.4, color=colors[ri % len(colors)],
+                               label=robot if gi == 0 else None)
+        ax.axhline(1.0, color="red", lw=1)
+        ax.set_yscale("log")
+        ax.set_ylabel("peak / limit", fontsize=8)
+        ax.set_title(b, fontsize=9)
+    axes[0, 0].legend(fontsize=7, markerscale=3, loc="upper right")
+    axes[-1, 0].set_xticks(range(len(regions)))
+    axes[-1, 0].set_xticklabels(regions, rotation=30, fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def figure_excess(rows: List[Dict], path: Union[str, Path]) -> Path:
+    """Coasting: the excess over the two-body prediction against the onset acceleration number and the
+    change of m_R during the contact, coloured by the contact duration."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    coast = [r for r in rows if r["behaviour"] == "coast" and math.isfinite(r["excess_two_body"])]
+    ex = np.array([r["excess_two_body"] for r in coast])
+    dur = np.array([r["duration"] * 1000 for r in coast])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, key, label in ((axes[0], "accel_number", "(a_free + a_curv) / (v_n omega) at onset"),
+                           (axes[1], "mR_change", "m_R at the peak / m_R at onset - 1")):
+        x = np.array([r[key] for r in coast])
+        sc = ax.scatter(x, ex, c=dur, s=5, cmap="viridis", vmin=0, vmax=np.nanpercentile(dur, 98) if len(dur) else 1)
+        ax.axhline(1.0, color="red", lw=1)
+        ax.set_xlabel(label)
+        ax.set_ylabel("peak / two-body peak")
+        lo, hi = np.nanpercentile(x, [1, 99]) if len(x) else (0, 1)
+        ax.set_xlim(lo - 0.05 * (hi - lo + 1e-9), hi + 0.05 * (hi - lo + 1e-9))
+        ax.set_ylim(max(0.0, np.nanpercentile(ex, 0.5) - 0.05), np.nanpercentile(ex, 99.5) + 0.05)
+    if key == "accel_number":
+        pass
+    xs = np.linspace(*axes[0].get_xlim(), 50)
+    axes[0].plot(xs, 1 + xs, "k--", lw=0.8, label="1 + a/(v omega)")
+    axes[0].legend(fontsize=8)
+    fig.colorbar(sc, ax=axes, label="contact duration [ms]")
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -491,6 +651,9 @@ def write_outputs(rows: List[Dict], out: Union[str, Path], *, wall_seconds: Opti
     out.mkdir(parents=True, exist_ok=True)
     files = {"table": write_table(rows, out / "impacts")}
     files["figure"] = figure(rows, out / "ratios.png")
+    files["figure_regions"] = figure_regions(rows, out / "regions.png")
+    if any(r["behaviour"] == "coast" for r in rows):
+        files["figure_excess"] = figure_excess(rows, out / "excess.png")
     text = report(rows, wall_seconds=wall_seconds, machine=machine, figure="ratios.png")
     (out / "report.md").write_text(text)
     files["report"] = out / "report.md"
