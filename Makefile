@@ -7,10 +7,11 @@ PIP := $(VENV)/bin/pip
 BUILD := build/cpp
 JOBS ?= $(shell nproc)
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
-# Debian packages the C++ tests need (GoogleTest, a JSON reader for the shared test vectors).
-APT_PACKAGES := cmake ninja-build g++ googletest libgtest-dev nlohmann-json3-dev libusb-1.0-0 chromium
+# Debian packages the C++ tests need (GoogleTest, a JSON reader for the shared test vectors); stress-ng loads
+# the CPUs for test-load.
+APT_PACKAGES := cmake ninja-build g++ googletest libgtest-dev nlohmann-json3-dev libusb-1.0-0 chromium stress-ng
 
-.PHONY: all demo test test-cpp test-cpp-rounds test-python test-long examples bench system-deps python clean
+.PHONY: all demo test test-cpp test-cpp-rounds test-python test-load test-long examples bench system-deps python clean
 
 all: python cpp
 
@@ -48,6 +49,24 @@ test-cpp-rounds: system-deps
 test-python: python
 	$(PY) -m pytest -q
 
+# A slice of the Python suite under CPU load (issue 19: a verdict must not depend on how busy the machine is):
+# 2 stress-ng workers a core and one more (load about 6 on 2 cores with the tests, as in the report), stopped
+# however the tests end (trap), bounded in time by stress-ng's own --timeout and by timeout(1) on the tests
+# (a guard against a hang: the slice takes about 3 minutes under that load on 2 cores). The slice: the
+# monitor, replay, recording and live tests, whose outputs once depended on compute time, and a sample of
+# the kernel's.
+LOAD_WORKERS ?= $(shell echo $$((2 * $$(nproc) + 1)))
+LOAD_TIMEOUT ?= 420
+LOAD_TESTS := tests/python/test_monitor.py tests/python/test_replay.py tests/python/test_recording.py \
+  tests/python/test_live.py tests/python/test_cloud_load.py tests/python/test_rtde.py \
+  tests/python/test_vectors.py tests/python/test_kernel_threads.py -k "not brute_force and not simbag_command"
+test-load: python system-deps
+	@stress-ng --cpu $(LOAD_WORKERS) --timeout $$(($(LOAD_TIMEOUT) + 30))s --quiet & load=$$!; \
+	trap 'kill $$load 2>/dev/null; wait $$load 2>/dev/null' EXIT INT TERM; \
+	echo "test-load: $(LOAD_WORKERS) stress-ng workers on $$(nproc) cores"; \
+	timeout -s INT -k 10 $(LOAD_TIMEOUT) $(PY) -m pytest -q -p no:cacheprovider --durations=10 $(LOAD_TESTS); rc=$$?; \
+	echo "test-load: load average over the last minute $$(cut -d' ' -f1 /proc/loadavg)"; exit $$rc
+
 # The C++ example in-tree, then against an install through find_package, then the Python example.
 examples: cpp python
 	$(BUILD)/cobotsafe_example
@@ -57,7 +76,7 @@ examples: cpp python
 	build/consumer/consumer
 	$(PY) examples/minimal.py
 
-test: test-cpp test-cpp-rounds test-python examples
+test: test-cpp test-cpp-rounds test-python examples test-load
 
 # Long randomized runs (millions of cases): make test-long CASES=1000000
 CASES ?= 200000

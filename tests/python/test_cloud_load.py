@@ -37,7 +37,7 @@ def cell(request):
 
 
 def fresh(robot, cfg):
-    mon = Monitor(robot, cfg)
+    mon = Monitor(robot, cfg, timer=lambda: 0.0)    # compute time 0: no overrun on a loaded machine
     rng = np.random.default_rng(1)
     q = robot.random_configuration(rng)
     mon.joint_state(9.99, q, robot.random_velocity(rng, 0.5))

@@ -23,7 +23,7 @@ pytest.importorskip("zenoh")
 pytest.importorskip("zenoh_ros2_sdk")
 
 import cobotsafe as cs  # noqa: E402
-from cobotsafe.monitor import allowance_radii, cell_path, load_config  # noqa: E402
+from cobotsafe.monitor import Monitor, allowance_radii, cell_path, load_config  # noqa: E402
 from cobotsafe.monitor import live as lv  # noqa: E402
 from cobotsafe.monitor import zenoh_io as z  # noqa: E402
 
@@ -124,7 +124,17 @@ def test_live_factor_equals_the_kernel_on_the_same_inputs(baxter_scene, criterio
     with z.RouterProcess() as router:
         cfg = _cell(router.endpoint, safety={"criterion": criterion}, watchdog={"ramp_time": 0.0})
         outs = []
-        live = lv.LiveMonitor(cfg, mode="client", on_output=outs.append)
+        # compute time 0 (an injected timer): the cell's 10 ms bound is not what is tested here, and a loaded
+        # machine would overrun cycles (δ = 0) until too few are left to compare
+        mon = Monitor.from_config(cfg, clock=time.time, timer=lambda: 0.0)
+
+        def on_output(out):
+            # a loaded machine runs fewer cycles a second: run until 40 have had fresh data, not for a set time
+            outs.append(out)
+            if out.ok and sum(o.ok for o in outs) == 40:
+                live.stop()
+
+        live = lv.LiveMonitor(cfg, mode="client", monitor=mon, on_output=on_output)
         try:
             factors = []
             live.node.subscribe(FACTOR_TOPIC, "control_msgs/msg/SpeedScalingFactor",
@@ -135,17 +145,19 @@ def test_live_factor_equals_the_kernel_on_the_same_inputs(baxter_scene, criterio
             proc.start()
             try:
                 assert ready.wait(30), "publisher process did not start"
-                th, done = _run_live(live, 1.5)
-                th.join(30)
+                th, done = _run_live(live, 60.0)
+                th.join(90)
             finally:
                 stop.set()
                 proc.join(30)
             assert "error" not in done, done.get("error")
-            time.sleep(0.3)
+            deadline = time.monotonic() + 10.0          # the last factors (and the final 0) still on their way
+            while len(factors) < len(outs) + 1 and time.monotonic() < deadline:
+                time.sleep(0.01)
         finally:
             live.close()
     ok = [o for o in outs if o.ok]
-    assert len(ok) > 30, f"only {len(ok)} ok cycles of {len(outs)}: {live.summary()}"
+    assert len(ok) >= 40, f"only {len(ok)} ok cycles of {len(outs)}: {live.summary()}"
     assert live.monitor.rejected == {}
     # Every cycle's δ was published, in order, and the run ended with δ = 0.
     published = [o.delta for o in outs] + [0.0]
@@ -187,12 +199,18 @@ def test_router_restart_stops_then_recovers(baxter_scene, capsys):
     robot, q, dq, points, labels, _ = baxter_scene
     ctx = multiprocessing.get_context("spawn")
     max_cloud_age, rate = 0.1, 100.0
+    # The loop thread's cadence is the scheduler's on a loaded machine (tens of ms late now and then): the
+    # bounds on time below allow that. What they catch, a loop waiting on the missing router, holds it for the
+    # whole 1 s outage.
+    hole = 0.3
     with z.RouterProcess() as router:
         # joint states may be older than clouds here, so that the cloud's watchdog is the one that trips
         cfg = _cell(router.endpoint, cycle={"rate": rate},
                     watchdog={"max_cloud_age": max_cloud_age, "max_joint_age": 0.25, "ramp_time": 0.2})
         outs = []
-        live = lv.LiveMonitor(cfg, mode="client", on_output=outs.append)
+        # compute time 0 (an injected timer): overruns (δ = 0) are not what is tested here
+        mon = Monitor.from_config(cfg, clock=time.time, timer=lambda: 0.0)
+        live = lv.LiveMonitor(cfg, mode="client", monitor=mon, on_output=outs.append)
         try:
             ready, stop = ctx.Event(), ctx.Event()
             proc = ctx.Process(target=_publish_cell_inputs, args=(
@@ -200,13 +218,22 @@ def test_router_restart_stops_then_recovers(baxter_scene, capsys):
             proc.start()
             try:
                 assert ready.wait(30), "publisher process did not start"
-                th, done = _run_live(live, 5.0)
+                th, done = _run_live(live, 60.0)       # stopped below, once δ > 0 again after the restart
                 time.sleep(1.5)
                 killed = time.time()
                 router.stop()           # SIGKILL: the router disappears as a crashed one does
                 time.sleep(1.0)
                 router.start()
                 restarted = time.time()
+                # Reconnecting takes what the machine gives it (seconds under load): wait for the recovery.
+                seen, deadline = 0, time.monotonic() + 45.0
+                while time.monotonic() < deadline and th.is_alive():
+                    new, seen = outs[seen:], len(outs)
+                    if any(o.ok and o.delta > 0 and o.cloud_stamp > restarted for o in new):
+                        break
+                    time.sleep(0.05)
+                time.sleep(0.2)
+                live.stop()
                 th.join(30)
             finally:
                 stop.set()
@@ -234,10 +261,10 @@ def test_router_restart_stops_then_recovers(baxter_scene, capsys):
     assert {o.reason for o in late} <= {"stale_cloud", "stale_joint_state"}
     assert late[0].reason == "stale_cloud"
     first_stop = min(o.stamp for o in gap if not o.ok)
-    assert first_stop <= last_cloud + max_cloud_age + 1.0 / rate + 0.05
-    # The loop kept cycling through the outage (the watchdog's cycles), never more than 3 periods apart.
+    assert first_stop <= last_cloud + max_cloud_age + 1.0 / rate + hole
+    # The loop kept cycling through the outage (the watchdog's cycles): no hole in them.
     in_gap = stamps[(stamps > last_cloud) & (stamps < first_new)]
-    assert np.diff(in_gap).max() < 3.0 / rate + 0.05
+    assert np.diff(in_gap).max() < hole
     # Recovery: fresh clouds after the restart give ok cycles with δ > 0 again.
     after = [o for o in outs if o.stamp > first_new]
     assert any(o.ok and o.delta > 0 for o in after)
@@ -269,7 +296,9 @@ def test_command_line_runs_starts_a_router_and_writes_csv(tmp_path, capsys):
     assert f"router listening on tcp/127.0.0.1:{port}" in captured.err
     rows = csv_path.read_text().splitlines()
     assert rows[0].split(",")[:4] == ["stamp", "delta", "ok", "reason"]
-    assert len(rows) > 20                       # about 60 cycles at 100 Hz
+    # a row a cycle: about 60 cycles at 100 Hz, fewer when a loaded machine runs the loop late (not checked)
+    cycles = int(captured.out.split("live monitor: ")[1].split()[0])
+    assert len(rows) - 1 == cycles > 0, (len(rows), captured.out)
     assert all(r.split(",")[1] == "0.0" and r.split(",")[3] == "no_joint_state" for r in rows[1:])
 
 
@@ -301,7 +330,8 @@ def test_command_line_writes_a_recording(tmp_path, capsys):
     rows = csv_path.read_text().splitlines()[1:]
     deltas = [v for ch in RrdReader(rrd).stream() if ch.entity_path == "/delta"
               for v in ch.to_record_batch().column("Scalars:scalars").to_pylist()]
-    assert len(deltas) == len(rows) > 10 and all(d == [0.0] for d in deltas)
+    cycles = int(captured.out.split("live monitor: ")[1].split()[0])   # fewer on a loaded machine: not checked
+    assert len(deltas) == len(rows) == cycles > 0 and all(d == [0.0] for d in deltas)
     status = [v for ch in RrdReader(rrd).stream() if ch.entity_path == "/status"
               for v in ch.to_record_batch().column("TextLog:text").to_pylist()]
     assert len(status) == 1 and status[0][0].startswith("no_joint_state")

@@ -35,6 +35,13 @@ def make_config(robot="panda", *, criterion="mixed", allowance="certified", huma
     })
 
 
+def steady(robot, cfg, **kwargs):
+    """A Monitor whose compute time reads 0 (an injected timer; the kernel's real-clock budget is then not armed):
+    the tests that compare values must not depend on this machine's load, under which a cycle overruns (δ = 0).
+    Overruns are tested with a timer a hook advances, and once with the real clock."""
+    return Monitor(robot, cfg, timer=lambda: 0.0, **kwargs)
+
+
 def surface_distance(points, a, b, radius):
     """(N,) distance [m] from each point to the nearest capsule surface."""
     ab = b - a
@@ -106,6 +113,17 @@ def reference(robot, cfg, q, dq, points, labels, joint_age, cloud_age):
     return res, extra, c, h
 
 
+def pair_result(robot, cfg, q, dq, extra, points, c, h, k, i):
+    """cs.scale on the one pair (segment k, point i) of reference()'s inflated segments: where two pairs give the
+    same δ (a point nearest a joint two segments share), either is right, and this says whether (k, i) is one."""
+    sf = cfg.safety
+    seg = robot.segments(q, dq)
+    one = cs.Segments(*(np.asarray(x)[k:k + 1] for x in (seg.a, seg.b, seg.va, seg.vb, seg.maa, seg.mab, seg.mbb)),
+                      (np.asarray(robot.radius) + extra)[k:k + 1])
+    return cs.scale(one, points[i:i + 1], c[i:i + 1], stop_time=sf.stop_time, min_distance=sf.min_distance,
+                    criterion=sf.criterion, inv_human_mass=h[i:i + 1] if h.any() else None)
+
+
 # ---------------------------------------------------------------------------------------------
 # delta = the independent computations
 # ---------------------------------------------------------------------------------------------
@@ -120,7 +138,7 @@ def test_delta_equals_kernel_on_inflated_segments(robots, rng, name, criterion, 
     limited = 0
     for case in range(12):
         q, dq, points, labels = random_scene(robot, rng, spread=(0.3, 0.9) if allowance == "certified" else (0.15, 0.6))
-        mon = Monitor(robot, cfg)
+        mon = steady(robot, cfg)
         t = 10.0 + case
         joint_age, cloud_age = rng.uniform(0, 0.04), rng.uniform(0, 0.09)
         assert mon.joint_state(t - joint_age, q, dq)
@@ -129,16 +147,22 @@ def test_delta_equals_kernel_on_inflated_segments(robots, rng, name, criterion, 
         assert out.ok and out.reason == "", out.detail
         # the monitor saw float32 points: so does the reference
         pts = points.astype(np.float32).astype(np.float64)
-        ref, extra, c, _ = reference(robot, cfg, q, dq, pts, labels, out.joint_age, out.cloud_age)
+        ref, extra, c, h = reference(robot, cfg, q, dq, pts, labels, out.joint_age, out.cloud_age)
         assert math.isclose(out.joint_age, joint_age, abs_tol=1e-12) and math.isclose(out.cloud_age, cloud_age,
                                                                                          abs_tol=1e-12)
         np.testing.assert_allclose(out.allowance, extra, rtol=1e-12, atol=1e-15)
         assert out.kernel_delta == pytest.approx(ref.delta, rel=1e-12, abs=1e-15)
         assert out.delta == out.kernel_delta            # no ramp configured
-        assert (out.segment, out.point) == (ref.segment, ref.point)
-        if ref.point >= 0:
-            assert out.region == cfg.regions[labels[ref.point]]
-            assert out.surface_distance == pytest.approx(ref.distance + extra[ref.segment])
+        if ref.point < 0:
+            assert (out.segment, out.point) == (-1, -1)
+        else:
+            # the monitor's pair gives the minimum: the reference's pair, or another of a tie
+            assert out.segment >= 0 and out.point >= 0, (out.segment, out.point)
+            pair = pair_result(robot, cfg, q, dq, extra, pts, c, h, out.segment, out.point)
+            assert pair.delta == pytest.approx(ref.delta, rel=1e-12, abs=1e-15), ((out.segment, out.point),
+                                                                                  (ref.segment, ref.point))
+            assert out.region == cfg.regions[labels[out.point]]
+            assert out.surface_distance == pytest.approx(pair.distance + extra[out.segment])
         limited += 0.0 < out.delta < 1.0
     assert limited >= 2, "the seeded scenes should limit delta in some cases"
 
@@ -150,7 +174,7 @@ def test_reserve_prepares_without_changing_a_result(robots, rng):
     cfg = make_config("panda", human_speed=0.5)
     outs = []
     for reserve in (0, 40_000):
-        mon = Monitor(robot, cfg)
+        mon = steady(robot, cfg)
         mon.reserve(reserve)
         assert mon._capacity >= reserve
         local = np.random.default_rng(5)
@@ -178,7 +202,7 @@ def test_delta_is_safe_by_dense_sampling(robots, rng, name, criterion):
     limited = 0
     for case in range(6):
         q, dq, points, labels = random_scene(robot, rng, n=150, spread=(0.3, 0.9))
-        mon = Monitor(robot, cfg)
+        mon = steady(robot, cfg)
         mon.joint_state(1.0, q, dq)
         mon.cloud(1.0, points, labels)
         out = mon.step(1.02)
@@ -251,7 +275,7 @@ def test_old_data_with_allowance_is_safe_for_the_moved_person_and_robot(robots, 
         else:
             q, dq, points, labels = random_scene(robot, rng, n=120, spread=(0.2, 0.7))
         joint_age, cloud_age = rng.uniform(0, wd.max_joint_age), rng.uniform(0, wd.max_cloud_age)
-        mon = Monitor(robot, cfg)
+        mon = steady(robot, cfg)
         mon.joint_state(5.0 - joint_age, q, dq)
         mon.cloud(5.0 - cloud_age, points, labels)
         out = mon.step(5.0)
@@ -290,16 +314,11 @@ def test_distance_only_allowance_is_not_certified(robots, rng):
             # e_h = human_speed x latency = e; the robot's own allowance v_k x 1 ms is negligible
             cfg = make_config("baxter", criterion=criterion, allowance=mode, human_speed=e / 0.001,
                               max_compute_time=0.001, actuation_delay=0.0, clock_tolerance=0.0)
-            # The fake timer makes the cycle's compute time 0, but the kernel's own budget (1 ms here, for a
-            # small latency) runs on the real clock: a call preempted on a busy CI machine stops there and the
-            # cycle is an overrun. Such a cycle is run again by a fresh monitor, a few times at most.
-            for _attempt in range(5):
-                mon = Monitor(robot, cfg, timer=lambda: 0.0)
-                mon.joint_state(1.0, q, dq)
-                mon.cloud(1.0, p, hand)
-                out = mon.step(1.0)
-                if out.reason != "overrun":
-                    break
+            # max_compute_time = 1 ms (a small latency): with the real clock a busy machine would overrun
+            mon = steady(robot, cfg)
+            mon.joint_state(1.0, q, dq)
+            mon.cloud(1.0, p, hand)
+            out = mon.step(1.0)
             assert out.ok and math.isclose(out.human_allowance, e), (out.reason, out.detail)
             violations[mode, criterion] += audit.is_violation(out.delta, truth)
     assert violations["certified", "ssm"] == 0 and violations["certified", "mixed"] == 0, violations
@@ -330,13 +349,14 @@ def panda(robots):
 
 def fed(robot, cfg, rng, t=1.0, **kwargs):
     q, dq, points, labels = random_scene(robot, rng, n=100, spread=(0.3, 0.6))
+    kwargs.setdefault("timer", lambda: 0.0)             # as steady(): no overrun unless a test makes one
     mon = Monitor(robot, cfg, **kwargs)
     assert mon.joint_state(t, q, dq) and mon.cloud(t, points, labels)
     return mon, (q, dq, points, labels)
 
 
 def test_no_data_stops(panda):
-    mon = Monitor(panda, make_config())
+    mon = steady(panda, make_config())
     out = mon.step(0.0)
     assert (out.delta, out.ok, out.reason) == (0.0, False, "no_joint_state")
     assert mon.joint_state(0.0, (panda.lower + panda.upper) / 2, np.zeros(7))
@@ -483,24 +503,28 @@ def test_the_kernel_stops_at_the_compute_bound(rng):
     """A cloud every point of which is near the inflated capsules, with per-point deltas (each point's own δ:
     nothing prunes), makes the kernel slow (tens of ms here): with the real clock the cycle stops at
     watchdog.max_compute_time, not after the call, and emits δ = 0 with 'overrun'; a bound that leaves the
-    kernel enough time gives the kernel's own δ (checked by a direct call)."""
+    kernel enough time gives the kernel's own δ (checked by a direct call). The work done is compared in CPU
+    time (time.process_time): another process's load stretches the wall time of both calls, not their CPU time."""
     baxter = cs.robots.load("baxter")
     q = np.clip(np.zeros(baxter.nq), baxter.lower, baxter.upper)
     dq = 0.5 * baxter.velocity_limit
     seg = baxter.segments(q, dq)
     near = seg.a[rng.integers(0, len(seg), 300_000)] + rng.normal(0.0, 0.05, (300_000, 3))
     labels = np.full(len(near), 7)                              # upper_arm
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     cs.scale(seg, near, np.full(len(near), 1.0), stop_time=0.5, per_point=True)
-    unbounded = time.perf_counter() - t0
+    unbounded = time.process_time() - t0
     assert unbounded > 0.02, unbounded                          # the case is slow enough to show the budget
     budget = 0.004
     mon = Monitor(baxter, make_config("baxter", max_compute_time=budget))
     mon.joint_state(1.0, q, dq)
     assert mon.cloud(1.0, near, labels)
+    t0 = time.process_time()
     out = mon.step(1.001, per_point=True)
+    spent = time.process_time() - t0
     assert (out.ok, out.delta, out.reason) == (False, 0.0, "overrun")
-    assert budget <= out.compute_time < budget + 0.5 * (unbounded - budget), (out.compute_time, unbounded)
+    # stopped at the bound (wall time, the kernel's clock) after a fraction of the call's work (CPU time)
+    assert out.compute_time >= budget and spent < 0.5 * unbounded, (out.compute_time, spent, unbounded)
     far = near + np.array([5.0, 0.0, 0.0])                      # nothing near: fast
     relaxed = Monitor(baxter, make_config("baxter", max_compute_time=1.0))
     relaxed.joint_state(1.0, q, dq)
@@ -553,7 +577,7 @@ def test_random_fault_sequences_never_emit_more_than_the_fresh_kernel_delta(pand
     wd = cfg.watchdog
     q, dq, points, labels = random_scene(panda, rng, n=80, spread=(0.05, 0.4))
     for trial in range(3):
-        mon = Monitor(panda, cfg)
+        mon = steady(panda, cfg)
         ref = {"joint": None, "cloud": None}   # (stamp, data) of the usable input, None when poisoned / none
         last = {"joint": -np.inf, "cloud": -np.inf}
         t = 0.0

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from cobotsafe.monitor import Monitor, cell_path, parse_config
+from cobotsafe.monitor import replay as replay_module
 from cobotsafe.monitor.bag import BagReader
 from cobotsafe.monitor.replay import BagDamaged, main, read_csv, replay
 from cobotsafe.monitor.simbag import SimFrame, SimJoint, record_scene, write_bag
@@ -35,9 +36,17 @@ def bags(recording, tmp_path_factory):
 
 
 def steady(cfg):
-    """A Monitor whose compute time reads 0: the comparisons below must not depend on this machine's load (a
-    loaded machine would make some cycles overrun, differently in two runs)."""
+    """A Monitor whose compute time reads 0 (and so no kernel budget on the real clock): the comparisons below
+    must not depend on this machine's load (a loaded machine would make some cycles overrun, differently in two
+    runs)."""
     return Monitor.from_config(cfg, timer=lambda: 0.0)
+
+
+class SteadyMonitor(Monitor):
+    """What steady() gives, for the command line (it builds its own Monitor): monkeypatched into replay.py."""
+
+    def __init__(self, robot, config, **kwargs):
+        super().__init__(robot, config, timer=lambda: 0.0, **kwargs)
 
 
 def direct(recording, cfg):
@@ -84,7 +93,7 @@ def test_replayed_delta_is_safe_by_dense_sampling(recording, bags):
     """A few replayed frames checked against the criterion from its definition, on the capsules inflated by the
     monitor's allowance (cobotsafe.sim.audit.dense_delta, independent of the kernel)."""
     cfg = cell()
-    res = replay(bags["mcap"], cfg)
+    res = replay(bags["mcap"], cfg, monitor=steady(cfg))     # ok cycles to pick, however busy the machine
     robot = Monitor.from_config(cfg).robot
     model = cfg.contact_model()
     c_tab, h_tab = model.coefficients(cfg.regions)
@@ -105,7 +114,7 @@ def test_replayed_delta_is_safe_by_dense_sampling(recording, bags):
 
 def test_replay_writes_csv_and_delta_bag(bags, tmp_path):
     cfg = cell()
-    res = replay(bags["sqlite3"], cfg, tmp_path / "out")
+    res = replay(bags["sqlite3"], cfg, tmp_path / "out", monitor=steady(cfg))   # some limited cycles, however busy
     cols = read_csv(res.csv_path)
     np.testing.assert_array_equal(cols["delta"], res.delta)
     np.testing.assert_array_equal(cols["stamp"], res.stamps)
@@ -265,10 +274,11 @@ def test_simbag_command(tmp_path, capsys):
     assert "exists already" in capsys.readouterr().err
 
 
-def test_command_line_with_the_view(bags, tmp_path, capsys):
+def test_command_line_with_the_view(bags, tmp_path, capsys, monkeypatch):
     """`cobotsafe replay --view` draws the replay in the web view (on a free port of 127.0.0.1) and says how many
     outputs it drew; the δ series written is the one without the view."""
     pytest.importorskip("viser")
+    monkeypatch.setattr(replay_module, "Monitor", SteadyMonitor)    # two runs' δ compared: no overrun by load
     cfg_file = tmp_path / "cell.toml"
     cfg_file.write_text(cell_path("baxter").read_text().replace("human_speed = 1.6 ", "human_speed = 0.25"))
     plain, viewed = tmp_path / "plain", tmp_path / "viewed"

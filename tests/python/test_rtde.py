@@ -71,7 +71,7 @@ def test_watchdog_stop_reaches_the_slider_as_zero(endpoint):
     cfg = load_config({"robot": {"profile": "panda"}, "cycle": {"rate": 100.0},
                        "watchdog": {"max_joint_age": 0.05, "max_cloud_age": 0.1, "ramp_time": 0.0}})
     robot = cfg.load_robot()
-    mon = Monitor(robot, cfg)
+    mon = Monitor(robot, cfg, timer=lambda: 0.0)    # compute time 0: the fresh cycle is ok however busy the machine
     q = 0.5 * (robot.lower + robot.upper)
     mon.joint_state(10.0, q, 0.2 * robot.velocity_limit)
     mon.cloud(10.0, np.array([[2.0, 2.0, 2.0]]), np.array([0]))

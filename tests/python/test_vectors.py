@@ -35,6 +35,23 @@ def test_vectors_cover_both_criteria_and_unlimited_cases():
     assert any(0.0 < c["expected"]["delta"] < 1.0 for c in CASES)
 
 
+def reference_case(case):
+    """A vector as a Case of the suite's own brute force (reference.py)."""
+    from reference import Case
+
+    seg = {k: np.asarray(v, float) for k, v in case["segments"].items()}
+    h = case["inv_human_mass"]
+    return Case(**seg, points=np.asarray(case["points"], float), c=np.asarray(case["c"], float),
+                inv_human_mass=None if h is None else np.asarray(h, float), stop_time=case["stop_time"],
+                min_distance=case["min_distance"], criterion=case["criterion"])
+
+
+def tied_pairs(ref):
+    """The pairs whose δ is the reference's minimum within the vectors' accuracy: where two pairs tie (a point
+    as near to an endpoint two segments share), either is right."""
+    return {(int(k), int(i)) for k, i in np.argwhere(ref.pair_delta <= ref.delta * (1.0 + DELTA_RTOL) + 1e-15)}
+
+
 def scale(case, solver):
     return cs.scale(cs.Segments(**case["segments"]), np.array(case["points"]), np.array(case["c"]),
                     stop_time=case["stop_time"], min_distance=case["min_distance"],
@@ -47,10 +64,18 @@ def test_exact_solver_reproduces_vector(index):
     want = case["expected"]
     res = scale(case, "exact")
     assert res.delta == pytest.approx(want["delta"], rel=DELTA_RTOL, abs=1e-15)
-    assert (res.segment, res.point) == (want["segment"], want["point"])
+    pair, s = (res.segment, res.point), want["s"]
+    if want["segment"] >= 0 and pair != (want["segment"], want["point"]):
+        from reference import reference_many
+
+        ref = reference_many([reference_case(case)])[0]
+        assert pair in tied_pairs(ref), (pair, want)     # a tie with the vector's pair, or wrong
+        s = ref.pair_s[pair]
+    elif want["segment"] < 0:
+        assert pair == (-1, -1)
     if want["segment"] >= 0:
-        assert res.s == pytest.approx(want["s"], abs=S_ATOL)
-        assert res.c == case["c"][want["point"]]
+        assert res.s == pytest.approx(s, abs=S_ATOL)
+        assert res.c == case["c"][res.point]
     else:
         assert res.delta == 1.0
 
@@ -67,19 +92,13 @@ def test_paper_solver_never_above_vector(index):
 def test_brute_force_reference_reproduces_the_vectors():
     """The suite's own reference (reference.py) against the independent shared brute force, so that
     a mistake in the oracle cannot pass for a kernel bug or hide one."""
-    from reference import Case, reference_many
+    from reference import reference_many
 
-    cases = []
-    for case in CASES:
-        seg = {k: np.asarray(v, float) for k, v in case["segments"].items()}
-        h = case["inv_human_mass"]
-        cases.append(Case(**seg, points=np.asarray(case["points"], float), c=np.asarray(case["c"], float),
-                          inv_human_mass=None if h is None else np.asarray(h, float),
-                          stop_time=case["stop_time"], min_distance=case["min_distance"],
-                          criterion=case["criterion"]))
-    for j, (case, ref) in enumerate(zip(CASES, reference_many(cases))):
+    for j, (case, ref) in enumerate(zip(CASES, reference_many([reference_case(c) for c in CASES]))):
         want = case["expected"]
         assert ref.delta == pytest.approx(want["delta"], rel=DELTA_RTOL, abs=1e-15), j
-        assert (ref.segment, ref.point) == (want["segment"], want["point"]), j
-        if want["segment"] >= 0:
-            assert ref.s == pytest.approx(want["s"], abs=S_ATOL), j
+        if want["segment"] < 0:
+            assert (ref.segment, ref.point) == (-1, -1), j
+            continue
+        assert (want["segment"], want["point"]) in tied_pairs(ref), j      # the vector's pair, or one of a tie
+        assert ref.pair_s[want["segment"], want["point"]] == pytest.approx(want["s"], abs=S_ATOL), j

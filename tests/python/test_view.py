@@ -316,7 +316,7 @@ def test_constructor_checks(baxter):
 def test_show_output_from_the_monitor(baxter, rng):
     monitor = pytest.importorskip("cobotsafe.monitor")
     cfg = monitor.load_cell("baxter")
-    mon = monitor.Monitor(baxter, cfg)
+    mon = monitor.Monitor(baxter, cfg, timer=lambda: 0.0)      # compute time 0: no overrun on a loaded machine
     q = baxter.random_configuration(rng)
     points, labels = _scene_near(baxter, q, rng, n=200)
     points += np.array([0.25, 0.0, 0.0])     # outside the latency allowance's inflation
@@ -487,7 +487,7 @@ def test_follow_paces_and_checks(baxter, rng):
     monitor = pytest.importorskip("cobotsafe.monitor")
     from cobotsafe.view import MonitorFollower
 
-    mon = monitor.Monitor(baxter, monitor.load_cell("baxter"))
+    mon = monitor.Monitor(baxter, monitor.load_cell("baxter"), timer=lambda: 0.0)     # no overrun by load
     waits = []
     now = [100.0]
     with WebView.for_monitor(mon, port=0, meshes=None) as view:

@@ -112,9 +112,11 @@ class Monitor:
     """The safety monitor of one cell. Not thread-safe: feed and step it from one thread.
 
     clock: optional callable -> [s] on the stamps' time base, used to reject inputs stamped in the future
-    when they arrive (they are also checked against each cycle's `now`). timer: callable -> [s] measuring
-    compute time (default time.perf_counter); compute_hook: called inside the timed section (tests use
-    both to inject slow cycles).
+    when they arrive (they are also checked against each cycle's `now`). timer: callable -> [s], the
+    compute-time source that decides overruns (default time.perf_counter); compute_hook: called inside the
+    timed section. Tests inject both: a timer that reads 0 makes δ independent of the machine's load, one
+    that a hook advances makes a controlled overrun. The kernel's own time budget reads the real clock (it
+    cannot read a Python callable), so it is armed only with the default timer.
     """
 
     def __init__(self, robot, config, *, clock: Optional[Callable[[], float]] = None,
@@ -124,6 +126,9 @@ class Monitor:
         self.robot = robot
         self._clock = clock
         self._timer = timer
+        # an injected timer alone decides overruns: the kernel's budget on the real clock would stop a call that
+        # the injected timer says was on time (a loaded machine's cycle, then δ = 0 in a test comparing values)
+        self._kernel_budget = timer is time.perf_counter
         self._hook = compute_hook
         self.watchdog = wd.Watchdog(cfg.watchdog)
         safety = cfg.safety
@@ -399,7 +404,7 @@ class Monitor:
                 res = scale(seg, self._points[:n], self._c[:n], stop_time=self._stop_time,
                             min_distance=self._min_distance, criterion=self._criterion, solver=self._solver,
                             inv_human_mass=None if self._quasi_static else self._h[:n], per_point=per_point,
-                            time_budget=budget)
+                            time_budget=budget if self._kernel_budget else None)
         except ValueError as exc:
             return self._stop(now, wd.KERNEL_ERROR, str(exc), compute=timer() - t0, joint_age=joint_age,
                               cloud_age=cloud_age)
