@@ -24,7 +24,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from . import _core, urdf_check
-from .checks import real, real_array
+from .checks import flag, real, real_array
 from .kernel import ScaleResult, Segments, scale
 
 INERTIA_MODELS = ("exact", "constant")
@@ -832,6 +832,8 @@ class Robot:
         cobotsafe.Segments(...) does; cobotsafe.scale runs them again in any case.
         Raises ValueError on a wrong size, NaN/inf, or q outside the joint limits.
         """
+        if validate is not True and validate is not False:   # np.bool_ passes, 0/1/"no" do not (cobotsafe.checks)
+            validate = flag("validate", validate)
         return self._hot(q, dq, validate)
 
     def positions(self, q) -> Tuple[np.ndarray, np.ndarray]:
@@ -908,6 +910,7 @@ class Robot:
 
     def random_velocity(self, rng=None, fraction: float = 1.0) -> np.ndarray:
         """Uniform joint velocities in +-fraction * velocity_limit [rad/s|m/s]."""
+        fraction = real("fraction", fraction, "a number (int or float, not bool)")
         rng = np.random.default_rng(rng)
         return fraction * rng.uniform(-self.velocity_limit, self.velocity_limit)
 

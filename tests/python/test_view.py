@@ -269,7 +269,7 @@ def test_many_points_are_strided_and_counted(baxter):
 # ---------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("change,message", [
     (dict(q=np.zeros(3)), r"q has shape \(3,\): expected \(14,\)"),
-    (dict(points="P"), r"points = P: expected numbers of shape \(N, 3\)"),
+    (dict(points="P"), r"points could not be read as an array of floats: it holds strings"),
     (dict(points=[[0, 0, 0], [0, 0, np.nan]], labels=[0, 0]), r"points\[\[1, 2\]\] = nan: expected finite"),
     (dict(labels=[0, 12]), r"labels\[1\] = 12: expected a region code in \[0, 11\]"),
     (dict(labels=[0.0, 1.0]), r"labels has dtype float64: expected integer"),

@@ -27,6 +27,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from ..checks import integer, real, real_array
 from ..regions import region_names
 from .cloud import LabelledCloud
 
@@ -130,10 +131,10 @@ def read_mapping(source: Union[str, Path, Mapping, None] = None) -> Tuple[Dict, 
             for axis, c in enumerate("xyz"):
                 for key, arr in ((f"{c}_min", lo), (f"{c}_max", hi)):
                     if key in sp:
-                        v = sp[key]
-                        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                            raise ValueError(f"{w}.{key} = {v!r}: expected a finite number [m]")
-                        arr[axis] = float(v)
+                        v = real(f"{w}.{key}", sp[key], "a finite number [m]")   # cobotsafe.checks
+                        if not math.isfinite(v):
+                            raise ValueError(f"{w}.{key} = {sp[key]!r}: expected a finite number [m]")
+                        arr[axis] = v
             if len(sp) == 1:
                 raise ValueError(f"{w} gives no bounds: expected at least one of {', '.join(_BOUNDS)}")
             splits.append(Split(sp["region"], lo, hi))
@@ -333,16 +334,14 @@ class HumanBody:
             if name not in self.joint_names:
                 raise ValueError(f"joint {name!r}: no such joint of the human model (expected one of "
                                  f"{', '.join(self.joint_names)})")
-            q[self.joint_names.index(name)] = float(value)
+            q[self.joint_names.index(name)] = real(f"angles[{name!r}]", value,
+                                                   "an angle [rad] (int or float, not bool)")
         return q
 
     def _vector(self, name: str, value, unit: str) -> np.ndarray:
         if isinstance(value, Mapping):
             value = self.configuration(value)
-        try:
-            arr = np.array(value, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} could not be read as {self.nq} numbers [{unit}]") from None
+        arr = real_array(name, value).reshape(-1).copy()   # numbers only (cobotsafe.checks); a copy: ours to keep
         if arr.shape != (self.nq,):
             raise ValueError(f"{name} has {arr.size} entries: expected {self.nq} [{unit}] (joint order: body.joint_names)")
         bad = np.flatnonzero(~np.isfinite(arr))
@@ -363,6 +362,8 @@ class HumanBody:
     def standing(self, x: float = 0.0, y: float = 0.0, heading: float = 0.0, floor: float = 0.0) -> np.ndarray:
         """Base placement (4, 4) [m] of a person standing at (x, y) [m] facing `heading` [rad] (the angle of
         the forward direction from the world x axis, about z), soles on the plane z = floor [m] at q = 0."""
+        x, y, heading, floor = (real(name, v, f"a number [{unit}] (int or float, not bool)") for name, v, unit in
+                                (("x", x, "m"), ("y", y, "m"), ("heading", heading, "rad"), ("floor", floor, "m")))
         T = np.eye(4)
         c, s = math.cos(heading), math.sin(heading)
         T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
@@ -436,13 +437,13 @@ class HumanBody:
         if (count is None) == (density is None):
             raise ValueError("give either count (points) or density (points per m^2 of body surface)")
         if count is not None:
-            if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 0:
+            if integer("count", count, "an integer >= 0") < 0:
                 raise ValueError(f"count = {count!r}: expected an integer >= 0")
             return int(count)
-        if isinstance(density, bool) or not isinstance(density, (int, float)) or not math.isfinite(density) \
-                or density <= 0:
-            raise ValueError(f"density = {density!r}: expected a finite number > 0 [points/m^2]")
-        return int(math.ceil(density * self.area))
+        expected = "a finite number > 0 [points/m^2]"
+        if not (math.isfinite(real("density", density, expected)) and density > 0):
+            raise ValueError(f"density = {density!r}: expected {expected}")
+        return int(math.ceil(float(density) * self.area))
 
     def sample_surface(self, count: Optional[int] = None, *, density: Optional[float] = None,
                        rng=None) -> SurfaceSamples:
@@ -473,10 +474,7 @@ class HumanBody:
 
 
 def _placement(name: str, value) -> np.ndarray:
-    try:
-        T = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} could not be read as a 4x4 homogeneous matrix [m]") from None
+    T = real_array(name, value).copy()   # numbers only (cobotsafe.checks)
     if T.shape != (4, 4) or not np.isfinite(T).all():
         raise ValueError(f"{name} has shape {T.shape}: expected a finite 4x4 homogeneous matrix [m]")
     R = T[:3, :3]
@@ -488,10 +486,7 @@ def _placement(name: str, value) -> np.ndarray:
 
 
 def _twist(value) -> np.ndarray:
-    try:
-        tw = np.array(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError("base_twist could not be read as 6 numbers [m/s, rad/s]") from None
+    tw = real_array("base_twist", value).reshape(-1).copy()   # numbers only (cobotsafe.checks)
     if tw.shape != (6,) or not np.isfinite(tw).all():
         raise ValueError(f"base_twist = {np.asarray(value).tolist()}: expected 6 finite numbers (linear velocity "
                          f"[m/s], angular velocity [rad/s], world axes)")

@@ -30,6 +30,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..checks import flag, real, real_array
 from .body import HumanBody, PosedBody, _o3d
 from .cloud import LabelledCloud
 
@@ -47,9 +48,12 @@ class Capsules:
     radius: np.ndarray
 
     def __post_init__(self):
-        a = np.array(self.a, dtype=np.float64).reshape(-1, 3) if np.size(self.a) else np.zeros((0, 3))
-        b = np.array(self.b, dtype=np.float64).reshape(-1, 3) if np.size(self.b) else np.zeros((0, 3))
-        r = np.broadcast_to(np.array(self.radius, dtype=np.float64), (len(a),)).copy()
+        # numbers only (cobotsafe.checks): no strings, booleans or complex values
+        a, b, r = (real_array(f"capsules: {name}", value) for name, value in (("a", self.a), ("b", self.b),
+                                                                               ("radius", self.radius)))
+        a = a.reshape(-1, 3).copy() if a.size else np.zeros((0, 3))
+        b = b.reshape(-1, 3).copy() if b.size else np.zeros((0, 3))
+        r = np.broadcast_to(r, (len(a),)).copy()
         if a.shape != b.shape:
             raise ValueError(f"capsules: a has shape {a.shape} but b {b.shape}: expected both (L, 3) [m]")
         for name, arr in (("a", a), ("b", b), ("radius", r)):
@@ -84,7 +88,7 @@ class StaticOccluders:
         self.scene = o3d.t.geometry.RaycastingScene()
         self.count = 0
         for j, (v, f) in enumerate(meshes):
-            v = np.asarray(v, dtype=np.float64)
+            v = real_array(f"occluder mesh {j}: vertices", v)
             f = np.asarray(f)
             if v.ndim != 2 or v.shape[1] != 3 or not np.isfinite(v).all():
                 raise ValueError(f"occluder mesh {j}: vertices have shape {v.shape} or are not finite: expected (V, 3) [m]")
@@ -169,29 +173,34 @@ class DepthCamera:
                  fx: float = KINECT_V2["fx"], fy: float = KINECT_V2["fy"], cx: Optional[float] = None,
                  cy: Optional[float] = None, min_range: float = KINECT_V2["min_range"],
                  max_range: float = KINECT_V2["max_range"]):
-        R = np.array(rotation, dtype=np.float64)
+        R = real_array("camera rotation", rotation).copy()
         if R.shape != (3, 3) or not np.isfinite(R).all() or np.abs(R.T @ R - np.eye(3)).max() > 1e-9 \
                 or np.linalg.det(R) < 0:
             raise ValueError("camera rotation: expected a 3x3 rotation matrix (camera axes x right, y down, z forward "
                              "as columns, world frame)")
-        pos = np.array(position, dtype=np.float64)
+        pos = real_array("camera position", position).copy()
         if pos.shape != (3,) or not np.isfinite(pos).all():
             raise ValueError(f"camera position = {np.asarray(position).tolist()}: expected 3 finite numbers [m]")
         for name, v in (("width", width), ("height", height)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"camera {name} = {v!r}: expected an integer >= 1 [px]")
+        # real numbers (cobotsafe.checks): Python or NumPy, not bool, str or complex
         for name, v in (("fx", fx), ("fy", fy)):
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if not (math.isfinite(real(f"camera {name}", v, "a focal length > 0 [px]")) and v > 0):
                 raise ValueError(f"camera {name} = {v!r}: expected a focal length > 0 [px]")
-        if not (isinstance(min_range, (int, float)) and isinstance(max_range, (int, float))
-                and 0 <= min_range < max_range and math.isfinite(max_range)):
+        for name, v in (("cx", cx), ("cy", cy)):
+            if v is not None:
+                real(f"camera {name}", v, "a principal point [px] (int or float, not bool) or None")
+        lo = real("camera min_range", min_range, "a distance [m] (int or float, not bool)")
+        hi = real("camera max_range", max_range, "a distance [m] (int or float, not bool)")
+        if not (0 <= lo < hi and math.isfinite(hi)):
             raise ValueError(f"camera range [{min_range!r}, {max_range!r}] m: expected 0 <= min_range < max_range < inf")
         self.rotation, self.position = R, pos
         self.width, self.height = int(width), int(height)
         self.fx, self.fy = float(fx), float(fy)
         self.cx = self.width / 2.0 if cx is None else float(cx)
         self.cy = self.height / 2.0 if cy is None else float(cy)
-        self.min_range, self.max_range = float(min_range), float(max_range)
+        self.min_range, self.max_range = lo, hi
         u, v = np.meshgrid(np.arange(self.width) + 0.5, np.arange(self.height) + 0.5)
         cam = np.stack([(u - self.cx) / self.fx, (v - self.cy) / self.fy, np.ones_like(u)], axis=-1).reshape(-1, 3)
         self.directions = cam @ R.T                 # (H*W, 3) world; unit z in the camera frame: t is depth
@@ -200,12 +209,13 @@ class DepthCamera:
     @classmethod
     def look_at(cls, position, target, up=(0.0, 0.0, 1.0), **intrinsics) -> "DepthCamera":
         """A camera at `position` [m] whose optical axis points at `target` [m], image "up" toward `up`."""
-        pos = np.asarray(position, dtype=np.float64)
-        z = np.asarray(target, dtype=np.float64) - pos
+        pos = real_array("look_at: position", position)
+        z = real_array("look_at: target", target) - pos
+        up = real_array("look_at: up", up)
         if not np.linalg.norm(z) > 0:
             raise ValueError("look_at: target equals position: expected a viewing direction")
         z /= np.linalg.norm(z)
-        x = np.cross(z, np.asarray(up, dtype=np.float64))
+        x = np.cross(z, up)
         if not np.linalg.norm(x) > 1e-9:
             raise ValueError("look_at: the viewing direction is parallel to up: give another up vector")
         x /= np.linalg.norm(x)
@@ -214,7 +224,7 @@ class DepthCamera:
 
     def project(self, points) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(u, v [px, continuous; pixel (i, j) spans [i, i+1) x [j, j+1)], depth z [m]) of world points (N, 3)."""
-        cam = (np.asarray(points, dtype=np.float64) - self.position) @ self.rotation
+        cam = (real_array("points", points) - self.position) @ self.rotation
         z = cam[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
             return self.fx * cam[:, 0] / z + self.cx, self.fy * cam[:, 1] / z + self.cy, z
@@ -355,8 +365,10 @@ class DepthCamera:
         if capsules is not None and not isinstance(capsules, Capsules):
             capsules = Capsules(*capsules)
         for name, s in (("noise_std", noise_std), ("noise_quadratic", noise_quadratic)):
-            if isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s) or s < 0:
+            if not (math.isfinite(real(name, s, "a finite number >= 0 [m, 1/m]")) and s >= 0):
                 raise ValueError(f"{name} = {s!r}: expected a finite number >= 0 [m, 1/m]")
+        noise_std, noise_quadratic = float(noise_std), float(noise_quadratic)
+        depth_image = flag("depth_image", depth_image)
         pix, _, link, tri, bu, bv = self._cast_human(posed)
         # each hit as a point of its triangle (float64, from the barycentric coordinates): exactly on the
         # mesh; its depth, not the float32 hit distance, decides visibility and fills the depth image

@@ -21,6 +21,7 @@ from typing import Callable, Dict, Optional, Tuple
 
 import numpy as np
 
+from ..checks import integer, real
 from .body import HumanBody, PosedBody, _placement
 
 REST_ELBOW = 0.2   # [rad] the elbows' slight flexion of the rest posture every script starts from
@@ -45,6 +46,7 @@ class Trajectory:
 
     def pose(self, body: HumanBody, i: int) -> PosedBody:
         """The body at sample i, with velocities."""
+        i = integer("i", i, f"a sample index (an integer in [0, {len(self) - 1}])")   # no float, no bool
         if not -len(self) <= i < len(self):
             raise ValueError(f"sample {i}: expected an index in [0, {len(self) - 1}]")
         return body.pose(self.q[i], self.base[i], self.dq[i], self.base_twist[i])
@@ -105,8 +107,9 @@ class _Draw:
 
 def _times(duration: float, rate: float) -> np.ndarray:
     for name, v in (("duration", duration), ("rate", rate)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+        if not (math.isfinite(real(name, v, "a finite number > 0 [s, Hz]")) and v > 0):   # cobotsafe.checks
             raise ValueError(f"{name} = {v!r}: expected a finite number > 0 [s, Hz]")
+    duration, rate = float(duration), float(rate)
     return np.arange(int(math.floor(duration * rate + 1e-9)) + 1) / rate
 
 

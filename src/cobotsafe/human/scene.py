@@ -16,6 +16,7 @@ from typing import Optional
 
 import numpy as np
 
+from ..checks import flag, real
 from .body import HumanBody, PosedBody
 from .camera import Capsules, CameraFrame, DepthCamera
 
@@ -57,12 +58,16 @@ def default_scene(robot: str = "baxter", *, seed: Optional[int] = 1, distance: O
     human_velocity: give the pose a small seeded joint velocity (per-point velocities)."""
     from .. import robots, samples
 
+    # checked before anything loads (cobotsafe.checks)
+    if distance is not None:
+        distance = real("distance", distance, "a distance [m] (int or float, not bool) or None")
+    human_velocity = flag("human_velocity", human_velocity)
     rng = np.random.default_rng(seed)
     rob = robots.load(robot)
     q, dq = samples.robot_state(rob, rng)
     place = PLACEMENT.get(robot, DEFAULT_PLACEMENT)
     body = HumanBody.load()
-    x, floor = (place["distance"] if distance is None else float(distance)), place["floor"]
+    x, floor = (place["distance"] if distance is None else distance), place["floor"]
     base = body.standing(x, 0.0, math.pi, floor=floor)
     hq = body.configuration(REACHING)
     hdq = rng.uniform(-0.3, 0.3, body.nq) if human_velocity else None

@@ -49,6 +49,7 @@ from typing import Callable, Deque, Dict, List, Optional, Tuple
 
 import numpy as np
 
+from ..checks import real
 from .config import CellConfig, resolve_config
 from .monitor import CSV_FIELDS, Monitor, MonitorOutput
 from .outputs import outputs_from_config, publish_all
@@ -180,10 +181,12 @@ class LiveMonitor:
 
     def run(self, duration: Optional[float] = None, *, status: Optional[Callable[[str], None]] = None) -> LiveStats:
         """Cycle until ``duration`` [s] elapsed, :meth:`stop` or KeyboardInterrupt; δ = 0 is published on exit."""
+        if duration is not None:
+            duration = real("duration", duration, "a time [s] (int or float, not bool) or None")
         cfg = self.config
         period = 1.0 / cfg.cycle.rate
         start = self.clock()
-        end = math.inf if duration is None else start + float(duration)
+        end = math.inf if duration is None else start + duration
         next_tick = start + period
         next_status = start
         # in this thread, whose kernel workspace the cycles use: no allocation in the first cycle on a cloud

@@ -22,7 +22,7 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from .. import _core
-from ..checks import real_array
+from ..checks import flag, real, real_array
 from ..kernel import scale
 from . import watchdog as wd
 from .config import CellConfig, resolve_config
@@ -199,8 +199,8 @@ class Monitor:
     # -- inputs --------------------------------------------------------------------------------
     def _received(self, received: Optional[float]) -> Optional[float]:
         if received is not None:
-            return float(received)
-        return None if self._clock is None else float(self._clock())
+            return real("received", received, "a receipt time [s] (int or float, not bool) or None")
+        return None if self._clock is None else real("clock()", self._clock(), "a time [s] (int or float, not bool)")
 
     def joint_state(self, stamp: float, q, dq_nominal, *, received: Optional[float] = None) -> bool:
         """Offer a joint state: stamp [s] (sensor time), q [rad|m] measured, dq_nominal [rad/s|m/s] the nominal
@@ -361,10 +361,13 @@ class Monitor:
         (default: cfg.view.enabled and cfg.view.per_point). rerun_overrun=False: a cycle on the same cloud as
         a cycle whose kernel call overran stops with 'overrun' at once, without calling the kernel again (the
         live monitor: see cobotsafe.monitor.live)."""
+        now = real("now", now, "a time [s] (int or float, not bool)")    # cobotsafe.checks: no bool, str, None
+        rerun_overrun = flag("rerun_overrun", rerun_overrun)
+        if per_point is not None:
+            per_point = flag("per_point", per_point)
         timer = self._timer
         t0 = timer()
         self.cycles += 1
-        now = float(now)
         if not now >= self._last_now:    # also catches NaN
             return self._stop(now, wd.CLOCK_BACKWARDS, f"cycle time {now!r} s is before the previous "
                                                        f"{self._last_now!r} s", compute=timer() - t0)

@@ -34,22 +34,26 @@ from __future__ import annotations
 import math
 from typing import Iterable, List, Optional, Protocol, Sequence, Union
 
+from ..checks import flag, real
+
 SPEED_SCALING_TYPE = "control_msgs/msg/SpeedScalingFactor"
 FLOAT64_TYPE = "std_msgs/msg/Float64"
 OVERRIDE_TYPE = "std_msgs/msg/Int16"  # CNR's ssm_safety / scaled_fjt_controller speed override
 LIVE_OUTPUTS = ("speed_scaling", "float64", "override", "ur_rtde")
 OVERRIDE_ALLOWANCE = 1e-9  # [percent points] floating-point allowance of floor(100 δ)
+_DELTA = "a number δ in [0, 1] (int or float, not bool)"
 
 
 def delta_to_publish(out) -> float:
     """The δ an output publishes for ``out`` (a MonitorOutput or a float): 0 when not ok.
 
-    Raises ValueError for a δ that is not a finite number in [0, 1]; callers publish 0 first.
+    Raises ValueError for a δ that is not a finite number in [0, 1] (a bool, a string, None: cobotsafe.checks)
+    and for an ``ok`` that is not a bool; callers publish 0 first.
     """
-    if isinstance(out, (int, float)) and not isinstance(out, bool):
-        delta, ok = float(out), True
+    if hasattr(out, "delta") and hasattr(out, "ok"):    # a MonitorOutput
+        delta, ok = real("delta", out.delta, _DELTA), flag("ok", out.ok)
     else:
-        delta, ok = float(out.delta), bool(out.ok)
+        delta, ok = real("delta", out, f"{_DELTA} or a MonitorOutput (0 was published instead)"), True
     if not math.isfinite(delta) or not 0.0 <= delta <= 1.0:
         raise ValueError(f"delta is {delta}: expected a finite value in [0, 1] (0 was published instead)")
     return delta if ok else 0.0
@@ -57,6 +61,7 @@ def delta_to_publish(out) -> float:
 
 def override_percent(delta: float) -> int:
     """The 0-100 integer override of δ: floor(100 δ) (never above δ). δ must be in [0, 1]."""
+    delta = real("delta", delta, _DELTA)
     if not math.isfinite(delta) or not 0.0 <= delta <= 1.0:
         raise ValueError(f"delta is {delta}: expected a finite value in [0, 1]")
     # 100 * δ in binary floating point can land just below the integer that 100 δ is in decimal

@@ -36,6 +36,7 @@ from typing import Dict, List, Optional
 
 import numpy as np
 
+from ..checks import flag, real
 from .bag import BagError, BagReader, BagWriter
 from .config import CellConfig, OutputConfig, resolve_config
 from .monitor import CSV_FIELDS, Monitor, MonitorOutput
@@ -233,10 +234,14 @@ def replay(bag, config, out=None, *, rate: Optional[float] = None, progress: boo
     cycle.rate (0: cycle on clouds only). A bag that cannot be read to its end raises BagDamaged after the
     outputs of what was read are written (strict=False: returns the result with `damage` set instead). A topic
     of the config that carries messages of another type raises TopicTypeError before anything is replayed."""
+    if rate is not None:
+        rate = real("rate", rate, "a number >= 0 [Hz] (int or float, not bool) or None")
+    progress, keep_outputs = flag("progress", progress), flag("keep_outputs", keep_outputs)
+    strict = flag("strict", strict)
     cfg = resolve_config(config)
     mon = monitor if monitor is not None else Monitor.from_config(cfg)
     feeder = MessageFeeder(mon, cfg)
-    rate = cfg.cycle.rate if rate is None else float(rate)
+    rate = cfg.cycle.rate if rate is None else rate
     if not (math.isfinite(rate) and rate >= 0):
         raise ValueError(f"rate = {rate!r}: expected a number >= 0 [Hz]")
     if rate == 0 and not cfg.cycle.step_on_cloud:

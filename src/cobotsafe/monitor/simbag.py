@@ -26,6 +26,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..checks import integer, real
 from ..regions import region_names
 from .bag import BagWriter
 from .ros_msgs import JOINT_STATE, POINT_CLOUD2, cloud_msg, joint_state_msg, seconds_to_ns
@@ -74,11 +75,20 @@ def record_scene(robot_name: str = "baxter", *, seed: int = 1, duration: float =
     from ..sim.params import SimParams
     from ..sim.trajectory import build_task
 
+    # cobotsafe.checks: real numbers (Python or NumPy, not bool or str), an integer seed (the simulator's person)
+    seed = integer("seed", seed)
     for name, v in (("duration", duration), ("cloud_rate", cloud_rate), ("joint_rate", joint_rate)):
-        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+        v = real(name, v, "a number > 0")
+        if not (np.isfinite(v) and v > 0):
             raise ValueError(f"{name} = {v!r}: expected a number > 0")
-    if not (start >= 0 and cloud_delay >= 0 and joint_delay >= 0):
-        raise ValueError("start, cloud_delay and joint_delay must be >= 0 [s]")
+    duration, cloud_rate, joint_rate = float(duration), float(cloud_rate), float(joint_rate)
+    for name, v in (("start", start), ("cloud_delay", cloud_delay), ("joint_delay", joint_delay)):
+        if not real(name, v, "a time >= 0 [s]") >= 0:
+            raise ValueError(f"{name} = {v!r}: expected a time >= 0 [s]")
+    start, cloud_delay, joint_delay = float(start), float(cloud_delay), float(joint_delay)
+    task_offset = real("task_offset", task_offset, "a time [s] (int or float, not bool)")
+    if peak_speed is not None:
+        peak_speed = real("peak_speed", peak_speed, "a speed > 0 [m/s] or None")
     robot = cs.robots.load(robot_name) if robot is None else robot
     frame_id = BASE_FRAMES.get(robot_name, "base") if frame_id is None else frame_id
     params = SimParams()

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import math
 
+from ..checks import real
+
 
 class SpeedSlider:
     """The speed slider of the UR controller at ``host`` (connects on construction).
@@ -31,7 +33,7 @@ class SpeedSlider:
 
     def set(self, fraction: float) -> None:
         """Set the slider to ``fraction`` in [0, 1] (ValueError otherwise; nothing is sent then)."""
-        fraction = float(fraction)
+        fraction = real("fraction", fraction, "a number in [0, 1] (int or float, not bool)")
         if not math.isfinite(fraction) or not 0.0 <= fraction <= 1.0:
             raise ValueError(f"speed slider fraction is {fraction}: expected a finite value in [0, 1]")
         if not self._io.setSpeedSlider(fraction):

@@ -21,6 +21,8 @@ from typing import Optional, Protocol, Tuple
 
 import numpy as np
 
+from ..checks import integer, real
+
 
 @dataclass(frozen=True)
 class HumanCloud:
@@ -153,10 +155,23 @@ class BodyScene:
         from cobotsafe.human.body import HumanBody
         from cobotsafe.human.camera import DepthCamera
 
-        if cameras not in (1, 2):
-            raise ValueError(f"cameras = {cameras!r}: expected 1 (behind the robot) or 2 (and one overhead)")
-        if peak_speed is not None and not (np.isfinite(peak_speed) and peak_speed > 0):
-            raise ValueError(f"peak_speed = {peak_speed!r}: expected a finite number > 0 [m/s] or None")
+        # cobotsafe.checks, before the body model loads: real numbers (not bool or str), exact integers
+        expected = "1 (behind the robot) or 2 (and one overhead)"
+        if integer("cameras", cameras, expected) not in (1, 2):
+            raise ValueError(f"cameras = {cameras!r}: expected {expected}")
+        if peak_speed is not None:
+            expected = "a finite number > 0 [m/s] or None"
+            if not (np.isfinite(real("peak_speed", peak_speed, expected)) and peak_speed > 0):
+                raise ValueError(f"peak_speed = {peak_speed!r}: expected {expected}")
+        seed = integer("seed", seed)
+        if not real("duration", duration, "a time > 0 [s]") > 0:
+            raise ValueError(f"duration = {duration!r}: expected a time > 0 [s]")
+        if not real("min_distance", min_distance, "a distance >= 0 [m]") >= 0:
+            raise ValueError(f"min_distance = {min_distance!r}: expected a distance >= 0 [m]")
+        if spacing is not None and not real("spacing", spacing, "a grid spacing > 0 [m] or None") > 0:
+            raise ValueError(f"spacing = {spacing!r}: expected a grid spacing > 0 [m] or None")
+        if integer("surface_points", surface_points, "an integer >= 0") < 0:
+            raise ValueError(f"surface_points = {surface_points!r}: expected an integer >= 0")
         given = dict(station or {})
         station = dict(STATIONS.get(robot_name, DEFAULT_STATION), **given)
         if peak_speed is not None and "distance" not in given:

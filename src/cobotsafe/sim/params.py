@@ -10,6 +10,8 @@ import math
 from dataclasses import dataclass, replace
 from typing import Optional
 
+from ..checks import integer, real
+
 CRITERIA = ("pfl", "ssm", "mixed", "mixed_constant_mass")
 
 
@@ -53,26 +55,42 @@ class SimParams:
     audit_grid: int = 129            # [-] samples of s per segment in the dense audit (then refined)
 
     def check(self) -> "SimParams":
+        """self, when every field holds (ValueError naming the field otherwise). Numbers follow cobotsafe.checks
+        (Python or NumPy, not bool or str; integers exact) and are stored as Python float / int."""
+        def number(name: str, expected: str, optional: bool = False, kind=real) -> None:
+            value = getattr(self, name)
+            if value is None and optional:
+                return
+            checked = kind(f"SimParams.{name}", value, expected)
+            if kind is real and not math.isfinite(checked):
+                raise ValueError(f"SimParams.{name} = {value!r}: expected {expected}")
+            object.__setattr__(self, name, checked)   # np.float32(0.5) -> 0.5: no float32 arithmetic later
+
         positive = ("duration", "sensor_rate", "stop_time", "ramp_up_time", "velocity_fraction",
                     "accel_per_velocity", "c_scale", "sample_period", "r_max_distance", "contact_step")
         for name in positive:
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value <= 0:
-                raise ValueError(f"SimParams.{name} = {value!r}: expected a finite number > 0")
+            number(name, "a finite number > 0")
+            if getattr(self, name) <= 0:
+                raise ValueError(f"SimParams.{name} = {getattr(self, name)!r}: expected a finite number > 0")
         for name in ("latency", "min_distance", "dwell", "human_speed", "perception_gap"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value) or value < 0:
-                raise ValueError(f"SimParams.{name} = {value!r}: expected a finite number >= 0")
+            number(name, "a finite number >= 0")
+            if getattr(self, name) < 0:
+                raise ValueError(f"SimParams.{name} = {getattr(self, name)!r}: expected a finite number >= 0")
+        number("human_peak_speed", "a finite number > 0 [m/s] or None (the scripts' own speed)", optional=True)
         v = self.human_peak_speed
-        if v is not None and (not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v <= 0):
+        if v is not None and v <= 0:
             raise ValueError(f"SimParams.human_peak_speed = {v!r}: expected a finite number > 0 [m/s] or None "
                              f"(the scripts' own speed)")
+        number("human_distance", "a finite number > 0 [m] or None", optional=True)
         d = self.human_distance
-        if d is not None and (not isinstance(d, (int, float)) or isinstance(d, bool) or not math.isfinite(d) or d <= 0):
+        if d is not None and d <= 0:
             raise ValueError(f"SimParams.human_distance = {d!r}: expected a finite number > 0 [m] or None")
+        number("command_margin", "a value in [0, 1)")
+        number("allowance_spacing", "a number in (0, 2 min_distance / sqrt(3)]")
+        for name, lowest in (("processors", 1), ("cameras", 1), ("max_points", 1), ("audit_grid", 3)):
+            number(name, "1 or 2" if name == "cameras" else f"an integer >= {lowest}", kind=integer)
         h = self.allowance_spacing
-        if not isinstance(h, (int, float)) or isinstance(h, bool) or not math.isfinite(h) or h <= 0 or \
-                h * math.sqrt(3.0) / 2.0 > self.min_distance * (1 + 1e-12):
+        if h <= 0 or h * math.sqrt(3.0) / 2.0 > self.min_distance * (1 + 1e-12):
             raise ValueError(f"SimParams.allowance_spacing = {h!r}: expected a number in (0, 2 min_distance / sqrt(3)] "
                              f"= (0, {2 * self.min_distance / math.sqrt(3.0):.4f}] m (a robot point inside the swept "
                              f"volume must be within min_distance of a swept point)")

@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import Dict, Optional, Sequence
 
+from ..checks import flag, integer
 from .params import CRITERIA, HUMANS, SimParams
 
 QUICK_DURATION = 12.0    # [s] simulated per criterion with --quick (<= 60 s wall on 2 cores)
@@ -100,8 +101,13 @@ def reproduce(robot: str = "baxter", quick: bool = False, seed: int = 2020, out=
 
     if robot not in ROBOTS:
         raise ValueError(f"robot = {robot!r}: expected one of {', '.join(ROBOTS)}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+    if integer("seed", seed, "an integer >= 0") < 0:     # cobotsafe.checks: int or NumPy integer, no bool
         raise ValueError(f"seed = {seed!r}: expected an integer >= 0")
+    seed = int(seed)
+    quick, progress = flag("quick", quick), flag("progress", progress)
+    if processes is not None and integer("processes", processes, "an integer >= 1 or None") < 1:
+        raise ValueError(f"processes = {processes!r}: expected an integer >= 1 or None")
+    processes = None if processes is None else int(processes)
     if human not in HUMANS:
         raise ValueError(f"human = {human!r}: expected one of {', '.join(HUMANS)}")
     if params is None:

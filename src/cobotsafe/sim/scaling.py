@@ -233,8 +233,12 @@ class SafetyFunction:
         if self.kernel_criterion == "pfl":
             return seg, np.zeros(len(seg))
         inflation = self.hold.inflation(tau, seg.a, seg.b, before, after)
-        # Segments (not a copy of robot.segments' object) so the kernel validates the inflated radii too.
-        inflated = cs.Segments(seg.a, seg.b, seg.va, seg.vb, seg.maa, seg.mab, seg.mbb, seg.radius + inflation)
+        # The trusted path (as Robot's per-call one): seg's arrays are fresh and read-only (the constant blocks and
+        # the radius: the robot's read-only ones), the inflated radius is a new (L,) float64 array, and nothing
+        # writes any of them again; cs.scale validates every value in C++ (the inflated radii included). The
+        # checked constructor copied all eight arrays and validated them once more, at each look-ahead sample.
+        inflated = cs.Segments._trusted(seg.a, seg.b, seg.va, seg.vb, seg.maa, seg.mab, seg.mbb,
+                                        np.add(seg.radius, inflation, dtype=np.float64))
         return inflated, inflation
 
     def decide(self, frame_time: float, plant: PathRatePlant, points: np.ndarray, c: np.ndarray,

@@ -22,6 +22,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from ..checks import real
+
 SKIP_REASONS = ("rate", "no_joint_state", "cloud_changed")   # why an output was not drawn
 
 
@@ -30,10 +32,14 @@ class MonitorFollower:
 
     def __init__(self, view, monitor, *, max_rate: float = 30.0, pace: Optional[float] = None,
                  clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep):
-        if not (isinstance(max_rate, (int, float)) and math.isfinite(max_rate) and max_rate > 0):
+        # real numbers (cobotsafe.checks): Python or NumPy, not bool or str
+        if not (math.isfinite(real("max_rate", max_rate, "a frame rate > 0 [Hz]")) and max_rate > 0):
             raise ValueError(f"max_rate = {max_rate!r}: expected a frame rate > 0 [Hz]")
-        if pace is not None and not (isinstance(pace, (int, float)) and math.isfinite(pace) and pace > 0):
-            raise ValueError(f"pace = {pace!r}: expected a playback speed > 0 (1: real time) or None")
+        if pace is not None:
+            expected = "a playback speed > 0 (1: real time) or None"
+            if not (math.isfinite(real("pace", pace, expected)) and pace > 0):
+                raise ValueError(f"pace = {pace!r}: expected {expected}")
+            pace = float(pace)
         self.view, self.monitor = view, monitor
         self.period = 1.0 / float(max_rate)      # [s] of output time between drawn frames
         self.pace = pace

@@ -14,6 +14,7 @@ from typing import Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
+from ..checks import real_array
 from ..regions import region_names
 
 
@@ -130,10 +131,7 @@ def _is_number(value) -> bool:
 def _floats(name: str, value, shape: tuple, unit: str) -> np.ndarray:
     """`value` as a float64 array of `shape` (None: any length), every entry finite."""
     expected = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} = {str(value)[:80]}: expected numbers of shape {expected} {unit}") from None
+    arr = real_array(name, value)   # numbers only (cobotsafe.checks): no strings, booleans or complex values
     if arr.size == 0 and shape[0] is None and arr.ndim <= len(shape):
         arr = arr.reshape((0,) + tuple(shape[1:]))   # an empty list is an empty cloud
     if arr.ndim != len(shape) or any(s is not None and arr.shape[i] != s for i, s in enumerate(shape)):

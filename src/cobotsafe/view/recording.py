@@ -34,6 +34,7 @@ import numpy as np
 
 from collections import Counter
 
+from ..checks import real
 from . import palette
 from .frame import ViewFrame
 
@@ -90,6 +91,9 @@ class RrdRecorder:
 
     def __init__(self, path, monitor, *, max_rate: float = 30.0, application_id: str = "cobotsafe"):
         rr = _rerun()
+        # a real number (cobotsafe.checks), checked before the file is made
+        if not (math.isfinite(real("max_rate", max_rate, "a frame rate > 0 [Hz]")) and max_rate > 0):
+            raise ValueError(f"max_rate = {max_rate!r}: expected a frame rate > 0 [Hz]")
         self.path = Path(path)
         if self.path.suffix != ".rrd":
             raise ValueError(f"recording path {str(self.path)!r}: expected a file name ending in .rrd")
@@ -99,8 +103,6 @@ class RrdRecorder:
         self._rr = rr
         self._stream = rr.RecordingStream(application_id)
         self._stream.save(str(self.path))
-        if not (isinstance(max_rate, (int, float)) and math.isfinite(max_rate) and max_rate > 0):
-            raise ValueError(f"max_rate = {max_rate!r}: expected a frame rate > 0 [Hz]")
         self.monitor = monitor
         self._scene = _RrdScene(self._stream, monitor.robot, monitor.config.regions)
         self.period = 1.0 / float(max_rate)   # [s] of output time between 3-D frames

@@ -22,6 +22,7 @@ import numpy as np
 
 import cobotsafe as cs
 
+from ..checks import flag, integer, real
 from ..regions import region_names
 from ..robots.fit import point_segment_distance
 
@@ -67,8 +68,11 @@ class SimScene:
 
         if criterion not in CRITERIA:
             raise ValueError(f"criterion = {criterion!r}: expected one of {', '.join(map(repr, CRITERIA))}")
-        if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        # cobotsafe.checks, before anything loads: a real duration, an integer seed, a bool flag
+        if not (math.isfinite(real("duration", duration, "a time > 0 [s]")) and duration > 0):
             raise ValueError(f"duration = {duration!r}: expected a time > 0 [s]")
+        seed = integer("seed", seed)
+        closed_loop = flag("closed_loop", closed_loop)
         self.params = params = (params if params is not None else SimParams()).check()
         self.criterion = criterion
         self.kernel_criterion = "mixed" if criterion == "mixed_constant_mass" else criterion
