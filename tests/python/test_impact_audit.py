@@ -26,7 +26,7 @@ from cobotsafe.physics.impact import (Behaviour, Capsule, ImpactSimulator, add_h
 SEED = 20
 CASES = 24  # per robot: every region, both contact types, head-on and oblique
 BEHAVIOURS = (Behaviour.coast(), Behaviour(0.010, "brake"), Behaviour(0.010, "free"))
-# (robot, behaviour) whose peak/limit exceeds 1.00 today in this small audit (max ratio measured 2026-xx):
+# (robot, behaviour) whose peak/limit exceeds 1.00 in this small audit with the kernel of commit 07a5cd8 (max ratio):
 EXCEEDS_TODAY = {
     ("baxter", "coast"),               # 1.0006
     ("ur10", "coast"),                 # 1.022

@@ -220,7 +220,7 @@ class _Worker:
                     acc_free=acc_free, acc_curv=acc_curv,
                     accel_number=(acc_free + acc_curv) / (vn * omega) if vn * omega > 0 else 0.0,
                     kinetic_energy=ke, energy_two_body=0.5 * vn * vn / inv_eff, energy_limit=0.5 * limit ** 2 / k_spring,
-                    brake_time=tb, joint_speed_fraction=float(np.max(np.abs(qd0) / self.robot.velocity_limit)),
+                    brake_time=tb, qdot_max=float(np.max(np.abs(qd0))), joint_speed_fraction=float(np.max(np.abs(qd0) / self.robot.velocity_limit)),
                     kernel_seconds=kernel_s)
         rows = []
         for beh in behaviours:
@@ -240,8 +240,9 @@ class _Worker:
                 row["mR_peak"] = 1.0 / inv_pk if inv_pk > 0 else math.inf
                 row["mR_change"] = row["mR_peak"] / row["mR"] - 1.0 if math.isfinite(row["mR"]) else math.nan
                 row["peak_segment"] = self.robot.segment_names[out["peak_segment"]]
+                row["joint_travel"] = float(np.max(np.abs(out["q_peak"] - q)))
             else:
-                row.update(mR_peak=math.nan, mR_change=math.nan, peak_segment="")
+                row.update(mR_peak=math.nan, mR_change=math.nan, peak_segment="", joint_travel=math.nan)
             rows.append(row)
         return rows
 
@@ -440,6 +441,20 @@ def _why(coast: List[Dict]) -> List[str]:
                   f"- the kernel's slack (the bound at the contact / delta): r = "
                   f"{_corr([r['kernel_slack'] for r in prim], ex):.3f}", ""]
         lines += _bins([r["duration"] * 1000 for r in prim], ex, [0, 10, 20, 50, 100, 200, 1e9], "duration", " ms")
+        if all("joint_travel" in r for r in prim):
+            lines += ["The configuration change from onset to the peak, max_j |q_j(peak) - q_j(0)| [rad], and the "
+                      "ratio:", ""]
+            x = np.array([r["joint_travel"] for r in prim])
+            rp = np.array([r["ratio"] for r in prim])
+            lines += ["| joint travel [rad] | n | > 1.00 | max ratio | median excess | 99th pct excess | max excess |",
+                      "| --- | --- | --- | --- | --- | --- | --- |"]
+            for lo, hi in zip([0, 0.003, 0.01, 0.03, 0.1, 0.3], [0.003, 0.01, 0.03, 0.1, 0.3, 1e9]):
+                sel = (x >= lo) & (x < hi) & np.isfinite(ex)
+                if sel.any():
+                    lines.append(f"| [{lo:g}, {hi:g}) | {int(sel.sum())} | {int((rp[sel] > 1).sum())} | "
+                                 f"{rp[sel].max():.3f} | {np.median(ex[sel]):.4f} | {np.percentile(ex[sel], 99):.3f} | "
+                                 f"{ex[sel].max():.3f} |")
+            lines += [""]
         lines += _bins([abs(r["mR_change"]) for r in prim], ex, [0, 0.01, 0.03, 0.1, 0.3, 1e9], "abs(m_R change)")
         lines += _bins([r["accel_number"] for r in prim], ex, [-1e9, -0.1, -0.03, -0.01, 0.01, 0.03, 0.1, 1e9],
                        "accel number")
