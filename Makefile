@@ -11,7 +11,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # the CPUs for test-load.
 APT_PACKAGES := cmake ninja-build g++ googletest libgtest-dev nlohmann-json3-dev libusb-1.0-0 chromium stress-ng
 
-.PHONY: all demo test test-cpp test-cpp-rounds test-python test-load test-long examples bench system-deps python clean
+.PHONY: all demo test test-cpp test-cpp-rounds test-python test-simd-paths test-load test-long test-reference-long examples bench system-deps python clean
 
 all: python cpp
 
@@ -67,6 +67,21 @@ test-load: python system-deps
 	timeout -s INT -k 10 $(LOAD_TIMEOUT) $(PY) -m pytest -q -p no:cacheprovider --durations=10 $(LOAD_TESTS); rc=$$?; \
 	echo "test-load: load average over the last minute $$(cut -d' ' -f1 /proc/loadavg)"; exit $$rc
 
+# The kernel's C++ suite and its Python vector and boundary tests again on every other SIMD path this CPU has
+# (COBOTSAFE_SIMD; test-cpp and test-python ran the best one); the paths the CPU lacks are named, not run.
+SIMD_PY_TESTS := tests/python/test_vectors.py tests/python/test_zone_boundaries.py tests/python/test_reference.py \
+  tests/python/test_invariants.py
+test-simd-paths: cpp python
+	@best=$$($(PY) -c "import cobotsafe; print(cobotsafe.best_simd_path())"); \
+	have=$$($(PY) -c "import cobotsafe; print(' '.join(cobotsafe.available_simd_paths()))"); \
+	for p in portable avx2 avx512; do \
+	  case " $$have " in *" $$p "*) ;; *) echo "SIMD path $$p: not on this CPU, not run"; continue;; esac; \
+	  if [ "$$p" = "$$best" ]; then echo "SIMD path $$p: the default run's"; continue; fi; \
+	  echo "SIMD path $$p:"; \
+	  COBOTSAFE_SIMD=$$p $(BUILD)/cobotsafe_tests --gtest_brief=1 || exit 1; \
+	  COBOTSAFE_SIMD=$$p $(PY) -m pytest -q -p no:cacheprovider $(SIMD_PY_TESTS) || exit 1; \
+	done
+
 # The C++ example in-tree, then against an install through find_package, then the Python example.
 examples: cpp python
 	$(BUILD)/cobotsafe_example
@@ -76,13 +91,33 @@ examples: cpp python
 	build/consumer/consumer
 	$(PY) examples/minimal.py
 
-test: test-cpp test-cpp-rounds test-python examples test-load
+test: test-cpp test-cpp-rounds test-python test-simd-paths examples test-load
 
 # Long randomized runs (millions of cases): make test-long CASES=1000000
 CASES ?= 200000
 test-long: cpp python
 	COBOTSAFE_CASES=$(CASES) $(BUILD)/cobotsafe_tests --gtest_brief=1
 	$(PY) -m pytest -q --runslow --cases $(CASES)
+
+# The parser fuzz tests (tests/python/test_fuzz_*.py, docs/fuzzing.md) with FUZZ_EXAMPLES examples per target
+# (make test runs them at their own bounded counts, about 40 s); Hypothesis' statistics per target at the end.
+FUZZ_EXAMPLES ?= 5000
+.PHONY: fuzz-long
+fuzz-long: python
+	$(PY) -m pytest -q -p no:cacheprovider --fuzz-examples $(FUZZ_EXAMPLES) --hypothesis-show-statistics \
+	  tests/python/test_fuzz_messages.py tests/python/test_fuzz_bags.py tests/python/test_fuzz_files.py
+
+# The exact solver against the brute-force reference on REFERENCE_CASES random scenes of each of its 12 variants
+# (criterion x radius x human mass; 833,334 each: 10^7 in all), one shard a core, then BOUNDARY_CASES scenes of
+# points at the zones' exact boundaries (about 150 point checks each).
+REFERENCE_CASES ?= 833334
+BOUNDARY_CASES ?= 200000
+test-reference-long: cpp
+	@for s in $$(seq 0 $$(($(JOBS) - 1))); do \
+	  GTEST_TOTAL_SHARDS=$(JOBS) GTEST_SHARD_INDEX=$$s COBOTSAFE_CASES=$(REFERENCE_CASES) $(BUILD)/cobotsafe_tests \
+	    --gtest_brief=1 --gtest_filter='Kernel/RandomScenes.AgreeWithReference/*' & \
+	done; rc=0; for j in $$(jobs -p); do wait $$j || rc=1; done; [ $$rc = 0 ] || exit 1; \
+	COBOTSAFE_CASES=$(BOUNDARY_CASES) $(BUILD)/cobotsafe_tests --gtest_brief=1 --gtest_filter='ZoneBoundary.*'
 
 # The paper's validation in simulation, quick version (<= 60 s); the report path is printed.
 demo: python

@@ -271,4 +271,17 @@ NB_MODULE(_core, m) {
 
     def_load_cloud_labels<float>(m);
     def_load_cloud_labels<double>(m);
+
+    // The SIMD path (include/cobotsafe/simd.hpp), as names.
+    m.def("simd_path", [] { return std::string(cobotsafe::simd_path_name(cobotsafe::simd_path())); });
+    m.def("best_simd_path", [] { return std::string(cobotsafe::simd_path_name(cobotsafe::best_simd_path())); });
+    m.def("simd_request", [] {
+        switch (cobotsafe::simd_request()) {
+            case cobotsafe::SimdRequest::granted: return std::string("granted");
+            case cobotsafe::SimdRequest::unsupported: return std::string("unsupported");
+            case cobotsafe::SimdRequest::unknown: return std::string("unknown");
+            case cobotsafe::SimdRequest::automatic: break;
+        }
+        return std::string("automatic");
+    });
 }
