@@ -90,7 +90,7 @@ def test_reaction_is_analytic():
     assert abs(r["peak_force"] / (k * v * (tr + tb / 2)) - 1) < 1e-6  # 2e-8: time summed in steps
     r = sim.run(np.zeros(3), np.array([v, 0.0, 0.0]), point, k, None, Behaviour(tr, "free"))
     want = k * math.hypot(v * tr, v * math.sqrt(m / k))
-    assert r["status"] == "separated" and abs(r["peak_force"] / want - 1) < 1e-3
+    assert r["status"] == "separated" and abs(r["peak_force"] / want - 1) < 1e-3  # measured 3.3e-4 (the kink at t_r)
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +121,7 @@ def test_timestep_converged(panda_scene):
         sim = ImpactSimulator.for_robot(robot, timestep=dt)
         peaks[dt] = [sim.run(sc["q"], qd, sc["point"], 25e3, mh)["peak_force"] for mh in (None, 3.0)]
     for p, q in zip(peaks[2e-5], peaks[5e-6]):
-        assert abs(p / q - 1) < 2e-4
+        assert abs(p / q - 1) < 1e-5  # measured 6e-7 and 2e-7
 
 
 _AUDITS = {}
@@ -142,10 +142,11 @@ def test_small_audit_runs_and_the_kernel_meets_the_two_body_bound(robot):
     assert {r["region"] for r in rows} == set(cs.regions.region_names())
     assert all(r["status"] in ("separated", "at_rest") for r in rows)
     assert all(0.0 < r["delta"] <= 1.0 and r["peak_force"] > 0.0 for r in rows)
-    # what the kernel certifies: the two-body peak at its delta is within the limit (the point lies
-    # EPSILON outside the capsule: d/T_s adds up to ~1e-8 relative)
-    worst = max(rows, key=lambda r: r["ratio_two_body"])
-    assert worst["ratio_two_body"] <= 1.0 + 1e-6, worst
+    # what the kernel certifies: at its delta the approach speed is within the two-body bound
+    # c*sqrt(1/m_R + 1/m_H) (MuJoCo's m_R), up to the d/T_s of the point placed EPSILON outside the capsule
+    for r in rows:
+        allowed = r["c"] * math.sqrt(1.0 / r["m_eff"]) + audit.EPSILON / audit.STOP_TIME
+        assert r["approach_speed"] <= allowed * (1 + 1e-12), r
     # energy conservation while coasting: the spring never holds more than the robot's kinetic energy at onset
     coast = [r for r in rows if r["behaviour"] == "coast"]
     assert all(r["peak_energy"] <= r["kinetic_energy"] * (1 + 1e-3) for r in coast)

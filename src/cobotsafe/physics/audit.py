@@ -41,8 +41,7 @@ STOP_TIME = 0.5           # [s] T_s of the kernel call; also the braking time fr
 OBLIQUE_MAX = math.radians(60.0)
 MIN_APPROACH = 0.02       # [m/s] nominal approach speed below which a scene is drawn again
 CLEARANCE = 1e-3          # [m] the point must be this far outside every other capsule
-CAP_PROBABILITY = (0.1, 0.15)
-NOMINAL_APPROACH = 5.0    # [m/s] the nominal joint velocity is scaled so that the contact approaches at this speed  # probability of a contact on the cap at a (s = 0) and at b (s = 1)
+CAP_PROBABILITY = (0.1, 0.15)  # probability of a contact on the cap at a (s = 0) and at b (s = 1)
 ABLATION_WARNING = ("inertia='constant' (M/2, the ISO/TS 15066 rough model) is an ablation: the kernel then uses a "
                     "reflected mass that can be smaller than the true one, and its impacts can exceed the limit")
 
@@ -219,8 +218,9 @@ class _Worker:
                     force_two_body=f2, ratio_two_body=f2 / limit, omega=omega, acc_jdot=acc_jdot,
                     acc_free=acc_free, acc_curv=acc_curv,
                     accel_number=(acc_free + acc_curv) / (vn * omega) if vn * omega > 0 else 0.0,
-                    kinetic_energy=ke, energy_two_body=0.5 * vn * vn / inv_eff, energy_limit=0.5 * limit ** 2 / k_spring,
-                    brake_time=tb, qdot_max=float(np.max(np.abs(qd0))), joint_speed_fraction=float(np.max(np.abs(qd0) / self.robot.velocity_limit)),
+                    kinetic_energy=ke, energy_two_body=0.5 * vn * vn / inv_eff,
+                    energy_limit=0.5 * limit ** 2 / k_spring, brake_time=tb, qdot_max=float(np.max(np.abs(qd0))),
+                    joint_speed_fraction=float(np.max(np.abs(qd0) / self.robot.velocity_limit)),
                     kernel_seconds=kernel_s)
         rows = []
         for beh in behaviours:
@@ -422,7 +422,8 @@ def _why(coast: List[Dict]) -> List[str]:
         rs = np.array([r["ratio"] for r in sec])
         lines += [f"- **Secondary contacts**: in {len(sec)} of {len(coast)} coasting impacts the peak came from another "
                   f"capsule than the one first touched (ratio max {rs.max():.3f}, median {np.median(rs):.3f}, "
-                  f"{int((rs > 1).sum())} above 1.00). The kernel bounds that capsule by its distance term d/T_s, "
+                  f"{int((rs > 1).sum())} above 1.00). At the kernel's delta that capsule is bounded by its "
+                  "distance term d/T_s, "
                   "which assumes the robot stops within T_s; a coasting robot does not. Excluded below.", ""]
     if len(prim):
         rp = np.array([r["ratio"] for r in prim])
@@ -561,7 +562,7 @@ def figure(rows: List[Dict], path: Union[str, Path]) -> Path:
 
     robots = sorted({r["robot"] for r in rows})
     order = _behaviour_order(rows)
-    fig, axes = plt.subplots(len(robots), 1, figsize=(max(8, 1.5 * len(order)), 3.0 * len(robots)), squeeze=False)
+    fig, axes = plt.subplots(len(robots), 1, figsize=(max(8, 2.0 * len(order)), 3.0 * len(robots)), squeeze=False)
     for ax, robot in zip(axes[:, 0], robots):
         data, labels, pos, colors = [], [], [], []
         for i, b in enumerate(order):
@@ -621,7 +622,7 @@ def figure_regions(rows: List[Dict], path: Union[str, Path]) -> Path:
     axes[-1, 0].set_xticklabels(regions, rotation=30, fontsize=8)
     fig.tight_layout()
     path = Path(path)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=72)
     plt.close(fig)
     return path
 

@@ -107,6 +107,13 @@ def library():
         include = Path(mujoco.__file__).parent / "include"
         tag = hashlib.sha256(src.read_bytes() + mujoco.__version__.encode() + str(mjlib).encode()).hexdigest()[:16]
         out = _cache_dir() / f"_impact_{tag}.so"
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            writable = os.access(out.parent, os.W_OK)
+        except OSError:
+            writable = False
+        if not out.exists() and not writable:  # e.g. a read-only home: a private temporary directory instead
+            out = Path(tempfile.gettempdir()) / f"cobotsafe-{os.getuid() if hasattr(os, 'getuid') else 0}" / out.name
         if not out.exists():
             cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
             if cc is None:
