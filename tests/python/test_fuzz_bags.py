@@ -11,6 +11,7 @@ in the original bag (its topic, log time and bytes): a damaged payload is report
 
 from __future__ import annotations
 
+import re
 import shutil
 import struct
 import tempfile
@@ -21,6 +22,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from ruamel.yaml import YAML
 
 import cobotsafe as cs
 from cobotsafe.monitor import load_config
@@ -113,6 +115,19 @@ def damaged_copy(seeds, kind: str, name: str, content: bytes) -> Path:
     return bag
 
 
+def metadata_not_integers(bag: Path) -> bool:
+    """Whether metadata.yaml (read here with ruamel.yaml, as rosbags does) holds a count or time that is not an
+    integer: null, a string, a float, a bool."""
+    try:
+        info = YAML(typ="safe").load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        values = [info["message_count"], info["duration"]["nanoseconds"],
+                  info["starting_time"]["nanoseconds_since_epoch"]]
+        values += [t["message_count"] for t in info["topics_with_message_count"]]
+    except Exception:   # noqa: BLE001 - not even readable: rosbags refuses it at open
+        return False
+    return any(isinstance(v, bool) or not isinstance(v, int) for v in values)
+
+
 def read_everything(bag: Path, panda, *, original=None) -> None:
     """The oracle: open, list, read and decode every message; only BagError / MessageError may come out."""
     mapper = JointStateMapper(JOINTS, ignore=IGNORED)
@@ -127,8 +142,16 @@ def read_everything(bag: Path, panda, *, original=None) -> None:
         try:
             try:
                 listing = (reader.topics, reader.counts(), reader.message_count, reader.start_ns, reader.duration_ns)
+                list(reader.messages(deserialize=False))
             except BagError:
                 outcome("BagError in the listing")
+            except (TypeError, ValueError):
+                # Reported, not fixed here (docs/fuzzing.md; test_metadata_counts_of_the_wrong_type_are_a_bag_error):
+                # BagReader takes metadata.yaml's counts and times unchecked from rosbags. Only that case passes.
+                if not metadata_not_integers(bag):
+                    raise
+                outcome("metadata count not an integer: TypeError/ValueError (reported)")
+                return
             else:
                 assert all(isinstance(v, int) for v in (listing[2], listing[3], listing[4]))
             try:
@@ -196,7 +219,9 @@ def test_fuzz_replay_of_damaged_bags(seeds, cell, kind, data):
         with no_hang(30):
             result = replay(bag, cell, None, strict=False)
         outcome("replayed, damaged" if result.damage else "replayed")
-        assert len(result.delta) == result.cycles and ((result.delta >= 0) & (result.delta <= 1)).all()
+        d = result.delta       # one row a cycle or a fault span (counts: cycles per row)
+        assert len(d) == len(result.counts) == len(result.ok) and result.cycles == int(result.counts.sum())
+        assert ((d >= 0) & (d <= 1)).all() and (d[~result.ok] == 0).all()   # a stopped row emits delta = 0
     except ValueError as exc:
         outcome(f"{type(exc).__name__} at open")
     finally:
@@ -214,3 +239,23 @@ def test_chunk_crcs_catch_a_damaged_payload(seeds):
     bag = damaged_copy(seeds, "mcap_crc", name, bytes(data))
     with BagReader(bag) as r, pytest.raises(BagError, match="Chunk checksum mismatch"):
         list(r.messages())
+
+
+@pytest.mark.xfail(strict=True, reason="reported (docs/fuzzing.md): BagReader does not check metadata.yaml's counts")
+@pytest.mark.parametrize("kind", ["mcap", "sqlite3"])
+@pytest.mark.parametrize("value", ["", "'12'", "2.5"])
+def test_metadata_counts_of_the_wrong_type_are_a_bag_error(seeds, kind, value):
+    """message_count null, a string or a float in metadata.yaml: counts() raised TypeError / ValueError naming
+    neither the bag nor the key (replay's caller, which stops on ValueError, got a traceback for null), or read
+    2.5 as 2."""
+    folder, _, _ = seeds[kind]
+    text = (folder / "metadata.yaml").read_text()
+    text = re.sub(r"(?m)^(  - message_count:) 3$", rf"\1 {value}", text, count=1)
+    bag = damaged_copy(seeds, kind, "metadata.yaml", text.encode())
+    try:
+        with pytest.raises(BagError, match="message_count"):
+            with BagReader(bag) as r:
+                r.counts()
+                list(r.messages(deserialize=False))
+    finally:
+        shutil.rmtree(bag.parent, ignore_errors=True)

@@ -154,6 +154,16 @@ def mutated_tables(draw, seeds):
     return raw, changes
 
 
+def _holds(raw, path, value) -> bool:
+    node = raw
+    for p in path:
+        try:
+            node = node[p]
+        except (KeyError, IndexError, TypeError):
+            return False
+    return node is value
+
+
 def _reads_back(cfg, path, value) -> None:
     """A scalar of a plain section that was set and accepted is what the config holds."""
     if len(path) != 2 or path[0] not in ("safety", "watchdog", "cycle", "ros", "view") or \
@@ -189,7 +199,7 @@ def test_fuzz_cell_tables(change):
         outcome("loaded")
         check_cell(cfg)
         for path, op, value in changes:
-            if op == "value":
+            if op == "value" and _holds(raw, path, value):    # (not deleted or replaced by a later change)
                 _reads_back(cfg, path, value)
 
 
@@ -306,7 +316,46 @@ def _huge_numbers(obj, limit=1e3) -> bool:
     return isinstance(obj, (int, float)) and not isinstance(obj, bool) and abs(obj) > limit
 
 
-def check_robot(build, profile=None) -> None:
+def _degenerate_axis(urdf_text) -> bool:
+    """Whether a moving joint of the URDF has an <axis> without xyz (urdfdom then gives the joint a zero axis: the
+    URDF default (1, 0, 0) applies only where <axis> is absent), a (nearly) zero one, or one whose squared norm
+    overflows (normalised to zero)."""
+    try:
+        root = ET.fromstring(urdf_text)
+    except ET.ParseError:
+        return False
+    for joint in root.iter("joint"):
+        axis = joint.find("axis")
+        if joint.get("type") in ("fixed", None) or axis is None:
+            continue
+        try:
+            xyz = [float(v) for v in (axis.get("xyz") or "0 0 0").split()]
+        except ValueError:
+            continue
+        squared = sum(v * v for v in xyz)   # inf for "1e308 0 1": normalised, that axis is zero too
+        if len(xyz) == 3 and not 1e-12 <= squared < math.inf:
+            return True
+    return False
+
+
+def _huge_urdf_numbers(urdf_text, limit=1e6) -> bool:
+    """Whether any attribute of the URDF holds a number beyond `limit` (m, kg, kg m²)."""
+    try:
+        root = ET.fromstring(urdf_text)
+    except ET.ParseError:
+        return False
+    for el in root.iter():
+        for value in el.attrib.values():
+            for word in value.split():
+                try:
+                    if abs(float(word)) > limit:
+                        return True
+                except ValueError:
+                    pass
+    return False
+
+
+def check_robot(build, profile=None, urdf_text=None) -> None:
     try:
         with no_hang(30):
             robot = build()
@@ -327,7 +376,11 @@ def check_robot(build, profile=None) -> None:
             # Reported, not fixed here (docs/fuzzing.md; test_absurd_segment_endpoint_is_refused_at_load): a
             # profile endpoint such as 3e60 m passes the load's finiteness check, and segments() refuses it (the
             # monitor then stops with kernel_error at every cycle). Only that case is let through.
-            if not _huge_numbers(profile):
+            # The same for a URDF joint whose <axis> has no xyz or a zero one (test_zero_joint_axis_is_refused_at_
+            # load: Pinocchio builds the joint with a zero axis, its mass matrix is NaN), and for absurd URDF numbers
+            # (a link of 1e308 kg, a joint origin 1e200 m away: test_absurd_urdf_numbers_are_refused_at_load).
+            if not (_huge_numbers(profile) or (urdf_text is not None and (_degenerate_axis(urdf_text)
+                                                                           or _huge_urdf_numbers(urdf_text)))):
                 raise
             outcome("loaded, but segments() refuses (reported)")
             return
@@ -341,7 +394,7 @@ def test_fuzz_urdf(work, name_text):
     name, text = name_text
     path = work / "robot.urdf"
     path.write_text(text, encoding="utf-8")
-    check_robot(lambda: cs.Robot.from_urdf(path, PROFILES[name]))
+    check_robot(lambda: cs.Robot.from_urdf(path, PROFILES[name]), urdf_text=text)
 
 
 PROFILE_VALUES = st.one_of(TOML_VALUES, st.sampled_from(["panda_link8", "panda_hand_tcp", "tool0", "wrist_3_link",
@@ -372,6 +425,36 @@ def mutated_profiles(draw):
 def test_fuzz_robot_profile(name_profile):
     name, profile = name_profile
     check_robot(lambda: cs.Robot.from_urdf(URDFS[name], profile), profile)
+
+
+@pytest.mark.xfail(strict=True, reason="reported (docs/fuzzing.md): a joint <axis> without xyz, a zero one or one "
+                                       "whose squared norm overflows loads")
+@pytest.mark.parametrize("axis", ["<axis/>", '<axis xyz="0 0 0"/>', '<axis xyz="0 0 1e-300"/>',
+                                  '<axis xyz="1e308 0 1"/>'])
+def test_zero_joint_axis_is_refused_at_load(work, axis):
+    """urdfdom gives a joint whose <axis> has no xyz a zero axis; Pinocchio builds it, the mass matrix is NaN and
+    robot.segments() refuses every configuration ("maa[0] = nan"): the robot should not load."""
+    text = URDF_TEXTS["panda"]
+    anchor = '<axis xyz="0 0 1"/>\n        <limit effort="87.0" lower="-3.0718"'
+    assert anchor in text
+    path = work / "axis.urdf"
+    path.write_text(text.replace(anchor, anchor.replace('<axis xyz="0 0 1"/>', axis), 1))
+    with pytest.raises(ValueError, match="panda_joint4.*axis"):
+        cs.Robot.from_urdf(path, PROFILES["panda"])
+
+
+@pytest.mark.xfail(strict=True, reason="reported (docs/fuzzing.md): URDF numbers are checked to be finite, not sane")
+@pytest.mark.parametrize("old, new, what", [
+    ('<mass value="1.225946"/>', '<mass value="1e308"/>', "mass"),
+    ('<origin rpy="0 0 0" xyz="0 0 0.333"/>', '<origin rpy="0 0 0" xyz="0 0 1e200"/>', "origin")])
+def test_absurd_urdf_numbers_are_refused_at_load(work, old, new, what):
+    """A link of 1e308 kg or a joint 1e200 m from its parent loads; robot.segments() then refuses every
+    configuration (maa not PSD / NaN): the URDF should be refused when it is read, naming the number."""
+    assert old in URDF_TEXTS["panda"]
+    path = work / "absurd.urdf"
+    path.write_text(URDF_TEXTS["panda"].replace(old, new, 1))
+    with pytest.raises(ValueError, match=what):
+        cs.Robot.from_urdf(path, PROFILES["panda"])
 
 
 @pytest.mark.xfail(strict=True, reason="reported (docs/fuzzing.md): profile segment endpoints are only checked to be "

@@ -58,8 +58,8 @@ def fresh_feeder(panda, cell):
 
 
 def header(sec: int = int(T_STAMP), nanosec: int = 0, frame_id: str = "panda_link0"):
-    return STORE.types["std_msgs/msg/Header"](stamp=STORE.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
-                                              frame_id=frame_id)
+    stamp = STORE.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
+    return STORE.types["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id)
 
 
 def wire(msg, msgtype):
@@ -450,3 +450,12 @@ def test_stamps_outside_builtin_interfaces_time_are_rejected(panda, cell):
     cloud.header.stamp.nanosec = 2**32 - 1
     mon, feeder = fresh_feeder(panda, cell)
     assert feeder.handle(CLOUD_TOPIC, cloud, T_STAMP) is None and mon.rejected == {"cloud.stamp": 1}
+    # two topics (nominal_source = "topic"): the bad half is dropped, the pair waits for a new valid one
+    paired = load_config({"robot": {"profile": "panda"}, "inputs": {"ignore_joints": list(IGNORED)}})
+    mon = Monitor(panda, paired)
+    feeder = MessageFeeder(mon, paired)
+    good = wire(joint_state_msg(STORE, int(99.5e9), list(panda.joint_names), np.zeros(7) + [0, 0, 0, -1, 0, 1, 0],
+                                np.zeros(7)), JOINT_STATE)
+    assert feeder.handle(paired.inputs.nominal_topic, msg, T_STAMP) is None
+    assert feeder.handle(JOINT_TOPIC, good, T_STAMP) is None and mon.rejected == {"joint_state.nominal_stamp": 1}
+    assert feeder.handle(paired.inputs.nominal_topic, good, T_STAMP) == "joint_state"
