@@ -18,6 +18,7 @@ import io
 import math
 import re
 import struct
+import tempfile
 import tomllib
 import xml.etree.ElementTree as ET
 import zipfile
@@ -476,16 +477,15 @@ def _cloud_files():
     vel = rng.normal(size=(6, 3))
     files = {}
     buf = io.BytesIO()
-    for binary in (True, False):
-        path = Path(f"/tmp/_cobotsafe_fuzz_{'b' if binary else 'a'}.ply")
-        write_ply(path, LabelledCloud(pts, lab, region_names(), vel if binary else None), binary=binary)
-        files.setdefault(".ply", []).append(path.read_bytes())
-        path.unlink()
-    for mode in ("ascii", "binary", "binary_compressed"):
-        path = Path(f"/tmp/_cobotsafe_fuzz_{mode}.pcd")
-        write_pcd(path, pts, lab, mode, regions=region_names())
-        files.setdefault(".pcd", []).append(path.read_bytes())
-        path.unlink()
+    with tempfile.TemporaryDirectory(prefix="cobotsafe_fuzz_") as tmp:   # (one a process: runs may overlap)
+        for binary in (True, False):
+            path = Path(tmp) / f"{'b' if binary else 'a'}.ply"
+            write_ply(path, LabelledCloud(pts, lab, region_names(), vel if binary else None), binary=binary)
+            files.setdefault(".ply", []).append(path.read_bytes())
+        for mode in ("ascii", "binary", "binary_compressed"):
+            path = Path(tmp) / f"{mode}.pcd"
+            write_pcd(path, pts, lab, mode, regions=region_names())
+            files.setdefault(".pcd", []).append(path.read_bytes())
     np.savez(buf, points=pts, labels=lab.astype(np.int32), regions=np.array(region_names()), velocities=vel)
     files[".npz"] = [buf.getvalue()]
     return files
