@@ -217,6 +217,8 @@ def _endpoint(model, where: str, spec, segment_frame: Optional[str]) -> Tuple[Di
         if segment_frame is None:
             raise ValueError(f"{where} is an offset {spec!r} but the segment has no 'frame' to give it in")
         frame_name, offset = segment_frame, _vector(f"{where} [m]", spec)
+    if urdf_check.norm(offset) > urdf_check.MAX_LENGTH:   # 1e60 m loads, then segments() refuses the robot
+        raise ValueError(f"{where} offset = {offset.tolist()} m: expected |offset| <= {urdf_check.MAX_LENGTH:g} m")
     fid = _frame_id(model, f"{where} frame", frame_name)
     frame = model.frames[fid]
     joint = frame.parentJoint
@@ -259,6 +261,8 @@ def _segment(model, where: str, entry, defaults_name: str) -> SegmentSpec:
     if frame is not None:
         _frame_id(model, f"{where}.frame", frame)
     radius = _number(f"{where}.radius", entry["radius"], "m", minimum=0.0)
+    if radius > urdf_check.MAX_LENGTH:
+        raise ValueError(f"{where}.radius = {radius} m: expected <= {urdf_check.MAX_LENGTH:g} m")
     bodies_a, label_a = _endpoint(model, f"{where}.a", entry["a"], frame)
     bodies_b, label_b = _endpoint(model, f"{where}.b", entry["b"], frame)
     common = sorted(set(bodies_a) & set(bodies_b))

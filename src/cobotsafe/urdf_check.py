@@ -16,7 +16,14 @@ Rules (each broken one is a ValueError naming the file, the link, the value and 
   moving link with no <inertial> is an error (it would make that body massless);
 - the inertia matrix is positive semi-definite and its principal moments satisfy the triangle
   inequality I3 <= I1 + I2 of a physical body, both within a relative tolerance of 1e-5 of the
-  largest moment (plus 1e-12 kg m², for the rounding of printed values).
+  largest moment (plus 1e-12 kg m², for the rounding of printed values);
+- numbers are physically sane, not only finite: a mass <= 1e6 kg, |inertia entries| <= 1e6 kg m²,
+  |inertial and joint origin xyz| <= 1e3 m (a 1e308 kg link or a joint 1e200 m away loads in
+  Pinocchio and fails only at the first segments() call);
+- every joint's origin xyz and rpy are finite, and every joint that is not fixed or floating has an
+  axis of three finite numbers with 1e-6 < |axis| < 1e6 (urdfdom gives an <axis/> without xyz a zero
+  axis; a zero or overflowing axis makes the mass matrix NaN). A joint without <axis> gets URDF's
+  default 1 0 0.
 """
 
 from __future__ import annotations
@@ -35,6 +42,10 @@ _NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 _INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 _RTOL = 1e-5
 _ATOL = 1e-12  # [kg*m^2]
+MAX_MASS = 1e6      # [kg] largest link mass accepted
+MAX_INERTIA = 1e6   # [kg*m^2] largest |inertia entry| accepted
+MAX_LENGTH = 1e3    # [m] largest |origin xyz| (inertial or joint) accepted
+_AXIS_NORM = (1e-6, 1e6)  # [-] open interval for the norm of a joint axis
 
 
 @dataclass(frozen=True)
@@ -45,6 +56,13 @@ class LinkInertial:
     com: np.ndarray          # (3,) [m] origin xyz
     rpy: np.ndarray          # (3,) [rad] origin rpy
     inertia: np.ndarray      # (3, 3) [kg*m^2] about the com, in the origin's axes
+
+
+def norm(v) -> float:
+    """Euclidean norm of a finite vector without overflow ("1e308 0 1") or underflow warnings."""
+    v = np.asarray(v, dtype=np.float64)
+    scale = float(np.abs(v).max()) if v.size else 0.0
+    return 0.0 if scale == 0.0 else scale * float(np.linalg.norm(v / scale))
 
 
 def _number(where: str, text: Optional[str], expected: str) -> float:
@@ -77,14 +95,16 @@ def _inertial(urdf: Path, link: str, moved_by: Optional[str], element) -> LinkIn
         raise ValueError(f"{where}: <inertial> has no <mass>: expected <mass value=\"...\"/> [kg]")
     moving = f" (the link is moved by joint '{moved_by}')" if moved_by else ""
     mass = _number(f"{where}: mass", mass_el.get("value"), "a finite number >= 0 [kg]")
-    if mass < 0:
-        raise ValueError(f"{where}: mass = {mass} kg: expected >= 0 kg")
+    if mass < 0 or mass > MAX_MASS:
+        raise ValueError(f"{where}: mass = {mass} kg: expected >= 0 kg and <= {MAX_MASS:g} kg")
     if moved_by and mass == 0:
         raise ValueError(f"{where}: mass = {mass} kg{moving}: expected > 0 kg on a moving link "
                          f"(a massless moving body makes the robot lighter than it is)")
     origin = element.find("origin")
     com = _triple(f"{where}: inertial origin xyz", None if origin is None else origin.get("xyz"), "m")
     rpy = _triple(f"{where}: inertial origin rpy", None if origin is None else origin.get("rpy"), "rad")
+    if norm(com) > MAX_LENGTH:
+        raise ValueError(f"{where}: inertial origin xyz = {com.tolist()} m: expected |xyz| <= {MAX_LENGTH:g} m")
     inertia_el = element.find("inertia")
     if inertia_el is None:
         raise ValueError(f"{where}: <inertial> has no <inertia>: expected <inertia ixx=... iyz=.../> [kg*m^2]")
@@ -92,6 +112,9 @@ def _inertial(urdf: Path, link: str, moved_by: Optional[str], element) -> LinkIn
     inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]],
                         [v["ixy"], v["iyy"], v["iyz"]],
                         [v["ixz"], v["iyz"], v["izz"]]])
+    for k in _INERTIA_KEYS:
+        if abs(v[k]) > MAX_INERTIA:
+            raise ValueError(f"{where}: inertia {k} = {v[k]} kg*m^2: expected |{k}| <= {MAX_INERTIA:g} kg*m^2")
     lam = np.linalg.eigvalsh(inertia)
     tol = _RTOL * max(abs(lam[-1]), abs(lam[0])) + _ATOL
     entries = ", ".join(f"{k}={v[k]:g}" for k in _INERTIA_KEYS)
@@ -103,6 +126,36 @@ def _inertial(urdf: Path, link: str, moved_by: Optional[str], element) -> LinkIn
                          f"{', '.join(f'{x:.6g}' for x in lam)} kg*m^2: expected I3 <= I1 + I2 "
                          f"(the triangle inequality of a physical body)")
     return LinkInertial(mass=mass, com=com, rpy=rpy, inertia=inertia)
+
+
+def _check_joint(urdf: Path, joint) -> None:
+    name = joint.get("name")
+    where = f"URDF file {urdf}, joint '{name}'"
+    origins = joint.findall("origin")
+    if len(origins) > 1:
+        raise ValueError(f"{where} has {len(origins)} <origin> elements: expected at most one")
+    if origins:
+        xyz = _triple(f"{where}: origin xyz", origins[0].get("xyz"), "m")
+        _triple(f"{where}: origin rpy", origins[0].get("rpy"), "rad")
+        if norm(xyz) > MAX_LENGTH:
+            raise ValueError(f"{where}: origin xyz = {origins[0].get('xyz')!r} m: expected |xyz| <= "
+                             f"{MAX_LENGTH:g} m")
+    if joint.get("type") in ("fixed", "floating"):
+        return
+    axes = joint.findall("axis")
+    if len(axes) > 1:
+        raise ValueError(f"{where} has {len(axes)} <axis> elements: expected at most one")
+    if not axes:
+        return  # URDF's default axis 1 0 0
+    text = axes[0].get("xyz")
+    if text is None:
+        raise ValueError(f"{where}: <axis> has no xyz (the parser would give the joint a zero axis): expected "
+                         f"<axis xyz=\"x y z\"/> with {_AXIS_NORM[0]:g} < |axis| < {_AXIS_NORM[1]:g}")
+    axis = _triple(f"{where}: axis xyz", text, "-")
+    size = norm(axis)
+    if not (_AXIS_NORM[0] < size < _AXIS_NORM[1]):
+        raise ValueError(f"{where}: axis xyz = {text!r} has norm {size:g}: expected {_AXIS_NORM[0]:g} < |axis| < "
+                         f"{_AXIS_NORM[1]:g} (a zero or overflowing axis makes the mass matrix NaN)")
 
 
 def read_inertials(urdf) -> Dict[str, LinkInertial]:
@@ -119,6 +172,7 @@ def read_inertials(urdf) -> Dict[str, LinkInertial]:
         raise ValueError(f"URDF file {urdf}: the root element is <{root.tag}>: expected <robot>")
     moved_by: Dict[str, str] = {}
     for joint in root.findall("joint"):
+        _check_joint(urdf, joint)
         child = joint.find("child")
         if child is not None and joint.get("type") != "fixed":
             moved_by[child.get("link")] = joint.get("name")

@@ -241,7 +241,6 @@ def test_chunk_crcs_catch_a_damaged_payload(seeds):
         list(r.messages())
 
 
-@pytest.mark.xfail(strict=True, reason="reported (docs/fuzzing.md): BagReader does not check metadata.yaml's counts")
 @pytest.mark.parametrize("kind", ["mcap", "sqlite3"])
 @pytest.mark.parametrize("value", ["", "'12'", "2.5"])
 def test_metadata_counts_of_the_wrong_type_are_a_bag_error(seeds, kind, value):

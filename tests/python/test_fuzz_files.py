@@ -428,8 +428,6 @@ def test_fuzz_robot_profile(name_profile):
     check_robot(lambda: cs.Robot.from_urdf(URDFS[name], profile), profile)
 
 
-@pytest.mark.xfail(strict=True, reason="reported (docs/fuzzing.md): a joint <axis> without xyz, a zero one or one "
-                                       "whose squared norm overflows loads")
 @pytest.mark.parametrize("axis", ["<axis/>", '<axis xyz="0 0 0"/>', '<axis xyz="0 0 1e-300"/>',
                                   '<axis xyz="1e308 0 1"/>'])
 def test_zero_joint_axis_is_refused_at_load(work, axis):
@@ -444,7 +442,6 @@ def test_zero_joint_axis_is_refused_at_load(work, axis):
         cs.Robot.from_urdf(path, PROFILES["panda"])
 
 
-@pytest.mark.xfail(strict=True, reason="reported (docs/fuzzing.md): URDF numbers are checked to be finite, not sane")
 @pytest.mark.parametrize("old, new, what", [
     ('<mass value="1.225946"/>', '<mass value="1e308"/>', "mass"),
     ('<origin rpy="0 0 0" xyz="0 0 0.333"/>', '<origin rpy="0 0 0" xyz="0 0 1e200"/>', "origin")])
@@ -458,8 +455,6 @@ def test_absurd_urdf_numbers_are_refused_at_load(work, old, new, what):
         cs.Robot.from_urdf(path, PROFILES["panda"])
 
 
-@pytest.mark.xfail(strict=True, reason="reported (docs/fuzzing.md): profile segment endpoints are only checked to be "
-                                       "finite at load; robot.segments() refuses the robot later")
 def test_absurd_segment_endpoint_is_refused_at_load():
     profile = copy.deepcopy(PROFILES["ur5"])
     profile["segment"][4]["a"] = [3.3e60, 0.0067, 0.0929]

@@ -115,9 +115,28 @@ class BagReader:
         except Exception as exc:   # rosbags raises ReaderError, sqlite3 and OS errors: all mean "unreadable"
             raise BagError(f"bag {self.path} cannot be opened ({type(exc).__name__}: {exc}): the file is damaged, "
                            f"truncated or not a rosbag2 bag; nothing was read") from None
+        self._check_counts()
         # custom message types recorded in the bag (e.g. control_msgs/SpeedScalingFactor) become readable
         self._register_bag_types()
         return self
+
+    def _check_counts(self) -> None:
+        """metadata.yaml's message counts, which rosbags passes on unchecked (null, '12', 2.5), must be
+        exact non-negative integers: otherwise the bag is refused (BagError) before anything is read."""
+
+        def bad(value) -> bool:
+            return type(value) is not int or value < 0   # bool, str, float, None are all refused
+
+        for c in self._reader.connections:
+            if bad(c.msgcount):
+                self._reader.close()
+                raise BagError(f"bag {self.path}: metadata.yaml gives topic {c.topic!r} (connection {c.id}) "
+                               f"message_count = {c.msgcount!r}: expected a non-negative integer")
+        total = self._reader.message_count
+        if bad(total):
+            self._reader.close()
+            raise BagError(f"bag {self.path}: metadata.yaml gives message_count = {total!r}: expected a "
+                           f"non-negative integer")
 
     def __exit__(self, *exc) -> None:
         if self._reader is not None:
