@@ -23,6 +23,7 @@ add_library(cobotsafe
   src/core/batch.cpp
   src/core/cloud_sort.cpp
   src/core/kernel.cpp
+  src/core/impact.cpp
   src/core/segment.cpp
   src/core/simd.cpp
   src/core/validate.cpp)
@@ -66,6 +67,7 @@ if(COBOTSAFE_BUILD_TESTS)
     tests/cpp/test_cloud_sort.cpp
     tests/cpp/test_psd_fast.cpp
     tests/cpp/test_zone_boundary.cpp
+    tests/cpp/test_impact.cpp
     tests/cpp/test_simd.cpp)
   # Only the public headers: the tests must not lean on the kernel's internals (src/core) ...
   target_include_directories(cobotsafe_tests PRIVATE tests/cpp)

@@ -4,6 +4,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 
 namespace cobotsafe {
 
@@ -18,6 +19,22 @@ enum class Criterion : int {
 enum class Solver : int {
     exact = 0,  // global optimum of the quasi-convex ratio (ERRATA §6)
     paper = 1,  // Algorithm 1 of the paper, errata fixed, verified before it is returned
+};
+
+// How the PFL term turns a contact into an allowed approach speed (docs/design.md §11, docs/validation.md).
+enum class ImpactModel : int {
+    // The robot's whole kinetic energy may end up in the contact's spring: delta^2 * qdot_n^T B qdot_n <=
+    // F^2/k (plus the reaction's push, below). What a multibody robot does in MuJoCo stays within it (issue 20).
+    energy = 0,
+    // Paper eq. (2): the two-body model with the reflected mass m_R = (n^T J B^-1 J^T n)^-1 at the contact;
+    // the paper's bound and the shared test vectors. A coasting arm can exceed it (docs/validation.md §4).
+    two_body = 1,
+};
+
+// What the drive does once a contact is detected, contact_reaction_time after its onset (energy model).
+enum class ContactReaction : int {
+    torque_off = 0,  // the drive keeps the velocity for t_r, then the robot is torque-free
+    brake = 1,       // the drive keeps the velocity for t_r, then brakes along the path (SegmentsView::braking_time)
 };
 
 // Result of a call. Every value other than ok means delta = 0 (protective stop).
@@ -39,6 +56,11 @@ enum class Status : int {
     error_unknown_solver = -112,       // solver outside the enum
     error_iterations = -113,           // paper_max_iterations outside [1, max_paper_iterations]
     error_time_budget = -114,          // time_budget < 0 or not finite
+    error_unknown_impact_model = -115,  // impact_model or contact_reaction outside its enum
+    error_reaction_time = -116,         // contact_reaction_time < 0, above max_contact_reaction_time or not finite
+    error_kinetic_energy = -117,        // kinetic_energy missing (NaN), negative, or below what va/vb and M imply
+    error_braking_time = -118,          // braking_time missing (NaN) or negative under ContactReaction::brake
+    error_stiffness = -119,             // stiffness null, not finite or <= 0 where the reaction needs it
 };
 
 // Largest k_max accepted for Algorithm 1; also the size of the iteration histogram minus one.
@@ -56,6 +78,11 @@ struct SegmentsView {
     const double* mab = nullptr;     // [1/kg] (L,3,3) J_a B^-1 J_b^T
     const double* mbb = nullptr;     // [1/kg] (L,3,3) J_b B^-1 J_b^T
     const double* radius = nullptr;  // [m]    (L) capsule radius >= 0; nullptr means 0 for every segment
+    // The robot as a whole, for ImpactModel::energy (NaN: not given, an error under that model):
+    double kinetic_energy = std::numeric_limits<double>::quiet_NaN();  // [J] qdot_n^T B qdot_n / 2
+    // [s] time the drive takes to bring qdot_n to rest along the path at its deceleration capability
+    // (ContactReaction::brake only; scaled by delta, the braking time of delta * qdot_n is delta * braking_time)
+    double braking_time = std::numeric_limits<double>::quiet_NaN();
 };
 
 // Labelled human point cloud.
@@ -64,7 +91,19 @@ struct HumanView {
     const double* points = nullptr;          // [m]       (N,3) positions
     const double* c = nullptr;               // [sqrt(N*m)] (N) F_max/sqrt(k) of each point's body region, >= 0
     const double* inv_human_mass = nullptr;  // [1/kg]    (N) 1/m_H >= 0; nullptr means 0 (clamped, quasi-static)
+    // [N/m] (N) k > 0 of each point's body region; needed by the energy model with a reaction time > 0 and by
+    // ContactReaction::brake (nullptr otherwise allowed)
+    const double* stiffness = nullptr;
 };
+
+// Longest contact_reaction_time accepted [s]: a drive that pushes a second on a person is not a reaction.
+constexpr double max_contact_reaction_time = 1.0;
+
+// ContactReaction::brake solves for delta by regula falsi over kernel calls (docs/design.md §11): at most this many
+// calls, stopping when the delta found is this close (relative) to the exact one; the delta returned is always
+// one the brake bound holds for (below the exact one).
+constexpr int brake_evaluations = 24;
+constexpr double brake_tolerance = 1e-4;
 
 struct Parameters {
     double stop_time = 0.5;                 // [s] T_s > 0, robot stopping time
@@ -83,6 +122,12 @@ struct Parameters {
     // std::chrono::steady_clock. For a controller's own time base, and for tests that must not depend on how
     // busy the machine is. It must not throw.
     double (*clock)() = nullptr;
+    // The PFL term (ImpactModel): the energy bound by default, the paper's two-body bound as a named option.
+    ImpactModel impact_model = ImpactModel::energy;
+    // [s] t_r >= 0: from a contact's onset the drive keeps the velocity this long (detection + controller),
+    // then does contact_reaction. 0: torque-free from the onset (coasting). Energy model only.
+    double contact_reaction_time = 0.0;
+    ContactReaction contact_reaction = ContactReaction::torque_off;
 };
 
 // The pair that sets delta.

@@ -61,6 +61,10 @@ private:
     detail::SphereArrays brick_spheres_;           // the occupied sort bricks' spheres (4 x 4 x 4 cells each)
     std::vector<std::size_t> brick_begin_, brick_end_;  // each brick's occupied cells in sort_spheres_
     std::vector<std::size_t> brick_left_;          // how many of them are not yet kept
+    // The impact model's inputs to the kernel (docs/design.md §11):
+    std::vector<double> impact_maa_, impact_mab_, impact_mbb_;  // (max_segments x 9) energy or zero blocks
+    std::vector<double> impact_c_;                 // (max_points) the model's c of each point
+    std::vector<double> impact_h_;                 // (max_points) its 1/m_H (brake: 1, so that c sqrt(0 + h) = c)
     std::vector<detail::PairBatch> pair_batch_;    // one: the batched exact solve's lanes (about 100 kB)
     std::array<std::uint64_t, max_paper_iterations + 2> histogram_{};
 };

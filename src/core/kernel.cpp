@@ -7,6 +7,7 @@
 
 #include "cobotsafe/scale.hpp"
 #include "extent.hpp"
+#include "impact.hpp"
 #include "linalg.hpp"
 #include "batch.hpp"
 #include "clones.hpp"
@@ -54,6 +55,11 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       brick_begin_(brick_spheres_.x.size()),
       brick_end_(brick_spheres_.x.size()),
       brick_left_(brick_spheres_.x.size()),
+      impact_maa_(9 * max_segments),
+      impact_mab_(9 * max_segments),
+      impact_mbb_(9 * max_segments),
+      impact_c_(max_points),
+      impact_h_(max_points),
       pair_batch_(1) {}
 
 namespace {
@@ -96,6 +102,7 @@ struct SphereTest {
     double l1_const, l_slack, vmax, mu, eps, rho;   // as in SegmentSetup
     double dmin, inv_T, threshold;                  // [m], [1/s], [-]
     double contact, zone;                           // [m] the widened zone radii (SegmentSetup)
+    bool energy_zone;                               // SegmentSetup::energy_zone
     double best_point;                              // [-] index of the best point so far, -1 if none
 
     SphereTest(const SegmentSetup& seg, double min_distance, double inv_stop_time, double threshold_,
@@ -105,7 +112,8 @@ struct SphereTest {
           vby(seg.va[1] + seg.dv[1]), vbz(seg.va[2] + seg.dv[2]), abs_va{std::abs(vax), std::abs(vay), std::abs(vaz)},
           abs_vb{std::abs(vbx), std::abs(vby), std::abs(vbz)}, l1_const(seg.l1_const), l_slack(seg.l_slack),
           vmax(seg.vmax), mu(seg.mu), eps(seg.eps), rho(seg.radius), dmin(min_distance), inv_T(inv_stop_time),
-          threshold(threshold_), contact(seg.contact_radius), zone(seg.zone_radius), best_point(best_point_) {}
+          threshold(threshold_), contact(seg.contact_radius), zone(seg.zone_radius), energy_zone(seg.energy_zone),
+          best_point(best_point_) {}
 };
 
 // The bound of docs/design.md §8 for n cell or block spheres as one branch-free loop the compiler vectorises
@@ -150,7 +158,7 @@ COBOTSAFE_HOT_BODY void sphere_filter_loop_body(const SphereTest& k, std::size_t
             // Some points may be in the pure-PFL zone (any direction), the others beyond it. Theirs is
             // c sqrt(mu + h) / vmax, at least this (the block filter's formula: monotone rounding).
             const bool near = D <= k.zone;  // the widened zone of pair() (in_contact_zone)
-            const double zone_value = cs / k.vmax;
+            const double zone_value = k.energy_zone ? c_min[i] : cs / k.vmax;
             Dp = D > k.rho + k.dmin ? D : k.rho + k.dmin;
             extra = !near | (zone_value > k.threshold) | ((zone_value == k.threshold) & ties_lose);
         }
@@ -273,6 +281,7 @@ struct Kernel {
             // Pure PFL (paper eq. 5): n unknown, so the bound holds for every direction and every s.
             // Reported at the closest axis point (its distance is the pair's), with the full speed vmax.
             if (seg.vmax <= 0.0) return {infinity, t, true, false, 0, false};
+            if (seg.energy_zone) return {human.c[i], t, true, false, 0, false};
             refine_mass_bound(segments, k, seg);
             const double root = (h == 0.0) ? seg.sqrt_mu : std::sqrt(seg.mu + h);
             return {human.c[i] * root / seg.vmax, t, true, false, 0, false};
@@ -437,7 +446,7 @@ struct Kernel {
             // Divided, as pair() does: the tie rule needs this value equal to pair()'s when root is the point's.
             // A product by a reciprocal rounded down is also a lower bound, but misses the exact ties and sent
             // thousands of zone points to pair() on scene N (measured, 2026-12-16).
-            const double zone_value = Ssm ? 0.0 : c * root / seg.vmax;
+            const double zone_value = Ssm ? 0.0 : (seg.energy_zone ? c : c * root / seg.vmax);
             const bool sure_zone = D2 < sure_zone2;
             const double input_index = Sorted ? idx[i] : first + lane[i];
             const bool tie_loses = ties_lose & ((best_point < 0.0) | (input_index > best_point));
@@ -931,8 +940,10 @@ struct Kernel {
 }  // namespace
 
 struct KernelAccess {
+    // energy_zone: the blocks are the energy model's (SegmentSetup::energy_zone); trusted: segments and parameters
+    // were checked by the caller (the impact model's blocks are built from checked ones).
     static Status run(const SegmentsView& segments, const HumanView& human, const Parameters& params, Workspace& ws,
-                      Result& result) noexcept {
+                      Result& result, bool energy_zone = false, bool trusted = false) noexcept {
         const double start = params.time_budget > 0.0 ? now(params) : 0.0;
         result = Result{};
         result.delta = 0.0;
@@ -943,7 +954,7 @@ struct KernelAccess {
         } else if (human.count > ws.max_points_) {
             found = {Status::error_capacity, "points", -1, static_cast<double>(human.count),
                      static_cast<double>(ws.max_points_)};
-        } else {
+        } else if (!trusted) {
             found = check_parameters(params);
             if (found.status == Status::ok) found = check_segments(segments);
         }
@@ -994,6 +1005,12 @@ struct KernelAccess {
         for (std::size_t k = 0; k < segments.count; ++k) {
             setup_segment(segments, k, ws.setup_[k]);
             set_zone_limits(ws.setup_[k], params.min_distance);
+            if (energy_zone) {
+                // v_s v_s^T has smallest eigenvalue 0: mu = 0 is its exact bound, and the zone's value is c.
+                SegmentSetup& seg = ws.setup_[k];
+                seg.energy_zone = true;
+                seg.mu_known = seg.mu_refined = true;
+            }
         }
         // With pruning the cloud is re-ordered in space, without the cells that cannot limit, then blocked
         // (docs/design.md §8). A cloud whose box is too wide for doubles (coordinates near +-1e308: its extent
@@ -1033,11 +1050,129 @@ struct KernelAccess {
         result.status = Status::ok;
         return Status::ok;
     }
+
+    // The impact model (docs/design.md §11): checks its inputs, hands the kernel its blocks and c, and reports the
+    // limiting point's own c.
+    static Status run_impact(const SegmentsView& segments, const HumanView& human, const Parameters& params,
+                             Workspace& ws, Result& result) noexcept {
+        result = Result{};
+        result.delta = 0.0;
+        InputIssue found;
+        if (segments.count > ws.max_segments_) {
+            found = {Status::error_capacity, "segments", -1, static_cast<double>(segments.count),
+                     static_cast<double>(ws.max_segments_)};
+        } else if (human.count > ws.max_points_) {
+            found = {Status::error_capacity, "points", -1, static_cast<double>(human.count),
+                     static_cast<double>(ws.max_points_)};
+        } else {
+            found = check_parameters(params);
+            if (found.status == Status::ok) found = check_segments(segments);
+            if (found.status == Status::ok) found = check_human(human);
+            if (found.status == Status::ok) found = check_impact(segments, human, params);
+        }
+        if (found.status != Status::ok) {
+            result.status = found.status;
+            for (std::size_t k = 0; k < std::min(segments.count, ws.max_segments_); ++k) ws.segment_delta_[k] = 0.0;
+            return found.status;
+        }
+        SegmentsView model_segments = segments;
+        model_segments.maa = ws.impact_maa_.data();
+        model_segments.mab = ws.impact_mab_.data();
+        model_segments.mbb = ws.impact_mbb_.data();
+        HumanView model_human = human;
+        model_human.c = ws.impact_c_.data();
+        Status status;
+        if (params.contact_reaction == ContactReaction::torque_off) {
+            energy_blocks(segments, ws.impact_maa_.data(), ws.impact_mab_.data(), ws.impact_mbb_.data());
+            energy_c(human, segments.kinetic_energy, fastest_axis_speed(segments), params.contact_reaction_time,
+                     ws.impact_c_.data());
+            model_human.inv_human_mass = nullptr;  // the energy bound holds for any human mass
+            status = run(model_segments, model_human, params, ws, result, true, true);
+        } else {
+            status = run_brake(segments, human, params, ws, result, model_segments, model_human);
+        }
+        if (status == Status::ok && result.limiting.point >= 0) result.limiting.c = human.c[result.limiting.point];
+        return status;
+    }
+
+    // The brake reaction: delta v_n <= d/T_s + w(delta) for every pair, with w(x) = c/(sqrt(k)(t_r + x T_b/2)) the
+    // contact speed whose travel until rest is the allowed compression. g(x), the kernel's delta with w(x), is
+    // non-increasing in x, and any g(x) <= x is safe (it meets every pair with w(x) <= w(g(x))). The fixed point
+    // x* = g(x*) is found by regula falsi (Illinois) on g(x) - x in [g(1), 1]; the best safe g(x) is returned,
+    // once it is within brake_tolerance (relative) of an x >= x*, or after brake_evaluations kernel calls
+    // (docs/design.md §11).
+    static Status run_brake(const SegmentsView& segments, const HumanView& human, const Parameters& params,
+                            Workspace& ws, Result& result, SegmentsView& model_segments, HumanView& model_human) {
+        std::fill(ws.impact_maa_.begin(), ws.impact_maa_.begin() + 9 * segments.count, 0.0);
+        std::fill(ws.impact_mab_.begin(), ws.impact_mab_.begin() + 9 * segments.count, 0.0);
+        std::fill(ws.impact_mbb_.begin(), ws.impact_mbb_.begin() + 9 * segments.count, 0.0);
+        std::fill(ws.impact_h_.begin(), ws.impact_h_.begin() + human.count, 1.0);
+        model_human.inv_human_mass = ws.impact_h_.data();
+        Parameters inner = params;
+        const double start = params.time_budget > 0.0 ? now(params) : 0.0;
+        // g(x) into `out`: the kernel at w(x); the call's budget is shared by every evaluation.
+        const auto g = [&](double x, Result& out) {
+            if (params.time_budget > 0.0) {
+                const double left = params.time_budget - (now(params) - start);
+                if (!(left > 0.0)) {
+                    out = Result{};
+                    out.status = Status::stopped_time_budget;
+                    for (std::size_t k = 0; k < segments.count; ++k) ws.segment_delta_[k] = 0.0;
+                    if (params.per_point)
+                        for (std::size_t i = 0; i < human.count; ++i) ws.point_delta_[i] = 0.0;
+                    return out.status;
+                }
+                inner.time_budget = left;
+            }
+            brake_c(human, params.contact_reaction_time, segments.braking_time, x, ws.impact_c_.data());
+            return run(model_segments, model_human, inner, ws, out, false, true);
+        };
+        Status status = g(1.0, result);
+        if (status != Status::ok || result.delta >= 1.0 || result.delta <= 0.0) return status;
+        // f(x) = g(x) - x: f(1) < 0 here; f(g(1)) >= 0 since g(1) <= x*. hi is the smallest x seen with f <= 0,
+        // so g(hi) is the largest safe delta seen (g is non-increasing).
+        double hi = 1.0, f_hi = result.delta - 1.0;
+        double lo = result.delta, f_lo = 0.0;
+        double last = 1.0;
+        Result trial;
+        int side = 0;
+        for (int evaluation = 1; evaluation < brake_evaluations; ++evaluation) {
+            // Done when the safe delta g(hi) is within brake_tolerance of hi >= x*, hence of x*.
+            if (-f_hi <= brake_tolerance * hi) break;
+            double x = lo;
+            if (evaluation > 1) {
+                x = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+                if (!(x > lo && x < hi)) x = 0.5 * (lo + hi);
+            }
+            status = g(x, trial);
+            last = x;
+            if (status != Status::ok) {
+                result = trial;
+                return status;
+            }
+            const double f = trial.delta - x;
+            if (f <= 0.0) {  // x >= x*: g(x) is safe
+                hi = x, f_hi = f;
+                result = trial;
+                if (side == -1) f_lo *= 0.5;
+                side = -1;
+            } else {
+                lo = x, f_lo = f;
+                if (side == 1) f_hi *= 0.5;
+                side = 1;
+            }
+        }
+        // The workspace's per-segment and per-point deltas are the last call's: they must be the returned one's.
+        if (last != hi) status = g(hi, result);
+        return status;
+    }
 };
 
 Status scale(const SegmentsView& segments, const HumanView& human, const Parameters& params, Workspace& workspace,
              Result& result) noexcept {
-    return KernelAccess::run(segments, human, params, workspace, result);
+    if (params.impact_model == ImpactModel::two_body || params.criterion == Criterion::ssm)
+        return KernelAccess::run(segments, human, params, workspace, result);
+    return KernelAccess::run_impact(segments, human, params, workspace, result);
 }
 
 }  // namespace cobotsafe

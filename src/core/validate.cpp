@@ -239,6 +239,56 @@ InputIssue check_parameters(const Parameters& p) noexcept {
                      max_paper_iterations);
     if (!std::isfinite(p.time_budget) || p.time_budget < 0.0)
         return issue(Status::error_time_budget, "time_budget", -1, p.time_budget);
+    const int model = static_cast<int>(p.impact_model);
+    if (model < 0 || model > 1) return issue(Status::error_unknown_impact_model, "impact_model", -1, model);
+    const int reaction = static_cast<int>(p.contact_reaction);
+    if (reaction < 0 || reaction > 1)
+        return issue(Status::error_unknown_impact_model, "contact_reaction", -1, reaction);
+    if (!(p.contact_reaction_time >= 0.0 && p.contact_reaction_time <= max_contact_reaction_time))
+        return issue(Status::error_reaction_time, "contact_reaction_time", -1, p.contact_reaction_time,
+                     max_contact_reaction_time);
+    return {};
+}
+
+bool impact_needs_stiffness(const Parameters& p) noexcept {
+    return p.impact_model == ImpactModel::energy && p.criterion != Criterion::ssm &&
+           (p.contact_reaction == ContactReaction::brake || p.contact_reaction_time > 0.0);
+}
+
+InputIssue check_impact(const SegmentsView& s, const HumanView& h, const Parameters& p) noexcept {
+    if (p.impact_model != ImpactModel::energy || p.criterion == Criterion::ssm) return {};
+    if (p.contact_reaction == ContactReaction::brake) {
+        if (!(s.braking_time >= 0.0) || !std::isfinite(s.braking_time))
+            return issue(Status::error_braking_time, "braking_time", -1, s.braking_time);
+        if (s.braking_time == 0.0 && p.contact_reaction_time == 0.0)
+            return issue(Status::error_braking_time, "braking_time", -1, s.braking_time, 1.0);
+    } else {
+        const double E = s.kinetic_energy;
+        if (!(E >= 0.0) || !std::isfinite(E)) return issue(Status::error_kinetic_energy, "kinetic_energy", -1, E);
+        // Cauchy-Schwarz: for v = J q and M = J B^-1 J^T, (n.v)^2 <= (n^T M n)(q^T B q) for every n; with n = v/|v|,
+        // |v|^4 <= (v^T M v) 2E. A kinetic energy below that (e.g. 0 for a moving robot) would let delta grow.
+        for (std::size_t k = 0; k < s.count; ++k) {
+            const double* ends[2][2] = {{s.va + 3 * k, s.maa + 9 * k}, {s.vb + 3 * k, s.mbb + 9 * k}};
+            for (const auto& end : ends) {
+                const double* v = end[0];
+                double Mv[3];
+                detail::matvec3(end[1], v, Mv);
+                const double v2 = detail::dot3(v, v);
+                const double needed = v2 * v2;                   // [m^4/s^4]
+                const double available = detail::dot3(v, Mv) * 2.0 * E;  // [1/kg m^2/s^2 J]
+                if (needed > available * (1.0 + kinetic_energy_tolerance))
+                    return issue(Status::error_kinetic_energy, "kinetic_energy", static_cast<long>(k), E,
+                                 needed / (2.0 * detail::dot3(v, Mv)));
+            }
+        }
+    }
+    if (impact_needs_stiffness(p)) {
+        if (h.count > 0 && h.stiffness == nullptr)
+            return issue(Status::error_stiffness, "stiffness", -1, static_cast<double>(h.count));
+        for (std::size_t i = 0; i < h.count; ++i)
+            if (!(h.stiffness[i] > 0.0) || !std::isfinite(h.stiffness[i]))
+                return issue(Status::error_stiffness, "stiffness", static_cast<long>(i), h.stiffness[i]);
+    }
     return {};
 }
 
@@ -261,6 +311,11 @@ const char* status_name(Status status) noexcept {
         case Status::error_unknown_solver: return "error_unknown_solver";
         case Status::error_iterations: return "error_iterations";
         case Status::error_time_budget: return "error_time_budget";
+        case Status::error_unknown_impact_model: return "error_unknown_impact_model";
+        case Status::error_reaction_time: return "error_reaction_time";
+        case Status::error_kinetic_energy: return "error_kinetic_energy";
+        case Status::error_braking_time: return "error_braking_time";
+        case Status::error_stiffness: return "error_stiffness";
     }
     return "unknown status";
 }
@@ -325,6 +380,48 @@ std::string describe(const InputIssue& is) {
         case Status::error_unknown_solver:
             std::snprintf(buf, sizeof buf, "solver = %.0f: expected exact (0) or paper (1)", is.value);
             break;
+        case Status::error_unknown_impact_model:
+            std::snprintf(buf, sizeof buf, "%s = %.0f: expected %s", is.quantity, is.value,
+                          std::string(is.quantity) == "impact_model" ? "energy (0) or two_body (1)"
+                                                                     : "torque_off (0) or brake (1)");
+            break;
+        case Status::error_reaction_time:
+            std::snprintf(buf, sizeof buf, "contact_reaction_time = %g s: expected a finite time in [0, %g] s",
+                          is.value, is.limit);
+            break;
+        case Status::error_kinetic_energy:
+            if (std::isnan(is.value))
+                std::snprintf(buf, sizeof buf,
+                              "kinetic_energy is not given (NaN): impact_model energy needs qdot_n^T B qdot_n / 2 "
+                              "[J] of the robot (or impact_model two_body, the paper's bound)");
+            else if (is.index >= 0)
+                std::snprintf(buf, sizeof buf,
+                              "kinetic_energy = %g J is below what segment %ld's endpoint velocity and mass block "
+                              "imply (Cauchy-Schwarz): expected at least %g J",
+                              is.value, is.index, is.limit);
+            else
+                std::snprintf(buf, sizeof buf, "kinetic_energy = %g J: expected a finite energy >= 0", is.value);
+            break;
+        case Status::error_braking_time:
+            if (is.limit > 0.0)
+                std::snprintf(buf, sizeof buf,
+                              "braking_time = 0 s with contact_reaction_time = 0: the brake reaction needs a "
+                              "braking_time > 0 s or a reaction time > 0 s");
+            else
+                std::snprintf(buf, sizeof buf,
+                              "braking_time = %g s: expected a finite time >= 0 s (contact_reaction brake needs "
+                              "the time to stop qdot_n)",
+                              is.value);
+            break;
+        case Status::error_stiffness:
+            if (is.index < 0)
+                std::snprintf(buf, sizeof buf,
+                              "stiffness is null but %.0f points were given: the contact reaction needs each "
+                              "point's k [N/m]",
+                              is.value);
+            else
+                std::snprintf(buf, sizeof buf, "%s = %g N/m: expected a finite spring constant k > 0", w, is.value);
+            break;
         case Status::error_iterations:
             std::snprintf(buf, sizeof buf, "paper_max_iterations = %.0f: expected an integer in [1, %.0f]", is.value,
                           is.limit);
@@ -343,6 +440,9 @@ void throw_if(const InputIssue& is) {
 
 void validate_segments(const SegmentsView& segments) { throw_if(check_segments(segments)); }
 void validate_human(const HumanView& human) { throw_if(check_human(human)); }
+void validate_impact(const SegmentsView& segments, const HumanView& human, const Parameters& params) {
+    throw_if(check_impact(segments, human, params));
+}
 void validate_parameters(const Parameters& params) { throw_if(check_parameters(params)); }
 
 }  // namespace cobotsafe

@@ -136,6 +136,13 @@ struct Scene {
     std::vector<double> inv_human_mass;               // (N); empty means "no array" (nullptr, 1/m_H = 0)
     double stop_time = 0.5;                           // [s]
     double min_distance = 0.05;                       // [m]
+    // The impact model's inputs (not drawn from the generator's stream, so that the scenes of the other tests
+    // stay as they were): the sum of the links' q^T B q / 2, set by append_segment; braking time and stiffness
+    // by reference::add_impact_inputs.
+    double kinetic_energy = 0.0;                      // [J]
+    double braking_time = std::numeric_limits<double>::quiet_NaN();  // [s]
+    std::vector<double> stiffness;                    // (N) [N/m]; empty means "no array"
+    double k(std::size_t i) const { return stiffness[i]; }
 
     std::size_t segment_count() const { return a.size() / 3; }
     std::size_t point_count() const { return c.size(); }
@@ -161,6 +168,8 @@ struct Scene {
         v.mab = mab.data();
         v.mbb = mbb.data();
         v.radius = radius.empty() ? nullptr : radius.data();
+        v.kinetic_energy = kinetic_energy;
+        v.braking_time = braking_time;
         return v;
     }
     cobotsafe::HumanView human_view() const {
@@ -169,10 +178,12 @@ struct Scene {
         v.points = points.data();
         v.c = c.data();
         v.inv_human_mass = inv_human_mass.empty() ? nullptr : inv_human_mass.data();
+        v.stiffness = stiffness.empty() ? nullptr : stiffness.data();
         return v;
     }
     cobotsafe::Parameters parameters(cobotsafe::Criterion criterion) const {
         cobotsafe::Parameters p;
+        p.impact_model = cobotsafe::ImpactModel::two_body;  // the bound this reference computes (paper eq. 2)
         p.stop_time = stop_time;
         p.min_distance = min_distance;
         p.criterion = criterion;
@@ -580,6 +591,12 @@ inline void append_segment(Scene& sc, const Link& link, const Vec3& a, const Vec
     sc.mab.insert(sc.mab.end(), mab.begin(), mab.end());
     sc.mbb.insert(sc.mbb.end(), mbb.begin(), mbb.end());
     if (with_radius) sc.radius.push_back(radius);
+    // The link's own kinetic energy q^T B q / 2 (each link is a body of its own: the scene's energy is the sum).
+    const Dense B = inverse(link.B_inv);
+    const Dense Bq = multiply(B, link.qdot);
+    double e = 0.0;
+    for (int j = 0; j < link.qdot.rows; ++j) e += 0.5 * link.qdot(j, 0) * Bq(j, 0);
+    sc.kinetic_energy += e;
 }
 
 inline Vec3 random_direction(std::mt19937_64& rng) {
