@@ -187,6 +187,14 @@ NB_MODULE(_core, m) {
     nb::enum_<cobotsafe::Solver>(m, "Solver")
         .value("exact", cobotsafe::Solver::exact)
         .value("paper", cobotsafe::Solver::paper);
+    nb::enum_<cobotsafe::ImpactModel>(m, "ImpactModel")
+        .value("energy", cobotsafe::ImpactModel::energy)
+        .value("two_body", cobotsafe::ImpactModel::two_body);
+    nb::enum_<cobotsafe::ContactReaction>(m, "ContactReaction")
+        .value("torque_off", cobotsafe::ContactReaction::torque_off)
+        .value("brake", cobotsafe::ContactReaction::brake);
+    m.attr("max_contact_reaction_time") = cobotsafe::max_contact_reaction_time;
+    m.attr("brake_tolerance") = cobotsafe::brake_tolerance;
 
     nb::class_<Parameters>(m, "Parameters")
         .def(nb::init<>())
@@ -197,7 +205,10 @@ NB_MODULE(_core, m) {
         .def_rw("paper_max_iterations", &Parameters::paper_max_iterations)
         .def_rw("prune", &Parameters::prune)
         .def_rw("per_point", &Parameters::per_point)
-        .def_rw("time_budget", &Parameters::time_budget);
+        .def_rw("time_budget", &Parameters::time_budget)
+        .def_rw("impact_model", &Parameters::impact_model)
+        .def_rw("contact_reaction_time", &Parameters::contact_reaction_time)
+        .def_rw("contact_reaction", &Parameters::contact_reaction);
 
     nb::class_<cobotsafe::LimitingPair>(m, "LimitingPair")
         .def_ro("segment", &cobotsafe::LimitingPair::segment)
@@ -231,18 +242,26 @@ NB_MODULE(_core, m) {
         "scale",
         [](const Array& a, const Array& b, const Array& va, const Array& vb, const Array& maa, const Array& mab,
            const Array& mbb, const OptArray& radius, const Array& points, const Array& c,
-           const OptArray& inv_human_mass, const Parameters& params) {
-            const SegmentsView seg = segments_view("scale", a, b, va, vb, maa, mab, mbb, radius);
+           const OptArray& inv_human_mass, const OptArray& stiffness, double kinetic_energy, double braking_time,
+           const OptArray& path_acceleration, const Parameters& params) {
+            SegmentsView seg = segments_view("scale", a, b, va, vb, maa, mab, mbb, radius);
+            seg.kinetic_energy = kinetic_energy;
+            seg.braking_time = braking_time;
+            if (path_acceleration) check_shape("scale", "path_acceleration", *path_acceleration, {seg.count},
+                                               "L rows, as a");
+            seg.path_acceleration = path_acceleration ? path_acceleration->data() : nullptr;
             if (points.ndim() != 2 || points.shape(1) != 3)
                 throw std::invalid_argument("scale: points has shape " + shape_text(points) + ": expected (N, 3)");
             const char* rows = "N rows, as points";
             check_shape("scale", "c", c, {points.shape(0)}, rows);
             if (inv_human_mass) check_shape("scale", "inv_human_mass", *inv_human_mass, {points.shape(0)}, rows);
+            if (stiffness) check_shape("scale", "stiffness", *stiffness, {points.shape(0)}, rows);
             HumanView human;
             human.count = points.shape(0);
             human.points = points.data();
             human.c = c.data();
             human.inv_human_mass = inv_human_mass ? inv_human_mass->data() : nullptr;
+            human.stiffness = stiffness ? stiffness->data() : nullptr;
             cobotsafe::Workspace& ws = workspace_for(seg.count, human.count);
             Result result;
             cobotsafe::Status status;
@@ -257,6 +276,7 @@ NB_MODULE(_core, m) {
                 cobotsafe::validate_parameters(params);
                 cobotsafe::validate_segments(seg);
                 cobotsafe::validate_human(human);
+                cobotsafe::validate_impact(seg, human, params);
                 throw std::runtime_error(cobotsafe::status_name(status));
             }
             nb::object point_delta = nb::none();
@@ -267,7 +287,8 @@ NB_MODULE(_core, m) {
         },
         "a"_a.noconvert(), "b"_a.noconvert(), "va"_a.noconvert(), "vb"_a.noconvert(), "maa"_a.noconvert(),
         "mab"_a.noconvert(), "mbb"_a.noconvert(), "radius"_a.noconvert().none(), "points"_a.noconvert(),
-        "c"_a.noconvert(), "inv_human_mass"_a.noconvert().none(), "params"_a);
+        "c"_a.noconvert(), "inv_human_mass"_a.noconvert().none(), "stiffness"_a.noconvert().none(),
+        "kinetic_energy"_a, "braking_time"_a, "path_acceleration"_a.noconvert().none(), "params"_a);
 
     def_load_cloud_labels<float>(m);
     def_load_cloud_labels<double>(m);

@@ -61,6 +61,7 @@ enum class Status : int {
     error_kinetic_energy = -117,        // kinetic_energy missing (NaN), negative, or below what va/vb and M imply
     error_braking_time = -118,          // braking_time missing (NaN) or negative under ContactReaction::brake
     error_stiffness = -119,             // stiffness null, not finite or <= 0 where the reaction needs it
+    error_path_acceleration = -120,     // path_acceleration null, not finite or < 0 where the reaction needs it
 };
 
 // Largest k_max accepted for Algorithm 1; also the size of the iteration histogram minus one.
@@ -83,6 +84,9 @@ struct SegmentsView {
     // [s] time the drive takes to bring qdot_n to rest along the path at its deceleration capability
     // (ContactReaction::brake only; scaled by delta, the braking time of delta * qdot_n is delta * braking_time)
     double braking_time = std::numeric_limits<double>::quiet_NaN();
+    // [m/s^2] (L) max over the segment's axis points of |Jdot_s(q, qdot_n) qdot_n|: how fast their speed can
+    // change as the robot moves along its path at qdot_n (needed by the reaction: t_r > 0, or brake)
+    const double* path_acceleration = nullptr;
 };
 
 // Labelled human point cloud.

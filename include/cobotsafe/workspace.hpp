@@ -64,7 +64,7 @@ private:
     // The impact model's inputs to the kernel (docs/design.md §11):
     std::vector<double> impact_maa_, impact_mab_, impact_mbb_;  // (max_segments x 9) energy or zero blocks
     std::vector<double> impact_c_;                 // (max_points) the model's c of each point
-    std::vector<double> impact_h_;                 // (max_points) its 1/m_H (brake: 1, so that c sqrt(0 + h) = c)
+    std::vector<double> impact_zone_;              // (max_segments) SegmentSetup::zone_scale of the model's blocks
     std::vector<detail::PairBatch> pair_batch_;    // one: the batched exact solve's lanes (about 100 kB)
     std::array<std::uint64_t, max_paper_iterations + 2> histogram_{};
 };

@@ -33,6 +33,12 @@ def add_arguments(p) -> None:
                    help="the kernel's reflected mass: exact B(q), or constant M/2 (an ablation that can exceed the limit)")
     p.add_argument("--speed", choices=("kernel", "bound"), default="kernel",
                    help="impact speed: the kernel's delta for the scene, or the two-body bound at the contact point")
+    p.add_argument("--model", choices=("energy", "two_body"), default="energy",
+                   help="the kernel's impact model: energy (default; each behaviour at the delta of the reaction it "
+                        "simulates) or two_body (the paper's bound, which a coasting arm can exceed)")
+    p.add_argument("--surface", choices=("union", "sum"), default="union",
+                   help="contact over overlapping capsules: union (one surface, the deepest capsule presses) or "
+                        "sum (each capsule a spring of its own)")
     p.add_argument("--dt", type=float, default=2e-5, help="MuJoCo timestep [s]")
     p.add_argument("--stop-time", type=float, default=0.5,
                    help="T_s [s] of the kernel; the robot stops from its velocity limits within it when braking")
@@ -75,6 +81,9 @@ def run_from_args(args) -> int:
         return 2
     if args.inertia == "constant":
         print(f"WARNING: {audit.ABLATION_WARNING}.", file=sys.stderr)
+    if args.model == "two_body":
+        print("WARNING: --model two_body audits the paper's bound, which a coasting or driven arm can exceed "
+              "(docs/validation.md).", file=sys.stderr)
     robots = [r for item in args.robot for r in item.split(",") if r]
     behaviours = behaviours_from_args(args)
     rows = []
@@ -82,7 +91,8 @@ def run_from_args(args) -> int:
     for robot in robots:
         t1 = time.perf_counter()
         part = audit.audit_impacts(robot, args.cases, seed=args.seed, workers=args.workers, behaviours=behaviours,
-                                   inertia=args.inertia, speed=args.speed, dt=args.dt, stop_time=args.stop_time)
+                                   inertia=args.inertia, speed=args.speed, dt=args.dt, stop_time=args.stop_time,
+                                   model=args.model, surface=args.surface)
         print(f"{robot}: {args.cases} scenes, {len(part)} impacts in {time.perf_counter() - t1:.1f} s")
         for s in audit.summary(part):
             print(f"  {s['behaviour']:<22} max ratio {s['max_ratio']:.3f}  median {s['median_ratio']:.3f}  "

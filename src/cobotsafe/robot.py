@@ -762,7 +762,7 @@ class Robot:
         J = ([1, p] @ C) * support mask, V = J dq, Y = J B^-1 and the 6x6 blocks Y_k J_k^T.
         """
         pin = _pin()
-        compute_minverse, joint_jacobians = pin.computeMinverse, pin.computeJointJacobians
+        compute_minverse, joint_jacobians, crba = pin.computeMinverse, pin.computeJointJacobians, pin.crba
         update_frames = pin.updateFramePlacements
         model, data = self._hot_model, self._data
         ndarray, f64, dot, where = np.ndarray, np.dtype(np.float64), np.dot, np.where
@@ -778,7 +778,7 @@ class Robot:
         const = self._const_blocks
         check_q, check_dq, bad = self._check_q, self._check_dq, self._bad_vector
 
-        def hot(q, dq, validate=True):
+        def hot(q, dq, validate=True, braking_time=None, accelerations=None):
             # float64 arrays pass at once; anything else gets the full check (no strings, booleans or complex)
             if not (q.__class__ is ndarray and q.dtype is f64):
                 q = real_array("q", q)
@@ -823,22 +823,81 @@ class Robot:
                 maa = mab = mbb = const
             if validate:
                 validate_segments(a, b, va, vb, maa, mab, mbb, radius)
+            # The energy model's 2E = dq^T B dq, from the true B (crba fills its upper triangle). Not under
+            # inertia="constant": its M/2 blocks are the ISO/TS 15066 rough two-body model (the energy model's
+            # Cauchy-Schwarz check would compare the true energy with them); that option needs impact_model="two_body".
+            energy = None  # the M/2 option is an ablation of the two-body bound: no energy to pair its blocks with
+            if exact:
+                B = crba(model, data, q)
+                energy = 0.5 * float(dq.dot(where(triu, B, B.T).dot(dq)))
             # fresh arrays (radius and the constant blocks: the robot's read-only ones) of the checked shapes
-            return trusted(a, b, va, vb, maa, mab, mbb, radius)
+            return trusted(a, b, va, vb, maa, mab, mbb, radius, energy, braking_time, accelerations)
 
         return hot
 
-    def segments(self, q, dq, *, validate: bool = True) -> Segments:
+    def segments(self, q, dq, *, validate: bool = True, deceleration=None, path_acceleration: bool = False
+                 ) -> Segments:
         """Segment kinematics at joint position q [rad|m] and nominal joint velocity dq [rad/s|m/s].
 
-        Returns cobotsafe.Segments (a, b, va, vb, maa, mab, mbb, radius; SI units, world frame).
+        Returns cobotsafe.Segments (a, b, va, vb, maa, mab, mbb, radius; SI units, world frame) with the
+        robot's kinetic energy dq^T B dq / 2 [J] (the energy impact model's input; None under inertia="constant",
+        an ablation of the two-body model) and, when `deceleration`
+        (scalar or per joint, [rad/s^2|m/s^2] > 0) is given, the braking time max_j |dq_j| / deceleration_j [s]
+        of a stop along the path (the brake contact reaction's input; see :meth:`braking_time`), and with
+        path_acceleration=True (implied by deceleration) each segment's :meth:`path_acceleration` (a contact
+        reaction's input).
         validate=True runs the kernel's own checks (finite, PSD, rigid) on the result, as
         cobotsafe.Segments(...) does; cobotsafe.scale runs them again in any case.
         Raises ValueError on a wrong size, NaN/inf, or q outside the joint limits.
         """
         if validate is not True and validate is not False:   # np.bool_ passes, 0/1/"no" do not (cobotsafe.checks)
             validate = flag("validate", validate)
-        return self._hot(q, dq, validate)
+        braking = None if deceleration is None else self.braking_time(dq, deceleration)
+        if path_acceleration is not True and path_acceleration is not False:
+            path_acceleration = flag("path_acceleration", path_acceleration)
+        seg = self._hot(q, dq, validate, braking)
+        if path_acceleration or deceleration is not None:
+            seg._path_acceleration = self.path_acceleration(q, dq)
+            seg._path_acceleration.flags.writeable = False
+        return seg
+
+    def path_acceleration(self, q, dq) -> np.ndarray:
+        """(L,) [m/s^2] per segment, max over its axis points of |Jdot(q, dq) dq|: the acceleration of those points
+        when the robot moves along its path at dq (qddot = 0), i.e. how fast their speed can change along the path.
+        An affine field on a rigid body (a_o + alpha x r + w x (w x r)), so the max is at an endpoint.
+        From Pinocchio's classical accelerations of the endpoint frames."""
+        pin = _pin()
+        q, dq = self._check_q(q), self._check_dq(dq)
+        model, data = self._hot_model, self._data
+        pin.forwardKinematics(model, data, q, dq, np.zeros(self.nv))
+        pin.updateFramePlacements(model, data)
+        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        acc = np.array([np.linalg.norm(pin.getFrameClassicalAcceleration(model, data, int(f), frame).linear)
+                        for f in self._frame_ids])
+        return np.maximum(acc[0::2], acc[1::2])
+
+    def braking_time(self, dq, deceleration) -> float:
+        """[s] time to bring dq to rest with every joint decelerating together (the path kept): the slowest joint
+        sets it, max_j |dq_j| / deceleration_j. deceleration: scalar or (nv,) [rad/s^2|m/s^2], each > 0."""
+        dq = self._check_dq(dq)
+        if np.ndim(deceleration) == 0:
+            decel = np.full(self.nv, real("deceleration", deceleration, "a number (int or float, not bool)"))
+        else:
+            decel = real_array("deceleration", deceleration, (self.nv,))
+        bad = np.flatnonzero(~(np.isfinite(decel) & (decel > 0)))
+        if bad.size:
+            j = int(bad[0])
+            raise ValueError(f"deceleration[{j}] ({self.joint_names[j]}) = {decel[j]!r}: expected a finite "
+                             f"deceleration > 0 [{self.joint_units[j]}/s^2]")
+        return float(np.max(np.abs(dq) / decel, initial=0.0))
+
+    def default_deceleration(self, stop_time: float) -> np.ndarray:
+        """The deceleration capability assumed where the profile gives none: each joint stops from its velocity
+        limit within stop_time [s] (velocity_limit / stop_time), as the impact audit assumes."""
+        stop_time = real("stop_time", stop_time, "a number of seconds (int or float, not bool)")
+        if not (np.isfinite(stop_time) and stop_time > 0):
+            raise ValueError(f"stop_time = {stop_time!r}: expected a finite time > 0 s")
+        return self.velocity_limit / stop_time
 
     def positions(self, q) -> Tuple[np.ndarray, np.ndarray]:
         """Segment endpoints (a, b), each (L, 3) [m], world frame."""
@@ -919,11 +978,19 @@ class Robot:
         return fraction * rng.uniform(-self.velocity_limit, self.velocity_limit)
 
 
-def scale_robot(robot: Robot, q, dq, points, c, **kwargs) -> ScaleResult:
+def scale_robot(robot: Robot, q, dq, points, c, *, deceleration=None, **kwargs) -> ScaleResult:
     """robot.segments(q, dq) then cobotsafe.scale(segments, points, c, **kwargs): the largest safe
     scaling of the nominal joint velocity dq at q for the human cloud `points` (N, 3) [m] with
-    c = F_max/sqrt(k) per point [sqrt(N*m)]; keyword arguments as cobotsafe.scale."""
+    c = F_max/sqrt(k) per point [sqrt(N*m)]; keyword arguments as cobotsafe.scale. With
+    contact_reaction="brake", deceleration [rad/s^2|m/s^2] (scalar or per joint) sets the braking time; None
+    is :meth:`Robot.default_deceleration` at the call's stop_time."""
     if not isinstance(robot, Robot):
         raise ValueError(f"robot is a {type(robot).__name__}: expected cobotsafe.Robot")
+    brake = kwargs.get("contact_reaction") == "brake"
+    if deceleration is None and brake:
+        deceleration = robot.default_deceleration(kwargs.get("stop_time", 0.5))
+    reacting = brake or kwargs.get("contact_reaction_time", 0.0) != 0.0
     # cobotsafe.scale validates the segments in C++ (the same checks), so they are not checked twice here.
-    return scale(robot.segments(q, dq, validate=False), points, c, **kwargs)
+    seg = robot.segments(q, dq, validate=False, deceleration=deceleration if brake else None,
+                         path_acceleration=reacting)
+    return scale(seg, points, c, **kwargs)

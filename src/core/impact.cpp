@@ -8,23 +8,43 @@
 
 namespace cobotsafe::detail {
 
-double fastest_axis_speed(const SegmentsView& s) noexcept {
-    double v2 = 0.0;
-    for (std::size_t k = 0; k < s.count; ++k)
-        v2 = std::max({v2, dot3(s.va + 3 * k, s.va + 3 * k), dot3(s.vb + 3 * k, s.vb + 3 * k)});
-    return std::sqrt(v2);
+double push_speed(const SegmentsView& s, double reaction_time) noexcept {
+    double v = 0.0;
+    for (std::size_t k = 0; k < s.count; ++k) {
+        double u = std::sqrt(std::max(dot3(s.va + 3 * k, s.va + 3 * k), dot3(s.vb + 3 * k, s.vb + 3 * k)));
+        if (reaction_time > 0.0) u += 0.5 * s.path_acceleration[k] * reaction_time;
+        v = std::max(v, u);
+    }
+    return v;
 }
 
-void energy_blocks(const SegmentsView& s, double* maa, double* mab, double* mbb) noexcept {
+namespace {
+// Blocks v v^T / u^2 of segment k and its zone scale 1/u (u = 1: the energy model's own blocks).
+void scaled_blocks(const SegmentsView& s, std::size_t k, double u, double* maa, double* mab, double* mbb,
+                   double* zone_scale) noexcept {
+    const double* va = s.va + 3 * k;
+    const double* vb = s.vb + 3 * k;
+    const double w = u > 0.0 ? 1.0 / (u * u) : 0.0;
+    zone_scale[k] = u > 0.0 ? 1.0 / u : 1.0;
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) {
+            maa[9 * k + 3 * i + j] = w * va[i] * va[j];
+            mab[9 * k + 3 * i + j] = w * va[i] * vb[j];
+            mbb[9 * k + 3 * i + j] = w * vb[i] * vb[j];
+        }
+}
+}  // namespace
+
+void energy_blocks(const SegmentsView& s, double* maa, double* mab, double* mbb, double* zone_scale) noexcept {
+    for (std::size_t k = 0; k < s.count; ++k) scaled_blocks(s, k, 1.0, maa, mab, mbb, zone_scale);
+}
+
+void brake_blocks(const SegmentsView& s, double travel_time, double* maa, double* mab, double* mbb,
+                  double* zone_scale) noexcept {
     for (std::size_t k = 0; k < s.count; ++k) {
-        const double* va = s.va + 3 * k;
-        const double* vb = s.vb + 3 * k;
-        for (int i = 0; i < 3; ++i)
-            for (int j = 0; j < 3; ++j) {
-                maa[9 * k + 3 * i + j] = va[i] * va[j];
-                mab[9 * k + 3 * i + j] = va[i] * vb[j];
-                mbb[9 * k + 3 * i + j] = vb[i] * vb[j];
-            }
+        const double vmax = std::sqrt(std::max(dot3(s.va + 3 * k, s.va + 3 * k), dot3(s.vb + 3 * k, s.vb + 3 * k)));
+        const double u = vmax > 0.0 ? vmax + 0.5 * s.path_acceleration[k] * travel_time : 0.0;
+        scaled_blocks(s, k, u, maa, mab, mbb, zone_scale);
     }
 }
 
@@ -44,8 +64,7 @@ void energy_c(const HumanView& h, double kinetic_energy, double fastest_speed, d
     }
 }
 
-void brake_c(const HumanView& h, double reaction_time, double braking_time, double delta, double* c_out) noexcept {
-    const double travel_time = reaction_time + 0.5 * delta * braking_time;  // [s] > 0 (checked inputs, delta > 0)
+void brake_c(const HumanView& h, double travel_time, double* c_out) noexcept {
     for (std::size_t i = 0; i < h.count; ++i) c_out[i] = h.c[i] / (std::sqrt(h.stiffness[i]) * travel_time);
 }
 

@@ -59,7 +59,7 @@ Workspace::Workspace(std::size_t max_segments, std::size_t max_points)
       impact_mab_(9 * max_segments),
       impact_mbb_(9 * max_segments),
       impact_c_(max_points),
-      impact_h_(max_points),
+      impact_zone_(max_segments),
       pair_batch_(1) {}
 
 namespace {
@@ -102,7 +102,7 @@ struct SphereTest {
     double l1_const, l_slack, vmax, mu, eps, rho;   // as in SegmentSetup
     double dmin, inv_T, threshold;                  // [m], [1/s], [-]
     double contact, zone;                           // [m] the widened zone radii (SegmentSetup)
-    bool energy_zone;                               // SegmentSetup::energy_zone
+    double zone_scale;                              // SegmentSetup::zone_scale
     double best_point;                              // [-] index of the best point so far, -1 if none
 
     SphereTest(const SegmentSetup& seg, double min_distance, double inv_stop_time, double threshold_,
@@ -112,7 +112,7 @@ struct SphereTest {
           vby(seg.va[1] + seg.dv[1]), vbz(seg.va[2] + seg.dv[2]), abs_va{std::abs(vax), std::abs(vay), std::abs(vaz)},
           abs_vb{std::abs(vbx), std::abs(vby), std::abs(vbz)}, l1_const(seg.l1_const), l_slack(seg.l_slack),
           vmax(seg.vmax), mu(seg.mu), eps(seg.eps), rho(seg.radius), dmin(min_distance), inv_T(inv_stop_time),
-          threshold(threshold_), contact(seg.contact_radius), zone(seg.zone_radius), energy_zone(seg.energy_zone),
+          threshold(threshold_), contact(seg.contact_radius), zone(seg.zone_radius), zone_scale(seg.zone_scale),
           best_point(best_point_) {}
 };
 
@@ -158,7 +158,7 @@ COBOTSAFE_HOT_BODY void sphere_filter_loop_body(const SphereTest& k, std::size_t
             // Some points may be in the pure-PFL zone (any direction), the others beyond it. Theirs is
             // c sqrt(mu + h) / vmax, at least this (the block filter's formula: monotone rounding).
             const bool near = D <= k.zone;  // the widened zone of pair() (in_contact_zone)
-            const double zone_value = k.energy_zone ? c_min[i] : cs / k.vmax;
+            const double zone_value = k.zone_scale > 0.0 ? c_min[i] * k.zone_scale : cs / k.vmax;
             Dp = D > k.rho + k.dmin ? D : k.rho + k.dmin;
             extra = !near | (zone_value > k.threshold) | ((zone_value == k.threshold) & ties_lose);
         }
@@ -281,7 +281,7 @@ struct Kernel {
             // Pure PFL (paper eq. 5): n unknown, so the bound holds for every direction and every s.
             // Reported at the closest axis point (its distance is the pair's), with the full speed vmax.
             if (seg.vmax <= 0.0) return {infinity, t, true, false, 0, false};
-            if (seg.energy_zone) return {human.c[i], t, true, false, 0, false};
+            if (seg.zone_scale > 0.0) return {human.c[i] * seg.zone_scale, t, true, false, 0, false};
             refine_mass_bound(segments, k, seg);
             const double root = (h == 0.0) ? seg.sqrt_mu : std::sqrt(seg.mu + h);
             return {human.c[i] * root / seg.vmax, t, true, false, 0, false};
@@ -446,7 +446,7 @@ struct Kernel {
             // Divided, as pair() does: the tie rule needs this value equal to pair()'s when root is the point's.
             // A product by a reciprocal rounded down is also a lower bound, but misses the exact ties and sent
             // thousands of zone points to pair() on scene N (measured, 2026-12-16).
-            const double zone_value = Ssm ? 0.0 : (seg.energy_zone ? c : c * root / seg.vmax);
+            const double zone_value = Ssm ? 0.0 : (seg.zone_scale > 0.0 ? c * seg.zone_scale : c * root / seg.vmax);
             const bool sure_zone = D2 < sure_zone2;
             const double input_index = Sorted ? idx[i] : first + lane[i];
             const bool tie_loses = ties_lose & ((best_point < 0.0) | (input_index > best_point));
@@ -940,10 +940,10 @@ struct Kernel {
 }  // namespace
 
 struct KernelAccess {
-    // energy_zone: the blocks are the energy model's (SegmentSetup::energy_zone); trusted: segments and parameters
-    // were checked by the caller (the impact model's blocks are built from checked ones).
+    // zone_scale: nullptr, or per segment the energy model's SegmentSetup::zone_scale (its blocks are rank 1);
+    // trusted: segments and parameters were checked by the caller (the model's blocks are built from checked ones).
     static Status run(const SegmentsView& segments, const HumanView& human, const Parameters& params, Workspace& ws,
-                      Result& result, bool energy_zone = false, bool trusted = false) noexcept {
+                      Result& result, const double* zone_scale = nullptr, bool trusted = false) noexcept {
         const double start = params.time_budget > 0.0 ? now(params) : 0.0;
         result = Result{};
         result.delta = 0.0;
@@ -1005,10 +1005,10 @@ struct KernelAccess {
         for (std::size_t k = 0; k < segments.count; ++k) {
             setup_segment(segments, k, ws.setup_[k]);
             set_zone_limits(ws.setup_[k], params.min_distance);
-            if (energy_zone) {
-                // v_s v_s^T has smallest eigenvalue 0: mu = 0 is its exact bound, and the zone's value is c.
+            if (zone_scale != nullptr) {
+                // v_s v_s^T has smallest eigenvalue 0: mu = 0 is its exact bound; the zone's value is c * zone_scale.
                 SegmentSetup& seg = ws.setup_[k];
-                seg.energy_zone = true;
+                seg.zone_scale = zone_scale[k];
                 seg.mu_known = seg.mu_refined = true;
             }
         }
@@ -1083,11 +1083,12 @@ struct KernelAccess {
         model_human.c = ws.impact_c_.data();
         Status status;
         if (params.contact_reaction == ContactReaction::torque_off) {
-            energy_blocks(segments, ws.impact_maa_.data(), ws.impact_mab_.data(), ws.impact_mbb_.data());
-            energy_c(human, segments.kinetic_energy, fastest_axis_speed(segments), params.contact_reaction_time,
-                     ws.impact_c_.data());
+            energy_blocks(segments, ws.impact_maa_.data(), ws.impact_mab_.data(), ws.impact_mbb_.data(),
+                          ws.impact_zone_.data());
+            energy_c(human, segments.kinetic_energy, push_speed(segments, params.contact_reaction_time),
+                     params.contact_reaction_time, ws.impact_c_.data());
             model_human.inv_human_mass = nullptr;  // the energy bound holds for any human mass
-            status = run(model_segments, model_human, params, ws, result, true, true);
+            status = run(model_segments, model_human, params, ws, result, ws.impact_zone_.data(), true);
         } else {
             status = run_brake(segments, human, params, ws, result, model_segments, model_human);
         }
@@ -1103,11 +1104,7 @@ struct KernelAccess {
     // (docs/design.md §11).
     static Status run_brake(const SegmentsView& segments, const HumanView& human, const Parameters& params,
                             Workspace& ws, Result& result, SegmentsView& model_segments, HumanView& model_human) {
-        std::fill(ws.impact_maa_.begin(), ws.impact_maa_.begin() + 9 * segments.count, 0.0);
-        std::fill(ws.impact_mab_.begin(), ws.impact_mab_.begin() + 9 * segments.count, 0.0);
-        std::fill(ws.impact_mbb_.begin(), ws.impact_mbb_.begin() + 9 * segments.count, 0.0);
-        std::fill(ws.impact_h_.begin(), ws.impact_h_.begin() + human.count, 1.0);
-        model_human.inv_human_mass = ws.impact_h_.data();
+        model_human.inv_human_mass = nullptr;
         Parameters inner = params;
         const double start = params.time_budget > 0.0 ? now(params) : 0.0;
         // g(x) into `out`: the kernel at w(x); the call's budget is shared by every evaluation.
@@ -1124,8 +1121,13 @@ struct KernelAccess {
                 }
                 inner.time_budget = left;
             }
-            brake_c(human, params.contact_reaction_time, segments.braking_time, x, ws.impact_c_.data());
-            return run(model_segments, model_human, inner, ws, out, false, true);
+            // Blocks v_s v_s^T / u^2, u the segment's fastest point speed over the travel: a pair's term is
+            // c' v(s)/u, so that at contact delta * u <= c', whichever way the contact turns during the travel.
+            const double travel_time = params.contact_reaction_time + 0.5 * x * segments.braking_time;
+            brake_blocks(segments, travel_time, ws.impact_maa_.data(), ws.impact_mab_.data(), ws.impact_mbb_.data(),
+                         ws.impact_zone_.data());
+            brake_c(human, travel_time, ws.impact_c_.data());
+            return run(model_segments, model_human, inner, ws, out, ws.impact_zone_.data(), true);
         };
         Status status = g(1.0, result);
         if (status != Status::ok || result.delta >= 1.0 || result.delta <= 0.0) return status;

@@ -328,7 +328,7 @@ void setup_segment(const SegmentsView& view, std::size_t k, SegmentSetup& out) n
     out.sqrt_mu = 0.0;
     out.mu_known = false;
     out.mu_refined = false;
-    out.energy_zone = false;
+    out.zone_scale = 0.0;
     out.may_limit = true;
 }
 

@@ -283,6 +283,12 @@ InputIssue check_impact(const SegmentsView& s, const HumanView& h, const Paramet
         }
     }
     if (impact_needs_stiffness(p)) {
+        if (s.count > 0 && s.path_acceleration == nullptr)
+            return issue(Status::error_path_acceleration, "path_acceleration", -1, static_cast<double>(s.count));
+        for (std::size_t k = 0; k < s.count; ++k)
+            if (!(s.path_acceleration[k] >= 0.0) || !std::isfinite(s.path_acceleration[k]))
+                return issue(Status::error_path_acceleration, "path_acceleration", static_cast<long>(k),
+                             s.path_acceleration[k]);
         if (h.count > 0 && h.stiffness == nullptr)
             return issue(Status::error_stiffness, "stiffness", -1, static_cast<double>(h.count));
         for (std::size_t i = 0; i < h.count; ++i)
@@ -316,6 +322,7 @@ const char* status_name(Status status) noexcept {
         case Status::error_kinetic_energy: return "error_kinetic_energy";
         case Status::error_braking_time: return "error_braking_time";
         case Status::error_stiffness: return "error_stiffness";
+        case Status::error_path_acceleration: return "error_path_acceleration";
     }
     return "unknown status";
 }
@@ -412,6 +419,15 @@ std::string describe(const InputIssue& is) {
                               "braking_time = %g s: expected a finite time >= 0 s (contact_reaction brake needs "
                               "the time to stop qdot_n)",
                               is.value);
+            break;
+        case Status::error_path_acceleration:
+            if (is.index < 0)
+                std::snprintf(buf, sizeof buf,
+                              "path_acceleration is null but %.0f segments were given: the contact reaction needs "
+                              "each segment's max |Jdot qdot_n| [m/s^2]",
+                              is.value);
+            else
+                std::snprintf(buf, sizeof buf, "%s = %g m/s^2: expected a finite acceleration >= 0", w, is.value);
             break;
         case Status::error_stiffness:
             if (is.index < 0)

@@ -2,10 +2,11 @@
 //
 //   energy, torque-off after t_r: for every pair and every s where the axis point approaches the human point,
 //       delta * v(s) <= d(s)/T_s + c'_i v(s),   c'_i = c_i / sqrt(2E + V^2 min(k_i t_r^2, 4 m_H,i)),
+//     V = max_k (vmax_k + A_k t_r / 2),
 //     and delta <= c'_i for a pair closer than d_min (or inside the capsule) of a moving segment;
-//   brake after t_r: delta * v(s) <= d(s)/T_s + w_i(delta), w_i(x) = c_i / (sqrt(k_i) (t_r + x T_b / 2)),
-//     and delta * vmax <= w_i(delta) closer than d_min; solved per sample s in closed form (a quadratic in
-//     delta), where the kernel iterates over whole calls.
+//   brake after t_r: delta * v(s) <= d(s)/T_s + (C_i / tau) v(s)/u, tau = t_r + delta T_b / 2, C_i = c_i/sqrt(k_i),
+//     u = vmax + A tau / 2 (the segment's fastest point over the travel), and delta * u <= C_i / tau closer than
+//     d_min; solved per sample s by bisection in delta, where the kernel iterates over whole calls.
 //
 // The distance and approach speed come from reference.hpp's definitions (mixed_ratio with c = 0 is d/(T_s v));
 // the minimum over s is sampled densely and refined (sampled_minimum), so it is at or above the true one.
@@ -28,13 +29,17 @@ inline void add_impact_inputs(Scene& sc, std::mt19937_64& rng) {
     sc.stiffness.clear();
     for (std::size_t i = 0; i < sc.point_count(); ++i) sc.stiffness.push_back(1e4 + 1.5e5 * u(rng));  // [N/m]
     if (u(rng) < 0.3) sc.kinetic_energy *= 1.0 + 2.0 * u(rng);
+    sc.path_acceleration.clear();
+    for (std::size_t k = 0; k < sc.segment_count(); ++k)
+        sc.path_acceleration.push_back(u(rng) < 0.2 ? 0.0 : 4.0 * u(rng));  // [m/s^2]
 }
 
-// max over segments of max(|va|, |vb|) [m/s].
-inline double fastest_speed(const Scene& sc) {
+// max over segments of max(|va|, |vb|) + A_k t_r / 2 [m/s]: the fastest axis point over the drive's push.
+inline double push_speed(const Scene& sc, double reaction_time) {
     double v = 0.0;
     for (std::size_t k = 0; k < sc.segment_count(); ++k)
-        v = std::max({v, norm(Scene::vec(sc.va, k)), norm(Scene::vec(sc.vb, k))});
+        v = std::max(v, std::max(norm(Scene::vec(sc.va, k)), norm(Scene::vec(sc.vb, k))) +
+                            (reaction_time > 0.0 ? 0.5 * sc.path_acceleration[k] * reaction_time : 0.0));
     return v;
 }
 
@@ -49,24 +54,29 @@ inline double energy_c(const Scene& sc, std::size_t i, double reaction_time) {
         push = sc.k(i) * reaction_time * reaction_time;
         if (sc.h(i) > 0.0) push = std::min(push, 4.0 / sc.h(i));
     }
-    const double V = fastest_speed(sc);
+    const double V = push_speed(sc, reaction_time);
     const double w = 2.0 * sc.kinetic_energy + V * V * push;
     return w > 0.0 ? sc.c[i] / std::sqrt(w) : sc.c[i];
 }
 
-// Largest delta with delta * v <= d/T + C / (t_r + delta T_b / 2) (v > 0, d >= 0, C >= 0): the positive root of
-// (v T_b / 2) x^2 + (v t_r - d T_b / (2 T)) x - (d t_r / T + C) = 0, in long double.
-inline double brake_root(double v, double d, double T, double C, double t_r, double T_b) {
-    using Long = long double;
-    const Long a = Long(v) * T_b / 2, b = Long(v) * t_r - Long(d) * T_b / (2 * Long(T)),
-               c0 = -(Long(d) * t_r / T + C);
-    if (a == 0) return b > 0 ? static_cast<double>(-c0 / b) : inf;
-    if (c0 == 0) return b >= 0 ? 0.0 : static_cast<double>(-b / a);  // C = 0 and d = 0 (or t_r = 0)
-    const Long disc = b * b - 4 * a * c0;  // > b^2: c0 < 0 (or = 0: root 0 or -b/a)
-    const Long sq = std::sqrt(disc);
-    // The positive root without cancellation: for b >= 0 it is 2 c / (-b - sq) ... written as (-2 c0)/(b + sq).
-    const Long root = b >= 0 ? (-2 * c0) / (b + sq) : (sq - b) / (2 * a);
-    return static_cast<double>(root);
+// Largest delta with (delta - e) tau(delta) u(delta) <= C, tau = t_r + delta T_b / 2 and u = vmax + A tau / 2 (the
+// segment's fastest point over the drive's travel): the brake's pair constraint at one s, e = d/(T_s v) the SSM
+// ratio there (0 in the pure-PFL zone). The left side increases with delta beyond e, so bisection finds it.
+inline double brake_delta(double e, double vmax, double A, double C, double t_r, double T_b) {
+    const auto lhs = [&](long double x) {
+        const long double tau = t_r + x * T_b / 2;
+        return (x - e) * tau * (vmax + A * tau / 2);
+    };
+    long double lo = e, hi = e + 1;
+    while (lhs(hi) <= C) {
+        hi = e + 2 * (hi - e);
+        if (hi > 1e300) return inf;
+    }
+    for (int i = 0; i < 200 && hi - lo > 1e-17L * hi; ++i) {
+        const long double mid = 0.5L * (lo + hi);
+        (lhs(mid) <= C ? lo : hi) = mid;
+    }
+    return static_cast<double>(lo);
 }
 
 struct ImpactSolution {
@@ -96,7 +106,7 @@ inline ImpactSolution solve_impact(const Scene& sc, cobotsafe::Criterion criteri
             const double vmax = segment_vmax(sc, k);
             if (!(vmax > 0.0)) continue;
             const auto value = [&](double c) {
-                return reaction == Reaction::brake ? brake_root(vmax, 0.0, T, c, t_r, T_b) : c;
+                return reaction == Reaction::brake ? brake_delta(0.0, vmax, sc.path_acceleration[k], c, t_r, T_b) : c;
             };
             out.segment[k] = std::min(1.0, value(c_min));
             for (std::size_t i = 0; i < N; ++i) {
@@ -114,20 +124,19 @@ inline ImpactSolution solve_impact(const Scene& sc, cobotsafe::Criterion criteri
             const bool zone = pair_distance(sc, k, i) <= sc.min_distance;
             if (zone) {
                 if (vmax > 0.0)
-                    value = reaction == Reaction::brake ? brake_root(vmax, 0.0, T, C(i), t_r, T_b)
-                                                        : energy_c(sc, i, t_r);
+                    value = reaction == Reaction::brake
+                                ? brake_delta(0.0, vmax, sc.path_acceleration[k], C(i), t_r, T_b)
+                                : energy_c(sc, i, t_r);
             } else if (reaction == Reaction::torque_off) {
                 const Minimum ssm = sampled_minimum([&](double s) { return mixed_ratio(sc, k, i, s, 0.0); });
                 if (ssm.value < inf) value = ssm.value + energy_c(sc, i, t_r);
             } else {
+                // delta <= d/(T v) + C/(tau u): the SSM ratio e at s, then delta - e against the segment's fastest
+                // point over the travel.
                 const Minimum m = sampled_minimum([&](double s) {
-                    const double r = mixed_ratio(sc, k, i, s, 0.0);  // d / (T v), +inf where not approaching
-                    if (!(r < inf)) return inf;
-                    // d and v from the ratio: one distance at s, v = d / (T r); d = 0 cannot occur beyond d_min.
-                    const Vec3 w = sub(sc.point(i), axis_point(sc, k, s));
-                    const double d = norm(w) - sc.rho(k);
-                    const double v = dot(axis_velocity(sc, k, s), w) / norm(w);
-                    return brake_root(v, d, T, C(i), t_r, T_b);
+                    const double e = mixed_ratio(sc, k, i, s, 0.0);  // d / (T v), +inf where not approaching
+                    if (!(e < inf)) return inf;
+                    return brake_delta(e, vmax, sc.path_acceleration[k], C(i), t_r, T_b);
                 });
                 value = m.value;
             }

@@ -142,6 +142,7 @@ struct Scene {
     double kinetic_energy = 0.0;                      // [J]
     double braking_time = std::numeric_limits<double>::quiet_NaN();  // [s]
     std::vector<double> stiffness;                    // (N) [N/m]; empty means "no array"
+    std::vector<double> path_acceleration;            // (L) [m/s^2]; empty means "no array"
     double k(std::size_t i) const { return stiffness[i]; }
 
     std::size_t segment_count() const { return a.size() / 3; }
@@ -170,6 +171,7 @@ struct Scene {
         v.radius = radius.empty() ? nullptr : radius.data();
         v.kinetic_energy = kinetic_energy;
         v.braking_time = braking_time;
+        v.path_acceleration = path_acceleration.empty() ? nullptr : path_acceleration.data();
         return v;
     }
     cobotsafe::HumanView human_view() const {

@@ -180,7 +180,7 @@ TEST(ImpactModels, OrderedAsTheDerivationSays) {
 TEST(ImpactModels, BadInputsStop) {
     std::mt19937_64 rng(support::case_seed(960, 0));
     Scene sc = reference::random_scene(rng, {});
-    while (reference::fastest_speed(sc) == 0.0) sc = reference::random_scene(rng, {});
+    while (reference::push_speed(sc, 0.0) == 0.0) sc = reference::random_scene(rng, {});
     std::mt19937_64 impact_rng(7);
     reference::add_impact_inputs(sc, impact_rng);
     sc.braking_time = 0.2;
@@ -244,6 +244,18 @@ TEST(ImpactModels, BadInputsStop) {
     }
     {
         Scene s = sc;
+        s.path_acceleration.clear();
+        expect_stop(s, impact_parameters(s, Criterion::mixed, ContactReaction::brake, 0.0),
+                    Status::error_path_acceleration, "path_acceleration");
+        s = sc;
+        s.path_acceleration[0] = -1.0;
+        expect_stop(s, impact_parameters(s, Criterion::mixed, ContactReaction::torque_off, 0.01),
+                    Status::error_path_acceleration, "path_acceleration");
+        // t_r = 0 torque-off reads none of the reaction's inputs
+        EXPECT_EQ(support::run(s, energy).status, Status::ok);
+    }
+    {
+        Scene s = sc;
         const Parameters brake = impact_parameters(s, Criterion::mixed, ContactReaction::brake, 0.0);
         s.braking_time = std::numeric_limits<double>::quiet_NaN();
         expect_stop(s, brake, Status::error_braking_time, "braking_time");
@@ -288,6 +300,7 @@ TEST(ImpactModels, OneSegmentByHand) {
     sc.c = {c};
     sc.stiffness = {k};
     sc.braking_time = 0.1;
+    sc.path_acceleration = {0.0};
     const auto delta = [&](ImpactModel model, ContactReaction reaction, double t_r) {
         Parameters p = sc.parameters(Criterion::mixed);
         p.impact_model = model;
@@ -304,7 +317,7 @@ TEST(ImpactModels, OneSegmentByHand) {
     EXPECT_NEAR(delta(ImpactModel::energy, ContactReaction::torque_off, 0), c / 2.0 + tiny, 1e-12);
     // Torque-off after 10 ms: 2E + V^2 k t_r^2 = 4 + 2.5.
     EXPECT_NEAR(delta(ImpactModel::energy, ContactReaction::torque_off, 0.01), c / std::sqrt(6.5) + tiny, 1e-12);
-    // Brake after 10 ms over delta * 0.1 s: v (0.01 + 0.05 v) = F/k (v = delta at 1 m/s), plus the gap's term.
+    // Brake after 10 ms over delta * 0.1 s: v (0.01 + 0.05 v) = F/k (v = delta at 1 m/s, the segment's speed).
     const double Fk = F / k, v = (-0.01 + std::sqrt(0.01 * 0.01 + 4 * 0.05 * Fk)) / (2 * 0.05);
     EXPECT_NEAR(delta(ImpactModel::energy, ContactReaction::brake, 0.01), v, 1e-4 * v);
     EXPECT_LE(delta(ImpactModel::energy, ContactReaction::brake, 0.01), v + 1e-8);

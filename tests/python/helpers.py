@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 from reference import (INSIDE, PFL_ZONE, RATIO, SENSORLESS, ZONE_NAMES, Case, RefResult, pair_value_at,
                        surface_distance)
 
@@ -38,7 +39,7 @@ def run(case: Case, **kwargs):
     args = case.scale_kwargs()
     args.update(kwargs)
     points, c = args.pop("points"), args.pop("c")
-    return cs.scale(segments_of(case), points, c, **args)
+    return scale_two_body(segments_of(case), points, c, **args)
 
 
 def above_tolerance(case: Case, k: int, i: int) -> float:

@@ -82,7 +82,7 @@ class Case:
                 f"seg = cs.Segments({arrays})\n"
                 f"res = cs.scale(seg, np.array({self.points.tolist()!r}), np.array({self.c.tolist()!r}), "
                 f"stop_time={self.stop_time!r}, min_distance={self.min_distance!r}, "
-                f"criterion={self.criterion!r}, inv_human_mass={h!r})")
+                f"criterion={self.criterion!r}, inv_human_mass={h!r}, impact_model='two_body')")
 
 
 @dataclass

@@ -152,14 +152,26 @@ def read_stl_vertices(path: Path) -> np.ndarray:
 # Brute force criterion (docs/design.md §1-2) on the Independent model
 # ---------------------------------------------------------------------------------------------
 def brute_force_delta(ind: Independent, q, dq, points, c, *, stop_time=0.5, min_distance=0.05,
-                      criterion="mixed", inv_human_mass=0.0, grid=2001, constant_mass=None, segments=None):
+                      criterion="mixed", inv_human_mass=0.0, grid=2001, constant_mass=None, segments=None,
+                      model="two_body", reaction_time=0.0, stiffness=None, braking_time=None):
     """(delta, segment, point) from the definition, sampled at `grid` values of s per segment.
 
     Sampling can only miss the true minimum from above, so a correct kernel is at or below this,
     and close to it for a fine grid. constant_mass: (L,) [kg] replaces J_s B^-1 J_s^T by I/m_R
     (the ISO/TS 15066 rough model); segments: only these segment indices.
+    model (docs/design.md §11): "two_body" (paper eq. 2); "energy" (torque-off after reaction_time: each
+    pair's PFL speed is c v(s) / sqrt(dq^T B dq + V^2 min(k t_r^2, 4 m_H)), V the fastest axis point; in the zone
+    delta <= c / sqrt(...)); "brake" (after reaction_time the drive stops in delta * braking_time: per s,
+    delta <= d/(T v) + c / (sqrt(k) vmax (t_r + delta T_b / 2)), solved as a quadratic; vmax the segment's).
+    stiffness: (N,) or scalar [N/m].
     """
     a, b, Ja, Jb, B = ind.kinematics(np.asarray(q, dtype=float))
+    dq = np.asarray(dq, dtype=float)
+    if model != "two_body":
+        A = path_acceleration_fd(ind, q, dq)
+        return _impact_brute_force(a, b, Ja, Jb, B, ind.radius, dq, points, c, stop_time, min_distance,
+                                   criterion, inv_human_mass, grid, segments, model, reaction_time, stiffness,
+                                   braking_time, A)
     Binv = np.linalg.inv(B)
     points = np.asarray(points, dtype=float)
     c = np.broadcast_to(np.asarray(c, dtype=float), (len(points),))
@@ -200,6 +212,85 @@ def brute_force_delta(ind: Independent, q, dq, points, c, *, stop_time=0.5, min_
             j = int(np.argmin(pair))
             if pair[j] < best[0]:
                 best = (float(pair[j]), k, i0 + j)
+    if best[0] >= 1.0:
+        return 1.0, -1, -1
+    return best
+
+
+def path_acceleration_fd(ind: Independent, q, dq, eps: float = 1e-6) -> np.ndarray:
+    """(L,) [m/s^2] max(|d va/dl|, |d vb/dl|) along the path q + l dq, by central differences of the endpoint
+    velocities J(q) dq (no acceleration routine)."""
+    q, dq = np.asarray(q, dtype=float), np.asarray(dq, dtype=float)
+    _, _, Ja1, Jb1, _ = ind.kinematics(q + eps * dq)
+    _, _, Ja0, Jb0, _ = ind.kinematics(q - eps * dq)
+    da = np.linalg.norm((Ja1 - Ja0) @ dq, axis=1) / (2 * eps)
+    db = np.linalg.norm((Jb1 - Jb0) @ dq, axis=1) / (2 * eps)
+    return np.maximum(da, db)
+
+
+def _impact_brute_force(a, b, Ja, Jb, B, radius, dq, points, c, stop_time, min_distance, criterion,
+                        inv_human_mass, grid, segments, model, t_r, stiffness, braking_time, A):
+    points = np.asarray(points, dtype=float)
+    N = len(points)
+    c = np.broadcast_to(np.asarray(c, dtype=float), (N,))
+    h = np.broadcast_to(np.asarray(inv_human_mass, dtype=float), (N,))
+    k_spring = np.broadcast_to(np.asarray(1.0 if stiffness is None else stiffness, dtype=float), (N,))
+    s = np.linspace(0.0, 1.0, grid)
+    vmax_all = np.maximum(np.linalg.norm(Ja @ dq, axis=1), np.linalg.norm(Jb @ dq, axis=1))
+    V = float(np.max(vmax_all + (0.5 * A * t_r if t_r > 0 else 0.0)))
+    push = k_spring * t_r ** 2
+    with np.errstate(divide="ignore"):
+        push = np.where(h > 0, np.minimum(push, 4.0 / np.where(h > 0, h, 1.0)), push)
+    W = float(dq @ B @ dq) + V * V * push
+    c_energy = c / np.sqrt(W)                         # (N,)
+    C = c / np.sqrt(k_spring)                         # (N,) [m] F/k
+    best = (np.inf, -1, -1)
+    for k in range(len(a)) if segments is None else segments:
+        Js = (1.0 - s)[:, None, None] * Ja[k] + s[:, None, None] * Jb[k]
+        r = a[k] + s[:, None] * (b[k] - a[k])
+        v = Js @ dq
+        vmax = float(np.max(np.linalg.norm(v, axis=1)))
+        if vmax == 0.0:
+            continue
+
+        def brake(e, CC):
+            """largest x with (x - e) tau (vmax + A tau / 2) <= CC, tau = t_r + x T_b / 2 (bisection, elementwise)"""
+            e, CC = np.broadcast_arrays(np.asarray(e, dtype=float), np.asarray(CC, dtype=float))
+
+            def lhs(x):
+                tau = t_r + x * braking_time / 2.0
+                return (x - e) * tau * (vmax + A[k] * tau / 2.0)
+
+            lo, hi = e.copy(), e + 1.0
+            while np.any(lhs(hi) <= CC):
+                hi = np.where(lhs(hi) <= CC, e + 2.0 * (hi - e), hi)
+            for _ in range(56):   # the bracket starts at most 1 wide: 2^-56 relative
+                mid = 0.5 * (lo + hi)
+                ok = lhs(mid) <= CC
+                lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+            return lo
+
+        if criterion == "pfl":
+            cc = c_energy if model == "energy" else brake(0.0, C)
+            pair = np.full(N, float(np.min(cc)))
+        else:
+            w = points[:, None, :] - r[None]
+            D = np.linalg.norm(w, axis=2)
+            vn = np.einsum("nsj,sj->ns", w / D[..., None], v)
+            dist = D - radius[k]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                e = np.where(vn > 0, dist / stop_time / vn, np.inf)          # (N, S) the SSM ratio
+                if model == "energy":
+                    pair = e.min(axis=1) + c_energy
+                    zone = c_energy
+                else:
+                    pair = np.where(np.isfinite(e), brake(np.where(np.isfinite(e), e, 0.0), C[:, None]),
+                                    np.inf).min(axis=1)
+                    zone = brake(0.0, C)
+            pair = np.where(dist.min(axis=1) < min_distance, zone, pair)
+        j = int(np.argmin(pair))
+        if pair[j] < best[0]:
+            best = (float(pair[j]), k, j)
     if best[0] >= 1.0:
         return 1.0, -1, -1
     return best

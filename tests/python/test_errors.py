@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 from reference import random_segment
 
 SEGMENT_ARRAYS = ("a", "b", "va", "vb", "maa", "mab", "mbb", "radius")
@@ -28,7 +29,7 @@ def base_scene():
 def scale(seg, human, **params):
     args = dict(human)
     points, c = args.pop("points"), args.pop("c")
-    return cs.scale(cs.Segments(**seg), points, c, **{**args, **params})
+    return scale_two_body(cs.Segments(**seg), points, c, **{**args, **params})
 
 
 def raises(seg, human, *fragments, **params):
@@ -104,7 +105,7 @@ def test_point_array_shape_message_does_not_call_the_point_count_L(name, shape):
 def test_segments_must_be_segments():
     seg, human = base_scene()
     with pytest.raises(ValueError, match=r"segments is a dict: expected cobotsafe.Segments"):
-        cs.scale(seg, human["points"], human["c"])
+        scale_two_body(seg, human["points"], human["c"])
 
 
 def test_unreadable_array():

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 
 M_R = 14.0                    # [kg]
 T_S = 0.5                     # [s]
@@ -37,7 +38,7 @@ def allowed_speed(distance, criterion, speed=1.0, length=0.0, radius=0.0, min_di
     """delta * nominal speed for a human point `distance` ahead of the robot's surface."""
     robot = point_robot(speed, length, radius)
     human = [(radius + distance) * AWAY_DIRECTION]
-    res = cs.scale(robot, human, C_UPPER_ARM, stop_time=T_S, min_distance=min_distance, criterion=criterion,
+    res = scale_two_body(robot, human, C_UPPER_ARM, stop_time=T_S, min_distance=min_distance, criterion=criterion,
                    solver=solver)
     assert res.delta < 1.0, "the nominal speed must be high enough for delta < 1"
     return res.delta * speed
@@ -98,7 +99,7 @@ def test_mixed_curve_is_ssm_line_plus_pfl_limit(distance, length, solver):
 
 def test_limiting_pair_of_the_fig1_scene():
     robot = point_robot(1.0, radius=0.05)
-    res = cs.scale(robot, [(0.05 + 0.2) * AWAY_DIRECTION], C_UPPER_ARM, stop_time=T_S, criterion="mixed")
+    res = scale_two_body(robot, [(0.05 + 0.2) * AWAY_DIRECTION], C_UPPER_ARM, stop_time=T_S, criterion="mixed")
     assert (res.segment, res.point) == (0, 0)
     assert res.distance == pytest.approx(0.2, abs=1e-12)
     assert res.approach_speed == pytest.approx(1.0, abs=1e-12)
@@ -110,5 +111,5 @@ def test_human_mass_raises_the_pfl_limit():
     # With the human's own mass in series (eq. 2) the reflected inverse mass grows: 1/14 + 1/m_H.
     robot = point_robot(1.0)
     m_h = 2.6  # [kg] an upper arm
-    res = cs.scale(robot, [0.3 * AWAY_DIRECTION], C_UPPER_ARM, criterion="pfl", inv_human_mass=1.0 / m_h)
+    res = scale_two_body(robot, [0.3 * AWAY_DIRECTION], C_UPPER_ARM, criterion="pfl", inv_human_mass=1.0 / m_h)
     assert res.delta == pytest.approx(C_UPPER_ARM * np.sqrt(1.0 / M_R + 1.0 / m_h), rel=1e-12)

@@ -55,8 +55,9 @@ def test_camera_cloud_through_the_kernel(distance, noise, contact):
     assert frame.occluded_pixels > 0 and 0.01 < frame.human_fraction < 0.06
     model = ContactModel(**contact)
     c, h = cloud.coefficients(model)
+    # the two-body model: brute_force_on_cloud is the paper's definition (the energy model's is test_impact_model's)
     res = cs.scale_robot(scene.robot, scene.q, scene.dq, cloud.points, c, inv_human_mass=h, stop_time=0.5,
-                         min_distance=0.05)
+                         min_distance=0.05, impact_model="two_body")
     assert 0.0 <= res.delta <= 1.0
     assert res.delta < 1.0, "the scene is meant to limit the speed"
     ind = Independent.load("baxter")

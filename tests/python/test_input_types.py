@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 from cobotsafe import checks
 from cobotsafe.human import LabelledCloud, allowance
 from cobotsafe.monitor.config import load_config
@@ -112,7 +113,7 @@ def scene():
 
 def scale(**params):
     seg, points, c = scene()
-    return outcome(cs.scale(cs.Segments(**seg), points, c, **params))
+    return outcome(scale_two_body(cs.Segments(**seg), points, c, **params))
 
 
 def outcome(res):
@@ -188,7 +189,7 @@ def test_scale_human_arrays_reject(name, value, holds):
     args = dict(points=points, c=c, inv_human_mass=None)
     args[name] = np.tile(np.asarray(value)[:, None], (1, 3)) if name == "points" else value
     with pytest.raises(ValueError, match=rf"^{name} could not be read as an array of floats: it holds {holds}"):
-        cs.scale(cs.Segments(**seg), **args)
+        scale_two_body(cs.Segments(**seg), **args)
 
 
 @pytest.mark.parametrize("value", NOT_REAL[:7], ids=ids(NOT_REAL[:7]))
@@ -198,22 +199,22 @@ def test_scale_scalar_per_point_values_reject(name, value):
     args = dict(points=points, c=c, inv_human_mass=None)
     args[name] = value
     with pytest.raises(ValueError, match=rf"^{name}"):
-        cs.scale(cs.Segments(**seg), **args)
+        scale_two_body(cs.Segments(**seg), **args)
 
 
 def test_scale_scalar_per_point_values_accept_numpy_scalars():
     seg, points, _ = scene()
     s = cs.Segments(**seg)
-    want = outcome(cs.scale(s, points, 0.5, inv_human_mass=0.25))
-    assert outcome(cs.scale(s, points, np.float32(0.5), inv_human_mass=np.float64(0.25))) == want
-    assert outcome(cs.scale(s, points, np.int64(1))) == outcome(cs.scale(s, points, 1.0))
+    want = outcome(scale_two_body(s, points, 0.5, inv_human_mass=0.25))
+    assert outcome(scale_two_body(s, points, np.float32(0.5), inv_human_mass=np.float64(0.25))) == want
+    assert outcome(scale_two_body(s, points, np.int64(1))) == outcome(scale_two_body(s, points, 1.0))
 
 
 @pytest.mark.parametrize("shape", [(0, 4), (0, 2), (0, 3, 1), (1, 0), (0, 0)])
 def test_empty_cloud_of_the_wrong_shape_is_an_error(shape):
     seg, _, _ = scene()
     with pytest.raises(ValueError, match=rf"^points has shape {re_shape(shape)}: expected \(N, 3\)"):
-        cs.scale(cs.Segments(**seg), np.zeros(shape), np.zeros(0))
+        scale_two_body(cs.Segments(**seg), np.zeros(shape), np.zeros(0))
 
 
 def re_shape(shape):
@@ -223,7 +224,7 @@ def re_shape(shape):
 @pytest.mark.parametrize("points", [[], np.zeros((0, 3)), np.zeros(0)], ids=("list", "(0, 3)", "(0,)"))
 def test_empty_cloud_is_no_points(points):
     seg, _, _ = scene()
-    res = cs.scale(cs.Segments(**seg), points, [])
+    res = scale_two_body(cs.Segments(**seg), points, [])
     assert res.delta == 1.0 and not res.limited
 
 

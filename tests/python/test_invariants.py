@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 from helpers import assert_no_failures, run
 from reference import Case, random_cases, random_segment, surface_distance
 
@@ -224,7 +225,7 @@ def test_no_segments_gives_one(criterion):
     empty = np.zeros((0, 3))
     seg = cs.Segments(a=empty, b=empty, va=empty, vb=empty, maa=np.zeros((0, 3, 3)), mab=np.zeros((0, 3, 3)),
                       mbb=np.zeros((0, 3, 3)))
-    res = cs.scale(seg, [[0.1, 0.0, 0.0]], 0.5, criterion=criterion)
+    res = scale_two_body(seg, [[0.1, 0.0, 0.0]], 0.5, criterion=criterion)
     assert (res.delta, res.segment, res.point) == (1.0, -1, -1)
     assert res.segment_delta.shape == (0,)
 
@@ -282,7 +283,7 @@ def test_point_on_the_surface_stops_ssm(solver):
     v = [[0.0, 0.0, 0.0]]  # at rest: separation is already lost whatever the motion
     for a, b, p in (([0, 0, 0], [0, 0, 0], [0.5, 0, 0]), ([0, 0, 0], [1, 0, 0], [0.5, 0.5, 0])):
         seg = cs.Segments(a=[a], b=[b], va=v, vb=v, maa=[I], mab=[I], mbb=[I], radius=[0.5])
-        res = cs.scale(seg, [p], 0.5, criterion="ssm", solver=solver)
+        res = scale_two_body(seg, [p], 0.5, criterion="ssm", solver=solver)
         assert (res.delta, res.segment, res.point) == (0.0, 0, 0)
 
 
@@ -392,7 +393,7 @@ def test_extreme_inputs_never_raise_delta(scene, params, want, criterion, solver
     # 20 copies of the point: a block whose kept points, and without pruning every pair, go through the kernel's
     # batched solve (docs/design.md §4) rather than the one-pair code.
     seg, points = head_on_sphere(**scene)
-    res = cs.scale(seg, np.repeat(points, copies, axis=0), np.full(copies, 0.5), criterion=criterion, solver=solver,
+    res = scale_two_body(seg, np.repeat(points, copies, axis=0), np.full(copies, 0.5), criterion=criterion, solver=solver,
                    prune=prune, **params)
     assert 0.0 <= res.delta <= min(1.0, want[criterion]) * (1 + 1e-9), (
         f"delta {res.delta!r}, at most {want[criterion]!r} allowed")
@@ -407,8 +408,8 @@ def test_a_cloud_too_wide_for_a_sort_grid_gives_the_unpruned_result(criterion):
     near = np.array([1.0, 0.0, 0.0]) + np.random.default_rng(3).normal(scale=0.05, size=(40, 3))
     points = np.vstack([[[-1e308, -1e308, 0.0]], near, [[-1e308, 1e308, 0.0]]])
     c = np.full(len(points), 0.5)
-    pruned = cs.scale(seg, points, c, criterion=criterion)
-    full = cs.scale(seg, points, c, criterion=criterion, prune=False)
+    pruned = scale_two_body(seg, points, c, criterion=criterion)
+    full = scale_two_body(seg, points, c, criterion=criterion, prune=False)
     assert 0.0 < pruned.delta < 1.0 and not pruned.reordered
     assert (pruned.delta, pruned.point, pruned.s) == (full.delta, full.point, full.s)
 
@@ -419,8 +420,8 @@ def test_empty_lists_are_an_empty_cloud_and_no_segments():
     seg = cs.Segments(a=[[0.0, 0.0, 0.0]], b=[[1.0, 0.0, 0.0]], va=[[0.0, 1.0, 0.0]], vb=[[0.0, 1.0, 0.0]],
                       maa=I, mab=I, mbb=I)
     for criterion in cs.CRITERIA:
-        res = cs.scale(seg, [], [], criterion=criterion)
+        res = scale_two_body(seg, [], [], criterion=criterion)
         assert (res.delta, res.segment, res.point) == (1.0, -1, -1)
     none = cs.Segments(a=[], b=[], va=[], vb=[], maa=[], mab=[], mbb=[])
     assert len(none) == 0
-    assert cs.scale(none, [[1.0, 0.0, 0.0]], [0.5]).delta == 1.0
+    assert scale_two_body(none, [[1.0, 0.0, 0.0]], [0.5]).delta == 1.0

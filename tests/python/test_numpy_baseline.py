@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("numpy_exact", ROOT / "benchmarks" / "numpy_exact.py")
@@ -78,7 +79,7 @@ def random_rigid_case(rng, radius: bool, human_mass: bool):
 
 
 def check_agrees(seg, points, c, h, params, criterion, label, chunk_pairs=None, rel=REL):
-    res = cs.scale(cs.Segments(**seg), points, c, criterion=criterion, inv_human_mass=h, **params)
+    res = scale_two_body(cs.Segments(**seg), points, c, criterion=criterion, inv_human_mass=h, **params)
     extra = {} if chunk_pairs is None else {"chunk_pairs": chunk_pairs}
     delta, k, i = numpy_exact.numpy_scale(**seg, points=points, c=c, inv_human_mass=h, criterion=criterion,
                                           **params, **extra)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 from helpers import above_tolerance, assert_no_failures, limiting_pair_of_segment, run, value_problem
 from reference import RATIO, random_cases, reference_many, surface_distance
 
@@ -128,7 +129,7 @@ def test_unknown_solver_raises(bad):
     seg = cs.Segments(a=[[0, 0, 0]], b=[[0, 0, 0]], va=[[1, 0, 0]], vb=[[1, 0, 0]],
                       maa=[np.eye(3) / 10], mab=[np.eye(3) / 10], mbb=[np.eye(3) / 10])
     with pytest.raises(ValueError, match=r"solver.*expected one of 'exact', 'paper'"):
-        cs.scale(seg, [[0.5, 0, 0]], 0.5, solver=bad)
+        scale_two_body(seg, [[0.5, 0, 0]], 0.5, solver=bad)
 
 
 @pytest.mark.parametrize("bad", (0, -1, 65, 1000))
@@ -136,7 +137,7 @@ def test_iteration_cap_out_of_range_raises(bad):
     seg = cs.Segments(a=[[0, 0, 0]], b=[[0, 0, 0]], va=[[1, 0, 0]], vb=[[1, 0, 0]],
                       maa=[np.eye(3) / 10], mab=[np.eye(3) / 10], mbb=[np.eye(3) / 10])
     with pytest.raises(ValueError, match=rf"paper_max_iterations = {bad}: expected an integer in \[1, 64\]"):
-        cs.scale(seg, [[0.5, 0, 0]], 0.5, solver="paper", paper_max_iterations=bad)
+        scale_two_body(seg, [[0.5, 0, 0]], 0.5, solver="paper", paper_max_iterations=bad)
 
 
 @pytest.mark.slow

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 
 from helpers import assert_no_failures, compare_exact, run
 from reference import (PFL_ZONE, Case, random_case, random_case_at, random_cases, random_segment, reference_many,
@@ -262,7 +263,7 @@ def test_pruning_with_a_block_reaching_the_axis(criterion, c):
     v = [[0.0, 1.0, 0.0]]
     seg = cs.Segments(a=[[0.0, 0.0, 0.0]], b=[[0.0, 0.0, 0.0]], va=v, vb=v, maa=[I], mab=[I], mbb=[I])
     points = [[0.0, 0.06, 0.0], [-0.3, -0.5, 0.1]]
-    pruned, full = (cs.scale(seg, points, c, min_distance=0.0, criterion=criterion, prune=p) for p in (True, False))
+    pruned, full = (scale_two_body(seg, points, c, min_distance=0.0, criterion=criterion, prune=p) for p in (True, False))
     want = 0.06 / 0.5 + (c * np.sqrt(0.1) if criterion == "mixed" else 0.0)  # head-on: d/T_s + c sqrt(n^T M n)
     assert full.delta == pytest.approx(want, rel=1e-12)
     assert pruned.delta == full.delta
@@ -329,7 +330,7 @@ def test_ssm_close_to_the_axis_is_never_above_the_exact_value(distance):
     p = a + 0.7 * (b - a) + distance * n
     seg = cs.Segments(a=[a], b=[b], va=[n], vb=[n], maa=[I], mab=[I], mbb=[I])
     for solver in ("exact", "paper"):
-        res = cs.scale(seg, [p], 0.5, stop_time=0.5, criterion="ssm", solver=solver)
+        res = scale_two_body(seg, [p], 0.5, stop_time=0.5, criterion="ssm", solver=solver)
         bound = float(min(exact_ssm_ratio(a, b, n, p, 0.5, s) for s in (res.s, 0.7)))
         assert res.delta <= bound * (1.0 + 1e-12), (
             f"{solver}: delta {res.delta!r} above the exact bound {bound!r} "
@@ -351,7 +352,7 @@ def test_mixed_close_to_the_axis_matches_closed_form(distance):
     c, T = 0.5, 0.5
     want = distance / T + c * np.sqrt(0.1)
     for solver in ("exact", "paper"):
-        res = cs.scale(translating_line(), [[0.5, distance, 0.0]], c, stop_time=T, min_distance=0.0,
+        res = scale_two_body(translating_line(), [[0.5, distance, 0.0]], c, stop_time=T, min_distance=0.0,
                        criterion="mixed", solver=solver)
         assert res.delta <= want * (1 + 1e-12), (solver, res.delta, want)
         if solver == "exact":
@@ -366,7 +367,7 @@ def test_mixed_contact_on_a_zero_radius_axis_is_limited(point):
     c = 0.5
     limit = c * np.sqrt(0.1)
     for solver in ("exact", "paper"):
-        res = cs.scale(translating_line(), [point], c, min_distance=0.0, criterion="mixed", solver=solver)
+        res = scale_two_body(translating_line(), [point], c, min_distance=0.0, criterion="mixed", solver=solver)
         assert res.delta <= limit * (1 + 1e-12), (
             f"{solver}: delta {res.delta!r} for a point on the axis of a segment moving at 1 m/s, "
             f"contact limit {limit!r}")

@@ -62,7 +62,7 @@ def test_scale_robot_matches_brute_force(name, criterion, rng):
         dq = robot.random_velocity(rng, fraction=0.7)
         points, c = scene_near_the_tool(robot, q, rng)
         h = 0.0 if trial % 2 == 0 else 1.0 / 40.0  # clamped, then a free 40 kg region [1/kg]
-        res = cs.scale_robot(robot, q, dq, points, c, stop_time=0.5, min_distance=0.05, criterion=criterion,
+        res = cs.scale_robot(robot, q, dq, points, c, impact_model="two_body", stop_time=0.5, min_distance=0.05, criterion=criterion,
                              inv_human_mass=h)
         ref, k, i = brute_force_delta(ind, q, dq, points, c, stop_time=0.5, min_distance=0.05,
                                       criterion=criterion, inv_human_mass=h)
@@ -85,7 +85,7 @@ def test_constant_inertia_end_to_end(rng):
     for _ in range(2):
         q, dq = robot.random_configuration(rng), robot.random_velocity(rng, fraction=0.7)
         points, c = scene_near_the_tool(robot, q, rng)
-        res = cs.scale_robot(robot, q, dq, points, c)
+        res = cs.scale_robot(robot, q, dq, points, c, impact_model="two_body")
         ref, _, _ = brute_force_delta(ind, q, dq, points, c, constant_mass=robot.constant_reflected_mass)
         assert ref * (1 - 1e-4) <= res.delta <= ref * (1 + 1e-9) + 1e-12
 

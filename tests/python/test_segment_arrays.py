@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 from cobotsafe import _core
 from reference import random_segment
 
@@ -40,11 +41,11 @@ def resized(arr, rows):
 def test_assigning_an_array_of_another_length_is_rejected(name, rows):
     seg_arrays, points, c, _ = arrays()
     seg = cs.Segments(**seg_arrays)
-    before = cs.scale(seg, points, c).delta
+    before = scale_two_body(seg, points, c).delta
     with pytest.raises(ValueError, match=rf"^{name} has {rows} rows: expected {L}"):
         setattr(seg, name, resized(seg_arrays[name], rows))
     np.testing.assert_array_equal(getattr(seg, name), seg_arrays[name])   # unchanged
-    assert cs.scale(seg, points, c).delta == before
+    assert scale_two_body(seg, points, c).delta == before
 
 
 @pytest.mark.parametrize("name, shape", [("a", (L, 2)), ("va", (L, 3, 1)), ("maa", (L, 9)), ("radius", (L, 1))])
@@ -74,11 +75,11 @@ def test_the_caller_keeps_its_arrays_and_the_segments_their_copies():
     seg_arrays, points, c, _ = arrays()
     radius = seg_arrays["radius"].copy()
     seg = cs.Segments(**{**seg_arrays, "radius": radius})
-    before = cs.scale(seg, points, c)
+    before = scale_two_body(seg, points, c)
     radius[:] = 10.0                       # the caller's array: writable, and no longer the segments'
     seg_arrays["a"][0, 0] += 1.0
     assert radius.flags.writeable
-    assert cs.scale(seg, points, c).delta == before.delta
+    assert scale_two_body(seg, points, c).delta == before.delta
     np.testing.assert_array_equal(seg.radius, [0.0, 0.05, 0.02])
 
 
@@ -89,13 +90,13 @@ def test_assigned_array_is_copied_and_takes_effect():
     near = 0.5 * (seg.a[1] + seg.b[1]) + [0.0, 0.0, 0.3]
     points = np.vstack([points, near])
     c = np.append(c, 0.5)
-    before = cs.scale(seg, points, c).delta
+    before = scale_two_body(seg, points, c).delta
     inflated = seg.radius + 0.2
     seg.radius = inflated
     inflated[:] = 0.0                     # the segments hold a copy
     assert not seg.radius.flags.writeable
     np.testing.assert_array_equal(seg.radius, [0.2, 0.25, 0.22])
-    assert cs.scale(seg, points, c).delta < before
+    assert scale_two_body(seg, points, c).delta < before
     seg.radius = 0.1                      # a number is every segment's radius, as in the constructor
     np.testing.assert_array_equal(seg.radius, [0.1, 0.1, 0.1])
 
@@ -105,7 +106,7 @@ def test_assigned_values_are_checked_by_the_kernel():
     seg = cs.Segments(**seg_arrays)
     seg.radius = [0.0, -0.5, 0.0]         # the right shape: accepted, and the values are checked at the call
     with pytest.raises(ValueError, match=r"radius\[1\] = -0\.5 m: expected a radius >= 0"):
-        cs.scale(seg, points, c)
+        scale_two_body(seg, points, c)
 
 
 def test_robot_segments_are_read_only():

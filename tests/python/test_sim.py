@@ -181,7 +181,7 @@ def test_dense_audit_agrees_with_the_kernel(name, inertia):
         h = np.where(rng.random(len(pts)) < 0.5, 0.0, 1 / 40)
         st = audit.robot_state(robot, q, dq)
         for crit in ("pfl", "ssm", "mixed"):
-            res = cs.scale_robot(robot, q, dq, pts, c, stop_time=0.5, min_distance=0.05, criterion=crit,
+            res = cs.scale_robot(robot, q, dq, pts, c, impact_model="two_body", stop_time=0.5, min_distance=0.05, criterion=crit,
                                  inv_human_mass=h)
             dense = audit.dense_delta(st, pts, c, h, crit, 0.5, 0.05)
             # dense sampling can only find values attained: never below the exact optimum
@@ -199,7 +199,7 @@ def test_auditor_catches_an_injected_violation(baxter):
     dq = 4.0 * dq                                        # fast enough that every criterion limits
     st = audit.robot_state(baxter, q, dq)
     for crit in ("pfl", "ssm", "mixed"):
-        delta = cs.scale_robot(baxter, q, dq, pts, c, criterion=crit).delta
+        delta = cs.scale_robot(baxter, q, dq, pts, c, criterion=crit, impact_model="two_body").delta
         assert delta < 1
         dense = audit.dense_delta(st, pts, c, h, crit, 0.5, 0.05, threshold=delta * 1.01)
         assert not audit.is_violation(delta, dense.delta)

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 VENDORED = HERE.parent / "data" / "kernel.json"
@@ -53,7 +54,7 @@ def tied_pairs(ref):
 
 
 def scale(case, solver):
-    return cs.scale(cs.Segments(**case["segments"]), np.array(case["points"]), np.array(case["c"]),
+    return scale_two_body(cs.Segments(**case["segments"]), np.array(case["points"]), np.array(case["c"]),
                     stop_time=case["stop_time"], min_distance=case["min_distance"],
                     criterion=case["criterion"], solver=solver, inv_human_mass=case["inv_human_mass"])
 

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import cobotsafe as cs
+from paper_model import scale_two_body  # noqa: E402
 
 
 def exact_distance2(a, b, p) -> Fraction:
@@ -78,9 +79,9 @@ def test_undecidable_points_go_to_the_stricter_zone(prune):
         d2 = [exact_distance2(a, b, p) for p in points]
         rho_f, zone_f = Fraction(float(rho)), Fraction(float(rho)) + Fraction(float(d_min))
         speed = float(np.linalg.norm(v))
-        ssm = cs.scale(seg, points, c, stop_time=0.5, min_distance=d_min, criterion="ssm", inv_human_mass=h,
+        ssm = scale_two_body(seg, points, c, stop_time=0.5, min_distance=d_min, criterion="ssm", inv_human_mass=h,
                        per_point=True, prune=prune)
-        mixed = cs.scale(seg, points, c, stop_time=0.5, min_distance=d_min, criterion="mixed", inv_human_mass=h,
+        mixed = scale_two_body(seg, points, c, stop_time=0.5, min_distance=d_min, criterion="mixed", inv_human_mass=h,
                          per_point=True, prune=prune)
         for i, dist2 in enumerate(d2):
             where = f"seed {seed} point {i} {points[i].tolist()} (rho {rho}, d_min {d_min})"

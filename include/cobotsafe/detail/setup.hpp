@@ -37,9 +37,10 @@ struct SegmentSetup {
     double sqrt_mu;     // [1/sqrt(kg)]
     bool mu_known;      // mu holds the cheap bound (computed on demand: 0, also a lower bound, until then)
     bool mu_refined;    // mu already refined to 1e-8 relative (done on the first pure-PFL pair)
-    // ImpactModel::energy: the pure-PFL zone's value is c itself (the blocks are v_s v_s^T, whose smallest eigenvalue
-    // is 0: any direction gives delta * v_n <= c * v_n, docs/design.md §11), not c * sqrt(mu + h) / vmax.
-    bool energy_zone;
+    // ImpactModel::energy: the pure-PFL zone's value is c * zone_scale (the blocks are v_s v_s^T times zone_scale^2,
+    // whose smallest eigenvalue is 0: any direction gives delta * v_n <= c * zone_scale * v_n, docs/design.md §11),
+    // not c * sqrt(mu + h) / vmax. 0: the two-body rule.
+    double zone_scale;
     bool may_limit;     // some point may limit the segment: false once the spatial sort's cell tests rule out
                         // every point at threshold 1 (then every pair is at 1 or above)
 };

@@ -26,6 +26,7 @@ from ..regions import CONTACTS, BodyRegion, body_regions, load_table, parse_tabl
 from ..robot import INERTIA_MODELS
 
 ALLOWANCES = ("certified", "distance")
+IMPACT_MODELS = ("energy", "two_body")
 NOMINAL_SOURCES = ("topic", "joint_states")
 OUTPUT_TYPES = ("speed_scaling", "float64", "override", "ur_rtde", "csv", "bag")
 BAG_STORAGES = ("mcap", "sqlite3")
@@ -57,6 +58,11 @@ class SafetyConfig:
     actuation_delay: float = 0.02       # [s] delta emitted -> delta acting at the joints
     allowance: str = "certified"        # "certified" (covers the change of approach direction, §4) or "distance"
     human_motion_during_stop: bool = False  # add v_h x T_s to the human allowance (ISO/TS 15066 S_h term)
+    # the PFL term (docs/design.md §11): "energy" (the robot's kinetic energy; holds in the impact audit) or
+    # "two_body" (the paper's eq. 2, which a coasting or driven arm can exceed: docs/validation.md)
+    impact_model: str = "energy"
+    contact_reaction_time: float = 0.0  # [s] t_r: the drive keeps its velocity this long after a contact, then
+                                        #     goes torque-free (energy model; the cell's detection + controller)
 
 
 @dataclass(frozen=True)
@@ -301,7 +307,23 @@ def _safety(raw: Mapping) -> SafetyConfig:
         allowance=_choice("safety.allowance", sec.get("allowance", d.allowance), ALLOWANCES),
         human_motion_during_stop=_bool("safety.human_motion_during_stop",
                                        sec.get("human_motion_during_stop", d.human_motion_during_stop)),
+        impact_model=_choice("safety.impact_model", sec.get("impact_model", d.impact_model), IMPACT_MODELS),
+        contact_reaction_time=_reaction_time(sec.get("contact_reaction_time", d.contact_reaction_time)),
     )
+
+
+def _reaction_time(value) -> float:
+    t = _number("safety.contact_reaction_time", value, "s", minimum=0)
+    if not t <= _core_max_reaction_time():
+        raise ValueError(f"safety.contact_reaction_time = {value!r} s: expected at most "
+                         f"{_core_max_reaction_time():g} s (a drive pushing longer is not a reaction)")
+    return t
+
+
+def _core_max_reaction_time() -> float:
+    from .. import _core
+
+    return float(_core.max_contact_reaction_time)
 
 
 def _contact(raw: Mapping, base: Optional[Path]) -> ContactConfig:

@@ -146,6 +146,11 @@ class Monitor:
         self._quasi_static = not self._h_table.any()   # all 1/m_H = 0: the kernel's default, no per-point array
         self._c_max = float(self._c_table.max())
         self._h_max = float(self._h_table.max())
+        # the PFL term (docs/design.md §11). The certified allowance's bound on the PFL speed, c_max sqrt(lambda +
+        # h_max), also bounds the energy model's c' v (Cauchy-Schwarz: v^2 <= lambda q^T B q), so it holds for both.
+        self._impact_model = safety.impact_model
+        self._reaction_time = safety.contact_reaction_time if safety.impact_model == "energy" else 0.0
+        self._k_table = np.array([cfg.regions[name].k for name in cfg.regions], dtype=np.float64)  # [N/m]
         self._lower = np.asarray(robot.lower, dtype=np.float64)
         self._upper = np.asarray(robot.upper, dtype=np.float64)
         self._nq = robot.nq
@@ -160,6 +165,7 @@ class Monitor:
         self._labels = np.empty(0, dtype=np.int32)
         self._c = np.empty(0)
         self._h = np.empty(0)
+        self._k = np.empty(0)
         self._n = 0
         self._last_now = -math.inf
         self.cycles = 0
@@ -277,6 +283,7 @@ class Monitor:
         self._labels = np.empty(cap, dtype=np.int32)
         self._c = np.empty(cap)
         self._h = np.empty(cap)
+        self._k = np.empty(cap)
         self._capacity = cap
 
     def _load_cloud(self, points, labels):
@@ -388,7 +395,10 @@ class Monitor:
         robot = self.robot
         n = self._n
         try:
-            seg = robot.segments(self._q, self._dq, validate=False)
+            reacting = self._reaction_time > 0.0
+            seg = robot.segments(self._q, self._dq, validate=False, path_acceleration=reacting)
+            if reacting:  # each point's k from its label (the clouds' loaders fill c, 1/m_H and the labels)
+                np.take(self._k_table, self._labels[:n], out=self._k[:n], mode="clip")
             # every age is increased by the clock tolerance (a stamp may be that much late on our clock)
             e_h = self._human_speed * (max(cloud_age, 0.0) + self._latency) + self._human_extra
             allowance_radii(self._radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=e_h,
@@ -407,7 +417,9 @@ class Monitor:
                 res = scale(seg, self._points[:n], self._c[:n], stop_time=self._stop_time,
                             min_distance=self._min_distance, criterion=self._criterion, solver=self._solver,
                             inv_human_mass=None if self._quasi_static else self._h[:n], per_point=per_point,
-                            time_budget=budget if self._kernel_budget else None)
+                            time_budget=budget if self._kernel_budget else None, impact_model=self._impact_model,
+                            contact_reaction_time=self._reaction_time,
+                            stiffness=self._k[:n] if reacting else None)
         except ValueError as exc:
             return self._stop(now, wd.KERNEL_ERROR, str(exc), compute=timer() - t0, joint_age=joint_age,
                               cloud_age=cloud_age)

@@ -44,6 +44,8 @@ typedef struct {
   int max_samples;
   double* samples;           /* (max_samples, 5): t, |F| [N], max pen [m], human speed along n0 [m/s], robot KE [J] */
   const double* n0;          /* (3) the contact normal at onset (for the recorded human speed) */
+  int union_surface;         /* 1: the robot's surface is the union of its capsules: only the deepest one presses
+                                the point (one spring); 0: every penetrated capsule is a spring of its own (sum) */
 } cs_impact_params;
 
 typedef struct {
@@ -78,6 +80,28 @@ static void prescribed(const cs_impact_params* P, double t, double* q, double* q
   for (int j = 0; j < nr; j++) { q[j] = P->q0[j] + P->qd0[j] * (tr + g); qd[j] = P->qd0[j] * f; }
 }
 
+/* penetration of the point p into capsule i (radius minus distance to its axis), at the current kinematics */
+static double capsule_pen(const mjData* d, const cs_impact_params* P, int i, const double* p) {
+  int b = P->seg_body[i];
+  const double* xp = d->xpos + 3 * b;
+  const double* R = d->xmat + 9 * b;
+  double a[3], ba[3];
+  for (int r = 0; r < 3; r++) {
+    a[r] = xp[r] + R[3 * r] * P->seg_a[3 * i] + R[3 * r + 1] * P->seg_a[3 * i + 1] + R[3 * r + 2] * P->seg_a[3 * i + 2];
+    ba[r] = xp[r] + R[3 * r] * P->seg_b[3 * i] + R[3 * r + 1] * P->seg_b[3 * i + 1] + R[3 * r + 2] * P->seg_b[3 * i + 2]
+            - a[r];
+  }
+  double L2 = ba[0] * ba[0] + ba[1] * ba[1] + ba[2] * ba[2];
+  double s = 0.0;
+  if (L2 > 0.0) {
+    s = ((p[0] - a[0]) * ba[0] + (p[1] - a[1]) * ba[1] + (p[2] - a[2]) * ba[2]) / L2;
+    s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);
+  }
+  double w[3];
+  for (int r = 0; r < 3; r++) w[r] = p[r] - (a[r] + s * ba[r]);
+  return P->seg_radius[i] - sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+}
+
 /* contact forces at the current kinematics; returns |sum F| and fills the diagnostics */
 static double contact(const mjModel* m, mjData* d, const cs_impact_params* P, int apply, double* maxpen,
                       double* energy, int* seg_max, double* s_max, double n_max[3]) {
@@ -86,6 +110,14 @@ static double contact(const mjModel* m, mjData* d, const cs_impact_params* P, in
   double fbest = 0.0;
   *maxpen = -INFINITY;
   *energy = 0.0;
+  int deepest = -1;
+  if (P->union_surface) {  /* find the deepest capsule first: only it takes part below */
+    double best = 0.0;
+    for (int i = 0; i < P->nseg; i++) {
+      double pen_i = capsule_pen(d, P, i, p);
+      if (pen_i > best) { best = pen_i; deepest = i; }
+    }
+  }
   for (int i = 0; i < P->nseg; i++) {
     int b = P->seg_body[i];
     const double* xp = d->xpos + 3 * b;
@@ -108,6 +140,7 @@ static double contact(const mjModel* m, mjData* d, const cs_impact_params* P, in
     double pen = P->seg_radius[i] - D;
     if (pen > *maxpen) *maxpen = pen;
     if (pen <= 0.0 || D <= 0.0 || P->k <= 0.0) continue;
+    if (P->union_surface && i != deepest) continue;
     double F = P->k * pen;
     double n[3] = {w[0] / D, w[1] / D, w[2] / D};
     *energy += 0.5 * P->k * pen * pen;

@@ -150,9 +150,10 @@ class _Worker:
     """Per process: the robot (exact inertia for the physics; the kernel's robot per `inertia`) and its
     impact simulator."""
 
-    def __init__(self, robot_name: str, inertia: str, dt: float):
+    def __init__(self, robot_name: str, inertia: str, dt: float, surface: str = "union"):
         import cobotsafe as cs
 
+        self.surface = surface
         self.robot = cs.robots.load(robot_name)
         self.kernel_robot = self.robot if inertia == "exact" else cs.robots.load(robot_name, inertia=inertia)
         self.inertia = inertia
@@ -161,25 +162,70 @@ class _Worker:
         self.regions = _regions()
         self.region_names = tuple(self.regions)
 
-    def scene_rows(self, index: int, seed: int, behaviours: Sequence[Behaviour], speed: str,
-                   stop_time: float) -> List[Dict]:
+    def kernel_delta(self, sc: Dict, c: float, h: float, k_spring: float, beh: Behaviour, model: str,
+                     stop_time: float):
+        """The kernel's delta for this scene under the impact model `model` ("energy": the reaction the
+        behaviour simulates, t_r and torque-off or brake; "two_body": the paper's bound, one delta for every
+        behaviour), and the model's bound at the contact pair itself [-]."""
         import cobotsafe as cs
-        import mujoco
 
+        q, qdn, n, k, s = sc["q"], sc["qd_nominal"], sc["n"], sc["segment"], sc["s"]
+        kpt = (sc["point"] + EPSILON * n)[None, :]
+        vn = sc["approach_nominal"]
+        reaction = "brake" if beh.after == "brake" else "torque_off"
+        decel = self.robot.default_deceleration(stop_time)  # the simulation brakes at this capability too
+        segs = self.kernel_robot.segments(q, qdn, deceleration=decel)
+        res = cs.scale(segs, kpt, c, stop_time=stop_time, min_distance=0.0, criterion="mixed",
+                       inv_human_mass=h, stiffness=k_spring, impact_model=model,
+                       contact_reaction_time=beh.t_react if model == "energy" else 0.0,
+                       contact_reaction=reaction if model == "energy" else "torque_off")
+        if model == "two_body":
+            self.mj.set_state(q, qdn)
+            bound = c * math.sqrt(self.mj.reflected_inverse_mass(k, s, n) + h) / vn
+        elif reaction == "torque_off":
+            push = k_spring * beh.t_react ** 2
+            if h > 0:
+                push = min(push, 4.0 / h)
+            speed = float(np.max(np.linalg.norm(np.concatenate([segs.va, segs.vb]), axis=1)))
+            bound = c / math.sqrt(2.0 * segs.kinetic_energy + speed ** 2 * push)
+        else:  # x tau (vmax + A tau / 2) = F/k, tau = t_r + x T_b / 2: the contact segment's fastest point's travel
+            vmax = float(max(np.linalg.norm(segs.va[k]), np.linalg.norm(segs.vb[k])))
+            A, C = float(segs.path_acceleration[k]), c / math.sqrt(k_spring)
+
+            def travel(x):
+                tau = beh.t_react + x * segs.braking_time / 2.0
+                return x * tau * (vmax + A * tau / 2.0)
+
+            lo, hi = 0.0, 1.0
+            while travel(hi) <= C:
+                hi *= 2.0
+            for _ in range(60):
+                lo, hi = ((lo + hi) / 2, hi) if travel((lo + hi) / 2) <= C else (lo, (lo + hi) / 2)
+            bound = lo
+        return res, bound
+
+    def scene_rows(self, index: int, seed: int, behaviours: Sequence[Behaviour], speed: str,
+                   stop_time: float, model: str = "energy") -> List[Dict]:
         sc = draw_scene(self.robot, index, seed, self.region_names)
         reg = self.regions[sc["region"]]
         eff = reg.effective_contact(sc["contact"])
         c, h, limit = reg.c(eff), reg.inv_mass(eff), reg.force_limit(eff)
+        rows = []
+        for beh in behaviours:
+            t0 = time.perf_counter()
+            res, bound = self.kernel_delta(sc, c, h, reg.k, beh, model, stop_time)
+            kernel_s = time.perf_counter() - t0
+            rows.append(self.impact_row(sc, reg, eff, c, h, limit, res, bound, kernel_s, beh, speed, stop_time,
+                                        model))
+        return rows
+
+    def impact_row(self, sc, reg, eff, c, h, limit, res, bound, kernel_s, beh, speed, stop_time, model) -> Dict:
+        """One simulated impact at the kernel's delta (or the model's bound, speed="bound"), and its row."""
+        import mujoco
+
         q, qdn, n, k, s = sc["q"], sc["qd_nominal"], sc["n"], sc["segment"], sc["s"]
-        kpt = (sc["point"] + EPSILON * n)[None, :]
-        t0 = time.perf_counter()
-        res = cs.scale(self.kernel_robot.segments(q, qdn), kpt, c, stop_time=stop_time, min_distance=0.0,
-                       criterion="mixed", inv_human_mass=h)
-        kernel_s = time.perf_counter() - t0
-        # the two-body bound at the contact itself, with MuJoCo's reflected mass
         self.mj.set_state(q, qdn)
         inv_mR = self.mj.reflected_inverse_mass(k, s, n)
-        bound = c * math.sqrt(inv_mR + h) / sc["approach_nominal"]
         delta = res.delta if speed == "kernel" else min(1.0, bound)
         qd0 = delta * qdn
         vn = delta * sc["approach_nominal"]
@@ -208,8 +254,10 @@ class _Worker:
         f2 = vn * math.sqrt(k_spring / inv_eff) if inv_eff > 0 else math.inf
         ke = 0.5 * float(qd0 @ self.mj.mass_matrix() @ qd0)
         tb = brake_time(qd0, self.robot.velocity_limit, stop_time)
-        base = dict(robot=self.robot.name, inertia=self.inertia, speed_mode=speed, index=sc["index"],
-                    seed=sc["seed"], region=sc["region"], contact=sc["contact"], effective_contact=eff,
+        base = dict(robot=self.robot.name, inertia=self.inertia, kernel_model=model, surface=self.surface,
+                    speed_mode=speed,
+                    index=sc["index"], seed=sc["seed"], region=sc["region"], contact=sc["contact"],
+                    effective_contact=eff,
                     direction=sc["direction"], angle_deg=sc["angle_deg"], segment=sc["segment_name"], s=s,
                     force_limit=limit, k=k_spring, human_mass=(1.0 / h if h > 0 else math.inf), c=c,
                     delta=delta, delta_kernel=res.delta, delta_bound=bound, kernel_slack=bound / res.delta
@@ -222,59 +270,67 @@ class _Worker:
                     energy_limit=0.5 * limit ** 2 / k_spring, brake_time=tb, qdot_max=float(np.max(np.abs(qd0))),
                     joint_speed_fraction=float(np.max(np.abs(qd0) / self.robot.velocity_limit)),
                     kernel_seconds=kernel_s)
-        rows = []
-        for beh in behaviours:
-            t1 = time.perf_counter()
-            out = self.sim.run(q, qd0, sc["point"], k_spring, None if h == 0 else 1.0 / h, beh, brake=tb, n0=n)
-            wall = time.perf_counter() - t1
-            row = dict(base, behaviour=beh.name, t_react=beh.t_react, after=beh.after,
-                       peak_force=out["peak_force"], ratio=out["peak_force"] / limit,
-                       excess_two_body=out["peak_force"] / f2 if f2 > 0 else math.nan,
-                       peak_time=out["peak_time"], duration=out["duration"], impulse=out["impulse"],
-                       peak_pen=out["peak_pen"], peak_energy=out["peak_energy"], final_force=out["final_force"],
-                       status=out["status"], steps=out["steps"], sim_seconds=wall)
-            # the reflected mass at the peak (configuration, contact point and normal of the peak)
-            if out["peak_segment"] >= 0:
-                self.mj.set_state(out["q_peak"], np.zeros(self.robot.nv))
-                inv_pk = self.mj.reflected_inverse_mass(out["peak_segment"], out["peak_s"], out["peak_n"])
-                row["mR_peak"] = 1.0 / inv_pk if inv_pk > 0 else math.inf
-                row["mR_change"] = row["mR_peak"] / row["mR"] - 1.0 if math.isfinite(row["mR"]) else math.nan
-                row["peak_segment"] = self.robot.segment_names[out["peak_segment"]]
-                row["joint_travel"] = float(np.max(np.abs(out["q_peak"] - q)))
-            else:
-                row.update(mR_peak=math.nan, mR_change=math.nan, peak_segment="", joint_travel=math.nan)
-            rows.append(row)
-        return rows
+        t1 = time.perf_counter()
+        out = self.sim.run(q, qd0, sc["point"], k_spring, None if h == 0 else 1.0 / h, beh, brake=tb, n0=n,
+                           surface=self.surface)
+        wall = time.perf_counter() - t1
+        row = dict(base, behaviour=beh.name, t_react=beh.t_react, after=beh.after,
+                   peak_force=out["peak_force"], ratio=out["peak_force"] / limit,
+                   excess_two_body=out["peak_force"] / f2 if f2 > 0 else math.nan,
+                   peak_time=out["peak_time"], duration=out["duration"], impulse=out["impulse"],
+                   peak_pen=out["peak_pen"], peak_energy=out["peak_energy"], final_force=out["final_force"],
+                   status=out["status"], steps=out["steps"], sim_seconds=wall)
+        # the reflected mass at the peak (configuration, contact point and normal of the peak)
+        if out["peak_segment"] >= 0:
+            self.mj.set_state(out["q_peak"], np.zeros(self.robot.nv))
+            inv_pk = self.mj.reflected_inverse_mass(out["peak_segment"], out["peak_s"], out["peak_n"])
+            row["mR_peak"] = 1.0 / inv_pk if inv_pk > 0 else math.inf
+            row["mR_change"] = row["mR_peak"] / row["mR"] - 1.0 if math.isfinite(row["mR"]) else math.nan
+            row["peak_segment"] = self.robot.segment_names[out["peak_segment"]]
+            row["joint_travel"] = float(np.max(np.abs(out["q_peak"] - q)))
+        else:
+            row.update(mR_peak=math.nan, mR_change=math.nan, peak_segment="", joint_travel=math.nan)
+        return row
 
 
 _WORKER: Optional[_Worker] = None
 
 
-def _init(robot_name: str, inertia: str, dt: float) -> None:
+def _init(robot_name: str, inertia: str, dt: float, surface: str = "union") -> None:
     global _WORKER
     import warnings
 
     warnings.filterwarnings("ignore")
-    _WORKER = _Worker(robot_name, inertia, dt)
+    _WORKER = _Worker(robot_name, inertia, dt, surface)
 
 
 def _chunk(args) -> List[Dict]:
-    indices, seed, behaviours, speed, stop_time = args
+    indices, seed, behaviours, speed, stop_time, model = args
     rows = []
     for i in indices:
-        rows.extend(_WORKER.scene_rows(i, seed, behaviours, speed, stop_time))
+        rows.extend(_WORKER.scene_rows(i, seed, behaviours, speed, stop_time, model))
     return rows
 
 
 def audit_impacts(robot: str, cases: int = 100, *, seed: int = 2020, workers: Optional[int] = None,
                   behaviours: Sequence[Behaviour] = DEFAULT_BEHAVIOURS, inertia: str = "exact", speed: str = "kernel",
-                  dt: float = DEFAULT_DT, stop_time: float = STOP_TIME, start: int = 0, progress: bool = False
-                  ) -> List[Dict]:
+                  dt: float = DEFAULT_DT, stop_time: float = STOP_TIME, start: int = 0, progress: bool = False,
+                  model: str = "energy", surface: str = "union") -> List[Dict]:
     """The impact audit of one bundled robot: scenes start .. start + cases - 1 of campaign `seed`, each
     simulated under every behaviour; a list of row dicts (one per scene and behaviour). workers: processes
     (None: os.cpu_count(); 1: this process). inertia: the kernel's robot model ("exact", or "constant", the
     M/2 ablation; the physics is always the true multibody model). speed: "kernel" (delta of cs.scale) or
-    "bound" (the two-body bound at the contact point). The rows do not depend on `workers`."""
+    "bound" (the model's bound at the contact pair itself). model: the kernel's impact model, "energy" (the
+    default: each behaviour at the delta of the reaction it simulates) or "two_body" (the paper's bound, one
+    delta for every behaviour). surface: the contact over overlapping capsules, "union" (one surface: the deepest
+    capsule presses) or "sum" (each capsule a spring of its own; ImpactSimulator.run). The rows do not depend on
+    `workers`."""
+    from .impact import SURFACES
+
+    if surface not in SURFACES:
+        raise ValueError(f"surface = {surface!r}: expected one of {', '.join(map(repr, SURFACES))}")
+    if model not in ("energy", "two_body"):
+        raise ValueError(f"model = {model!r}: expected 'energy' or 'two_body'")
     if inertia not in ("exact", "constant"):
         raise ValueError(f"inertia = {inertia!r}: expected 'exact' or 'constant'")
     if speed not in ("kernel", "bound"):
@@ -285,10 +341,10 @@ def audit_impacts(robot: str, cases: int = 100, *, seed: int = 2020, workers: Op
     workers = (os.cpu_count() or 1) if workers is None else int(workers)
     indices = list(range(start, start + cases))
     if workers <= 1:
-        _init(robot, inertia, dt)
+        _init(robot, inertia, dt, surface)
         rows = []
         for i in indices:
-            rows.extend(_WORKER.scene_rows(i, seed, behaviours, speed, stop_time))
+            rows.extend(_WORKER.scene_rows(i, seed, behaviours, speed, stop_time, model))
         return rows
     import multiprocessing as mp
 
@@ -296,9 +352,9 @@ def audit_impacts(robot: str, cases: int = 100, *, seed: int = 2020, workers: Op
     chunks = [indices[i:i + size] for i in range(0, len(indices), size)]
     rows = []
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn"), initializer=_init,
-                             initargs=(robot, inertia, dt)) as pool:
+                             initargs=(robot, inertia, dt, surface)) as pool:
         done = 0
-        for part in pool.map(_chunk, [(c, seed, behaviours, speed, stop_time) for c in chunks]):
+        for part in pool.map(_chunk, [(c, seed, behaviours, speed, stop_time, model) for c in chunks]):
             rows.extend(part)
             done += 1
             if progress:

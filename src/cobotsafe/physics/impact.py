@@ -54,6 +54,7 @@ DEFAULT_T_NOCONTACT = 0.02  # [s] no force by then: status "no_contact"
 HUMAN_BODY = "cobotsafe/human"
 STATUS = {0: "separated", 1: "at_rest", 2: "t_max", 3: "no_contact"}
 _SAMPLE_COLUMNS = ("t", "force", "pen", "human_speed", "robot_ke")
+SURFACES = ("union", "sum")  # the contact model over overlapping capsules (ImpactSimulator.run)
 
 
 # -- the C loop ------------------------------------------------------------------------------------
@@ -66,7 +67,8 @@ class _Params(ctypes.Structure):
                 ("q0", ctypes.POINTER(ctypes.c_double)), ("qd0", ctypes.POINTER(ctypes.c_double)),
                 ("t_react", ctypes.c_double), ("t_brake", ctypes.c_double), ("t_max", ctypes.c_double),
                 ("t_nocontact", ctypes.c_double), ("record_every", ctypes.c_int), ("max_samples", ctypes.c_int),
-                ("samples", ctypes.POINTER(ctypes.c_double)), ("n0", ctypes.POINTER(ctypes.c_double))]
+                ("samples", ctypes.POINTER(ctypes.c_double)), ("n0", ctypes.POINTER(ctypes.c_double)),
+                ("union_surface", ctypes.c_int)]
 
 
 class _Result(ctypes.Structure):
@@ -263,13 +265,20 @@ class ImpactSimulator:
 
     def run(self, q0, qd0, point, k: float, human_mass: Optional[float], behaviour: Behaviour = Behaviour.coast(),
             *, brake: float = 0.0, t_max: float = DEFAULT_T_MAX, t_nocontact: float = DEFAULT_T_NOCONTACT,
-            record_every: int = 0, max_samples: int = 0, n0=None, python: bool = False) -> Dict:
+            record_every: int = 0, max_samples: int = 0, n0=None, python: bool = False,
+            surface: str = "union") -> Dict:
         """Simulate one impact from the onset state: robot at q0 [rad|m] with joint velocity qd0, human point
         at `point` (world, m) touching a capsule; spring k [N/m]; human_mass [kg] or None (clamped);
         `behaviour` with braking time `brake` [s] (used by after="brake"). Returns a dict: peak_force [N],
         peak_time, onset_time, end_time [s], duration [s], impulse [N s], peak_pen [m], peak_energy [J],
         final_force [N], peak_segment, peak_s, peak_n, q_peak, status (STATUS), steps, samples
-        ((n, 5): t, force, pen, human speed along n0, robot KE) when record_every > 0."""
+        ((n, 5): t, force, pen, human speed along n0, robot KE) when record_every > 0.
+        surface: "union" (the robot's surface is the union of its capsules: only the deepest penetrated capsule
+        presses the point, one spring; overlapping capsules at a joint are one surface) or "sum" (every penetrated
+        capsule is a spring of its own: two overlapping capsules press twice; stricter than physics there)."""
+        if surface not in SURFACES:
+            raise ValueError(f"surface = {surface!r}: expected one of {', '.join(map(repr, SURFACES))}")
+        union = surface == "union"
         q0 = np.ascontiguousarray(q0, dtype=np.float64)
         qd0 = np.ascontiguousarray(qd0, dtype=np.float64)
         point = np.asarray(point, dtype=np.float64)
@@ -280,7 +289,7 @@ class ImpactSimulator:
         lib = None if python else library()
         if lib is None:
             res = self.run_python(q0, qd0, point, k, human_mass is not None, behaviour.t_react, t_brake, t_max,
-                                  t_nocontact, record_every, max_samples, samples, n0)
+                                  t_nocontact, record_every, max_samples, samples, n0, union)
         else:
             P = _Params(len(self.capsules), _ptr(self._seg_body, ctypes.c_int), _ptr(self._seg_a, ctypes.c_double),
                         _ptr(self._seg_b, ctypes.c_double), _ptr(self._seg_r, ctypes.c_double), float(k),
@@ -288,7 +297,7 @@ class ImpactSimulator:
                         _ptr(self.robot_qpos, ctypes.c_int), _ptr(self.robot_dof, ctypes.c_int),
                         _ptr(q0, ctypes.c_double), _ptr(qd0, ctypes.c_double), float(behaviour.t_react), t_brake,
                         float(t_max), float(t_nocontact), int(record_every), int(max_samples),
-                        _ptr(samples, ctypes.c_double), _ptr(n0, ctypes.c_double))
+                        _ptr(samples, ctypes.c_double), _ptr(n0, ctypes.c_double), int(union))
             R = _Result()
             q_peak = np.zeros(len(q0))
             rc = lib.cs_impact_run(ctypes.c_void_p(self.model._address), ctypes.c_void_p(self.data._address),
@@ -305,7 +314,7 @@ class ImpactSimulator:
 
     # -- the same loop in Python (fallback and cross-check) ---------------------------------------
     def run_python(self, q0, qd0, point, k, human_free, t_react, t_brake, t_max, t_nocontact, record_every,
-                   max_samples, samples, n0) -> Dict:
+                   max_samples, samples, n0, union=True) -> Dict:
         m, d = self.model, self.data
         dt = m.opt.timestep
         t_drive = t_react if t_brake < 0 else math.inf
@@ -330,6 +339,15 @@ class ImpactSimulator:
             p = d.xpos[self.human_body].copy()
             Ftot = np.zeros(3)
             maxpen, energy, best = -math.inf, 0.0, (0.0, -1, 0.0, np.zeros(3))
+            pens = []
+            for c in self.capsules:
+                R, x = d.xmat[c.body].reshape(3, 3), d.xpos[c.body]
+                a, b = x + R @ c.a, x + R @ c.b
+                ba = b - a
+                L2 = ba @ ba
+                s = 0.0 if L2 == 0 else min(1.0, max(0.0, (p - a) @ ba / L2))
+                pens.append(c.radius - float(np.linalg.norm(p - (a + s * ba))))
+            deepest = int(np.argmax(pens)) if union and pens and max(pens) > 0 else -1
             for i, c in enumerate(self.capsules):
                 R, x = d.xmat[c.body].reshape(3, 3), d.xpos[c.body]
                 a, b = x + R @ c.a, x + R @ c.b
@@ -342,6 +360,8 @@ class ImpactSimulator:
                 pen = c.radius - D
                 maxpen = max(maxpen, pen)
                 if pen <= 0 or D <= 0 or k <= 0:
+                    continue
+                if union and i != deepest:
                     continue
                 F = k * pen
                 n = w / D

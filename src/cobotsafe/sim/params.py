@@ -46,6 +46,10 @@ class SimParams:
     human_distance: Optional[float] = None  # [m] the person's station ahead of the robot base (None: the robot's
                                      #     default, cobotsafe.sim.human.STATIONS)
     contact: str = "quasi-static"    # "quasi-static" (clamped, 1/m_H = 0, as the paper) or "transient"
+    impact_model: str = "two_body"   # the kernel's PFL term: "two_body" (the paper's eq. 2, what this reproduction
+                                     #     and its dense audit check) or "energy" (docs/design.md §11; the dense
+                                     #     audit then checks the two-body bound, which energy never exceeds
+                                     #     beyond d_min)
     c_scale: float = 1.0             # [-] global factor on c = F/sqrt(k) (the paper used 0.1 on YuMi)
     max_points: int = 5000           # [-] visible human points handed to the kernel at most (seeded subsample)
     # -- metrics and audits -----------------------------------------------------------------
@@ -115,6 +119,8 @@ class SimParams:
             raise ValueError(f"SimParams.audit_grid = {self.audit_grid!r}: expected an integer >= 3")
         if self.contact not in ("quasi-static", "transient"):
             raise ValueError(f"SimParams.contact = {self.contact!r}: expected 'quasi-static' or 'transient'")
+        if self.impact_model not in ("two_body", "energy"):
+            raise ValueError(f"SimParams.impact_model = {self.impact_model!r}: expected 'two_body' or 'energy'")
         return self
 
     @property

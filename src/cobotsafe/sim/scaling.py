@@ -238,7 +238,7 @@ class SafetyFunction:
         # writes any of them again; cs.scale validates every value in C++ (the inflated radii included). The
         # checked constructor copied all eight arrays and validated them once more, at each look-ahead sample.
         inflated = cs.Segments._trusted(seg.a, seg.b, seg.va, seg.vb, seg.maa, seg.mab, seg.mbb,
-                                        np.add(seg.radius, inflation, dtype=np.float64))
+                                        np.add(seg.radius, inflation, dtype=np.float64), seg.kinetic_energy)
         return inflated, inflation
 
     def decide(self, frame_time: float, plant: PathRatePlant, points: np.ndarray, c: np.ndarray,
@@ -262,6 +262,7 @@ class SafetyFunction:
             seg, inflation = self.kernel_segments(future.tau + x, 0.0 if j == 0 else self.half_gap,
                                                   0.0 if j == last else self.half_gap)
             res = cs.scale(seg, points, c, stop_time=T_s, min_distance=self.params.min_distance,
+                           impact_model=self.params.impact_model,
                            criterion=self.kernel_criterion, inv_human_mass=inv_mass)
             values[j] = res.delta
             results.append((res, inflation))
