@@ -23,6 +23,9 @@ int main() {
     segments.mab = M;
     segments.mbb = M;
     segments.radius = radius;
+    // The robot's kinetic energy qdot^T B qdot / 2 [J], which the default energy impact model needs: the 14 kg body
+    // at 1 m/s (docs/design.md §11; ImpactModel::two_body is the paper's bound, which needs none).
+    segments.kinetic_energy = 0.5 * 14.0 * 1.0 * 1.0;
 
     // Human points [m] with c = F/sqrt(k) of their body region: upper arm 150 N, 30 000 N/m.
     const double points[9] = {0.7, 0.0, 0.5, 0.8, 0.1, 0.5, 0.2, 0.6, 0.5};
@@ -32,7 +35,7 @@ int main() {
     human.points = points;
     human.c = c;
 
-    cobotsafe::Parameters params;  // mixed criterion, exact solver, T_s = 0.5 s, d_min = 0.05 m
+    cobotsafe::Parameters params;  // mixed criterion, exact solver, energy model, T_s = 0.5 s, d_min = 0.05 m
     cobotsafe::Workspace workspace(1, 3);  // the only allocation; scale() allocates nothing
     cobotsafe::Result result;
     cobotsafe::Status status = cobotsafe::scale(segments, human, params, workspace, result);

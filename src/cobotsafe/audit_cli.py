@@ -33,9 +33,10 @@ def add_arguments(p) -> None:
                    help="the kernel's reflected mass: exact B(q), or constant M/2 (an ablation that can exceed the limit)")
     p.add_argument("--speed", choices=("kernel", "bound"), default="kernel",
                    help="impact speed: the kernel's delta for the scene, or the two-body bound at the contact point")
-    p.add_argument("--model", choices=("energy", "two_body"), default="energy",
+    p.add_argument("--model", choices=("energy", "two_body"), default=None,
                    help="the kernel's impact model: energy (default; each behaviour at the delta of the reaction it "
-                        "simulates) or two_body (the paper's bound, which a coasting arm can exceed)")
+                        "simulates) or two_body (the paper's bound, which a coasting arm can exceed; the default "
+                        "with --inertia constant)")
     p.add_argument("--surface", choices=("union", "sum"), default="union",
                    help="contact over overlapping capsules: union (one surface, the deepest capsule presses) or "
                         "sum (each capsule a spring of its own)")

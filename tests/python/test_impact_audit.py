@@ -1,12 +1,12 @@
 """The impact audit (issue 20, part 2; docs/validation.md): the contact model against analytic results, the
 C step loop against the Python one, the timestep, and a small seeded audit of every bundled robot.
 
-The kernel certifies the two-body bound: at its delta the contact's approach speed satisfies
-v <= c*sqrt(1/m_R + 1/m_H), i.e. the two-body peak force v*sqrt(k*m_eff) is at most the limit. That is
-asserted for every impact. The issue's target, peak force <= limit in the multibody simulation for free
-coasting and for the contact reaction, is asserted per (robot, behaviour); where today's kernel exceeds it
-the assertion is xfail(strict=True), so it turns into a failure once the kernel correction (issue 20
-part 3) makes it hold. Everything is seeded and deterministic.
+Each behaviour runs at the delta of the kernel's default energy model for the reaction it simulates
+(docs/design.md §11): coasting, and the drive pushing for t_r = 0, 10, 50 ms then braking or going
+torque-free. The issue's target, peak force <= limit in the multibody simulation, is asserted per (robot,
+behaviour); so is what the model certifies (the robot's kinetic energy, from MuJoCo's own mass matrix, within
+F^2/(2k) while coasting). The paper's two-body model, run through the same audit, exceeds the limit: the
+audit can fail. Everything is seeded and deterministic.
 """
 
 from __future__ import annotations
@@ -20,21 +20,12 @@ mujoco = pytest.importorskip("mujoco")
 
 import cobotsafe as cs  # noqa: E402
 from cobotsafe.physics import audit  # noqa: E402
-from cobotsafe.physics.impact import (Behaviour, Capsule, ImpactSimulator, add_human, library,  # noqa: E402
-                                      two_body_peak)
+from cobotsafe.physics.impact import (DEFAULT_BEHAVIOURS, Behaviour, Capsule, ImpactSimulator,  # noqa: E402
+                                      add_human, library, two_body_peak)
 
 SEED = 20
 CASES = 24  # per robot: every region, both contact types, head-on and oblique
-BEHAVIOURS = (Behaviour.coast(), Behaviour(0.010, "brake"), Behaviour(0.010, "free"))
-# (robot, behaviour) whose peak/limit exceeds 1.00 in this small audit with the kernel of commit 07a5cd8 (max ratio):
-EXCEEDS_TODAY = {
-    ("baxter", "coast"),               # 1.0006
-    ("ur10", "coast"),                 # 1.022
-    ("ur5", "coast"),                  # 1.013
-    *((r, "reaction_brake_10ms") for r in cs.robots.names()),  # 10-55: the ideal drive keeps pushing
-    *((r, "reaction_free_10ms") for r in cs.robots.names()),   # 1.7-3.5: 10 ms of driven compression
-}
-REASON = "kernel correction of issue 20 part 3 pending"
+BEHAVIOURS = DEFAULT_BEHAVIOURS  # coast; brake after 0, 10, 50 ms; torque-free after 10, 50 ms
 
 
 def striker(mass: float, dt: float = 2e-5, radius: float = 0.05) -> ImpactSimulator:
@@ -134,7 +125,7 @@ def _audit(robot: str):
 
 
 @pytest.mark.parametrize("robot", cs.robots.names())
-def test_small_audit_runs_and_the_kernel_meets_the_two_body_bound(robot):
+def test_small_audit_runs_and_the_kernel_meets_its_bound(robot):
     rows = _audit(robot)
     assert len(rows) == CASES * len(BEHAVIOURS)
     assert {r["effective_contact"] for r in rows} == {"quasi-static", "transient"}
@@ -142,15 +133,16 @@ def test_small_audit_runs_and_the_kernel_meets_the_two_body_bound(robot):
     assert {r["region"] for r in rows} == set(cs.regions.region_names())
     assert all(r["status"] in ("separated", "at_rest") for r in rows)
     assert all(0.0 < r["delta"] <= 1.0 and r["peak_force"] > 0.0 for r in rows)
-    # what the kernel certifies: at its delta the approach speed is within the two-body bound
-    # c*sqrt(1/m_R + 1/m_H) (MuJoCo's m_R), up to the d/T_s of the point placed EPSILON outside the capsule
-    for r in rows:
-        allowed = r["c"] * math.sqrt(1.0 / r["m_eff"]) + audit.EPSILON / audit.STOP_TIME
-        assert r["approach_speed"] <= allowed * (1 + 1e-12), r
-    # energy conservation while coasting: the spring never holds more than the robot's kinetic energy at onset
+    assert {r["kernel_model"] for r in rows} == {"energy"} and {r["surface"] for r in rows} == {"union"}
+    # what the energy model certifies while coasting: the robot's kinetic energy at the onset (MuJoCo's mass
+    # matrix, not the kernel's) within the region's F^2/(2k), up to the d/T_s of the point EPSILON outside
     coast = [r for r in rows if r["behaviour"] == "coast"]
+    for r in coast:
+        slack = (1 + audit.EPSILON / audit.STOP_TIME / r["approach_speed"]) ** 2
+        assert r["kinetic_energy"] <= r["energy_limit"] * slack * (1 + 1e-9), r
+    # energy conservation while coasting: the spring never holds more than the robot's kinetic energy at onset
     assert all(r["peak_energy"] <= r["kinetic_energy"] * (1 + 1e-3) for r in coast)
-    # the kernel's delta is at most the two-body bound at the contact point (it minimises over the segment)
+    # the kernel's delta is at most the model's bound at the contact pair (it minimises over everything)
     assert all(r["delta"] <= min(1.0, r["delta_bound"]) * (1 + 1e-6) for r in rows)
 
 
@@ -161,20 +153,23 @@ def test_audit_is_deterministic_and_independent_of_workers():
     assert [tuple(r[k] for k in keys) for r in a] == [tuple(r[k] for k in keys) for r in b]
 
 
-def _target_cases():
-    for robot in cs.robots.names():
-        for beh in BEHAVIOURS:
-            marks = [pytest.mark.xfail(strict=True, reason=REASON)] if (robot, beh.name) in EXCEEDS_TODAY else []
-            yield pytest.param(robot, beh.name, marks=marks, id=f"{robot}-{beh.name}")
-
-
-@pytest.mark.parametrize("robot,behaviour", list(_target_cases()))
+@pytest.mark.parametrize("robot", cs.robots.names())
+@pytest.mark.parametrize("behaviour", [b.name for b in BEHAVIOURS])
 def test_peak_force_within_limit(robot, behaviour):
     """The issue's target: peak force <= limit in the multibody simulation."""
     rows = [r for r in _audit(robot) if r["behaviour"] == behaviour]
     worst = max(rows, key=lambda r: r["ratio"])
     assert worst["ratio"] <= 1.0, (f"{robot} {behaviour}: peak/limit {worst['ratio']:.4f} (scene {worst['index']}, "
                                    f"{worst['region']}, {worst['effective_contact']})")
+
+
+def test_the_paper_bound_fails_the_same_audit():
+    """The audit can fail: the two-body model (the paper's eq. 2) at the same scenes exceeds the limit once the
+    drive reacts (10 ms of an ideal drive against a clamped region), by far."""
+    rows = audit.audit_impacts("panda", cases=12, seed=SEED, workers=1, model="two_body",
+                               behaviours=(Behaviour(0.010, "brake"),))
+    assert {r["kernel_model"] for r in rows} == {"two_body"}
+    assert max(r["ratio"] for r in rows) > 2.0
 
 
 def test_outputs(tmp_path):
@@ -193,7 +188,7 @@ def test_cli_constant_inertia_warns(tmp_path, capsys):
     from cobotsafe.cli import main
 
     rc = main(["audit-impacts", "--robot", "ur5", "--cases", "2", "--out", str(tmp_path), "--workers", "1",
-               "--behaviour", "coast", "--inertia", "constant"])
+               "--behaviour", "coast", "--inertia", "constant"])   # the M/2 ablation runs the two-body model
     assert rc == 0
     err = capsys.readouterr().err
     assert "ablation" in err and "can exceed the limit" in err

@@ -3,6 +3,7 @@ and the watchdog under injected faults (docs/monitor.md)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -23,11 +24,13 @@ def robots():
 
 def make_config(robot="panda", *, criterion="mixed", allowance="certified", human_speed=1.6, ramp_time=0.0,
                 max_cloud_age=0.1, max_joint_age=0.05, max_compute_time=0.05, actuation_delay=0.02,
-                clock_tolerance=0.001, contact="quasi-static", rate=100.0):
+                clock_tolerance=0.001, contact="quasi-static", rate=100.0, impact_model="energy",
+                contact_reaction_time=0.0):
     return load_config({
         "robot": {"profile": robot},
         "safety": {"criterion": criterion, "allowance": allowance, "human_speed": human_speed,
-                   "actuation_delay": actuation_delay, "stop_time": 0.5, "min_distance": 0.05},
+                   "actuation_delay": actuation_delay, "stop_time": 0.5, "min_distance": 0.05,
+                   "impact_model": impact_model, "contact_reaction_time": contact_reaction_time},
         "contact": {"model": contact},
         "watchdog": {"max_cloud_age": max_cloud_age, "max_joint_age": max_joint_age,
                      "max_compute_time": max_compute_time, "ramp_time": ramp_time, "clock_tolerance": clock_tolerance},
@@ -107,9 +110,14 @@ def reference(robot, cfg, q, dq, points, labels, joint_age, cloud_age):
     seg = robot.segments(q, dq)
     c, h, c_max, h_max = coefficients(cfg, labels)
     extra = reference_inflation(seg, e_h, t_r, cfg, c_max, h_max)
-    inflated = cs.Segments(seg.a, seg.b, seg.va, seg.vb, seg.maa, seg.mab, seg.mbb, np.asarray(robot.radius) + extra)
+    t_react = sf.contact_reaction_time
+    inflated = cs.Segments(seg.a, seg.b, seg.va, seg.vb, seg.maa, seg.mab, seg.mbb, np.asarray(robot.radius) + extra,
+                           kinetic_energy=seg.kinetic_energy,
+                           path_acceleration=robot.path_acceleration(q, dq) if t_react > 0 else None)
+    k = np.array([cfg.contact_model().region(cfg.regions[j]).k for j in labels])
     res = cs.scale(inflated, points, c, stop_time=sf.stop_time, min_distance=sf.min_distance,
-                   criterion=sf.criterion, inv_human_mass=h if h.any() else None)
+                   criterion=sf.criterion, inv_human_mass=h if h.any() else None, impact_model=sf.impact_model,
+                   contact_reaction_time=t_react, stiffness=k if t_react > 0 else None)
     return res, extra, c, h
 
 
@@ -118,23 +126,49 @@ def pair_result(robot, cfg, q, dq, extra, points, c, h, k, i):
     same δ (a point nearest a joint two segments share), either is right, and this says whether (k, i) is one."""
     sf = cfg.safety
     seg = robot.segments(q, dq)
+    t_react = sf.contact_reaction_time
+    if t_react > 0:
+        # the reaction's push speed is the whole robot's fastest point: every segment, the one point, and segment
+        # k's own delta (its distance is the pair's: the point is the only one)
+        label = int(np.flatnonzero(np.isclose(coefficients(cfg, np.arange(len(cfg.regions)))[0], c[i]))[0])
+        k_i = cfg.contact_model().region(cfg.regions[label]).k
+        full = cs.Segments(seg.a, seg.b, seg.va, seg.vb, seg.maa, seg.mab, seg.mbb, np.asarray(robot.radius) + extra,
+                           kinetic_energy=seg.kinetic_energy, path_acceleration=robot.path_acceleration(q, dq))
+        res = cs.scale(full, points[i:i + 1], c[i:i + 1], stop_time=sf.stop_time, min_distance=sf.min_distance,
+                       criterion=sf.criterion, inv_human_mass=h[i:i + 1] if h.any() else None,
+                       impact_model=sf.impact_model, contact_reaction_time=t_react, stiffness=k_i)
+        return dataclasses.replace(res, delta=float(res.segment_delta[k]),
+                                   distance=pair_distance(full, k, points[i]))
     one = cs.Segments(*(np.asarray(x)[k:k + 1] for x in (seg.a, seg.b, seg.va, seg.vb, seg.maa, seg.mab, seg.mbb)),
-                      (np.asarray(robot.radius) + extra)[k:k + 1])
+                      (np.asarray(robot.radius) + extra)[k:k + 1], kinetic_energy=seg.kinetic_energy)
     return cs.scale(one, points[i:i + 1], c[i:i + 1], stop_time=sf.stop_time, min_distance=sf.min_distance,
-                    criterion=sf.criterion, inv_human_mass=h[i:i + 1] if h.any() else None)
+                    criterion=sf.criterion, inv_human_mass=h[i:i + 1] if h.any() else None,
+                    impact_model=sf.impact_model)
+
+
+def pair_distance(seg, k, p):
+    """[m] distance from p to capsule k's surface."""
+    a, b = seg.a[k], seg.b[k]
+    ab = b - a
+    t = np.clip((p - a) @ ab / max(ab @ ab, 1e-300), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + t * ab)) - seg.radius[k])
 
 
 # ---------------------------------------------------------------------------------------------
 # delta = the independent computations
 # ---------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("name", ROBOTS)
-@pytest.mark.parametrize("criterion, allowance, contact", [("mixed", "certified", "quasi-static"),
-                                                           ("mixed", "distance", "transient"),
-                                                           ("ssm", "certified", "quasi-static"),
-                                                           ("pfl", "certified", "quasi-static")])
-def test_delta_equals_kernel_on_inflated_segments(robots, rng, name, criterion, allowance, contact):
+@pytest.mark.parametrize("criterion, allowance, contact, model, t_react",
+                         [("mixed", "certified", "quasi-static", "energy", 0.0),
+                          ("mixed", "certified", "quasi-static", "energy", 0.02),
+                          ("mixed", "distance", "transient", "energy", 0.0),
+                          ("mixed", "certified", "quasi-static", "two_body", 0.0),
+                          ("ssm", "certified", "quasi-static", "energy", 0.0),
+                          ("pfl", "certified", "quasi-static", "energy", 0.0)])
+def test_delta_equals_kernel_on_inflated_segments(robots, rng, name, criterion, allowance, contact, model, t_react):
     robot = robots[name]
-    cfg = make_config(name, criterion=criterion, allowance=allowance, contact=contact, human_speed=0.5)
+    cfg = make_config(name, criterion=criterion, allowance=allowance, contact=contact, human_speed=0.5,
+                      impact_model=model, contact_reaction_time=t_react)
     limited = 0
     for case in range(12):
         q, dq, points, labels = random_scene(robot, rng, spread=(0.3, 0.9) if allowance == "certified" else (0.15, 0.6))
@@ -196,9 +230,11 @@ def test_reserve_prepares_without_changing_a_result(robots, rng):
 @pytest.mark.parametrize("criterion", ["mixed", "ssm"])
 def test_delta_is_safe_by_dense_sampling(robots, rng, name, criterion):
     """The monitor's delta against the criterion evaluated from its definition (cobotsafe.sim.audit.dense_delta,
-    independent of the kernel) on the same inflated capsules."""
+    independent of the kernel) on the same inflated capsules. dense_delta is the paper's two-body definition, so the
+    monitor runs that model here (the energy model's value is tested against the kernel above and in
+    test_impact_model)."""
     robot = robots[name]
-    cfg = make_config(name, criterion=criterion, human_speed=0.5)
+    cfg = make_config(name, criterion=criterion, human_speed=0.5, impact_model="two_body")
     limited = 0
     for case in range(6):
         q, dq, points, labels = random_scene(robot, rng, n=150, spread=(0.3, 0.9))
@@ -262,8 +298,10 @@ def grazing_case(robot, rng, e):
 
 @pytest.mark.parametrize("name", ROBOTS)
 def test_old_data_with_allowance_is_safe_for_the_moved_person_and_robot(robots, rng, name):
+    # dense_delta is the two-body definition: the allowance's derivation holds for any PFL term it bounds
+    # (docs/monitor.md §4), and is checked with that one
     robot = robots[name]
-    cfg = make_config(name, human_speed=0.25)
+    cfg = make_config(name, human_speed=0.25, impact_model="two_body")
     wd = cfg.watchdog
     latency = wd.max_compute_time + cfg.safety.actuation_delay + wd.clock_tolerance
     checked = limited = moving = 0
@@ -310,10 +348,11 @@ def test_distance_only_allowance_is_not_certified(robots, rng):
         q, dq, p, moved = grazing_case(robot, rng, e)
         for mode, criterion in violations:
             truth = cs.scale_robot(robot, q, dq, moved, c_hand, stop_time=0.5, min_distance=0.05,
-                                   criterion=criterion).delta
+                                   criterion=criterion, impact_model="two_body").delta
             # e_h = human_speed x latency = e; the robot's own allowance v_k x 1 ms is negligible
             cfg = make_config("baxter", criterion=criterion, allowance=mode, human_speed=e / 0.001,
-                              max_compute_time=0.001, actuation_delay=0.0, clock_tolerance=0.0)
+                              max_compute_time=0.001, actuation_delay=0.0, clock_tolerance=0.0,
+                              impact_model="two_body")
             # max_compute_time = 1 ms (a small latency): with the real clock a busy machine would overrun
             mon = steady(robot, cfg)
             mon.joint_state(1.0, q, dq)

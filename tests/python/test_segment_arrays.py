@@ -131,10 +131,15 @@ def core_args(**changes):
     return args
 
 
-def core_scale(**changes):
+def core_scale(stiffness=None, path_acceleration=None, **changes):
+    """The binding's scale with the paper's two-body model (no kinetic energy, braking time, stiffness or path
+    acceleration needed), or the given impact-model arrays checked too."""
     args = core_args(**changes)
+    params = _core.Parameters()
+    params.impact_model = _core.ImpactModel.two_body
+    nan = float("nan")
     return _core.scale(*(args[k] for k in SEGMENT_ARRAYS), args["points"], args["c"], args["inv_human_mass"],
-                       _core.Parameters())
+                       stiffness, nan, nan, path_acceleration, params)
 
 
 def core_validate(**changes):
@@ -147,6 +152,15 @@ def test_direct_calls_with_consistent_arrays_work():
     assert 0.0 <= result.delta <= 1.0 and segment_delta.shape == (L,)
     core_validate()
     core_scale(radius=None, inv_human_mass=None)
+
+
+def test_direct_calls_check_the_impact_model_array_shapes():
+    n = len(core_args()["points"])
+    core_scale(stiffness=np.ones(n), path_acceleration=np.zeros(L))
+    with pytest.raises(ValueError, match="stiffness"):
+        core_scale(stiffness=np.ones(n + 1))
+    with pytest.raises(ValueError, match="path_acceleration"):
+        core_scale(path_acceleration=np.zeros(L + 1))
 
 
 BAD_SEGMENT_SHAPES = [

@@ -149,8 +149,11 @@ class Monitor:
         # the PFL term (docs/design.md §11). The certified allowance's bound on the PFL speed, c_max sqrt(lambda +
         # h_max), also bounds the energy model's c' v (Cauchy-Schwarz: v^2 <= lambda q^T B q), so it holds for both.
         self._impact_model = safety.impact_model
+        if safety.impact_model == "energy" and getattr(robot, "inertia", "exact") != "exact":
+            raise ValueError(f"safety.impact_model = 'energy' with robot.inertia = {robot.inertia!r}: the M/2 option "
+                             f"is an ablation of the two-body bound; expected safety.impact_model = 'two_body'")
         self._reaction_time = safety.contact_reaction_time if safety.impact_model == "energy" else 0.0
-        self._k_table = np.array([cfg.regions[name].k for name in cfg.regions], dtype=np.float64)  # [N/m]
+        self._k_table = np.array([model.region(name).k for name in cfg.regions], dtype=np.float64)  # [N/m]
         self._lower = np.asarray(robot.lower, dtype=np.float64)
         self._upper = np.asarray(robot.upper, dtype=np.float64)
         self._nq = robot.nq

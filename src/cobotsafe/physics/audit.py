@@ -315,22 +315,27 @@ def _chunk(args) -> List[Dict]:
 def audit_impacts(robot: str, cases: int = 100, *, seed: int = 2020, workers: Optional[int] = None,
                   behaviours: Sequence[Behaviour] = DEFAULT_BEHAVIOURS, inertia: str = "exact", speed: str = "kernel",
                   dt: float = DEFAULT_DT, stop_time: float = STOP_TIME, start: int = 0, progress: bool = False,
-                  model: str = "energy", surface: str = "union") -> List[Dict]:
+                  model: Optional[str] = None, surface: str = "union") -> List[Dict]:
     """The impact audit of one bundled robot: scenes start .. start + cases - 1 of campaign `seed`, each
     simulated under every behaviour; a list of row dicts (one per scene and behaviour). workers: processes
     (None: os.cpu_count(); 1: this process). inertia: the kernel's robot model ("exact", or "constant", the
     M/2 ablation; the physics is always the true multibody model). speed: "kernel" (delta of cs.scale) or
     "bound" (the model's bound at the contact pair itself). model: the kernel's impact model, "energy" (the
     default: each behaviour at the delta of the reaction it simulates) or "two_body" (the paper's bound, one
-    delta for every behaviour). surface: the contact over overlapping capsules, "union" (one surface: the deepest
+    delta for every behaviour; the default under inertia="constant"). surface: the contact over overlapping capsules, "union" (one surface: the deepest
     capsule presses) or "sum" (each capsule a spring of its own; ImpactSimulator.run). The rows do not depend on
     `workers`."""
     from .impact import SURFACES
 
     if surface not in SURFACES:
         raise ValueError(f"surface = {surface!r}: expected one of {', '.join(map(repr, SURFACES))}")
+    if model is None:  # the M/2 option is an ablation of the two-body bound (its blocks pair with no energy)
+        model = "two_body" if inertia == "constant" else "energy"
     if model not in ("energy", "two_body"):
         raise ValueError(f"model = {model!r}: expected 'energy' or 'two_body'")
+    if inertia == "constant" and model != "two_body":
+        raise ValueError("inertia = 'constant' (M/2) is an ablation of the two-body bound: expected model = "
+                         "'two_body' (or None)")
     if inertia not in ("exact", "constant"):
         raise ValueError(f"inertia = {inertia!r}: expected 'exact' or 'constant'")
     if speed not in ("kernel", "bound"):
@@ -568,11 +573,17 @@ def report(rows: List[Dict], *, title: str = "Impact audit", wall_seconds: Optio
     lines = [f"# {title}", ""]
     if any(r["inertia"] == "constant" for r in rows):
         lines += [f"**Warning:** {ABLATION_WARNING}.", ""]
+    models = sorted({r.get("kernel_model", "two_body") for r in rows})
+    if "two_body" in models:
+        lines += ["**Warning:** the kernel ran the paper's two-body bound (impact_model='two_body'), which a coasting "
+                  "or driven arm can exceed; the default energy model is the one this audit shows to hold.", ""]
     robots = sorted({r["robot"] for r in rows})
     scenes = len({(r["robot"], r["index"]) for r in rows})
     lines.append(f"{scenes} scenes ({', '.join(robots)}), {len(rows)} impacts; speed: "
                  f"{', '.join(sorted({r['speed_mode'] for r in rows}))}; kernel inertia: "
-                 f"{', '.join(sorted({r['inertia'] for r in rows}))}.")
+                 f"{', '.join(sorted({r['inertia'] for r in rows}))}; kernel impact model: {', '.join(models)} "
+                 f"(each behaviour at the delta of the reaction it simulates); contact over overlapping "
+                 f"capsules: {', '.join(sorted({r.get('surface', 'sum') for r in rows}))}.")
     if wall_seconds is not None:
         lines.append(f"Wall time {wall_seconds:.1f} s" + (f" on {machine}." if machine else "."))
     lines += ["", "Ratio = peak contact force / the region's limit (quasi-static F_max; transient 2 F_max). "
