@@ -985,8 +985,9 @@ def main():
         line = f"14 x {n:>7} points: numpy_scale {1e3 * wall:8.2f} ({1e3 * cpu:8.2f})  delta {res[0]:.12f} {res[1:]}"
         if cs is not None:
             seg = cs.Segments(**segs)
-            k_wall, _, r = _time(lambda: cs.scale(seg, pts, c), 50)
-            u_wall, _, _ = _time(lambda: cs.scale(seg, pts, c, prune=False), 5)
+            # the two-body model: what numpy_scale computes (the synthetic segments carry no kinetic energy)
+            k_wall, _, r = _time(lambda: cs.scale(seg, pts, c, impact_model="two_body"), 50)
+            u_wall, _, _ = _time(lambda: cs.scale(seg, pts, c, prune=False, impact_model="two_body"), 5)
             line += (f" | cs.scale {1e3 * k_wall:.3f}, unpruned {1e3 * u_wall:.3f}  delta {r.delta:.12f}"
                      f" ({r.segment}, {r.point})  numpy/cs.scale {wall / k_wall:.0f}x")
         print(line)

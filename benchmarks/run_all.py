@@ -105,8 +105,9 @@ def main() -> int:
     before = os.sched_getaffinity(0)
     os.sched_setaffinity(0, {0})
     seg, pts, c = inputs["P"]
-    res = cs.scale(seg, pts, c)
-    py = percentiles(time_calls(lambda: cs.scale(seg, pts, c), reps))
+    # the two-body model, as the C++ benchmark's scene files (no kinetic energy) and the NumPy baseline
+    res = cs.scale(seg, pts, c, impact_model="two_body")
+    py = percentiles(time_calls(lambda: cs.scale(seg, pts, c, impact_model="two_body"), reps))
     add("Python cs.scale P mixed", scene="P", **py, delta=res.delta)
     arrays = dict(a=seg.a, b=seg.b, va=seg.va, vb=seg.vb, maa=seg.maa, mab=seg.mab, mbb=seg.mbb, radius=seg.radius)
     delta_np, _, _ = numpy_exact.numpy_scale(**arrays, points=pts, c=c)

@@ -36,7 +36,8 @@ def one_segment_per_link(robot) -> np.ndarray:
 
 def subset(seg: cs.Segments, rows) -> cs.Segments:
     return cs.Segments(a=seg.a[rows], b=seg.b[rows], va=seg.va[rows], vb=seg.vb[rows], maa=seg.maa[rows],
-                       mab=seg.mab[rows], mbb=seg.mbb[rows], radius=seg.radius[rows])
+                       mab=seg.mab[rows], mbb=seg.mbb[rows], radius=seg.radius[rows],
+                       kinetic_energy=seg.kinetic_energy)  # the whole robot's: the energy model's input
 
 
 def write_scene(path: Path, seg: cs.Segments, points, c, inv_human_mass=None, stop_time=0.5, min_distance=0.05):
