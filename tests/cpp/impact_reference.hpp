@@ -96,7 +96,7 @@ inline ImpactSolution solve_impact(const Scene& sc, cobotsafe::Criterion criteri
     if (N == 0) return out;
     const Solution geometry = solve(sc, criterion);  // for the pairs' conditioning only
     for (const PairValue& p : geometry.pairs) out.kappa = std::max(out.kappa, p.kappa);
-    const double T = sc.stop_time, t_r = reaction_time, T_b = sc.braking_time;
+    const double t_r = reaction_time, T_b = sc.braking_time;
     const auto C = [&](std::size_t i) { return sc.c[i] / std::sqrt(sc.k(i)); };  // [m] F/k
     if (criterion == cobotsafe::Criterion::pfl) {
         double c_min = inf;

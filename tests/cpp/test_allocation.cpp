@@ -12,6 +12,7 @@
 #include <utility>
 
 #include "cobotsafe/cobotsafe.hpp"
+#include "impact_reference.hpp"
 #include "reference.hpp"
 #include "support.hpp"
 
@@ -153,6 +154,51 @@ TEST(Allocation, ScaleAllocatesNothingAfterSetup) {
     }
     EXPECT_EQ(calls, 12 * 24);
     EXPECT_GT(reordered, 0) << "no call took the re-ordering path (random clouds of over 128 points do)";
+}
+
+// The impact models' paths (docs/design.md §11): the energy transform, the reaction's push, the brake's repeated
+// kernel calls, their input errors: nothing allocates either.
+TEST(Allocation, ImpactModelsAllocateNothing) {
+    constexpr std::size_t max_segments = 14, max_points = 300;
+    cobotsafe::Workspace ws(max_segments, max_points);
+    cobotsafe::Result result;
+    int calls = 0;
+    for (std::uint64_t n = 0; n < 6; ++n) {
+        std::mt19937_64 rng(support::case_seed(902, n));
+        reference::GeneratorOptions opt;
+        opt.max_segments = static_cast<int>(max_segments);
+        opt.max_points = static_cast<int>(max_points);
+        Scene sc = reference::random_scene(rng, opt);
+        std::mt19937_64 impact_rng(n);
+        reference::add_impact_inputs(sc, impact_rng);
+        if (sc.braking_time == 0.0) sc.braking_time = 0.1;
+        for (const Criterion criterion : {Criterion::mixed, Criterion::pfl})
+            for (const auto reaction : {cobotsafe::ContactReaction::torque_off, cobotsafe::ContactReaction::brake})
+                for (const double t_r : {0.0, 0.02})
+                    for (const bool per_point : {false, true}) {
+                        Parameters params = sc.parameters(criterion);
+                        params.impact_model = cobotsafe::ImpactModel::energy;
+                        params.contact_reaction = reaction;
+                        params.contact_reaction_time = t_r;
+                        params.per_point = per_point;
+                        const Counts c = counted_call(sc.segments_view(), sc.human_view(), params, ws, result);
+                        ++calls;
+                        ASSERT_EQ(c.status, Status::ok);
+                        EXPECT_EQ(c.allocations, 0) << support::name(criterion) << " reaction " << int(reaction)
+                                                    << " t_r " << t_r << " per_point " << per_point;
+                        EXPECT_EQ(c.deallocations, 0);
+                    }
+        Scene bad = sc;
+        bad.kinetic_energy = 0.0;  // the Cauchy-Schwarz check's error path
+        Parameters params = sc.parameters(Criterion::mixed);
+        params.impact_model = cobotsafe::ImpactModel::energy;
+        const Counts c = counted_call(bad.segments_view(), bad.human_view(), params, ws, result);
+        EXPECT_EQ(c.allocations, 0);
+        if (reference::push_speed(sc, 0.0) > 0.0) {
+            EXPECT_EQ(c.status, Status::error_kinetic_energy);
+        }
+    }
+    EXPECT_EQ(calls, 6 * 16);
 }
 
 // The error paths (including the failed PSD test, which computes an eigenvalue for the message) do not
