@@ -236,6 +236,21 @@ def test_closed_loop_without_safety_is_caught(task, frozen_reach):
     assert run.violations > 0
     assert (run.violation & ~run.stale_ok).sum() > 0          # the person is still: nothing explains them
     assert run.contacts and run.impacts_over_limit > 0
+    # the contacts simulated in MuJoCo from their onset states catch it too
+    assert all(math.isfinite(c.peak_force) and c.force_limit > 0 for c in run.contacts)
+    assert run.forces_over_limit > 0
+
+
+def test_energy_model_contacts_stay_within_the_force_limit_in_mujoco(task, frozen_reach):
+    """The kernel's energy model in the closed loop: every contact, simulated in MuJoCo from its onset state (the
+    robot coasting into the region's spring), stays within the region's force limit."""
+    params = SimParams(duration=6.0, impact_model="energy", **STILL)
+    run = simulate("baxter", "mixed", SEED, params, scene=frozen_reach, trajectory=task)
+    # (the run's dense audit is the two-body definition: in the pure-PFL zone the energy model may be above that
+    # conservative decoupling, so its "violations" are not this model's; the physics below is the check)
+    assert run.contacts and all(math.isfinite(c.force_ratio) for c in run.contacts)
+    assert run.forces_over_limit == 0, [(c.t, c.region, c.force_ratio) for c in run.contacts]
+    assert run.tau_end > 0.05 * params.duration
 
 
 # ---------------------------------------------------------------------------------------------
@@ -390,7 +405,8 @@ def test_reproduce_end_to_end_and_schema(tmp_path):
     assert set(data) == {"criteria", "tests", "robot", "seed", "duration_s"}
     assert set(data["criteria"]) == set(CRITERIA)
     for name, rec in data["criteria"].items():
-        assert set(rec) == {"r", "ee_velocity", "throughput_cycles_per_min", "violations", "impacts_over_limit"}
+        assert set(rec) == {"r", "ee_velocity", "throughput_cycles_per_min", "violations", "impacts_over_limit",
+                            "forces_over_limit"}
         for key in ("r", "ee_velocity"):
             assert set(rec[key]) == {"mean", "std", "p25", "p75", "max", "n"}
             assert isinstance(rec[key]["n"], int)

@@ -47,6 +47,7 @@ def summary_of(runs: Dict[str, object], robot: str, seed: int, params: SimParams
             "throughput_cycles_per_min": _clean(tp.cycles_per_min),
             "violations": int(run.violations),
             "impacts_over_limit": int(run.impacts_over_limit),
+            "forces_over_limit": int(run.forces_over_limit),
         }
     tests = {
         "r_pfl_lt_ssm_p": _clean(left_tailed_mann_whitney(values["pfl"][0], values["ssm"][0])),
@@ -158,9 +159,10 @@ def write_report(runs: Dict[str, object], summary: Dict, figures: Dict[str, str]
         xv = "" if run.exact_violation is None else f" ({int(run.exact_violation.sum())} against the exact-inertia mixed)"
         rows.append([LABELS[n], f"{tp.cycles_per_min:.2f}", f"{tp.cycles:.2f}", f"{np.mean(run.sigma):.3f}",
                      f"{crit[n]['violations']}{xv}", f"{stale}", f"{crit[n]['violations'] - stale}",
-                     f"{len(run.contacts)}", f"{crit[n]['impacts_over_limit']}"])
+                     f"{len(run.contacts)}", f"{crit[n]['impacts_over_limit']}", f"{crit[n]['forces_over_limit']}"])
     lines += [_table(rows, ["criterion", "cycles/min", "cycles", "mean σ", "violations", "of which explained by the "
-                            "scene changing", "unexplained", "contacts", "over the PFL limit"]), ""]
+                            "scene changing", "unexplained", "contacts", "over the PFL limit",
+                            "over the force limit in MuJoCo"]), ""]
     lines += ["- *violations*: recorded samples whose executed path rate σ exceeds the criterion's δ at the true "
               "robot state for the cloud a latency-free camera sees at that instant, evaluated independently by dense "
               "sampling (`cobotsafe.sim.audit`, 129 values of s per segment, refined), not by the kernel.",
@@ -170,7 +172,9 @@ def write_report(runs: Dict[str, object], summary: Dict, figures: Dict[str, str]
               "- *contacts*: onsets of contact between a capsule and the person's true surface "
               "(the body model's surface sampled at 8,000 points); "
               "*over the PFL limit*: the robot point's approach speed along the contact normal above "
-              "c·√(nᵀM(s)n + 1/m_H) of the contacted region with the true configuration-dependent inertia. "
+              "c·√(nᵀM(s)n + 1/m_H) of the contacted region with the true configuration-dependent inertia; "
+              "*MuJoCo peak / limit*: the same contact simulated in MuJoCo from its onset state (the robot coasting "
+              "torque-free into the region's spring, docs/validation.md), its peak force against the region's limit. "
               "The last column is the distance from the contacted point to the nearest point the camera sees at that "
               "instant: a part hidden by the robot's arms or turned away from the camera is not in any frame, and no "
               "camera-based criterion protects it.", ""]
@@ -181,9 +185,12 @@ def write_report(runs: Dict[str, object], summary: Dict, figures: Dict[str, str]
         lines += [f"Contacts under {LABELS[n]}:", ""]
         rows = [[f"{c.t:.3f}", c.segment_name, c.region, f"{c.approach_speed:.3f}", f"{c.relative_speed:.3f}",
                  f"{c.limit:.3f}", f"{c.reflected_mass:.2f}", "**yes**" if c.over_limit else "no",
+                 f"{c.peak_force:.1f} / {c.force_limit:.0f} = {c.force_ratio:.3f}"
+                 + (" **over**" if c.force_ratio > 1.0 else ""),
                  f"{c.seen_gap * 1000:.0f}" + ("" if c.seen_gap <= SEEN_GAP else " (not seen)")] for c in run.contacts]
         lines += [_table(rows, ["t [s]", "segment", "region", "robot approach [m/s]", "relative [m/s]",
-                                "limit [m/s]", "m_R [kg]", "over", "gap to the visible cloud [mm]"]), ""]
+                                "limit [m/s]", "m_R [kg]", "over", "MuJoCo peak / limit [N]",
+                                "gap to the visible cloud [mm]"]), ""]
 
     lines += ["## Figures", ""]
     for title, name in figures.items():

@@ -8,14 +8,16 @@ every contact with the impact audit. Same (robot, criterion, seed, params): same
 
 from __future__ import annotations
 
+import math
 import time as _time
 import zlib
 from dataclasses import dataclass, field
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
 import cobotsafe as cs
+from cobotsafe.contact import ContactModel
 
 from . import audit as _audit
 from .human import HumanCloud, HumanScene, make_scene
@@ -23,6 +25,29 @@ from .metrics import EndEffectors, approach
 from .params import CRITERIA, SimParams
 from .scaling import PathRatePlant, SafetyFunction
 from .trajectory import NominalTrajectory, build_task
+
+
+_IMPACT_SIMULATORS: Dict[str, object] = {}
+
+
+def contact_force(robot_exact, q, qd, point, region: str, contact_model) -> Tuple[float, float]:
+    """(peak force [N], the region's limit [N]) of a contact simulated in MuJoCo from its onset state: the robot
+    (exact inertia, gravity off) coasting torque-free from the onset into the region's spring (quasi-static:
+    clamped; transient: a free m_H), docs/validation.md; the limit is the contact model's (c_scale applied).
+    (NaN, NaN) without the physics extra (MuJoCo)."""
+    try:
+        from ..physics.impact import Behaviour, ImpactSimulator
+    except ImportError:
+        return math.nan, math.nan
+    sim = _IMPACT_SIMULATORS.get(robot_exact.name)
+    if sim is None:
+        sim = _IMPACT_SIMULATORS[robot_exact.name] = ImpactSimulator.for_robot(robot_exact)
+    reg = contact_model.region(region)
+    eff = contact_model.contact_of(region)
+    h = reg.inv_mass(eff)
+    out = sim.run(np.asarray(q, float), np.asarray(qd, float), np.asarray(point, float), reg.k,
+                  None if h == 0 else 1.0 / h, Behaviour.coast())
+    return float(out["peak_force"]), float(contact_model.force(region))
 
 
 @dataclass
@@ -40,6 +65,15 @@ class ContactEvent:
     over_limit: bool
     seen_gap: float = float("nan")  # [m] contacted point to the nearest point the camera sees at that instant
                                     #     (large: that part is hidden by the robot or turned away from the camera)
+    # The contact simulated in MuJoCo from its onset state (cobotsafe.physics, the robot coasting from the onset;
+    # NaN where the physics extra is not installed): peak force [N] and the region's limit [N]
+    peak_force: float = float("nan")
+    force_limit: float = float("nan")
+
+    @property
+    def force_ratio(self) -> float:
+        """peak force / limit in MuJoCo (NaN without the physics extra)."""
+        return self.peak_force / self.force_limit
 
 
 @dataclass
@@ -82,6 +116,11 @@ class Run:
     @property
     def impacts_over_limit(self) -> int:
         return int(sum(c.over_limit for c in self.contacts))
+
+    @property
+    def forces_over_limit(self) -> int:
+        """Contacts whose peak force in MuJoCo exceeds the region's limit (0 where none was simulated)."""
+        return int(sum(c.force_ratio > 1.0 for c in self.contacts if c.force_ratio == c.force_ratio))
 
 
 GAP_REACH = 0.30   # [m] body points this near the robot's capsules count for the measured perception gap
@@ -147,6 +186,9 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
                                                        else dict(distance=params.human_distance),
                                                        spacing=params.allowance_spacing, cameras=params.cameras)
     sf = safety_factory(robot, traj, params, criterion)
+    # the contact model of the run's regions (a scene may be any object with the scene interface: its own model,
+    # when it has one, else the run's parameters)
+    force_model = getattr(scene, "model", None) or ContactModel(params.contact, scale=params.c_scale)
     ees = EndEffectors(exact)
     kernel_criterion = sf.kernel_criterion
     plant = PathRatePlant(params.stop_time, params.ramp_up_time)
@@ -201,8 +243,10 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
             _, a_c, b_c = capsules_at(pl.tau)
             seen_now = scene.visible(hi, (a_c, b_c, np.asarray(robot.radius)))
             gap = float(np.linalg.norm(seen_now.points - surf.points[i], axis=1).min()) if len(seen_now) else np.inf
+            peak, limit = contact_force(exact, q, qd, surf.points[i], str(surf.regions[i]), force_model)
             contacts.append(ContactEvent(hi, k, robot.segment_names[k], str(surf.regions[i]), chk.approach_speed,
-                                         chk.relative_speed, chk.limit, chk.reflected_mass, chk.over_limit, gap))
+                                         chk.relative_speed, chk.limit, chk.reflected_mass, chk.over_limit, gap,
+                                         peak, limit))
         in_contact = d <= 0.0
         prev_check = plant.snapshot()
         # no contact can start before the closing speed bound could close the gap
