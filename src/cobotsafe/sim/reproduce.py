@@ -161,7 +161,8 @@ def run_from_args(args) -> int:
         c = crit[name]
         print(f"  {name:<20} r mean {c['r']['mean']:.3f} 1/s (n = {c['r']['n']}), ee velocity mean "
               f"{c['ee_velocity']['mean']:.3f} m/s, {c['throughput_cycles_per_min']:.2f} cycles/min, "
-              f"violations {c['violations']}, impacts over limit {c['impacts_over_limit']}")
+              f"violations {c['violations']}, impacts over limit {c['impacts_over_limit']}, "
+              f"forces over limit in MuJoCo {c['forces_over_limit']}")
     t = summary["tests"]
     print(f"  Mann-Whitney (left-tailed): r PFL<SSM p = {t['r_pfl_lt_ssm_p']:.3g}, r SSM<Mixed p = "
           f"{t['r_ssm_lt_mixed_p']:.3g}, v PFL<SSM p = {t['v_pfl_lt_ssm_p']:.3g}, v SSM<Mixed p = "
