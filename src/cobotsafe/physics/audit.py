@@ -586,6 +586,10 @@ def report(rows: List[Dict], *, title: str = "Impact audit", wall_seconds: Optio
                  f"capsules: {', '.join(sorted({r.get('surface', 'sum') for r in rows}))}.")
     if wall_seconds is not None:
         lines.append(f"Wall time {wall_seconds:.1f} s" + (f" on {machine}." if machine else "."))
+    lines += ["", "What the energy model guarantees: peak force <= limit for a robot that coasts from the contact "
+              "(coast) and for a drive that keeps its velocity for t_r and then goes torque-free (reaction_free_T) "
+              "or brakes along its path at the assumed deceleration (reaction_brake_T), each run at its own delta. "
+              "No model covers a drive that keeps pushing after a contact: its force grows until it stops."]
     lines += ["", "Ratio = peak contact force / the region's limit (quasi-static F_max; transient 2 F_max). "
               "Behaviours: coast (torque-free from onset), reaction_brake_T (ideal drive keeps qdot for T, then "
               "ramps to rest over the braking time), reaction_free_T (ideal drive for T, then torque-free).", ""]

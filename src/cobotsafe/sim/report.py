@@ -306,11 +306,13 @@ def _differences(runs, summary, params: SimParams):
          "paper does, and the impact check below tests the paper's approach-speed bound. That bound is not what "
          "physics guarantees: in MuJoCo a coasting arm exceeds it by up to 2.7 x and a drive that keeps pushing by "
          "far more (docs/validation.md); the kernel's default energy model holds there, at a lower speed. The "
-         "guarantee that holds is the energy model's (free coast, and a drive reacting after t_r)."
+         "guarantee that holds is the energy model's (free coast, and a drive reacting after t_r by going torque-free "
+         "or braking); no model covers a drive that keeps pushing after a contact."
          if params.impact_model == "two_body" else
          f"- **PFL term.** The kernel ran the energy model (impact_model = '{params.impact_model}', docs/design.md "
          "§11), which held in the MuJoCo impact audit (docs/validation.md); the impact check below tests the paper's "
-         "approach-speed bound, which the energy model never exceeds beyond d_min."),
+         "approach-speed bound, which the energy model never exceeds beyond d_min. The guarantee holds for a robot "
+         "that coasts from the contact or whose drive reacts after t_r; no model covers a drive that keeps pushing."),
         "- **Constant mass (M/2).** The ISO/TS 15066 rough model gives each segment the mass of its whole arm chain "
         "over two; where it is lighter than the true reflected mass along the approach direction, Mixed with "
         "constant mass allows more speed than the true inertia permits (counted against the exact-inertia "
