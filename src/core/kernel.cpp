@@ -940,6 +940,18 @@ struct Kernel {
 }  // namespace
 
 struct KernelAccess {
+    // More segments or points than the workspace holds.
+    static InputIssue capacity_issue(const SegmentsView& segments, const HumanView& human,
+                                     const Workspace& ws) noexcept {
+        if (segments.count > ws.max_segments_)
+            return {Status::error_capacity, "segments", -1, static_cast<double>(segments.count),
+                    static_cast<double>(ws.max_segments_)};
+        if (human.count > ws.max_points_)
+            return {Status::error_capacity, "points", -1, static_cast<double>(human.count),
+                    static_cast<double>(ws.max_points_)};
+        return {};
+    }
+
     // zone_scale: nullptr, or per segment the energy model's SegmentSetup::zone_scale (its blocks are rank 1);
     // trusted: segments and parameters were checked by the caller (the model's blocks are built from checked ones).
     static Status run(const SegmentsView& segments, const HumanView& human, const Parameters& params, Workspace& ws,
@@ -947,14 +959,8 @@ struct KernelAccess {
         const double start = params.time_budget > 0.0 ? now(params) : 0.0;
         result = Result{};
         result.delta = 0.0;
-        InputIssue found;
-        if (segments.count > ws.max_segments_) {
-            found = {Status::error_capacity, "segments", -1, static_cast<double>(segments.count),
-                     static_cast<double>(ws.max_segments_)};
-        } else if (human.count > ws.max_points_) {
-            found = {Status::error_capacity, "points", -1, static_cast<double>(human.count),
-                     static_cast<double>(ws.max_points_)};
-        } else if (!trusted) {
+        InputIssue found = capacity_issue(segments, human, ws);
+        if (found.status == Status::ok && !trusted) {
             found = check_parameters(params);
             if (found.status == Status::ok) found = check_segments(segments);
         }
@@ -1057,16 +1063,12 @@ struct KernelAccess {
                              Workspace& ws, Result& result) noexcept {
         result = Result{};
         result.delta = 0.0;
-        InputIssue found;
-        if (segments.count > ws.max_segments_) {
-            found = {Status::error_capacity, "segments", -1, static_cast<double>(segments.count),
-                     static_cast<double>(ws.max_segments_)};
-        } else if (human.count > ws.max_points_) {
-            found = {Status::error_capacity, "points", -1, static_cast<double>(human.count),
-                     static_cast<double>(ws.max_points_)};
-        } else {
+        InputIssue found = capacity_issue(segments, human, ws);
+        if (found.status == Status::ok) {
             found = check_parameters(params);
             if (found.status == Status::ok) found = check_segments(segments);
+            // The human is checked here although run() checks its own view again: the model's view drops
+            // inv_human_mass (energy) or replaces c, so run() would not see a bad 1/m_H or name the input's c.
             if (found.status == Status::ok) found = check_human(human);
             if (found.status == Status::ok) found = check_impact(segments, human, params);
         }

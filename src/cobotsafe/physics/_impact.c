@@ -80,16 +80,18 @@ static void prescribed(const cs_impact_params* P, double t, double* q, double* q
   for (int j = 0; j < nr; j++) { q[j] = P->q0[j] + P->qd0[j] * (tr + g); qd[j] = P->qd0[j] * f; }
 }
 
-/* penetration of the point p into capsule i (radius minus distance to its axis), at the current kinematics */
-static double capsule_pen(const mjData* d, const cs_impact_params* P, int i, const double* p) {
+/* capsule i at the current kinematics against the point p: the closest axis point rpt, w = p - rpt and the axis
+   parameter s; returns |w| */
+static double capsule_closest(const mjData* d, const cs_impact_params* P, int i, const double* p, double rpt[3],
+                              double w[3], double* s_out) {
   int b = P->seg_body[i];
   const double* xp = d->xpos + 3 * b;
   const double* R = d->xmat + 9 * b;
-  double a[3], ba[3];
+  double a[3], e[3], ba[3];
   for (int r = 0; r < 3; r++) {
     a[r] = xp[r] + R[3 * r] * P->seg_a[3 * i] + R[3 * r + 1] * P->seg_a[3 * i + 1] + R[3 * r + 2] * P->seg_a[3 * i + 2];
-    ba[r] = xp[r] + R[3 * r] * P->seg_b[3 * i] + R[3 * r + 1] * P->seg_b[3 * i + 1] + R[3 * r + 2] * P->seg_b[3 * i + 2]
-            - a[r];
+    e[r] = xp[r] + R[3 * r] * P->seg_b[3 * i] + R[3 * r + 1] * P->seg_b[3 * i + 1] + R[3 * r + 2] * P->seg_b[3 * i + 2];
+    ba[r] = e[r] - a[r];
   }
   double L2 = ba[0] * ba[0] + ba[1] * ba[1] + ba[2] * ba[2];
   double s = 0.0;
@@ -97,10 +99,12 @@ static double capsule_pen(const mjData* d, const cs_impact_params* P, int i, con
     s = ((p[0] - a[0]) * ba[0] + (p[1] - a[1]) * ba[1] + (p[2] - a[2]) * ba[2]) / L2;
     s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);
   }
-  double w[3];
-  for (int r = 0; r < 3; r++) w[r] = p[r] - (a[r] + s * ba[r]);
-  return P->seg_radius[i] - sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+  for (int r = 0; r < 3; r++) { rpt[r] = a[r] + s * ba[r]; w[r] = p[r] - rpt[r]; }
+  *s_out = s;
+  return sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
 }
+
+#define CS_MAX_CAPSULES 256
 
 /* contact forces at the current kinematics; returns |sum F| and fills the diagnostics */
 static double contact(const mjModel* m, mjData* d, const cs_impact_params* P, int apply, double* maxpen,
@@ -110,48 +114,31 @@ static double contact(const mjModel* m, mjData* d, const cs_impact_params* P, in
   double fbest = 0.0;
   *maxpen = -INFINITY;
   *energy = 0.0;
+  /* every capsule's geometry once; under the union surface only the deepest penetrated capsule presses */
+  double rpt[CS_MAX_CAPSULES][3], w[CS_MAX_CAPSULES][3], s[CS_MAX_CAPSULES], D[CS_MAX_CAPSULES];
   int deepest = -1;
-  if (P->union_surface) {  /* find the deepest capsule first: only it takes part below */
-    double best = 0.0;
-    for (int i = 0; i < P->nseg; i++) {
-      double pen_i = capsule_pen(d, P, i, p);
-      if (pen_i > best) { best = pen_i; deepest = i; }
-    }
+  double deepest_pen = 0.0;
+  for (int i = 0; i < P->nseg; i++) {
+    D[i] = capsule_closest(d, P, i, p, rpt[i], w[i], &s[i]);
+    double pen = P->seg_radius[i] - D[i];
+    if (pen > *maxpen) *maxpen = pen;
+    if (pen > deepest_pen) { deepest_pen = pen; deepest = i; }
   }
   for (int i = 0; i < P->nseg; i++) {
-    int b = P->seg_body[i];
-    const double* xp = d->xpos + 3 * b;
-    const double* R = d->xmat + 9 * b;
-    double a[3], e[3], ba[3], w[3];
-    for (int r = 0; r < 3; r++) {
-      a[r] = xp[r] + R[3 * r] * P->seg_a[3 * i] + R[3 * r + 1] * P->seg_a[3 * i + 1] + R[3 * r + 2] * P->seg_a[3 * i + 2];
-      e[r] = xp[r] + R[3 * r] * P->seg_b[3 * i] + R[3 * r + 1] * P->seg_b[3 * i + 1] + R[3 * r + 2] * P->seg_b[3 * i + 2];
-      ba[r] = e[r] - a[r];
-    }
-    double L2 = ba[0] * ba[0] + ba[1] * ba[1] + ba[2] * ba[2];
-    double s = 0.0;
-    if (L2 > 0.0) {
-      s = ((p[0] - a[0]) * ba[0] + (p[1] - a[1]) * ba[1] + (p[2] - a[2]) * ba[2]) / L2;
-      s = s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);
-    }
-    double rpt[3];
-    for (int r = 0; r < 3; r++) { rpt[r] = a[r] + s * ba[r]; w[r] = p[r] - rpt[r]; }
-    double D = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-    double pen = P->seg_radius[i] - D;
-    if (pen > *maxpen) *maxpen = pen;
-    if (pen <= 0.0 || D <= 0.0 || P->k <= 0.0) continue;
+    double pen = P->seg_radius[i] - D[i];
+    if (pen <= 0.0 || D[i] <= 0.0 || P->k <= 0.0) continue;
     if (P->union_surface && i != deepest) continue;
     double F = P->k * pen;
-    double n[3] = {w[0] / D, w[1] / D, w[2] / D};
+    double n[3] = {w[i][0] / D[i], w[i][1] / D[i], w[i][2] / D[i]};
     *energy += 0.5 * P->k * pen * pen;
     for (int r = 0; r < 3; r++) Ftot[r] += F * n[r];
     if (F > fbest) {
-      fbest = F; *seg_max = i; *s_max = s;
+      fbest = F; *seg_max = i; *s_max = s[i];
       n_max[0] = n[0]; n_max[1] = n[1]; n_max[2] = n[2];
     }
     if (apply) {
       double fr[3] = {-F * n[0], -F * n[1], -F * n[2]};
-      mj_applyFT(m, d, fr, NULL, rpt, b, d->qfrc_applied);
+      mj_applyFT(m, d, fr, NULL, rpt[i], P->seg_body[i], d->qfrc_applied);
     }
   }
   if (apply && P->human_free && (Ftot[0] != 0.0 || Ftot[1] != 0.0 || Ftot[2] != 0.0))
@@ -174,7 +161,7 @@ static double robot_ke(const mjModel* m, mjData* d, const cs_impact_params* P) {
 int cs_impact_run(const mjModel* m, mjData* d, const cs_impact_params* P, cs_impact_result* out,
                   double* q_peak) {
   const int nr = P->nr;
-  if (nr > 256 || m->nv > 512) return -1;
+  if (nr > 256 || m->nv > 512 || P->nseg > CS_MAX_CAPSULES) return -1;
   double q[256], qd[256];
   const double dt = m->opt.timestep;
   const double t_drive = (P->t_brake < 0.0) ? P->t_react : INFINITY;

@@ -303,7 +303,7 @@ class ImpactSimulator:
             rc = lib.cs_impact_run(ctypes.c_void_p(self.model._address), ctypes.c_void_p(self.data._address),
                                    ctypes.byref(P), ctypes.byref(R), _ptr(q_peak, ctypes.c_double))
             if rc != 0:
-                raise RuntimeError(f"cs_impact_run failed ({rc}): too many degrees of freedom")
+                raise RuntimeError(f"cs_impact_run failed ({rc}): too many degrees of freedom (> 512) or capsules (> 256)")
             res = {f: getattr(R, f) for f, _ in _Result._fields_ if f != "peak_n"}
             res["peak_n"] = np.array(R.peak_n[:])
             res["q_peak"] = q_peak
@@ -339,16 +339,8 @@ class ImpactSimulator:
             p = d.xpos[self.human_body].copy()
             Ftot = np.zeros(3)
             maxpen, energy, best = -math.inf, 0.0, (0.0, -1, 0.0, np.zeros(3))
-            pens = []
+            geometry = []   # (closest axis point, w = p - it, s, |w|) of every capsule, once
             for c in self.capsules:
-                R, x = d.xmat[c.body].reshape(3, 3), d.xpos[c.body]
-                a, b = x + R @ c.a, x + R @ c.b
-                ba = b - a
-                L2 = ba @ ba
-                s = 0.0 if L2 == 0 else min(1.0, max(0.0, (p - a) @ ba / L2))
-                pens.append(c.radius - float(np.linalg.norm(p - (a + s * ba))))
-            deepest = int(np.argmax(pens)) if union and pens and max(pens) > 0 else -1
-            for i, c in enumerate(self.capsules):
                 R, x = d.xmat[c.body].reshape(3, 3), d.xpos[c.body]
                 a, b = x + R @ c.a, x + R @ c.b
                 ba = b - a
@@ -356,8 +348,12 @@ class ImpactSimulator:
                 s = 0.0 if L2 == 0 else min(1.0, max(0.0, (p - a) @ ba / L2))
                 r = a + s * ba
                 w = p - r
-                D = float(np.linalg.norm(w))
-                pen = c.radius - D
+                geometry.append((r, w, s, float(np.linalg.norm(w))))
+            pens = [c.radius - g[3] for c, g in zip(self.capsules, geometry)]
+            # the union surface: only the deepest penetrated capsule presses
+            deepest = int(np.argmax(pens)) if union and pens and max(pens) > 0 else -1
+            for i, (c, (r, w, s, D)) in enumerate(zip(self.capsules, geometry)):
+                pen = pens[i]
                 maxpen = max(maxpen, pen)
                 if pen <= 0 or D <= 0 or k <= 0:
                     continue
