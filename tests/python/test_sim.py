@@ -190,6 +190,53 @@ def test_dense_audit_agrees_with_the_kernel(name, inertia):
             assert dense.delta <= res.delta * (1 + 1e-6) + 1e-9, (trial, crit, dense.delta, res.delta)
 
 
+@pytest.mark.parametrize("name", ["baxter", "panda"])
+def test_dense_energy_audit_agrees_with_the_kernel(name):
+    """The audit's energy model (formed here: blocks v v^T from the Jacobians, c / sqrt(qd^T B qd) from Pinocchio's
+    CRBA) against the kernel's impact_model="energy", every criterion, near and far points (the pure-PFL zone
+    included)."""
+    robot = cs.robots.load(name)
+    rng = np.random.default_rng(23)
+    for trial in range(3):
+        q, dq = samples.robot_state(robot, rng)
+        pts, c, _, _ = samples.visible_person(rng, 800)
+        if name == "panda":
+            q = robot.random_configuration(rng)
+            pts = pts - [0.5, 0.0, -0.4]
+        h = np.where(rng.random(len(pts)) < 0.5, 0.0, 1 / 40)      # the energy bound holds for any human mass
+        st = audit.robot_state(robot, q, dq, impact_model="energy")
+        W = dq @ robot.mass_matrix(q) @ dq
+        assert st.energy_scale == pytest.approx(1 / math.sqrt(W), rel=1e-12)
+        for crit in ("pfl", "ssm", "mixed"):
+            res = cs.scale_robot(robot, q, dq, pts, c, impact_model="energy", stop_time=0.5, min_distance=0.05,
+                                 criterion=crit, inv_human_mass=h)
+            dense = audit.dense_delta(st, pts, c, h, crit, 0.5, 0.05)
+            assert dense.delta >= res.delta * (1 - 1e-9) - 1e-12, (trial, crit)
+            assert dense.delta <= res.delta * (1 + 1e-6) + 1e-9, (trial, crit, dense.delta, res.delta)
+    with pytest.raises(ValueError, match="impact_model"):
+        audit.robot_state(robot, q, dq, impact_model="energetic")
+    with pytest.raises(ValueError, match="exact"):
+        audit.robot_state(cs.robots.load(name, inertia="constant"), q, dq, impact_model="energy")
+
+
+def test_energy_impact_check_is_the_kinetic_energy_against_the_limit(baxter):
+    """Under the energy model a contact is over the limit exactly when qd^T B qd > c^2 (F^2/(2k) against the
+    kinetic energy), whatever its direction."""
+    rng = np.random.default_rng(4)
+    q, dq = samples.robot_state(baxter, rng)
+    k, s = 9, 0.5
+    Ja, Jb = baxter.segment_jacobians(q)
+    a, b = baxter.positions(q)
+    v = ((1 - s) * Ja[k] + s * Jb[k]) @ dq
+    point = a[k] + s * (b[k] - a[k]) + 0.3 * v / np.linalg.norm(v)
+    c = cs.body_regions()["hand"].c()
+    W = float(dq @ baxter.mass_matrix(q) @ dq)
+    for scale, over in ((0.99 * c / math.sqrt(W), False), (1.01 * c / math.sqrt(W), True)):
+        chk = audit.impact_check(baxter, q, dq * scale, k, s, point, c, 1 / 40, impact_model="energy")
+        assert chk.over_limit is over
+        assert chk.limit == pytest.approx(chk.approach_speed * c / (scale * math.sqrt(W)), rel=1e-9)
+
+
 def test_auditor_catches_an_injected_violation(baxter):
     rng = np.random.default_rng(5)
     q, dq = samples.robot_state(baxter, rng)
@@ -246,8 +293,8 @@ def test_energy_model_contacts_stay_within_the_force_limit_in_mujoco(task, froze
     robot coasting into the region's spring), stays within the region's force limit."""
     params = SimParams(duration=6.0, impact_model="energy", **STILL)
     run = simulate("baxter", "mixed", SEED, params, scene=frozen_reach, trajectory=task)
-    # (the run's dense audit is the two-body definition: in the pure-PFL zone the energy model may be above that
-    # conservative decoupling, so its "violations" are not this model's; the physics below is the check)
+    assert run.violations == 0                   # the dense audit of the energy model itself
+    assert run.impacts_over_limit == 0           # the kinetic energy at every onset within the limit
     assert run.contacts and all(math.isfinite(c.force_ratio) for c in run.contacts)
     assert run.forces_over_limit == 0, [(c.t, c.region, c.force_ratio) for c in run.contacts]
     assert run.tau_end > 0.05 * params.duration

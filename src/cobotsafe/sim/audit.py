@@ -39,18 +39,34 @@ class RobotState:
     qd: np.ndarray         # (nv,) [rad/s] nominal joint velocity (delta scales it)
     Binv: Optional[np.ndarray] = None       # (nv, nv) [1/(kg m^2)] inverse joint-space inertia (exact model)
     const_inv_mass: Optional[np.ndarray] = None  # (L,) [1/kg] 1/m_R per segment (constant model), else None
+    energy_scale: Optional[float] = None    # [1/sqrt(J)] the energy model (docs/design.md §11): 1/sqrt(qd^T B qd),
+                                            #   with Binv = qd qd^T (blocks v v^T); None: the two-body model
 
     def with_radius(self, radius) -> "RobotState":
         return RobotState(self.a, self.b, np.asarray(radius, float), self.Ja, self.Jb, self.qd, self.Binv,
-                          self.const_inv_mass)
+                          self.const_inv_mass, self.energy_scale)
 
 
-def robot_state(robot, q, qd, *, inertia: Optional[str] = None) -> RobotState:
+def robot_state(robot, q, qd, *, inertia: Optional[str] = None, impact_model: str = "two_body") -> RobotState:
     """The audit's robot state from the robot's kinematics: positions, endpoint Jacobians, B(q) by CRBA.
 
     inertia: "exact" (B(q)^-1) or "constant" (robot.constant_reflected_mass); default robot.inertia.
+    impact_model: "two_body" (the paper's eq. 2) or "energy" (docs/design.md §11, exact inertia only: the
+    criterion with B^-1 replaced by qd qd^T / (qd^T B qd), i.e. c' = c / sqrt(qd^T B qd) and h = 0, formed
+    here from the definition, F^2/(2k) <= the kinetic energy).
     """
     inertia = robot.inertia if inertia is None else inertia
+    if impact_model not in ("two_body", "energy"):
+        raise ValueError(f"impact_model = {impact_model!r}: expected 'two_body' or 'energy'")
+    if impact_model == "energy":
+        if inertia == "constant":
+            raise ValueError("impact_model = 'energy' needs inertia = 'exact' (a constant mass has no kinetic energy)")
+        a, b = robot.positions(q)
+        Ja, Jb = robot.segment_jacobians(q)
+        v = np.asarray(qd, float)
+        W = float(v @ robot.mass_matrix(q) @ v)             # [J] twice the kinetic energy of the nominal speed
+        return RobotState(a, b, np.array(robot.radius), Ja, Jb, v, np.outer(v, v), None,
+                          1.0 / np.sqrt(W) if W > 0 else np.inf)
     a, b = robot.positions(q)
     Ja, Jb = robot.segment_jacobians(q)
     if inertia == "constant":
@@ -155,6 +171,11 @@ def dense_delta(st: RobotState, points: np.ndarray, c: np.ndarray, inv_mass: np.
     h = np.asarray(inv_mass, float).reshape(-1)
     if len(points) == 0:
         return DenseResult(1.0, -1, -1, 0.0, 0)
+    if st.energy_scale is not None:
+        if not np.isfinite(st.energy_scale):
+            return DenseResult(1.0, -1, -1, 0.0, 0)            # no kinetic energy: the robot is at rest
+        # the energy model: the same problem with c' = c / sqrt(W) and h = 0 (the blocks are v v^T, st.Binv)
+        c, h = c * st.energy_scale, np.zeros_like(h)
     L = len(st.radius)
     sg = np.linspace(0.0, 1.0, grid)
     best = (np.inf, -1, -1, 0.0)
@@ -210,9 +231,12 @@ def dense_delta(st: RobotState, points: np.ndarray, c: np.ndarray, inv_mass: np.
                 if 0.0 < best[0] or best[1] < 0:
                     best = (0.0, k, i, 0.0) if best[0] > 0 else best
             else:
-                _, _, M = sk.at(sg)
-                mu = float(np.linalg.eigvalsh(M)[:, 0].min())     # sampled: >= the true minimum
-                vals = c[zone] * np.sqrt(np.maximum(mu + h[zone], 0.0)) / vmax
+                if st.energy_scale is not None:
+                    vals = c[zone].copy()      # the energy bound does not depend on the direction: delta <= c'
+                else:
+                    _, _, M = sk.at(sg)
+                    mu = float(np.linalg.eigvalsh(M)[:, 0].min())     # sampled: >= the true minimum
+                    vals = c[zone] * np.sqrt(np.maximum(mu + h[zone], 0.0)) / vmax
                 j = int(np.argmin(vals))
                 evaluated += int(zone.sum())
                 if vals[j] < best[0]:
@@ -221,6 +245,8 @@ def dense_delta(st: RobotState, points: np.ndarray, c: np.ndarray, inv_mass: np.
         cc = c if criterion == "mixed" else np.zeros_like(c)
         with np.errstate(divide="ignore", invalid="ignore"):
             bound = (dk / stop_time + cc * np.sqrt(h)) / vmax
+            if st.energy_scale is not None:
+                bound = bound + cc         # A/L = D(D - rho)/(T_s L) + c' >= d/(T_s v_max) + c'
         cand = np.flatnonzero(~zone & (bound < min(threshold, best[0])))
         if len(cand) == 0:
             continue
@@ -283,9 +309,13 @@ class ImpactCheck:
 
 
 def impact_check(robot_exact, q, qd_actual, segment: int, s: float, point, c: float, inv_mass: float,
-                 human_velocity=None) -> ImpactCheck:
+                 human_velocity=None, impact_model: str = "two_body") -> ImpactCheck:
     """Approach speed of a contact against the PFL limit of the contacted region (true configuration-
-    dependent inertia, whatever model the controller used)."""
+    dependent inertia, whatever model the controller used).
+
+    impact_model "two_body": the limit c*sqrt(n^T M(s) n + 1/m_H) of eq. (2); "energy" (docs/design.md §11): the
+    robot's kinetic energy qd^T B qd / 2 against c^2 / 2 = F^2/(2k), written as the approach speed at which the
+    energy would reach it, approach * c / sqrt(qd^T B qd) (over the limit exactly when the energy is)."""
     st = robot_state(robot_exact, q, qd_actual, inertia="exact")
     sk = _Segment(st, segment)
     r, v, M = sk.at(np.array(s))
@@ -296,5 +326,10 @@ def impact_check(robot_exact, q, qd_actual, segment: int, s: float, point, c: fl
     relative = float((v - hv) @ n)
     minv = float(n @ M @ n)
     limit = float(c * np.sqrt(max(minv + inv_mass, 0.0)))
+    if impact_model == "energy":
+        W = float(np.asarray(qd_actual) @ robot_exact.mass_matrix(q) @ np.asarray(qd_actual))
+        limit = float(approach * c / np.sqrt(W)) if W > 0 and approach > 0 else np.inf
+    elif impact_model != "two_body":
+        raise ValueError(f"impact_model = {impact_model!r}: expected 'two_body' or 'energy'")
     return ImpactCheck(approach, relative, limit, np.inf if minv <= 0 else 1.0 / minv,
                        is_violation(approach, limit) if approach > 0 else False)

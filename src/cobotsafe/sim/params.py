@@ -13,6 +13,7 @@ from typing import Optional
 from ..checks import integer, real
 
 CRITERIA = ("pfl", "ssm", "mixed", "mixed_constant_mass")
+CONTROLLERS = ("look_ahead", "capture_state")
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,10 @@ class SimParams:
     min_distance: float = 0.05       # [m] d_min: closer pairs follow pure PFL (the paper's 50 mm)
     command_margin: float = 0.01     # [-] the command is the look-ahead minimum x (1 - this): covers the
                                      #     variation of delta between two look-ahead samples (docs/simulation.md §3)
+    controller: str = "look_ahead"   # "look_ahead": the kernel along the path the robot can reach before the next
+                                     #     command can stop it (prediction, look-ahead, inflated radii; the certified
+                                     #     one, docs/simulation.md §3); "capture_state": the paper's, the kernel at the
+                                     #     robot's state when the frame is captured, the latency absorbed in T_s
     # -- the nominal task -------------------------------------------------------------------
     velocity_fraction: float = 0.8   # [-] nominal joint speed limit / URDF velocity limit
     accel_per_velocity: float = 6.0  # [1/s] joint acceleration capability = this x velocity limit [rad/s^2]
@@ -46,10 +51,10 @@ class SimParams:
     human_distance: Optional[float] = None  # [m] the person's station ahead of the robot base (None: the robot's
                                      #     default, cobotsafe.sim.human.STATIONS)
     contact: str = "quasi-static"    # "quasi-static" (clamped, 1/m_H = 0, as the paper) or "transient"
-    impact_model: str = "two_body"   # the kernel's PFL term: "two_body" (the paper's eq. 2, what this reproduction
-                                     #     and its dense audit check) or "energy" (docs/design.md §11; the dense
-                                     #     audit then checks the two-body bound, which energy never exceeds
-                                     #     beyond d_min)
+    impact_model: str = "energy"     # the kernel's PFL term: "energy" (the library's default, docs/design.md §11:
+                                     #     certified in MuJoCo) or "two_body" (the paper's eq. 2); the dense audit
+                                     #     checks the two-body bound, which energy never exceeds beyond d_min.
+                                     #     mixed_constant_mass always runs two_body (a constant mass has no energy)
     c_scale: float = 1.0             # [-] global factor on c = F/sqrt(k) (the paper used 0.1 on YuMi)
     max_points: int = 5000           # [-] visible human points handed to the kernel at most (seeded subsample)
     # -- metrics and audits -----------------------------------------------------------------
@@ -119,6 +124,8 @@ class SimParams:
             raise ValueError(f"SimParams.audit_grid = {self.audit_grid!r}: expected an integer >= 3")
         if self.contact not in ("quasi-static", "transient"):
             raise ValueError(f"SimParams.contact = {self.contact!r}: expected 'quasi-static' or 'transient'")
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"SimParams.controller = {self.controller!r}: expected one of {', '.join(CONTROLLERS)}")
         if self.impact_model not in ("two_body", "energy"):
             raise ValueError(f"SimParams.impact_model = {self.impact_model!r}: expected 'two_body' or 'energy'")
         return self
@@ -153,10 +160,50 @@ class SimParams:
     def with_(self, **changes) -> "SimParams":
         return replace(self, **changes).check()
 
+    @classmethod
+    def for_setup(cls, setup: str, **changes) -> "SimParams":
+        """The parameters of a named setup (SETUPS) with `changes` on top (ValueError for an unknown name)."""
+        if setup not in SETUPS:
+            raise ValueError(f"setup = {setup!r}: expected one of {', '.join(SETUPS)}")
+        return cls(**{**SETUPS[setup], **changes}).check()
+
+    @property
+    def setup(self) -> str:
+        """The named setup these parameters are (SETUPS: its fields all equal), else "custom"."""
+        for name, fields in SETUPS.items():
+            if all(getattr(self, key) == value for key, value in fields.items()):
+                return name
+        return "custom"
+
+    @property
+    def certified(self) -> bool:
+        """Whether the premise of the guarantee (docs/simulation.md §3) is met by construction: the look-ahead
+        controller, the energy model (certified in MuJoCo), and an allowance that covers the person's certified
+        peak speed plus the perception gap."""
+        return (self.controller == "look_ahead" and self.impact_model == "energy" and self.command_margin > 0
+                and self.human_peak_speed is not None and self.human_speed >= self.human_peak_speed
+                and self.perception_gap > 0)
+
 
 # The two people of `cobotsafe reproduce --human`: the premise of the guarantee (slowed to 0.25 m/s, allowance
 # 0.25 m/s) and, beyond it, the scripts at their own speed (hands up to ~1.4 m/s) with the paper's still-person
 # assumption (no allowance): the audits show what happens then.
 HUMANS = {"slow": dict(human_peak_speed=0.25, human_speed=0.25, perception_gap=0.10),
           "fast": dict(human_peak_speed=None, human_speed=0.0, perception_gap=0.0)}
+
+# The setups every report shows side by side (docs/simulation.md §9). "certified": this library's controller, the
+# premise of the guarantee. "paper": the assumptions of Lucci et al. 2020 as its text states them, each cited in
+# docs/simulation.md §9: the person still within a cycle (§IV: "assumes that, in each cycle, the human is still"),
+# no allowance for unseen body parts (the cloud as the camera gives it), the 120 ms processing "absorbed by the
+# inherent braking time" T_s (the kernel at the captured state, no prediction), one 512 x 424 camera (§IV), the
+# two-body PFL bound of eq. (2) and the ISO/TS 15066 values unscaled ("for an arbitrary robot that does not already
+# have PFL embedded, the corresponding values do not need to be scaled"; the 10 % was for the YuMi). Same person
+# (slowed to 0.25 m/s) as the certified setup, so that only the controller's assumptions differ; "paper_natural":
+# the paper setup with the person at the scripts' own (natural) speed, what the still-person assumption costs.
+_PAPER = dict(controller="capture_state", impact_model="two_body", command_margin=0.0, human_peak_speed=0.25,
+              human_speed=0.0, perception_gap=0.0, cameras=1, c_scale=1.0)
+SETUPS = {"certified": dict(controller="look_ahead", impact_model="energy", command_margin=0.01,
+                            human_peak_speed=0.25, human_speed=0.25, perception_gap=0.10, cameras=2, c_scale=1.0),
+          "paper": _PAPER,
+          "paper_natural": {**_PAPER, "human_peak_speed": None}}
 

@@ -218,6 +218,9 @@ class SafetyFunction:
         self.params = params
         self.criterion = criterion
         self.kernel_criterion = "mixed" if criterion == "mixed_constant_mass" else criterion
+        # a constant reflected mass (M/2 + payload) says nothing of the robot's kinetic energy: that variant is the
+        # ISO/TS 15066 two-body bound by construction
+        self.impact_model = "two_body" if criterion == "mixed_constant_mass" else params.impact_model
         self.hold = HoldEnvelope(robot, trajectory)
         self.hold_time = params.cycle_period                              # [s] T_c
         horizon = self.hold_time + 0.5 * params.stop_time                 # [s] nominal time to a full stop
@@ -244,6 +247,8 @@ class SafetyFunction:
     def decide(self, frame_time: float, plant: PathRatePlant, points: np.ndarray, c: np.ndarray,
                inv_mass: np.ndarray) -> Decision:
         """The command for the frame captured at frame_time (see the class notes)."""
+        if self.params.controller == "capture_state":
+            return self._decide_at_capture(frame_time, plant, points, c, inv_mass)
         apply_time = frame_time + self.params.latency
         future = plant.predict(apply_time)
         if len(points) == 0:
@@ -262,7 +267,7 @@ class SafetyFunction:
             seg, inflation = self.kernel_segments(future.tau + x, 0.0 if j == 0 else self.half_gap,
                                                   0.0 if j == last else self.half_gap)
             res = cs.scale(seg, points, c, stop_time=T_s, min_distance=self.params.min_distance,
-                           impact_model=self.params.impact_model,
+                           impact_model=self.impact_model,
                            criterion=self.kernel_criterion, inv_human_mass=inv_mass)
             values[j] = res.delta
             results.append((res, inflation))
@@ -280,3 +285,20 @@ class SafetyFunction:
                         inflation, int(len(points)), evaluations=n)
         best.delta *= 1.0 - self.params.command_margin
         return best
+
+    def _decide_at_capture(self, frame_time: float, plant: PathRatePlant, points: np.ndarray, c: np.ndarray,
+                           inv_mass: np.ndarray) -> Decision:
+        """The paper's controller (SimParams.controller = "capture_state", docs/simulation.md §9): the kernel at the
+        robot's state when the frame is captured (plant at frame_time, nominal velocity), the command applied a
+        latency later; the paper's "this time is absorbed by the inherent braking time" (§IV) is T_s itself, with
+        no prediction, look-ahead or inflation. Not certified: the robot moves on for the latency and the hold."""
+        apply_time = frame_time + self.params.latency
+        if len(points) == 0:
+            return Decision(frame_time, apply_time, plant.tau, plant.sigma, 1.0, None, None, 0)
+        q, qd, _ = self.trajectory.state(plant.tau)
+        seg, inflation = self.robot.segments(q, qd, validate=False), np.zeros(len(self.robot))
+        res = cs.scale(seg, points, c, stop_time=self.params.stop_time, min_distance=self.params.min_distance,
+                       impact_model=self.impact_model, criterion=self.kernel_criterion, inv_human_mass=inv_mass)
+        delta = res.delta * (1.0 - self.params.command_margin)
+        return Decision(frame_time, apply_time, plant.tau, plant.sigma, delta, res, inflation, int(len(points)),
+                        evaluations=1)

@@ -238,7 +238,7 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
             qd = traj.state(pl.tau)[1] * pl.sigma
             vel = None if surf.velocities is None else surf.velocities[i]
             chk = _audit.impact_check(exact, q, qd, k, s, surf.points[i], float(surf.c[i]),
-                                      float(surf.inv_mass[i]), vel)
+                                      float(surf.inv_mass[i]), vel, impact_model=sf.impact_model)
             # would a camera have seen the contacted part at that instant (not hidden, not turned away)?
             _, a_c, b_c = capsules_at(pl.tau)
             seen_now = scene.visible(hi, (a_c, b_c, np.asarray(robot.radius)))
@@ -307,7 +307,7 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
         P, J = ees.kinematics(q)
         v_ee, d_ee = approach(P, sigma * (J @ qd_n), visible.points)
         dmin, _, _, _ = _surface_distance(visible.points, a, b, radius)
-        st = _audit.robot_state(robot, q, qd_n)
+        st = _audit.robot_state(robot, q, qd_n, impact_model=sf.impact_model)   # the controller's own model
         if sigma > 0:
             dr = _audit.dense_delta(st, visible.points, visible.c, visible.inv_mass, kernel_criterion,
                                     params.stop_time, params.min_distance, grid=params.audit_grid, threshold=sigma)
