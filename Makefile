@@ -26,7 +26,7 @@ $(PY):
 
 # The package with its extension, and the extras tests and tools need (listed in pyproject.toml).
 python: $(PY)
-	$(PIP) install -q -e ".[test,tools,monitor,view,physics]"
+	$(PIP) install -q -e ".[test,tools,monitor,view,physics,campaign]"
 
 cpp: system-deps
 	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release \

@@ -10,6 +10,7 @@
   cobotsafe simbag --out BAG                              the simulator's scene written as a ROS 2 bag
   cobotsafe view                                          3-D web view of the simulator's scene (127.0.0.1)
   cobotsafe audit-impacts --robot R --cases N --out DIR   the impact audit in MuJoCo (docs/validation.md)
+  cobotsafe campaign --setup paper|certified --robot R --seeds N --duration S --out DIR [--address A] [--workers W]
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ _MODULE_COMMANDS = (
     ("replay", "cobotsafe.monitor.replay", "the monitor on a ROS 2 bag (sqlite3 or MCAP): delta as CSV and bag"),
     ("simbag", "cobotsafe.monitor.simbag", "write the simulator's scene (robot task and person) as a ROS 2 bag"),
     ("view", "cobotsafe.view.cli", "3-D web view (viser) of the simulator's scene, bound to 127.0.0.1"),
+    ("campaign", "cobotsafe.sim.campaign", "validation campaigns on Ray: many seeds and scenarios, Parquet, pooled report"),
     ("audit-impacts", "cobotsafe.audit_cli", "the impact audit in MuJoCo: peak contact force / limit (docs/validation.md)"),
 )
 

@@ -1,0 +1,280 @@
+"""The pooled report of a campaign, from its Parquet tables alone: DIR/summary.json, DIR/report.md, figures.
+
+summary.json keeps reproduce's keys for the pooled campaign (`criteria.<name>.r.{mean,std,p25,p75,max,n}`, the
+same for `ee_velocity`, `throughput_cycles_per_min`, `violations`, `impacts_over_limit`, `forces_over_limit`;
+`tests.{r_pfl_lt_ssm_p, r_ssm_lt_mixed_p, v_pfl_lt_ssm_p, v_ssm_lt_mixed_p}`; `robot`, `duration_s`) and adds
+`criteria.<name>.r.ci95` (bootstrap over seeds), the audit details, `per_seed`, `setup`, `certified`, `runs`,
+`seeds`. Pooled samples within one run are correlated in time, so the confidence intervals resample whole
+scenarios (seeds), not samples; the Mann-Whitney tests pool the samples as the paper did (their p-values treat the
+samples as independent, which overstates the evidence: the per-seed consistency is the check that does not).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+from .metrics import STAT_KEYS, left_tailed_mann_whitney, r_values, stats
+from .params import CRITERIA, SimParams
+
+LABELS = {"pfl": "PFL", "ssm": "SSM", "mixed": "Mixed", "mixed_constant_mass": "Mixed, constant mass (M/2)"}
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def read_tables(out, run_ids: Optional[Sequence[str]] = None) -> Dict[str, "object"]:
+    """{"runs", "samples", "contacts": pandas.DataFrame} of the finished runs (of run_ids, when given)."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    out = Path(out)
+    wanted = None if run_ids is None else set(run_ids)
+    frames = {}
+    for name in ("runs", "samples", "contacts"):
+        parts = []
+        for path in sorted((out / name).glob("*.parquet")) if (out / name).is_dir() else []:
+            if wanted is not None and path.stem not in wanted:
+                continue
+            parts.append(pq.read_table(path).to_pandas())
+        frames[name] = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+    if len(frames["runs"]):
+        frames["samples"] = frames["samples"][frames["samples"].run_id.isin(frames["runs"].run_id)]
+    return frames
+
+
+def _r_of(samples, max_distance: float):
+    """(r [1/s], v [m/s]) of the kept samples of a samples frame."""
+    if not len(samples):
+        return np.zeros(0), np.zeros(0)
+    v = np.concatenate([np.asarray(x, float) for x in samples.ee_velocity_mps])
+    d = np.concatenate([np.asarray(x, float) for x in samples.ee_distance_m])
+    return r_values(v, d, max_distance)
+
+
+def _bootstrap_mean(sums: np.ndarray, counts: np.ndarray, seed: int = 0) -> List[float]:
+    """95 % percentile interval of the pooled mean sum(sums) / sum(counts), resampling the scenarios (scipy)."""
+    if counts.sum() == 0 or len(counts) < 2:
+        return [math.nan, math.nan]
+    from scipy.stats import bootstrap
+
+    def pooled(s, n, axis=-1):
+        total = n.sum(axis=axis)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(total > 0, s.sum(axis=axis) / np.maximum(total, 1), np.nan)
+
+    res = bootstrap((sums, counts), pooled, paired=True, vectorized=True, n_resamples=BOOTSTRAP_RESAMPLES,
+                    confidence_level=0.95, method="percentile", random_state=np.random.default_rng(seed))
+    return [float(res.confidence_interval.low), float(res.confidence_interval.high)]
+
+
+def _scenario(runs):
+    """The scenario key of each run (everything but the criterion): robot, seed and the varied fields."""
+    cols = [c for c in runs.columns if c.startswith("p_")]
+    return runs[["robot", "seed"] + cols].apply(lambda row: "/".join(str(x) for x in row), axis=1)
+
+
+def campaign_summary(frames, params: SimParams) -> Dict:
+    runs, samples, contacts = frames["runs"], frames["samples"], frames["contacts"]
+    criteria = [c for c in CRITERIA if c in set(runs.criterion)]
+    scen = _scenario(runs)
+    runs = runs.assign(scenario=scen)
+    out_criteria, values = {}, {}
+    for name in criteria:
+        rr = runs[runs.criterion == name]
+        ss = samples[samples.run_id.isin(rr.run_id)] if len(samples) else samples
+        r, v = _r_of(ss, params.r_max_distance)
+        values[name] = (r, v)
+        st = {k: (int(x) if k == "n" else float(x)) for k, x in stats(r).items()}
+        st["ci95"] = _bootstrap_mean(rr.r_sum.to_numpy(float), rr.r_n.to_numpy(float))
+        ratios = rr.max_force_ratio.to_numpy(float)
+        out_criteria[name] = {
+            "r": st,
+            "ee_velocity": {k: (int(x) if k == "n" else float(x)) for k, x in stats(v).items()},
+            "throughput_cycles_per_min": float(rr.throughput_cycles_per_min.mean()),
+            "throughput_ci95": _bootstrap_mean(rr.throughput_cycles_per_min.to_numpy(float), np.ones(len(rr))),
+            "violations": int(rr.violations.sum()),
+            "unexplained_violations": int(rr.unexplained_violations.sum()),
+            "explained_violations": int(rr.explained_violations.sum()),
+            "exact_inertia_violations": int(rr.exact_inertia_violations.sum()),
+            "contacts": int(rr.contacts.sum()),
+            "impacts_over_limit": int(rr.impacts_over_limit.sum()),
+            "forces_over_limit": int(rr.forces_over_limit.sum()),
+            "max_force_ratio": float(np.nanmax(ratios)) if np.isfinite(ratios).any() else math.nan,
+            "runs": int(len(rr)),
+            "samples": int(rr.samples.sum()),
+        }
+    have = all(c in values for c in ("pfl", "ssm", "mixed"))
+    nan = float("nan")
+    tests = {
+        "r_pfl_lt_ssm_p": left_tailed_mann_whitney(values["pfl"][0], values["ssm"][0]) if have else nan,
+        "r_ssm_lt_mixed_p": left_tailed_mann_whitney(values["ssm"][0], values["mixed"][0]) if have else nan,
+        "v_pfl_lt_ssm_p": left_tailed_mann_whitney(values["pfl"][1], values["ssm"][1]) if have else nan,
+        "v_ssm_lt_mixed_p": left_tailed_mann_whitney(values["ssm"][1], values["mixed"][1]) if have else nan,
+    }
+    per_seed = _per_seed(runs) if have else dict(seeds=0, ordering_holds=0, pfl_lt_ssm=0, ssm_lt_mixed=0,
+                                                   undecidable=0)
+    robots = sorted(set(runs.robot))
+    return {"criteria": out_criteria, "tests": tests, "per_seed": per_seed,
+            "robot": robots[0] if len(robots) == 1 else robots, "setup": params.setup,
+            "certified": bool(params.certified), "duration_s": float(params.duration), "runs": int(len(runs)),
+            "seeds": sorted(int(s) for s in set(runs.seed)), "samples": int(runs.samples.sum()),
+            "simulated_s": float(runs.duration_s.sum()), "wall_time_s": float(runs.wall_time_s.sum())}
+
+
+def _per_seed(runs) -> Dict:
+    """How many scenarios show mean r PFL < SSM < Mixed (each comparison, and both), with their r means."""
+    holds = pfl_ssm = ssm_mixed = undecidable = 0
+    rows = []
+    for key, group in runs.groupby("scenario", sort=True):
+        m = {}
+        for name in ("pfl", "ssm", "mixed"):
+            g = group[group.criterion == name]
+            n = float(g.r_n.sum())
+            m[name] = float(g.r_sum.sum()) / n if n > 0 else math.nan
+        if any(math.isnan(x) for x in m.values()):
+            undecidable += 1
+        else:
+            pfl_ssm += m["pfl"] < m["ssm"]
+            ssm_mixed += m["ssm"] < m["mixed"]
+            holds += m["pfl"] < m["ssm"] < m["mixed"]
+        rows.append(dict(scenario=key, seed=int(group.seed.iloc[0]), robot=group.robot.iloc[0], **m))
+    return dict(seeds=len(rows), ordering_holds=int(holds), pfl_lt_ssm=int(pfl_ssm), ssm_lt_mixed=int(ssm_mixed),
+                undecidable=int(undecidable), means=rows)
+
+
+def _f(x, digits=3):
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    return f"{x:.{digits}f}"
+
+
+def _p(x):
+    return "– (a sample is empty)" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3g}"
+
+
+def _table(rows, header):
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    return "\n".join(out + ["| " + " | ".join(r) + " |" for r in rows])
+
+
+def _figures(frames, summary, params: SimParams, out: Path) -> Dict[str, str]:
+    from .figures import _boxplot, _distribution
+
+    r, v = {}, {}
+    for name in summary["criteria"]:
+        rr = frames["runs"][frames["runs"].criterion == name]
+        ss = frames["samples"][frames["samples"].run_id.isin(rr.run_id)]
+        r[name], v[name] = _r_of(ss, params.r_max_distance)
+    figs = {"Fig. 5: distribution of r (pooled)": _distribution(
+                r, "r = nᵀJ_ee q̇ / min‖r_os‖ [1/s]", "r over the campaign", out, "fig5_r_distribution.png"),
+            "Fig. 6: box plots of r (pooled)": _boxplot(r, "r [1/s]", "r per criterion", out, "fig6_r_boxplot.png"),
+            "Fig. 7: distribution of the end-effector approach velocity (pooled)": _distribution(
+                v, "nᵀJ_ee q̇ [m/s]", "end-effector approach velocity", out, "fig7_ee_velocity_distribution.png"),
+            "Fig. 8: box plots of the end-effector approach velocity (pooled)": _boxplot(
+                v, "nᵀJ_ee q̇ [m/s]", "end-effector approach velocity", out, "fig8_ee_velocity_boxplot.png"),
+            "Mean r per seed": _per_seed_figure(summary, out)}
+    return figs
+
+
+def _per_seed_figure(summary, out: Path) -> str:
+    from .figures import COLORS, _plt, _save
+
+    plt = _plt()
+    means = summary["per_seed"].get("means", [])
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    x = np.arange(len(means))
+    for name in ("pfl", "ssm", "mixed"):
+        ax.plot(x, [m[name] for m in means], "o", color=COLORS[name], label=LABELS[name], ms=4)
+    ax.set_xlabel("scenario (robot, seed)")
+    ax.set_ylabel("mean r [1/s]")
+    ax.set_title("mean r per scenario", fontsize=9)
+    ax.grid(alpha=0.3)
+    if means:
+        ax.legend()
+    return _save(fig, out, "per_seed_r.png")
+
+
+def write_campaign_report(out, run_ids: Optional[Sequence[str]] = None) -> Dict:
+    """summary.json, report.md and the figures of the finished runs (of run_ids) in out; returns the summary."""
+    out = Path(out)
+    frames = read_tables(out, run_ids)
+    if not len(frames["runs"]):
+        raise ValueError(f"campaign folder {out}: no finished run to report")
+    campaign = json.loads((out / "campaign.json").read_text()) if (out / "campaign.json").exists() else {}
+    params = SimParams.for_setup(str(frames["runs"].setup.iloc[0]), duration=float(frames["runs"].duration_s.iloc[0])) \
+        if frames["runs"].setup.iloc[0] in ("certified", "paper", "paper_natural") else SimParams(
+            duration=float(frames["runs"].duration_s.iloc[0]))
+    summary = campaign_summary(frames, params)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
+    figures = _figures(frames, summary, params, out)
+    (out / "report.md").write_text(campaign_markdown(summary, frames, params, figures, campaign))
+    return summary
+
+
+def campaign_markdown(summary, frames, params: SimParams, figures, campaign) -> str:
+    crit = summary["criteria"]
+    setup = summary["setup"]
+    mark = "certified" if summary["certified"] else "NOT CERTIFIED"
+    ps = summary["per_seed"]
+    t = summary["tests"]
+    m = {c: crit[c]["r"]["mean"] for c in crit}
+    order = [c for c in ("pfl", "ssm", "mixed") if c in m]
+    ordered = len(order) == 3 and m["pfl"] < m["ssm"] < m["mixed"]
+    lines = [f"# cobotsafe campaign: setup '{setup}' ({mark}), {summary['runs']} runs", ""]
+    lines += [f"**What was reproduced.** Lucci et al. 2020, Table I and the Mann-Whitney tests of §IV-B, pooled over "
+              f"{ps['seeds']} scenarios ({', '.join(sorted(set(frames['runs'].robot)))}; seeds "
+              f"{summary['seeds'][0]}–{summary['seeds'][-1]}), {summary['duration_s']:.0f} s simulated per run, "
+              f"setup '{setup}' ({mark}: " + (
+                  "this library's controller, the premise of the guarantee)" if summary["certified"] else
+                  "the paper's own assumptions, not a safety claim)") + ". "
+              + (f"Mean r: PFL {_f(m.get('pfl'))} < SSM {_f(m.get('ssm'))} < Mixed {_f(m.get('mixed'))} 1/s, the "
+                 f"paper's ordering" if ordered else
+                 "Mean r: " + ", ".join(f"{LABELS[c]} {_f(m[c])}" for c in order) + " 1/s: NOT the paper's ordering")
+              + f"; left-tailed Mann-Whitney p = {_p(t['r_pfl_lt_ssm_p'])} (PFL < SSM) and "
+                f"{_p(t['r_ssm_lt_mixed_p'])} (SSM < Mixed); the ordering holds on {ps['ordering_holds']} of "
+                f"{ps['seeds']} scenarios.", ""]
+    lines += [f"Safety audit: " + "; ".join(
+        f"{LABELS[c]} {crit[c]['unexplained_violations']} unexplained / {crit[c]['explained_violations']} explained "
+        f"violations, {crit[c]['contacts']} contacts, {crit[c]['impacts_over_limit']} over the limit, "
+        f"{crit[c]['forces_over_limit']} over the force limit in MuJoCo" for c in crit) + ".", ""]
+    lines += [f"Simulated {summary['simulated_s']:.0f} s in {summary['wall_time_s']:.0f} s of worker time "
+              f"(report written on {platform.node()}, Python {platform.python_version()}). Campaign: "
+              f"`{json.dumps(campaign)}`.", ""]
+    lines += ["## Table I, pooled: r = nᵀJ_ee q̇ / min‖r_os‖ [1/s]", ""]
+    rows = []
+    for c in crit:
+        s = crit[c]["r"]
+        lo, hi = s["ci95"]
+        rows.append([LABELS[c]] + [_f(s[k], 4) for k in STAT_KEYS] + [f"[{_f(lo)}, {_f(hi)}]"])
+    lines += [_table(rows, ["criterion", "average", "stdev", "25-th", "75-th", "max", "n",
+                            "95 % CI of the mean (bootstrap over seeds)"]), ""]
+    lines += ["## Mann-Whitney, pooled samples (left-tailed)", "",
+              _table([["r: PFL < SSM", _p(t["r_pfl_lt_ssm_p"])], ["r: SSM < Mixed", _p(t["r_ssm_lt_mixed_p"])],
+                      ["ee velocity: PFL < SSM", _p(t["v_pfl_lt_ssm_p"])],
+                      ["ee velocity: SSM < Mixed", _p(t["v_ssm_lt_mixed_p"])]], ["hypothesis", "p"]), "",
+              "The pooled samples of one run are correlated in time (a sample every 120 ms), which the test does not "
+              "know: its p-values overstate the evidence. The per-seed count below does not pool.", ""]
+    lines += ["## Per-seed consistency", "",
+              f"Scenarios: {ps['seeds']}; PFL < SSM on {ps['pfl_lt_ssm']}, SSM < Mixed on {ps['ssm_lt_mixed']}, both "
+              f"on {ps['ordering_holds']}; undecidable (a criterion without any r sample): {ps['undecidable']}.", ""]
+    lines += ["## Productivity and safety", ""]
+    rows = [[LABELS[c], _f(crit[c]["throughput_cycles_per_min"], 2),
+             f"[{_f(crit[c]['throughput_ci95'][0], 2)}, {_f(crit[c]['throughput_ci95'][1], 2)}]",
+             str(crit[c]["unexplained_violations"]), str(crit[c]["explained_violations"]), str(crit[c]["contacts"]),
+             str(crit[c]["impacts_over_limit"]), str(crit[c]["forces_over_limit"]), _f(crit[c]["max_force_ratio"], 3)]
+            for c in crit]
+    lines += [_table(rows, ["criterion", "cycles/min", "95 % CI", "unexplained violations", "explained violations",
+                            "contacts", "over the limit", "over the force limit (MuJoCo)", "max force / limit"]), ""]
+    lines += ["Unexplained violations are samples where the executed speed broke the criterion for the cloud of "
+              "every frame in force within T_c + T_s before (a failure of the control chain); explained ones are "
+              "satisfied by one of those frames (the person moved or came into view). docs/simulation.md §6.", ""]
+    lines += ["## Figures", ""]
+    for title, name in figures.items():
+        lines += [f"### {title}", "", f"![{title}]({name})", ""]
+    return "\n".join(lines)
