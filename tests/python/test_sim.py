@@ -449,28 +449,48 @@ def test_reproduce_end_to_end_and_schema(tmp_path):
     summary = reproduce("baxter", seed=3, out=out, params=SimParams(duration=1.5), processes=2, progress=False)
     data = json.loads((out / "summary.json").read_text())
     assert data == json.loads(json.dumps(summary))
-    assert set(data) == {"criteria", "tests", "robot", "seed", "duration_s"}
+    assert set(data) == {"criteria", "tests", "robot", "seed", "duration_s", "setup", "certified", "setups"}
+    assert data["setup"] == "certified" and data["certified"] is True and set(data["setups"]) == {"certified"}
     assert set(data["criteria"]) == set(CRITERIA)
     for name, rec in data["criteria"].items():
         assert set(rec) == {"r", "ee_velocity", "throughput_cycles_per_min", "violations", "impacts_over_limit",
-                            "forces_over_limit"}
+                            "forces_over_limit", "unexplained_violations", "contacts"}
         for key in ("r", "ee_velocity"):
             assert set(rec[key]) == {"mean", "std", "p25", "p75", "max", "n"}
             assert isinstance(rec[key]["n"], int)
         assert isinstance(rec["violations"], int) and isinstance(rec["impacts_over_limit"], int)
+        assert 0 <= rec["unexplained_violations"] <= rec["violations"]
         assert rec["throughput_cycles_per_min"] >= 0
     assert set(data["tests"]) == {"r_pfl_lt_ssm_p", "r_ssm_lt_mixed_p", "v_pfl_lt_ssm_p", "v_ssm_lt_mixed_p"}
     assert data["robot"] == "baxter" and data["seed"] == 3 and data["duration_s"] == 1.5
     report = (out / "report.md").read_text()
+    assert "What was reproduced" in "\n".join(report.splitlines()[:4])
     assert "Table I" in report and "paper" in report and "How and why" in report
     for png in ("fig1_allowed_speed.png", "fig5_r_distribution.png", "fig6_r_boxplot.png",
                 "fig7_ee_velocity_distribution.png", "fig8_ee_velocity_boxplot.png", "delta_distance_time.png",
                 "scene_snapshot.png"):
-        assert (out / png).stat().st_size > 1000, png
-        assert f"({png})" in report
+        assert (out / "certified" / png).stat().st_size > 1000, png
+        assert f"(certified/{png})" in report
     # the command-line entry point rejects a bad robot with a clear message
     with pytest.raises(SystemExit):
         main(["--robot", "yumi", "--out", str(tmp_path / "x")])
+
+
+def test_reproduce_shows_the_setups_side_by_side(tmp_path):
+    """The paper setup beside the certified one (and the natural-speed run), named, marked, in the first lines."""
+    from cobotsafe.sim.reproduce import reproduce
+
+    out = tmp_path / "both"
+    summary = reproduce("baxter", seed=3, out=out, setups=("paper", "certified"), duration=1.0, processes=2,
+                        progress=False)
+    assert summary["setup"] == "paper" and summary["certified"] is False
+    assert list(summary["setups"]) == ["paper", "certified"] and summary["setups"]["certified"]["certified"] is True
+    head = (out / "report.md").read_text().splitlines()[0]
+    assert "paper (NOT CERTIFIED)" in head and "certified (certified)" in head
+    assert (out / "paper" / "report.md").exists() and (out / "certified" / "summary.json").exists()
+    for bad, match in ((("paper", "paper"), "twice"), (("fast",), r"setups\[0\]"), ("paper", "sequence")):
+        with pytest.raises(ValueError, match=match):
+            reproduce("baxter", out=tmp_path / "x", setups=bad, progress=False)
 
 
 def test_bad_parameters_are_named():

@@ -48,6 +48,8 @@ def summary_of(runs: Dict[str, object], robot: str, seed: int, params: SimParams
             "violations": int(run.violations),
             "impacts_over_limit": int(run.impacts_over_limit),
             "forces_over_limit": int(run.forces_over_limit),
+            "unexplained_violations": int((run.violation & ~run.stale_ok).sum()),
+            "contacts": int(len(run.contacts)),
         }
     tests = {
         "r_pfl_lt_ssm_p": _clean(left_tailed_mann_whitney(values["pfl"][0], values["ssm"][0])),
@@ -93,7 +95,9 @@ def write_report(runs: Dict[str, object], summary: Dict, figures: Dict[str, str]
     crit = summary["criteria"]
     robot = summary["robot"]
     any_run = runs["mixed"]
-    lines = [f"# cobotsafe reproduce: {robot}, seed {summary['seed']}{' (quick)' if quick else ''}", ""]
+    lines = [f"# cobotsafe reproduce: {robot}, seed {summary['seed']}{' (quick)' if quick else ''}, setup "
+             f"{_setup_label(params.setup, params.certified)}", ""]
+    lines += [f"Setup '{params.setup}': {SETUP_TEXT.get(params.setup, SETUP_TEXT['custom'])}.", ""]
     lines += [f"Simulated {params.duration:.0f} s per criterion ({len(any_run.t)} samples every "
               f"{params.sample_period * 1000:.0f} ms), wall time {wall_time:.0f} s on {platform.node() or 'this machine'} "
               f"({platform.processor() or platform.machine()}, Python {platform.python_version()}). "
@@ -213,6 +217,14 @@ def write_report(runs: Dict[str, object], summary: Dict, figures: Dict[str, str]
 
 def _premise(params: SimParams) -> str:
     """The human side of the guarantee as this run sets it (docs/simulation.md §3)."""
+    if params.human_peak_speed is not None and params.human_speed < params.human_peak_speed:
+        return (f"The person moves at up to {params.human_peak_speed:g} m/s but the controller allows "
+                f"{params.human_speed:g} m/s for it (the paper's still person) and "
+                f"{params.perception_gap:g} m for unseen parts, so the person's own motion and the parts the camera "
+                "does not see can break the criterion during the latency and the braking (explained violations); "
+                + ("the kernel runs at the captured state (the paper's latency handling), so the robot's own motion "
+                   "during the latency can break it too (unexplained)." if params.controller == "capture_state" else
+                   "unexplained ones are failures of the control chain."))
     if params.human_peak_speed is not None and params.human_speed >= params.human_peak_speed:
         return (f"The person moves at most {params.human_peak_speed:g} m/s (every body surface point, certified) and "
                 f"the controller sweeps each frame's cloud by {params.allowance_radius:.3f} m = "
@@ -278,16 +290,22 @@ def _differences(runs, summary, params: SimParams):
            if params.human_peak_speed is not None else "reach / lean-in / walk motions at their own tempo, ")
         + "and postural sway, not a person; the cameras are simulated (Open3D raycasting, robot occlusion, no range "
         "noise). The person's hand enters the shared workspace on most reaches. The paper's person was real and "
-        "its controller did not allow for the person's motion; ours does (docs/simulation.md §3).",
+        "its controller did not allow for the person's motion; "
+        + (f"this setup's controller does ({params.human_speed:g} m/s and a {params.perception_gap:g} m gap, "
+           "docs/simulation.md §3)." if params.allowance_radius > 0 else "neither does this setup's."),
         "- **Task and timing.** A scripted pick-and-place cycle time-parametrised with toppra within 80 % of the URDF "
         f"velocity limits; the paper's three experiments were 'similar, yet not identical'. Here the four runs share "
         f"the scenario and the seed exactly, so the differences between them come only from the criterion (and from "
         f"the diverging closed-loop histories). Latency {params.latency * 1000:.0f} ms, one command every "
         f"{params.cycle_period * 1000:.0f} ms, braking T_s = {params.stop_time:g} s.",
-        "- **Latency handling.** The paper absorbs its 120 ms into the braking time; we predict the robot's state "
-        "at the command's apply time, look ahead along the path over the hold and the possible brake, and inflate "
-        "the capsules by the robot's motion between look-ahead samples (docs/simulation.md §3). This costs some "
-        "speed near the person (SSM and Mixed) and nothing under PFL (distance-free).",
+        ("- **Latency handling.** The paper absorbs its 120 ms into the braking time; this setup does the same "
+         "(controller 'capture_state': the kernel at the robot's state when the frame is captured, applied a "
+         "latency later), so the robot moves on unchecked for the latency and the hold (docs/simulation.md §9)."
+         if params.controller == "capture_state" else
+         "- **Latency handling.** The paper absorbs its 120 ms into the braking time; this setup predicts the "
+         "robot's state at the command's apply time, looks ahead along the path over the hold and the possible "
+         "brake, and inflates the capsules by the robot's motion between look-ahead samples (docs/simulation.md "
+         "§3). This costs some speed near the person (SSM and Mixed) and nothing under PFL (distance-free)."),
         "- **Metric.** r uses each tool frame's distance to its closest visible human point, as the paper's "
         "camera-based r; pooled over both grippers for Baxter. ee velocity uses the same samples (positive approach "
         "velocity, distance ≤ 400 mm).",
@@ -320,3 +338,82 @@ def _differences(runs, summary, params: SimParams):
         "inertia.",
     ]
     return out + [""]
+
+
+SETUP_TEXT = {
+    "certified": "this library's controller, the premise of the guarantee (docs/simulation.md §3): the person moves at "
+                 "most 0.25 m/s and the controller sweeps each frame's cloud for it and for a 0.10 m perception gap, two "
+                 "cameras, prediction and look-ahead over the latency, the hold and the brake, the energy PFL model "
+                 "(certified in MuJoCo)",
+    "paper": "the paper's stated assumptions (docs/simulation.md §9): the person assumed still within a cycle, the cloud "
+             "as the one camera gives it (no allowance for unseen parts), the 120 ms latency absorbed in T_s (the "
+             "kernel at the captured state), the two-body PFL bound of eq. (2), c unscaled; the same slowed person "
+             "(0.25 m/s) as the certified setup",
+    "paper_natural": "the paper setup with the person at the scripts' natural speed (hands up to about 1.4 m/s): what the "
+                     "still-person assumption costs in safety",
+    "custom": "parameters of the caller's choosing (see its Parameters table)",
+}
+
+
+def _setup_label(name: str, certified: bool) -> str:
+    return f"{name} ({'certified' if certified else 'NOT CERTIFIED'})"
+
+
+def _ordering_sentence(summary: Dict) -> str:
+    crit, t = summary["criteria"], summary["tests"]
+    m = {c: crit[c]["r"]["mean"] for c in ("pfl", "ssm", "mixed")}
+    means = ", ".join(f"{LABELS[c]} {_f(m[c], 3)} (n = {crit[c]['r']['n']})" for c in m)
+    return (f"mean r {means} 1/s: {_ordering(summary, 'r')}; Mann-Whitney p = {_p(t['r_pfl_lt_ssm_p'])} (PFL < SSM), "
+            f"{_p(t['r_ssm_lt_mixed_p'])} (SSM < Mixed)")
+
+
+def combined_report(out: Path, summaries: Dict[str, Dict], sections, *, robot: str, seed: int, quick: bool,
+                    wall_time: float) -> Path:
+    """out/report.md: what was reproduced (first lines), the setups side by side, why they differ, then each
+    setup's own report (out/<setup>/report.md) with its figures."""
+    import re
+
+    first = summaries[next(iter(summaries))]
+    lines = [f"# cobotsafe reproduce: {robot}, seed {seed}{' (quick)' if quick else ''}: "
+             f"{' | '.join(_setup_label(n, s['certified']) for n, s in summaries.items())}", ""]
+    lines += ["**What was reproduced.** The validation of Lucci et al. 2020 §IV in simulation (Table I: r = nᵀJ_ee q̇ / "
+              "min‖r_os‖, the left-tailed Mann-Whitney tests, the throughput of PFL, SSM and Mixed) on "
+              f"{robot}, one scenario (seed {seed}), {first['duration_s']:.0f} s simulated per criterion, wall time "
+              f"{wall_time:.0f} s. Per setup:", ""]
+    for name, summ in summaries.items():
+        crit = summ["criteria"].values()
+        lines.append(f"- **{_setup_label(name, summ['certified'])}**: {_ordering_sentence(summ)}; unexplained "
+                     f"violations {sum(c['unexplained_violations'] for c in crit)}, contacts over the limit "
+                     f"{sum(c['impacts_over_limit'] for c in crit)}, over the force limit in MuJoCo "
+                     f"{sum(c['forces_over_limit'] for c in crit)}.")
+    lines += ["", "One scenario carries little statistical weight: `cobotsafe campaign` pools many seeds "
+              "(docs/simulation.md §10).", ""]
+    lines += ["## The setups", ""]
+    lines += [f"- **{_setup_label(n, s['certified'])}**: {SETUP_TEXT.get(n, SETUP_TEXT['custom'])}."
+              for n, s in summaries.items()]
+    lines += ["", "The certified setup is slower near the person by construction: its cloud stands about 0.39 m in "
+              "front of the seen surface (0.25 m/s × (latency + T_c + T_s) + 0.10 m + the swept grid), so SSM "
+              "protective-stops before its tool frames enter r's 400 mm window, and the energy bound is below the "
+              "two-body one. The paper setup drops those allowances, which is what lets r's window fill and the "
+              "paper's ordering show, and what its audits count: violations and contacts the certified setup does "
+              "not have.", ""]
+    lines += ["## Side by side", ""]
+    rows = []
+    for name, summ in summaries.items():
+        for c in CRITERIA:
+            rec = summ["criteria"][c]
+            rows.append([_setup_label(name, summ["certified"]), LABELS[c], _f(rec["r"]["mean"], 3), str(rec["r"]["n"]),
+                         _f(rec["throughput_cycles_per_min"], 2), str(rec["unexplained_violations"]),
+                         str(rec["violations"] - rec["unexplained_violations"]), str(rec["contacts"]),
+                         str(rec["impacts_over_limit"]), str(rec["forces_over_limit"])])
+    lines += [_table(rows, ["setup", "criterion", "mean r [1/s]", "n", "cycles/min", "unexplained violations",
+                            "explained violations", "contacts", "over the PFL limit", "over the force limit (MuJoCo)"]),
+              ""]
+    for name, _, path in sections:
+        text = Path(path).read_text()
+        text = re.sub(r"^(#+) ", lambda m: "#" + m.group(1) + " ", text, flags=re.M)       # one level down
+        text = re.sub(r"\]\(([^)/]+\.png)\)", lambda m: f"]({name}/{m.group(1)})", text)     # figures in the folder
+        lines += [f"<!-- setup {name}: {name}/report.md -->", text, ""]
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -3,9 +3,12 @@
     from cobotsafe.sim.reproduce import reproduce
     summary = reproduce("baxter", quick=True, seed=2020, out="demo-out")
 
-The four runs (pfl, ssm, mixed, mixed_constant_mass) share the scenario and the seed; they run in
-worker processes (two at a time on this 2-core machine), each one deterministic, so the result does
-not depend on how they are scheduled.
+Each setup (params.SETUPS: "certified", the library's controller; "paper", the paper's stated assumptions, not
+certified; "paper_natural", the paper's with the person at natural speed) runs the four criteria (pfl, ssm, mixed,
+mixed_constant_mass) on one scenario and seed. Every run goes to a worker process (two at a time on this 2-core
+machine) that keeps its set-up between runs (SimWorker); each run is deterministic, so the result does not depend
+on how they are scheduled. report.md shows the setups side by side, then each in full (DIR/<setup>/ has its
+figures and its own report.md).
 """
 
 from __future__ import annotations
@@ -17,49 +20,63 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Dict, Optional, Sequence
+from typing import Dict, Optional, Sequence, Tuple
 
 from ..checks import flag, integer
-from .params import CRITERIA, HUMANS, SimParams
+from .params import CRITERIA, SETUPS, SimParams
+from .worker import THREAD_VARIABLES, RunSpec
 
-QUICK_DURATION = 12.0    # [s] simulated per criterion with --quick (<= 60 s wall on 2 cores)
-FULL_DURATION = 200.0    # [s] simulated per criterion otherwise (<= 10 min wall on 2 cores)
+QUICK_DURATION = 12.0    # [s] simulated per criterion with --quick
+FULL_DURATION = 200.0    # [s] simulated per criterion otherwise
 ROBOTS = ("baxter", "panda")
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+SETUP_ORDER = ("certified", "paper", "paper_natural")
+
+_WORKER = None
 
 
 def _worker(args):
-    robot, criterion, seed, params, queue = args
-    from .simulate import simulate
+    spec, queue = args
+    from .worker import SimWorker
+
+    global _WORKER
+    if _WORKER is None:
+        _WORKER = SimWorker()
 
     def progress(dt):
         if queue is not None:
             queue.put(dt)
 
-    return simulate(robot, criterion, seed, params, progress=progress)
+    return _WORKER.run(spec, progress=progress)
 
 
 def run_all(robot: str, seed: int, params: SimParams, *, processes: Optional[int] = None, progress: bool = True,
             criteria: Sequence[str] = CRITERIA) -> Dict[str, object]:
-    """{criterion: Run} for every criterion, each in a worker process, with a tqdm bar over simulated time."""
-    processes = processes or min(len(criteria), max(1, os.cpu_count() or 1))
+    """{criterion: Run} for every criterion of one setup, in worker processes (run_specs)."""
+    specs = [RunSpec(robot, c, seed, params) for c in criteria]
+    return dict(zip(criteria, run_specs(specs, processes=processes, progress=progress, label=f"reproduce {robot}")))
+
+
+def run_specs(specs: Sequence[RunSpec], *, processes: Optional[int] = None, progress: bool = True,
+              label: str = "reproduce") -> list:
+    """The Run of every spec, in order, each in a worker process, with a tqdm bar over simulated time."""
+    processes = processes or min(len(specs), max(1, os.cpu_count() or 1))
     ctx = mp.get_context("spawn")       # fresh interpreters: no Pinocchio/Open3D state crosses a fork
-    total = params.duration * len(criteria)
+    total = sum(s.params.duration for s in specs)
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=round(total, 1), unit="sim s", desc=f"reproduce {robot}", file=sys.stderr,
+        bar = tqdm(total=round(total, 1), unit="sim s", desc=label, file=sys.stderr,
                    bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} sim s [{elapsed}<{remaining}]")
-    # Every run goes to a fresh worker process with one BLAS/OpenMP thread (the children inherit this), also
-    # when processes = 1: the workers already use the cores, extra Open3D/OpenBLAS threads only contend
-    # (the full run took 8 min with them, 2.5 min without), and one fixed thread configuration keeps the
-    # last bits of every product, hence the closed-loop histories, the same however the runs are spread.
+    # Worker processes with one BLAS/OpenMP thread (the children inherit this), also when processes = 1: the
+    # workers already use the cores, extra Open3D/OpenBLAS threads only contend (the full run took 8 min with them,
+    # 2.5 min without), and one fixed thread configuration keeps the last bits of every product, hence the
+    # closed-loop histories, the same however the runs are spread. Each worker keeps its SimWorker between runs.
     saved = {var: os.environ.get(var) for var in THREAD_VARIABLES}
     for var in THREAD_VARIABLES:
         os.environ.setdefault(var, "1")
     try:
-        result = _pool_map(ctx, processes, [(robot, c, seed, params) for c in criteria], bar)
+        result = _pool_map(ctx, processes, list(specs), bar)
     finally:
         for var, value in saved.items():
             if value is None:
@@ -69,14 +86,15 @@ def run_all(robot: str, seed: int, params: SimParams, *, processes: Optional[int
     if bar:
         bar.n = bar.total
         bar.close()
-    return dict(zip(criteria, result))
+    return result
 
 
-def _pool_map(ctx, processes: int, jobs, bar):
+def _pool_map(ctx, processes: int, specs, bar):
     with ctx.Manager() as manager:
         queue = manager.Queue()
         with ctx.Pool(processes) as pool:
-            pending = pool.map_async(_worker, [job + (queue,) for job in jobs])
+            # chunksize 1: a long run does not hold shorter ones back behind it in one worker's chunk
+            pending = pool.map_async(_worker, [(spec, queue) for spec in specs], chunksize=1)
             while not pending.ready():
                 pending.wait(0.2)
                 while not queue.empty():
@@ -87,17 +105,16 @@ def _pool_map(ctx, processes: int, jobs, bar):
 
 
 def reproduce(robot: str = "baxter", quick: bool = False, seed: int = 2020, out="reproduce-out", *,
-              human: str = "slow", params: Optional[SimParams] = None, processes: Optional[int] = None,
-              progress: bool = True) -> Dict:
-    """Run the four criteria on one scenario, write out/summary.json, out/report.md and the figures.
+              setups: Sequence[str] = SETUP_ORDER, params: Optional[SimParams] = None,
+              duration: Optional[float] = None, processes: Optional[int] = None, progress: bool = True) -> Dict:
+    """Run the four criteria under each setup on one scenario; write out/summary.json, out/report.md, the figures.
 
-    human: "slow" (the default: the person slowed to 0.25 m/s, the controller's allowance covering it, the
-    premise of the guarantee) or "fast" (the scripts at their own speed, no allowance: beyond the premise),
-    params.HUMANS. Returns the summary dict (the schema of summary.json). params overrides the defaults (its
-    duration wins over quick, its human fields over human).
+    setups: names of params.SETUPS, shown side by side in that order (the first one's summary is summary.json's top
+    level, every one's under "setups"). params: one set of parameters instead (its setup name, or "custom", is the
+    only setup; its duration wins over quick). duration [s]: simulated per run (wins over quick). Returns the summary dict (the schema of summary.json).
     """
     from .figures import write_figures
-    from .report import summary_of, write_report
+    from .report import combined_report, summary_of, write_report
 
     if robot not in ROBOTS:
         raise ValueError(f"robot = {robot!r}: expected one of {', '.join(ROBOTS)}")
@@ -108,24 +125,55 @@ def reproduce(robot: str = "baxter", quick: bool = False, seed: int = 2020, out=
     if processes is not None and integer("processes", processes, "an integer >= 1 or None") < 1:
         raise ValueError(f"processes = {processes!r}: expected an integer >= 1 or None")
     processes = None if processes is None else int(processes)
-    if human not in HUMANS:
-        raise ValueError(f"human = {human!r}: expected one of {', '.join(HUMANS)}")
-    if params is None:
-        params = SimParams(duration=QUICK_DURATION if quick else FULL_DURATION, **HUMANS[human])
-    params = params.check()
+    if params is not None:
+        chosen = [(params.check().setup, params)]
+    else:
+        if isinstance(setups, str) or not len(setups):
+            raise ValueError(f"setups = {setups!r}: expected a non-empty sequence of {', '.join(SETUPS)}")
+        for i, name in enumerate(setups):
+            if name not in SETUPS:
+                raise ValueError(f"setups[{i}] = {name!r}: expected one of {', '.join(SETUPS)}")
+        if len(set(setups)) != len(setups):
+            raise ValueError(f"setups = {list(setups)}: expected no setup twice")
+        duration = duration if duration is not None else QUICK_DURATION if quick else FULL_DURATION
+        chosen = [(name, SimParams.for_setup(name, duration=duration)) for name in setups]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
-    runs = run_all(robot, seed, params, processes=processes, progress=progress)
-    summary = summary_of(runs, robot, seed, params)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
-    figures = write_figures(runs, params, out)
-    write_report(runs, summary, figures, params, out, wall_time=time.perf_counter() - wall0, quick=quick)
-    return summary
+    results = _run_setups(robot, seed, chosen, processes, progress)
+    summaries, sections = {}, []
+    for name, p in chosen:
+        runs = results[name]
+        summary = summary_of(runs, robot, seed, p)
+        summaries[name] = dict(summary, setup=name, certified=bool(p.certified))
+        folder = out / name
+        folder.mkdir(exist_ok=True)
+        (folder / "summary.json").write_text(json.dumps(summaries[name], indent=2, allow_nan=True) + "\n")
+        figures = write_figures(runs, p, folder)
+        sections.append((name, p, write_report(runs, summary, figures, p, folder, wall_time=time.perf_counter() - wall0,
+                                               quick=quick)))
+    first = chosen[0][0]
+    top = dict(summaries[first], setups=summaries)
+    (out / "summary.json").write_text(json.dumps(top, indent=2, allow_nan=True) + "\n")
+    combined_report(out, summaries, sections, robot=robot, seed=seed, quick=quick,
+                    wall_time=time.perf_counter() - wall0)
+    return top
+
+
+def _run_setups(robot: str, seed: int, chosen: Sequence[Tuple[str, SimParams]], processes, progress):
+    """{setup: {criterion: Run}}: every (setup, criterion) run in one pool (run_all is the one-setup form)."""
+    if len(chosen) == 1:
+        name, p = chosen[0]
+        return {name: run_all(robot, seed, p, processes=processes, progress=progress)}
+    specs = [RunSpec(robot, c, seed, p) for _, p in chosen for c in CRITERIA]
+    runs = run_specs(specs, processes=processes, progress=progress, label=f"reproduce {robot}")
+    it = iter(runs)
+    return {name: {c: next(it) for c in CRITERIA} for name, _ in chosen}
 
 
 def main(argv=None) -> int:
-    """cobotsafe reproduce [--robot baxter|panda] [--human slow|fast] [--quick] [--seed N] --out DIR"""
+    """cobotsafe reproduce [--robot baxter|panda] [--setup all|certified|paper|paper_natural] [--quick] [--seed N]
+    --out DIR"""
     parser = argparse.ArgumentParser(prog="cobotsafe reproduce",
                                      description="Reproduce the validation of Lucci et al. 2020 in simulation.")
     add_arguments(parser)
@@ -138,10 +186,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="baxter", choices=ROBOTS, help="robot model (default baxter)")
     parser.add_argument("--quick", action="store_true",
                         help=f"{QUICK_DURATION:.0f} s of simulated time per criterion instead of {FULL_DURATION:.0f} s")
-    parser.add_argument("--human", default="slow", choices=tuple(HUMANS),
-                        help="slow (default): the person moves at most 0.25 m/s and the controller allows for it, "
-                             "the premise of the guarantee; fast: the scripts at their own speed (hands up to "
-                             "~1.4 m/s) with no allowance, beyond the premise (the audits count what happens)")
+    parser.add_argument("--setup", default="all", choices=("all",) + tuple(SETUPS),
+                        help="all (default): certified, paper and paper_natural side by side; certified: this "
+                             "library's controller (the premise of the guarantee: person at most 0.25 m/s, allowance, "
+                             "look-ahead, energy model); paper: the paper's stated assumptions (person assumed still, "
+                             "no perception gap, latency absorbed in T_s, one camera, two-body PFL: not certified); "
+                             "paper_natural: the paper's with the person at natural speed (docs/simulation.md §9)")
     parser.add_argument("--seed", type=int, default=2020, help="scenario seed (default 2020)")
     parser.add_argument("--out", required=True, help="output folder for summary.json, report.md and the figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -149,24 +199,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_from_args(args) -> int:
     try:
-        summary = reproduce(args.robot, quick=args.quick, seed=args.seed, out=args.out,
-                            human=getattr(args, "human", "slow"), progress=not args.no_progress)
+        setups = SETUP_ORDER if args.setup == "all" else (args.setup,)
+        summary = reproduce(args.robot, quick=args.quick, seed=args.seed, out=args.out, setups=setups,
+                            progress=not args.no_progress)
     except ValueError as exc:
         print(f"cobotsafe reproduce: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
-    crit = summary["criteria"]
-    print(f"report: {out / 'report.md'}  (summary.json, figures beside it)")
-    for name in CRITERIA:
-        c = crit[name]
-        print(f"  {name:<20} r mean {c['r']['mean']:.3f} 1/s (n = {c['r']['n']}), ee velocity mean "
-              f"{c['ee_velocity']['mean']:.3f} m/s, {c['throughput_cycles_per_min']:.2f} cycles/min, "
-              f"violations {c['violations']}, impacts over limit {c['impacts_over_limit']}, "
-              f"forces over limit in MuJoCo {c['forces_over_limit']}")
-    t = summary["tests"]
-    print(f"  Mann-Whitney (left-tailed): r PFL<SSM p = {t['r_pfl_lt_ssm_p']:.3g}, r SSM<Mixed p = "
-          f"{t['r_ssm_lt_mixed_p']:.3g}, v PFL<SSM p = {t['v_pfl_lt_ssm_p']:.3g}, v SSM<Mixed p = "
-          f"{t['v_ssm_lt_mixed_p']:.3g}")
+    print(f"report: {out / 'report.md'}  (summary.json, figures and one folder per setup beside it)")
+    for setup, summ in summary["setups"].items():
+        crit = summ["criteria"]
+        print(f"setup {setup} ({'certified' if summ['certified'] else 'NOT certified'}):")
+        for name in CRITERIA:
+            c = crit[name]
+            print(f"  {name:<20} r mean {c['r']['mean']:.3f} 1/s (n = {c['r']['n']}), ee velocity mean "
+                  f"{c['ee_velocity']['mean']:.3f} m/s, {c['throughput_cycles_per_min']:.2f} cycles/min, "
+                  f"violations {c['violations']}, impacts over limit {c['impacts_over_limit']}, "
+                  f"forces over limit in MuJoCo {c['forces_over_limit']}")
+        t = summ["tests"]
+        print(f"  Mann-Whitney (left-tailed): r PFL<SSM p = {t['r_pfl_lt_ssm_p']:.3g}, r SSM<Mixed p = "
+              f"{t['r_ssm_lt_mixed_p']:.3g}, v PFL<SSM p = {t['v_pfl_lt_ssm_p']:.3g}, v SSM<Mixed p = "
+              f"{t['v_ssm_lt_mixed_p']:.3g}")
     return 0
 
 
