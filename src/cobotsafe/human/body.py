@@ -292,6 +292,10 @@ class HumanBody:
         self._link_frames = np.array(link_frame)
         self._link_joints = np.array([m.frames[f].parentJoint for f in link_frame])
         self._link_offsets = [m.frames[f].placement for f in link_frame]      # link frame in its joint's frame
+        # (joint, rotation, translation) of each link's offset as plain arrays: pose() runs thousands of times per
+        # simulation, and converting Pinocchio's SE3 members costs more than the products themselves
+        self._link_offset_arrays = [(int(j), np.array(off.rotation), np.array(off.translation))
+                                    for j, off in zip(self._link_joints, self._link_offsets)]
         self.triangles = np.concatenate(tri_local)                              # (T, 3, 3) [m] link frames
         self.triangle_part = np.concatenate(tri_part)                           # (T,)
         self.triangle_link = np.array([self.parts[p][0] for p in self.triangle_part])
@@ -395,17 +399,15 @@ class HumanBody:
         L = len(self.links)
         rot, trans = np.empty((L, 3, 3)), np.empty((L, 3))
         lin, ang = (np.empty((L, 3)), np.empty((L, 3))) if moving else (None, None)
-        for k in range(L):
-            j = int(self._link_joints[k])
+        for k, (j, off_R, off_t) in enumerate(self._link_offset_arrays):
             oMi = d.oMi[j]
-            off = self._link_offsets[k]
             Rj = np.asarray(oMi.rotation)
-            rot[k] = R_W @ Rj @ np.asarray(off.rotation)
-            trans[k] = R_W @ (Rj @ np.asarray(off.translation) + np.asarray(oMi.translation)) + o_B
+            rot[k] = R_W @ Rj @ off_R
+            trans[k] = R_W @ (Rj @ off_t + np.asarray(oMi.translation)) + o_B
             if moving:
                 vj = d.v[j]
                 w_loc = np.asarray(vj.angular)
-                v_loc = np.asarray(vj.linear) + np.cross(w_loc, np.asarray(off.translation))
+                v_loc = np.asarray(vj.linear) + _cross3(w_loc, off_t)
                 lin[k] = R_W @ (Rj @ v_loc)
                 ang[k] = R_W @ (Rj @ w_loc)
         if moving:
@@ -471,6 +473,14 @@ class HumanBody:
         """(triangles (T, 3, 3) [m] in the world, triangle_part (T,)): the posed body as a triangle soup."""
         tri = posed.to_world(np.repeat(self.triangle_link, 3), self.triangles.reshape(-1, 3))
         return tri.reshape(-1, 3, 3), self.triangle_part
+
+
+def _cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of two 3-vectors, the same products and differences as np.cross (bit for bit) without its
+    axis handling, which costs ~40 us a call."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def _placement(name: str, value) -> np.ndarray:

@@ -37,6 +37,8 @@ from .cloud import LabelledCloud
 KINECT_V2 = dict(width=512, height=424, fx=365.0, fy=365.0, min_range=0.5, max_range=4.5)  # [px], [m]
 NOTHING, HUMAN, ROBOT, STATIC = 0, 1, 2, 3   # what a pixel of CameraFrame.source sees
 _Z_EPS = 1e-6                                # [m] corners nearer than this to the camera plane: cast every ray
+_DEPTH_SLACK = 1e-3                          # [m] a float32 hit may lie this much nearer than its float64 box (it is
+                                             #     ~1e-6 m): a link is skipped only where a hit is nearer by more
 
 
 @dataclass(frozen=True)
@@ -246,8 +248,12 @@ class DepthCamera:
     def _rect(self, corners_world: np.ndarray) -> Optional[np.ndarray]:
         """Flat pixel ids of _window (None: no pixel)."""
         win, _ = self._window(corners_world)
-        if win is None or win == "all":
-            return None if win is None else np.arange(self.width * self.height)
+        return None if win is None else self._pixels(win)
+
+    def _pixels(self, win) -> np.ndarray:
+        """Flat pixel ids of a window (u0, u1, v0, v1) of _window, or of every pixel for "all"."""
+        if win == "all":
+            return np.arange(self.width * self.height)
         u0, u1, v0, v1 = win
         return (np.arange(v0, v1 + 1)[:, None] * self.width + np.arange(u0, u1 + 1)[None, :]).ravel()
 
@@ -261,20 +267,36 @@ class DepthCamera:
 
     def _cast_human(self, posed: PosedBody, every_ray: bool = False):
         """Nearest human hit per pixel: (pixel, t, link, triangle (global), u, v), pixel ascending.
-        every_ray=True casts every pixel at every link (no bounding-box culling; for tests)."""
+        every_ray=True casts every pixel at every link (no bounding-box culling; for tests).
+
+        The links are cast nearest box first, and a link is not cast at the pixels that already see a hit nearer
+        than its box (by more than _DEPTH_SLACK): it could not win there. The result is the same as casting every
+        link at its box's pixels in link order: the nearest hit, a tie going to the lower link index."""
         n = self.width * self.height
         t_best = np.full(n, np.inf, dtype=np.float32)
         link_of = np.zeros(n, dtype=np.int64)
         tri_of = np.zeros(n, dtype=np.int64)
         uv_of = np.zeros((n, 2), dtype=np.float32)
+        casts = []
         for k, (scene, ids, box) in enumerate(_body_scenes(posed.body)):
             R, t = posed.rotation[k], posed.translation[k]
-            pix = np.arange(n) if every_ray else self._rect(_corners(*box) @ R.T + t)
-            if pix is None:
+            if every_ray:
+                casts.append((-np.inf, k, scene, ids, np.arange(n)))
                 continue
+            win, zmin = self._window(_corners(*box) @ R.T + t)
+            if win is not None:
+                casts.append((zmin, k, scene, ids, self._pixels(win)))
+        touched = []
+        for zmin, k, scene, ids, pix in sorted(casts, key=lambda c: (c[0], c[1])):
+            if not every_ray:
+                pix = pix[t_best[pix] >= zmin - _DEPTH_SLACK]     # the others see something nearer than this box
+                if pix.size == 0:
+                    continue
+            R, t = posed.rotation[k], posed.translation[k]
             res = self._cast(scene, R.T @ (self.position - t), self.directions[pix] @ R)
             th = res["t_hit"].numpy()
-            better = np.flatnonzero(th < t_best[pix])        # a link's pixels are distinct: no write conflicts
+            tb = t_best[pix]
+            better = np.flatnonzero((th < tb) | ((th == tb) & (k < link_of[pix]) & np.isfinite(th)))
             if better.size == 0:
                 continue
             p = pix[better]
@@ -282,7 +304,8 @@ class DepthCamera:
             link_of[p] = k
             tri_of[p] = ids[res["primitive_ids"].numpy()[better].astype(np.int64)]
             uv_of[p] = res["primitive_uvs"].numpy()[better]
-        pix = np.flatnonzero(np.isfinite(t_best))
+            touched.append(p)
+        pix = np.unique(np.concatenate(touched)) if touched else np.zeros(0, dtype=np.int64)
         uv = uv_of[pix].astype(np.float64)
         return pix, t_best[pix].astype(np.float64), link_of[pix], tri_of[pix], uv[:, 0], uv[:, 1]
 

@@ -16,6 +16,7 @@ scripted motions and the swept augmentation.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Optional, Protocol, Tuple
 
@@ -90,6 +91,62 @@ MEASURE_RATE = 20.0   # [Hz] the composed motion is measured at this rate
 # workspace for a similar share of the time rather than all of it
 REST = (0.3, 1.5)
 SLOW_REST = (3.0, 8.0)
+
+
+GROUP_POINTS = 64     # [-] surface samples per bounding sphere of the contact search (at most)
+CACHED_TIMES = 8      # [-] instants whose pose and surface a BodyScene keeps (the loop asks for the same t from the
+                      #     contact search, the frame, the perception gap and the sample)
+
+
+def _partition(link: np.ndarray, local: np.ndarray, size: int = GROUP_POINTS):
+    """Groups of at most `size` sample indices, each on one link, ascending: each link's samples halved along
+    their longest link-frame extent until small (pose-independent: a group's bounding sphere moves with its link)."""
+    groups = []
+    for k in np.unique(link):
+        stack = [np.flatnonzero(link == k)]
+        while stack:
+            idx = stack.pop()
+            if len(idx) <= size:
+                groups.append(idx)
+                continue
+            x = local[idx]
+            order = np.argsort(x[:, int(np.argmax(np.ptp(x, axis=0)))], kind="stable")
+            half = len(idx) // 2
+            stack += [np.sort(idx[order[half:]]), np.sort(idx[order[:half]])]
+    return groups
+
+
+@dataclass(frozen=True, eq=False)
+class SurfaceGroups:
+    """The true surface at one instant, as bounding spheres of groups of its samples: the contact search and the
+    perception gap pose only the samples of the groups that can matter (`points(index)` gives exactly the rows of
+    `surface(t).points`)."""
+
+    centres: np.ndarray      # (G, 3) [m] world
+    radii: np.ndarray        # (G,) [m] every sample of group g lies within radii[g] of centres[g]
+    members: tuple           # (G,) index arrays into the surface samples, ascending
+    points: object           # points(index) -> (n, 3) [m] the samples `index` in the world
+
+
+class _TimeCache:
+    """The values of the last CACHED_TIMES instants t [s] (a dict in insertion order, oldest dropped)."""
+
+    def __init__(self):
+        self._items: dict = {}
+
+    def get(self, t: float, make):
+        if t not in self._items:
+            if len(self._items) >= CACHED_TIMES:
+                self._items.pop(next(iter(self._items)))
+            self._items[t] = make()
+        return self._items[t]
+
+
+def _read_only(*arrays) -> None:
+    """Cached arrays are shared between callers: a write would change another caller's value, so none is allowed."""
+    for a in arrays:
+        if a is not None:
+            a.setflags(write=False)
 
 
 class SpeedBound:
@@ -193,6 +250,7 @@ class BodyScene:
                                        width=256, height=212, fx=182.5, fy=182.5)
         self.cameras = (self.camera, overhead)[:cameras]
         self.surface_samples = body.sample_surface(surface_points, rng=np.random.default_rng([seed, 7]))
+        self._init_groups()
         self.duration = float(duration)
         self.seed = int(seed)
         if self.peak_speed is None:
@@ -261,6 +319,7 @@ class BodyScene:
         """Tabulate the person's motion at RATE: sway plus the seeded sequence, each stretched (see the class)."""
         from cobotsafe.human import motion
 
+        self._poses, self._surfaces, self._groups_at = _TimeCache(), _TimeCache(), _TimeCache()  # a new motion
         body, start, duration = self.body, self.start, self.duration
         rng = np.random.default_rng([self.seed, 11])
         n = int(np.ceil((duration + 1.0) * RATE)) + 1
@@ -321,7 +380,10 @@ class BodyScene:
         return max(self.bound.at(self.pose(float(t))) for t in ts)
 
     def pose(self, t: float):
-        """The posed body (with link velocities) at time t [s]."""
+        """The posed body (with link velocities) at time t [s] (cached for the last few t: don't modify it)."""
+        return self._poses.get(t, lambda: self._pose(t))
+
+    def _pose(self, t: float):
         x = min(max(t * RATE, 0.0), len(self.times) - 1.000001)
         i = int(x)
         w = x - i
@@ -348,7 +410,38 @@ class BodyScene:
         return HumanCloud(cat("points"), cat("regions"), cat("c"), cat("inv_mass"), vel)
 
     def surface(self, t: float) -> HumanCloud:
-        return self._convert(self.surface_samples.at(self.pose(t)))
+        """The true surface at t [s] (cached for the last few t, read-only arrays)."""
+        def make():
+            cloud = self._convert(self.surface_samples.at(self.pose(t)))
+            _read_only(cloud.points, cloud.regions, cloud.c, cloud.inv_mass, cloud.velocities)
+            return cloud
+
+        return self._surfaces.get(t, make)
+
+    def _init_groups(self) -> None:
+        """The bounding spheres of the surface samples' groups in their link frames (pose-independent)."""
+        smp = self.surface_samples
+        self._members = tuple(_partition(smp.link, smp.local))
+        self._group_link = np.array([smp.link[g[0]] for g in self._members])
+        lo = np.array([smp.local[g].min(axis=0) for g in self._members])
+        hi = np.array([smp.local[g].max(axis=0) for g in self._members])
+        self._group_centre = 0.5 * (lo + hi)
+        # rounded up (by 1e-9 relative plus 1e-12 m) so that the sphere holds every sample whatever the rounding
+        self._group_radius = np.array([np.linalg.norm(smp.local[g] - c, axis=1).max() for g, c in
+                                       zip(self._members, self._group_centre)]) * (1 + 1e-9) + 1e-12
+
+    def surface_groups(self, t: float) -> SurfaceGroups:
+        """The true surface at t [s] as bounding spheres of sample groups (see SurfaceGroups)."""
+        def make():
+            posed = self.pose(t)
+            smp = self.surface_samples
+            # the samples posed exactly as surface(t) poses them (SurfaceSamples.at: to_world row by row)
+            points = lambda index: posed.to_world(smp.link[index], smp.local[index])  # noqa: E731
+            return SurfaceGroups(posed.to_world(self._group_link, self._group_centre), self._group_radius,
+                                 self._members, points)
+
+        return self._groups_at.get(t, make)
+
 
     def allowance(self, cloud: HumanCloud, radius: float) -> HumanCloud:
         """The cloud swept by `radius` [m] (cobotsafe.human.swept: a grid filling the dilated volume, spacing
@@ -375,8 +468,33 @@ def make_scene(robot_name: str, seed: int, duration: float, contact: str = "quas
 
     station: overrides of STATIONS[robot] (distance [m] ahead of the robot base, floor [m]); peak_speed [m/s]:
     the slowed person, no body point faster than this (None: the scripts at their own speed, the "fast" person;
-    see BodyScene); spacing [m]: grid spacing of the swept cloud (None: 2 min_distance / sqrt(3))."""
+    see BodyScene); spacing [m]: grid spacing of the swept cloud (None: 2 min_distance / sqrt(3)).
+
+    The last SCENES scenes are kept per process and returned again for the same arguments (the criteria of one
+    scenario share their person): a BodyScene is a function of time only, and simulate does not change it."""
+    args = (robot_name, seed, duration, contact, c_scale, min_distance,
+            None if station is None else tuple(sorted(dict(station).items())), peak_speed, spacing, cameras)
+    # keyed with the types too: True and 1, or 1.0 and np.float64(1.0), stay apart (BodyScene rejects some)
+    key = tuple((type(v), v) for v in args)
+    try:
+        hash(key)
+    except TypeError:      # an unhashable argument: no caching (BodyScene names what is wrong with it)
+        return _build_scene(*args[:6], station, *args[7:])
+    return _cached_scene(key)
+
+
+SCENES = 4   # [-] scenes kept per process by make_scene
+
+
+def _build_scene(robot_name, seed, duration, contact, c_scale, min_distance, station, peak_speed, spacing, cameras):
     from cobotsafe.contact import ContactModel
 
     return BodyScene(robot_name, seed, duration, ContactModel(contact, scale=c_scale), min_distance,
                      station=station, peak_speed=peak_speed, spacing=spacing, cameras=cameras)
+
+
+@functools.lru_cache(maxsize=SCENES)
+def _cached_scene(key: tuple):
+    args = [v for _, v in key]
+    args[6] = None if args[6] is None else dict(args[6])
+    return _build_scene(*args)

@@ -8,6 +8,7 @@ every contact with the impact audit. Same (robot, criterion, seed, params): same
 
 from __future__ import annotations
 
+import functools
 import math
 import time as _time
 import zlib
@@ -129,8 +130,12 @@ GAP_REACH = 0.30   # [m] body points this near the robot's capsules count for th
 def perception_gap(surface: HumanCloud, visible: HumanCloud, a, b, radius, reach: float = GAP_REACH) -> float:
     """[m] the largest distance from a true surface point within `reach` of the capsules to the nearest visible point
     (0 when no surface point is that near; inf when some is and nothing is visible)."""
-    D, _ = _audit._axis_distance(surface.points, a, b)
-    near = surface.points[(D - np.asarray(radius)[:, None]).min(axis=0) <= reach]
+    return _gap(surface.points, visible, a, b, radius, reach)
+
+
+def _gap(points: np.ndarray, visible: HumanCloud, a, b, radius, reach: float) -> float:
+    D, _ = _audit._axis_distance(points, a, b)
+    near = points[(D - np.asarray(radius)[:, None]).min(axis=0) <= reach]
     if len(near) == 0:
         return 0.0
     if len(visible) == 0:
@@ -140,9 +145,86 @@ def perception_gap(surface: HumanCloud, visible: HumanCloud, a, b, radius, reach
     return float(cKDTree(visible.points).query(near)[0].max())
 
 
+# The contact search and the perception gap on a scene with surface_groups (BodyScene) pose only the samples of the
+# groups whose bounding sphere can matter; the values are those of the whole surface, bit for bit:
+# - a pruned group's every pair is farther than a value already found (or than the reach), by more than the
+#   rounding of _axis_distance's expanded form (< 1e-7 m) plus PRUNE_MARGIN, so it can neither be the minimum nor
+#   tie with it, and the argmin over the kept samples in ascending order is the argmin over all of them;
+# - the kept samples go through _axis_distance with every capsule (all columns) and at least 2 rows: row subsets of
+#   BLAS products are then bit-identical to the whole product (a single row takes OpenBLAS's gemv path instead).
+PRUNE_MARGIN = 1e-5   # [m]
+
+
+def _group_lower_bounds(groups, a, b, radius) -> np.ndarray:
+    """(G,) [m] a lower bound of the distance from any sample of each group to any capsule surface."""
+    c = groups.centres[:, None, :]                            # (G, 1, 3)
+    ab = b - a                                                # (L, 3)
+    den = np.einsum("lk,lk->l", ab, ab)
+    s = np.clip(np.einsum("glk,lk->gl", c - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+    w = c - (a + s[..., None] * ab)                           # centre minus its closest axis point (G, L, 3)
+    D = np.sqrt(np.einsum("glk,glk->gl", w, w))
+    return (D - radius[None, :]).min(axis=1) - groups.radii
+
+
+def _kept(groups, keep: np.ndarray) -> np.ndarray:
+    """The sample indices of the groups `keep`, ascending, at least 2 of them (see PRUNE_MARGIN's note)."""
+    index = np.sort(np.concatenate([groups.members[j] for j in keep]))
+    if len(index) == 1:
+        index = np.array([index[0], 0 if index[0] else 1])
+        index.sort()
+    return index
+
+
+def _nearest_surface(scene, t: float, a, b, radius):
+    """_surface_distance(scene.surface(t).points, a, b, radius), pruned by the scene's surface_groups if it has them."""
+    groups_at = getattr(scene, "surface_groups", None)
+    if groups_at is None:
+        return _surface_distance(scene.surface(t).points, a, b, radius)
+    groups = groups_at(t)
+    lower = _group_lower_bounds(groups, a, b, radius)
+    first = int(np.argmin(lower))
+    found = _surface_distance(groups.points(_kept(groups, [first])), a, b, radius)[0]   # attained: >= the minimum
+    index = _kept(groups, np.flatnonzero(lower <= found + PRUNE_MARGIN))
+    d, k, i, s = _surface_distance(groups.points(index), a, b, radius)
+    return d, k, int(index[i]), s
+
+
+def _scene_gap(scene, t: float, visible: HumanCloud, a, b, radius, reach: float = GAP_REACH) -> float:
+    """perception_gap(scene.surface(t), visible, ...), pruned by the scene's surface_groups if it has them."""
+    groups_at = getattr(scene, "surface_groups", None)
+    if groups_at is None:
+        return perception_gap(scene.surface(t), visible, a, b, radius, reach)
+    groups = groups_at(t)
+    keep = np.flatnonzero(_group_lower_bounds(groups, a, b, radius) <= reach + PRUNE_MARGIN)
+    if len(keep) == 0:
+        return 0.0
+    return _gap(groups.points(_kept(groups, keep)), visible, a, b, radius, reach)
+
+
 def robot_for(name: str, criterion: str):
-    """The robot model a criterion's controller uses (constant inertia for mixed_constant_mass)."""
-    return cs.robots.load(name, inertia="constant" if criterion == "mixed_constant_mass" else "exact")
+    """The robot model a criterion's controller uses (constant inertia for mixed_constant_mass); loaded once per
+    process (a run only reads the model; its Pinocchio workspace is recomputed by every call that uses it)."""
+    return _robot(name, "constant" if criterion == "mixed_constant_mass" else "exact")
+
+
+@functools.lru_cache(maxsize=None)
+def _robot(name: str, inertia: str):
+    return cs.robots.load(name, inertia=inertia)
+
+
+# The SimParams fields the nominal trajectory depends on (trajectory.build_task, joint_limits)
+TRAJECTORY_FIELDS = ("velocity_fraction", "accel_per_velocity", "ramp_up_time", "stop_time", "dwell")
+
+
+def nominal_task(robot_name: str, params: SimParams) -> NominalTrajectory:
+    """build_task of the robot's exact model, built once per process for each value of TRAJECTORY_FIELDS (a run only
+    reads a NominalTrajectory: q() and state() return new arrays)."""
+    return _nominal_task(robot_name, tuple(getattr(params, f) for f in TRAJECTORY_FIELDS))
+
+
+@functools.lru_cache(maxsize=16)
+def _nominal_task(robot_name: str, fields: tuple) -> NominalTrajectory:
+    return build_task(_robot(robot_name, "exact"), SimParams(**dict(zip(TRAJECTORY_FIELDS, fields))))
 
 
 def _subsample(n: int, max_points: int, rng: np.random.Generator) -> np.ndarray:
@@ -177,8 +259,8 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
     params = params.check()
     wall0 = _time.perf_counter()
     robot = robot_for(robot_name, criterion)
-    exact = robot if robot.inertia == "exact" else cs.robots.load(robot_name, inertia="exact")
-    traj = trajectory if trajectory is not None else build_task(exact, params)
+    exact = robot if robot.inertia == "exact" else _robot(robot_name, "exact")
+    traj = trajectory if trajectory is not None else nominal_task(robot_name, params)
     scene = scene if scene is not None else make_scene(robot_name, seed, params.duration, params.contact,
                                                        params.c_scale, params.min_distance,
                                                        peak_speed=params.human_peak_speed,
@@ -207,6 +289,8 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
     snapshot: Dict = {}
     best_snapshot = np.inf
 
+    radius_robot = np.asarray(robot.radius)
+
     def capsules_at(tau):
         q = traj.q(tau)
         a, b = robot.positions(q)
@@ -220,13 +304,12 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
 
     def contact_pair(pl: PathRatePlant, t: float):
         q, a, b = capsules_at(pl.tau)
-        surf = scene.surface(t)
-        d, k, i, s = _surface_distance(surf.points, a, b, np.asarray(robot.radius))
-        return d, k, i, s, q, surf
+        d, k, i, s = _nearest_surface(scene, t, a, b, radius_robot)
+        return d, k, i, s, q
 
     def check_contacts(t: float):
         nonlocal next_contact, prev_check, in_contact
-        d, k, i, s, q, surf = contact_pair(plant, t)
+        d, k, i, s, q = contact_pair(plant, t)
         if d <= 0.0 and not in_contact and prev_check is not None:
             lo, hi = prev_check.t, t
             for _ in range(14):      # onset to (step / 2^14): 0.1 ms or better
@@ -234,7 +317,8 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
                 dm = contact_pair(prev_check.replay(plant, mid), mid)[0]
                 lo, hi = (mid, hi) if dm > 0.0 else (lo, mid)
             pl = prev_check.replay(plant, hi)
-            d, k, i, s, q, surf = contact_pair(pl, hi)
+            d, k, i, s, q = contact_pair(pl, hi)
+            surf = scene.surface(hi)
             qd = traj.state(pl.tau)[1] * pl.sigma
             vel = None if surf.velocities is None else surf.velocities[i]
             chk = _audit.impact_check(exact, q, qd, k, s, surf.points[i], float(surf.c[i]),
@@ -297,7 +381,7 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
             dec_t.append(t)
             dec_delta.append(delta)
             dec_pts.append(dec.points)
-            dec_gap.append(perception_gap(scene.surface(t), visible, a, b, radius))
+            dec_gap.append(_scene_gap(scene, t, visible, a, b, radius))
             frame += 1
             continue
         # t == t_sample: record, with the cloud a latency-free camera sees now
