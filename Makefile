@@ -119,7 +119,8 @@ test-reference-long: cpp
 	done; rc=0; for j in $$(jobs -p); do wait $$j || rc=1; done; [ $$rc = 0 ] || exit 1; \
 	COBOTSAFE_CASES=$(BOUNDARY_CASES) $(BUILD)/cobotsafe_tests --gtest_brief=1 --gtest_filter='ZoneBoundary.*'
 
-# The paper's validation in simulation, quick version (<= 60 s); the report path is printed.
+# The paper's validation in simulation, quick version (<= 30 s from a warm venv on 2 cores): the certified setup, the
+# paper's own assumptions and the paper's with the person at natural speed, side by side; the report path is printed.
 demo: python
 	$(VENV)/bin/cobotsafe reproduce --quick --out demo-out
 
