@@ -286,7 +286,6 @@ class DepthCamera:
             win, zmin = self._window(_corners(*box) @ R.T + t)
             if win is not None:
                 casts.append((zmin, k, scene, ids, self._pixels(win)))
-        touched = []
         for zmin, k, scene, ids, pix in sorted(casts, key=lambda c: (c[0], c[1])):
             if not every_ray:
                 pix = pix[t_best[pix] >= zmin - _DEPTH_SLACK]     # the others see something nearer than this box
@@ -304,8 +303,7 @@ class DepthCamera:
             link_of[p] = k
             tri_of[p] = ids[res["primitive_ids"].numpy()[better].astype(np.int64)]
             uv_of[p] = res["primitive_uvs"].numpy()[better]
-            touched.append(p)
-        pix = np.unique(np.concatenate(touched)) if touched else np.zeros(0, dtype=np.int64)
+        pix = np.flatnonzero(np.isfinite(t_best))
         uv = uv_of[pix].astype(np.float64)
         return pix, t_best[pix].astype(np.float64), link_of[pix], tri_of[pix], uv[:, 0], uv[:, 1]
 
