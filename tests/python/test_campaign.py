@@ -29,12 +29,12 @@ from cobotsafe.sim.records import EXECUTION_COLUMNS  # noqa: E402
 from cobotsafe.sim.worker import RunSpec  # noqa: E402
 
 # Tiny: one robot, one scenario, two criteria, 1.5 s simulated each (a few seconds per run).
-TINY = dict(setup="paper", robots=("baxter",), seeds=(3,), criteria=("pfl", "mixed"), duration=1.5)
+TINY = dict(setups=("paper",), robots=("baxter",), seeds=(3,), criteria=("pfl", "mixed"), duration=1.5)
 RAY = [str(Path(sys.executable).with_name("ray"))]
 
 
 def test_campaign_names_bad_input():
-    for kwargs, match in ((dict(setup="fast"), "setup"), (dict(robots=("yumi",)), r"robots\[0\]"),
+    for kwargs, match in ((dict(setups=("fast",)), r"setups\[0\]"), (dict(setups=()), "setups is empty"), (dict(robots=("yumi",)), r"robots\[0\]"),
                           (dict(criteria=("pfl", "ssn")), r"criteria\[1\]"), (dict(seeds=(1, 1)), "twice"),
                           (dict(seeds=(-1,)), r"seeds\[0\]"), (dict(grid={"velocity_fraction": (0.5,)}), "grid"),
                           (dict(draws={"stop_time": (0.6, 0.4)}), "low <= high"),
@@ -56,6 +56,8 @@ def test_runs_grid_draws_and_ids():
         assert len(drawn) == 1 and 1.5 <= drawn.pop() <= 1.7   # one draw per scenario, every criterion shares it
     assert {r.params.stop_time for r in runs} == {0.4, 0.5}
     assert all(r.params.controller == "capture_state" for r in runs)   # the paper setup's fields
+    both = Campaign(**{**TINY, "setups": ("paper", "certified")}).runs()
+    assert [r.params.setup for r in both] == ["paper", "paper", "certified", "certified"]
     # the id is of the spec: equal specs, equal ids; one field changed, another id
     p = SimParams.for_setup("paper", duration=1.5)
     assert RunSpec("baxter", "pfl", 3, p).run_id == RunSpec("baxter", "pfl", 3, SimParams.for_setup("paper",
@@ -111,8 +113,10 @@ def test_local_campaign_tables_report_and_resume(local_run, tmp_path):
         assert c["violations"] == int(runs[runs.criterion == name].violations.sum())
     assert {"r_pfl_lt_ssm_p", "r_ssm_lt_mixed_p", "v_pfl_lt_ssm_p", "v_ssm_lt_mixed_p"} <= set(s["tests"])
     assert s["setup"] == "paper" and s["certified"] is False
+    assert set(s["setups"]) == {"paper"}
     report = (out / "report.md").read_text()
-    assert "NOT CERTIFIED" in report.splitlines()[0] and "What was reproduced" in report
+    assert "NOT CERTIFIED" in report.splitlines()[0] and "What was reproduced" in "\n".join(report.splitlines()[:4])
+    assert (out / "paper" / "fig5_r_distribution.png").stat().st_size > 1000 and "(paper/fig5_r_distribution.png)" in report
     # resumable: a second start over the same folder runs nothing; one more seed runs only that seed's runs
     before = {p.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*.parquet")}
     copy = tmp_path / "again"

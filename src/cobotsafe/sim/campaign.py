@@ -1,7 +1,7 @@
 """`cobotsafe campaign`: many closed-loop runs on Ray, results in Parquet, a pooled report (docs/simulation.md §10).
 
     from cobotsafe.sim.campaign import Campaign, run_campaign
-    camp = Campaign(setup="paper", robots=("baxter",), seeds=range(20), duration=60.0)
+    camp = Campaign(setups=("paper", "certified"), robots=("baxter",), seeds=range(20), duration=60.0)
     summary = run_campaign(camp, "campaign-out")                    # ray.init() on this machine
     summary = run_campaign(camp, "campaign-out", address="head:6379")   # an existing Ray cluster
 
@@ -44,10 +44,11 @@ TABLES = ("runs", "samples", "contacts")
 
 @dataclass(frozen=True)
 class Campaign:
-    """What to run. setup: a name of params.SETUPS; grid: {field: values} (every combination); draws: {field:
-    (low, high)} drawn uniformly per (robot, seed) with draw_seed; duration [s] simulated per run."""
+    """What to run. setups: names of params.SETUPS (each runs the whole grid; the report shows them side by side,
+    the first one's pooled figures at summary.json's top level); grid: {field: values} (every combination); draws:
+    {field: (low, high)} drawn uniformly per (robot, seed) with draw_seed; duration [s] simulated per run."""
 
-    setup: str = "paper"
+    setups: Tuple[str, ...] = ("paper",)
     robots: Tuple[str, ...] = ("baxter",)
     seeds: Tuple[int, ...] = tuple(range(4))
     criteria: Tuple[str, ...] = PAPER_CRITERIA
@@ -59,8 +60,12 @@ class Campaign:
     def __post_init__(self):
         from .reproduce import ROBOTS
 
-        if self.setup not in SETUPS:
-            raise ValueError(f"Campaign.setup = {self.setup!r}: expected one of {', '.join(SETUPS)}")
+        if isinstance(self.setups, str):
+            object.__setattr__(self, "setups", (self.setups,))
+        object.__setattr__(self, "setups", tuple(self.setups))
+        for i, name in enumerate(self.setups):
+            if name not in SETUPS:
+                raise ValueError(f"Campaign.setups[{i}] = {name!r}: expected one of {', '.join(SETUPS)}")
         object.__setattr__(self, "robots", tuple(self.robots))
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
         object.__setattr__(self, "criteria", tuple(self.criteria))
@@ -70,7 +75,8 @@ class Campaign:
         for i, c in enumerate(self.criteria):
             if c not in CRITERIA:
                 raise ValueError(f"Campaign.criteria[{i}] = {c!r}: expected one of {', '.join(CRITERIA)}")
-        for name, values in (("robots", self.robots), ("seeds", self.seeds), ("criteria", self.criteria)):
+        for name, values in (("setups", self.setups), ("robots", self.robots), ("seeds", self.seeds),
+                             ("criteria", self.criteria)):
             if not values:
                 raise ValueError(f"Campaign.{name} is empty: expected at least one")
             if len(set(values)) != len(values):
@@ -93,27 +99,27 @@ class Campaign:
             if len(bounds) != 2 or not (math.isfinite(bounds[0]) and math.isfinite(bounds[1])) \
                     or bounds[0] > bounds[1]:
                 raise ValueError(f"Campaign.draws[{name!r}] = {bounds!r}: expected (low, high), finite, low <= high")
-        SimParams.for_setup(self.setup, duration=self.duration)     # checks the duration
+        SimParams.for_setup(self.setups[0], duration=self.duration)     # checks the duration
 
     def _drawn(self, robot: str, seed: int) -> Dict[str, float]:
         rng = np.random.default_rng([self.draw_seed, zlib.crc32(robot.encode()), seed])
         return {name: float(rng.uniform(lo, hi)) for name, (lo, hi) in sorted(self.draws.items())}
 
     def runs(self) -> List[RunSpec]:
-        """Every run of the campaign, in a fixed order (robot, seed, grid point, criterion)."""
+        """Every run of the campaign, in a fixed order (setup, robot, seed, grid point, criterion)."""
         names = sorted(self.grid)
         specs = []
-        for robot, seed in itertools.product(self.robots, self.seeds):
+        for setup, robot, seed in itertools.product(self.setups, self.robots, self.seeds):
             drawn = self._drawn(robot, seed)
             for point in itertools.product(*(self.grid[n] for n in names)):
                 changes = dict(zip(names, point), **drawn)
-                params = SimParams.for_setup(self.setup, duration=self.duration, **changes)
+                params = SimParams.for_setup(setup, duration=self.duration, **changes)
                 for criterion in self.criteria:
                     specs.append(RunSpec(robot, criterion, seed, params))
         return specs
 
     def to_json(self) -> Dict:
-        return dict(setup=self.setup, robots=list(self.robots), seeds=list(self.seeds), criteria=list(self.criteria),
+        return dict(setups=list(self.setups), robots=list(self.robots), seeds=list(self.seeds), criteria=list(self.criteria),
                     duration=self.duration, grid={k: list(v) for k, v in self.grid.items()},
                     draws={k: list(v) for k, v in self.draws.items()}, draw_seed=self.draw_seed)
 
@@ -268,10 +274,11 @@ def _assignments(items: Iterable[str], what: str) -> Dict[str, str]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from .reproduce import ROBOTS
 
-    parser.add_argument("--setup", default="paper", choices=tuple(SETUPS),
-                        help="certified: this library's controller (the guarantee's premise); paper: the paper's "
+    parser.add_argument("--setup", default="paper",
+                        help="comma-separated setups, each over the whole grid, side by side in the report: "
+                             "certified: this library's controller (the guarantee's premise); paper: the paper's "
                              "stated assumptions (not certified); paper_natural: the paper's with the person at "
-                             "natural speed (docs/simulation.md §9)")
+                             "natural speed (docs/simulation.md §9); default paper")
     parser.add_argument("--robot", action="append", choices=ROBOTS,
                         help="robot model (repeat for several; default baxter)")
     parser.add_argument("--seeds", type=int, default=4, help="scenario seeds 0 .. N-1 (default 4)")
@@ -314,7 +321,7 @@ def campaign_from_args(args) -> Campaign:
             raise ValueError(f"--draw {name}={text}: expected LOW:HIGH, two numbers") from None
         if not sep:
             raise ValueError(f"--draw {name}={text}: expected LOW:HIGH, two numbers")
-    return Campaign(setup=args.setup, robots=tuple(args.robot or ("baxter",)),
+    return Campaign(setups=tuple(x.strip() for x in args.setup.split(",") if x.strip()), robots=tuple(args.robot or ("baxter",)),
                     seeds=tuple(range(args.first_seed, args.first_seed + args.seeds)),
                     criteria=tuple(c.strip() for c in args.criteria.split(",") if c.strip()),
                     duration=args.duration, grid=grid, draws=draws, draw_seed=args.draw_seed)
@@ -330,15 +337,18 @@ def run_from_args(args) -> int:
         return 2
     out = Path(args.out)
     print(f"report: {out / 'report.md'}  (summary.json, Parquet tables runs/ samples/ contacts/ beside it)")
-    for name in campaign.criteria:
-        c = summary["criteria"][name]
-        print(f"  {name:<20} r mean {c['r']['mean']:.3f} 1/s (n = {c['r']['n']}), {c['throughput_cycles_per_min']:.2f} "
-              f"cycles/min, violations {c['violations']} ({c['unexplained_violations']} unexplained), contacts "
-              f"{c['contacts']}, impacts over limit {c['impacts_over_limit']}, forces over limit {c['forces_over_limit']}")
-    t = summary["tests"]
-    print(f"  Mann-Whitney (left-tailed, pooled): r PFL<SSM p = {t['r_pfl_lt_ssm_p']:.3g}, r SSM<Mixed p = "
-          f"{t['r_ssm_lt_mixed_p']:.3g}; seeds with the ordering {summary['per_seed']['ordering_holds']} of "
-          f"{summary['per_seed']['seeds']}")
+    for setup, summ in summary["setups"].items():
+        print(f"setup {setup} ({'certified' if summ['certified'] else 'NOT certified'}):")
+        for name in campaign.criteria:
+            c = summ["criteria"][name]
+            print(f"  {name:<20} r mean {c['r']['mean']:.3f} 1/s (n = {c['r']['n']}), "
+                  f"{c['throughput_cycles_per_min']:.2f} cycles/min, violations {c['violations']} "
+                  f"({c['unexplained_violations']} unexplained), contacts {c['contacts']}, impacts over limit "
+                  f"{c['impacts_over_limit']}, forces over limit {c['forces_over_limit']}")
+        t = summ["tests"]
+        print(f"  Mann-Whitney (left-tailed, pooled): r PFL<SSM p = {t['r_pfl_lt_ssm_p']:.3g}, r SSM<Mixed p = "
+              f"{t['r_ssm_lt_mixed_p']:.3g}; seeds with the ordering {summ['per_seed']['ordering_holds']} of "
+              f"{summ['per_seed']['seeds']}")
     return 0
 
 

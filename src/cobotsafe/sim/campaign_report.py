@@ -200,21 +200,101 @@ def _per_seed_figure(summary, out: Path) -> str:
     return _save(fig, out, "per_seed_r.png")
 
 
+def _frames_of(frames, run_ids):
+    runs = frames["runs"][frames["runs"].run_id.isin(run_ids)]
+    return {"runs": runs,
+            "samples": frames["samples"][frames["samples"].run_id.isin(run_ids)] if len(frames["samples"]) else
+            frames["samples"],
+            "contacts": frames["contacts"][frames["contacts"].run_id.isin(run_ids)] if len(frames["contacts"]) else
+            frames["contacts"]}
+
+
 def write_campaign_report(out, run_ids: Optional[Sequence[str]] = None) -> Dict:
-    """summary.json, report.md and the figures of the finished runs (of run_ids) in out; returns the summary."""
+    """summary.json, report.md and the figures (DIR/<setup>/) of the finished runs (of run_ids) in out, the setups
+    side by side; returns the summary (the first setup's pooled figures at the top level, each under "setups")."""
+    from .params import SETUPS
+
     out = Path(out)
     frames = read_tables(out, run_ids)
     if not len(frames["runs"]):
         raise ValueError(f"campaign folder {out}: no finished run to report")
     campaign = json.loads((out / "campaign.json").read_text()) if (out / "campaign.json").exists() else {}
-    params = SimParams.for_setup(str(frames["runs"].setup.iloc[0]), duration=float(frames["runs"].duration_s.iloc[0])) \
-        if frames["runs"].setup.iloc[0] in ("certified", "paper", "paper_natural") else SimParams(
-            duration=float(frames["runs"].duration_s.iloc[0]))
-    summary = campaign_summary(frames, params)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
-    figures = _figures(frames, summary, params, out)
-    (out / "report.md").write_text(campaign_markdown(summary, frames, params, figures, campaign))
-    return summary
+    present = list(dict.fromkeys(frames["runs"].setup))
+    order = [s for s in campaign.get("setups", []) if s in present] + sorted(
+        s for s in present if s not in campaign.get("setups", []))
+    summaries, sections = {}, []
+    for setup in order:
+        part = _frames_of(frames, frames["runs"][frames["runs"].setup == setup].run_id)
+        duration = float(part["runs"].duration_s.iloc[0])
+        params = SimParams.for_setup(setup, duration=duration) if setup in SETUPS else SimParams(duration=duration)
+        summary = campaign_summary(part, params)
+        summary["setup"] = setup
+        summaries[setup] = summary
+        folder = out / setup
+        folder.mkdir(exist_ok=True)
+        figures = {title: f"{setup}/{name}" for title, name in _figures(part, summary, params, folder).items()}
+        sections.append(campaign_markdown(summary, part, params, figures, campaign))
+    top = dict(summaries[order[0]], setups=summaries)
+    (out / "summary.json").write_text(json.dumps(top, indent=2, allow_nan=True) + "\n")
+    (out / "report.md").write_text(_combined_markdown(summaries, sections, campaign))
+    return top
+
+
+def _combined_markdown(summaries: Dict[str, Dict], sections: List[str], campaign: Dict) -> str:
+    """What was reproduced per setup (first lines), the setups and why they differ, side by side, then each."""
+    from .report import SETUP_TEXT, _setup_label
+
+    lines = ["# cobotsafe campaign: " + " | ".join(_setup_label(n, s["certified"]) for n, s in summaries.items()), ""]
+    first = next(iter(summaries.values()))
+    lines += [f"**What was reproduced.** Lucci et al. 2020 §IV (Table I: r = nᵀJ_ee q̇ / min‖r_os‖, the left-tailed "
+              f"Mann-Whitney tests, the throughput of PFL, SSM and Mixed) in simulation, pooled over "
+              f"{first['per_seed']['seeds']} scenarios ({', '.join(first['robot'] if isinstance(first['robot'], list) else [first['robot']])}, "
+              f"{first['duration_s']:.0f} s simulated per run), under each setup:", ""]
+    for name, summ in summaries.items():
+        crit, t, ps = summ["criteria"], summ["tests"], summ["per_seed"]
+        m = {c: crit[c]["r"]["mean"] for c in ("pfl", "ssm", "mixed") if c in crit}
+        ordered = len(m) == 3 and m["pfl"] < m["ssm"] < m["mixed"]
+        lines.append(
+            f"- **{_setup_label(name, summ['certified'])}**: mean r "
+            + ", ".join(f"{LABELS[c]} {_f(v)} (n = {crit[c]['r']['n']})" for c, v in m.items())
+            + f" 1/s: {'the paper ordering PFL < SSM < Mixed' if ordered else 'NOT the paper ordering'}; "
+            f"Mann-Whitney p = {_p(t['r_pfl_lt_ssm_p'])} (PFL < SSM), {_p(t['r_ssm_lt_mixed_p'])} (SSM < Mixed); "
+            f"the ordering on {ps['ordering_holds']} of {ps['seeds']} scenarios; unexplained violations "
+            f"{sum(c['unexplained_violations'] for c in crit.values())}, contacts "
+            f"{sum(c['contacts'] for c in crit.values())}, over the limit "
+            f"{sum(c['impacts_over_limit'] for c in crit.values())}, over the force limit in MuJoCo "
+            f"{sum(c['forces_over_limit'] for c in crit.values())}.")
+    lines += ["", "## The setups and why their figures differ", ""]
+    lines += [f"- **{_setup_label(n, s['certified'])}**: {SETUP_TEXT.get(n, SETUP_TEXT['custom'])}."
+              for n, s in summaries.items()]
+    lines += ["", "The certified controller allows for what the paper's assumes away: the person's motion during the "
+              "latency, the hold and the brake and the body parts the camera does not see (its cloud stands about "
+              "0.39 m in front of the seen surface), the robot's own motion during the latency (prediction and "
+              "look-ahead), and the arm's whole kinetic energy at a contact (the energy model, below the two-body "
+              "bound). So under it SSM protective-stops before its tool frames enter r's 400 mm window and every "
+              "criterion is slower near the person: the paper's r comparison has few samples there, and the audits "
+              "find no failure. The paper setup drops those allowances: r's window fills and the paper's ordering "
+              "can show, and its audits count what that costs (violations the control chain does not explain, "
+              "contacts over the limit in MuJoCo), the more so with the person at natural speed. docs/simulation.md §9.",
+              ""]
+    lines += ["## Side by side", ""]
+    rows = []
+    for name, summ in summaries.items():
+        for c, rec in summ["criteria"].items():
+            lo, hi = rec["r"]["ci95"]
+            rows.append([_setup_label(name, summ["certified"]), LABELS[c], _f(rec["r"]["mean"]),
+                         f"[{_f(lo)}, {_f(hi)}]", str(rec["r"]["n"]), _f(rec["throughput_cycles_per_min"], 2),
+                         str(rec["unexplained_violations"]), str(rec["explained_violations"]), str(rec["contacts"]),
+                         str(rec["impacts_over_limit"]), str(rec["forces_over_limit"]), _f(rec["max_force_ratio"])])
+    lines += [_table(rows, ["setup", "criterion", "mean r [1/s]", "95 % CI", "n", "cycles/min", "unexplained "
+                            "violations", "explained violations", "contacts", "over the PFL limit",
+                            "over the force limit (MuJoCo)", "max force / limit"]), ""]
+    lines += [f"Campaign: `{json.dumps(campaign)}`.", ""]
+    import re
+
+    for text in sections:
+        lines += [re.sub(r"^(#+) ", lambda m: "#" + m.group(1) + " ", text, flags=re.M), ""]
+    return "\n".join(lines) + "\n"
 
 
 def campaign_markdown(summary, frames, params: SimParams, figures, campaign) -> str:
@@ -226,7 +306,7 @@ def campaign_markdown(summary, frames, params: SimParams, figures, campaign) -> 
     m = {c: crit[c]["r"]["mean"] for c in crit}
     order = [c for c in ("pfl", "ssm", "mixed") if c in m]
     ordered = len(order) == 3 and m["pfl"] < m["ssm"] < m["mixed"]
-    lines = [f"# cobotsafe campaign: setup '{setup}' ({mark}), {summary['runs']} runs", ""]
+    lines = [f"# Setup '{setup}' ({mark}): {summary['runs']} runs", ""]
     lines += [f"**What was reproduced.** Lucci et al. 2020, Table I and the Mann-Whitney tests of §IV-B, pooled over "
               f"{ps['seeds']} scenarios ({', '.join(sorted(set(frames['runs'].robot)))}; seeds "
               f"{summary['seeds'][0]}–{summary['seeds'][-1]}), {summary['duration_s']:.0f} s simulated per run, "
@@ -244,8 +324,7 @@ def campaign_markdown(summary, frames, params: SimParams, figures, campaign) -> 
         f"violations, {crit[c]['contacts']} contacts, {crit[c]['impacts_over_limit']} over the limit, "
         f"{crit[c]['forces_over_limit']} over the force limit in MuJoCo" for c in crit) + ".", ""]
     lines += [f"Simulated {summary['simulated_s']:.0f} s in {summary['wall_time_s']:.0f} s of worker time "
-              f"(report written on {platform.node()}, Python {platform.python_version()}). Campaign: "
-              f"`{json.dumps(campaign)}`.", ""]
+              f"(report written on {platform.node()}, Python {platform.python_version()}).", ""]
     lines += ["## Table I, pooled: r = nᵀJ_ee q̇ / min‖r_os‖ [1/s]", ""]
     rows = []
     for c in crit:
