@@ -374,6 +374,38 @@ def test_ignoring_the_latency_is_caught(task, frozen_reach):
     assert run.violations > 0
 
 
+def test_setups_are_what_the_docs_say():
+    """The named setups (docs/simulation.md §9): the paper's stated assumptions, the certified premise."""
+    paper, cert = SimParams.for_setup("paper"), SimParams.for_setup("certified")
+    assert (paper.controller, paper.human_speed, paper.perception_gap, paper.cameras, paper.impact_model,
+            paper.c_scale, paper.command_margin) == ("capture_state", 0.0, 0.0, 1, "two_body", 1.0, 0.0)
+    assert (cert.controller, cert.impact_model, cert.cameras) == ("look_ahead", "energy", 2)
+    assert cert.human_speed >= cert.human_peak_speed and cert.perception_gap > 0
+    assert paper.human_peak_speed == cert.human_peak_speed            # the same person in both
+    assert SimParams.for_setup("paper_natural").human_peak_speed is None
+    assert SimParams().setup == "certified" and cert.certified and not paper.certified
+    assert paper.setup == "paper" and paper.with_(latency=0.1).setup == "paper"     # timing is not the setup
+    assert paper.with_(human_speed=0.1).setup == "custom" and not cert.with_(impact_model="two_body").certified
+    with pytest.raises(ValueError, match="setup = 'yumi'"):
+        SimParams.for_setup("yumi")
+    with pytest.raises(ValueError, match="controller"):
+        SimParams(controller="predictive").check()
+
+
+def test_paper_controller_is_caught_by_the_audit(task, frozen_reach):
+    """The paper setup's controller (the kernel at the captured state, latency absorbed in T_s) with a still person
+    seen whole: the audit finds violations no scene change explains (it is not certified), and the certified
+    controller on the same scene has none."""
+    still = dict(human_speed=0.0, perception_gap=0.0, human_peak_speed=None)
+    paper = SimParams.for_setup("paper", duration=6.0, **still)
+    run = simulate("baxter", "mixed", SEED, paper, scene=frozen_reach, trajectory=task)
+    assert (run.violation & ~run.stale_ok).sum() > 0
+    assert np.all(run.decision_points > 0)
+    cert = SimParams.for_setup("certified", duration=6.0, **still)
+    ok = simulate("baxter", "mixed", SEED, cert, scene=frozen_reach, trajectory=task)
+    assert ok.violations == 0 and ok.impacts_over_limit == 0
+
+
 def test_human_speed_bound_holds(baxter):
     """The fast person (the scripts at their own tempo) stays within SPEED_BOUND, the contact search's step bound."""
     scene = make_scene("baxter", SEED, 20.0)
