@@ -130,6 +130,12 @@ def test_local_campaign_tables_report_and_resume(local_run, tmp_path):
     log = [json.loads(line) for line in (copy / "executions.jsonl").read_text().splitlines()]
     assert log[-1]["executed"] == 1 and log[-1]["skipped"] == 1
     assert finished_ids(copy) >= {r.run_id for r in more.runs()}
+    # --report-only: the union of every finished run in the folder
+    from cobotsafe.sim.campaign import main
+
+    assert main(["--report-only", "--out", str(copy), "--no-progress"]) == 0
+    union = json.loads((copy / "summary.json").read_text())
+    assert union["runs"] == 3 and union["per_seed"]["seeds"] == 2 and union["seeds"] == [3, 4]
 
 
 def _free_port() -> int:

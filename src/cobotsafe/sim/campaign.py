@@ -202,7 +202,8 @@ def run_campaign(campaign: Campaign, out, *, address: Optional[str] = None, work
     elapsed = time.perf_counter() - wall0
     log = out / "executions.jsonl"       # one line per invocation: what ran, where, how long
     with log.open("a") as fh:
-        fh.write(json.dumps(dict(started=time.strftime("%Y-%m-%dT%H:%M:%S"), runs=len(specs), executed=len(todo),
+        fh.write(json.dumps(dict(started=time.strftime("%Y-%m-%dT%H:%M:%S"), campaign=campaign.to_json(),
+                                 runs=len(specs), executed=len(todo),
                                  skipped=len(specs) - len(todo), address=address, workers=workers,
                                  wall_time_s=elapsed)) + "\n")
     if not report:
@@ -297,6 +298,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=None,
                         help="simulation actors (default: one per CPU of this machine / the cluster)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--report-only", action="store_true",
+                        help="run nothing: write summary.json and report.md over every finished run in --out (several "
+                             "campaigns run into one folder: their union, setups side by side)")
 
 
 def campaign_from_args(args) -> Campaign:
@@ -330,8 +334,13 @@ def campaign_from_args(args) -> Campaign:
 def run_from_args(args) -> int:
     try:
         campaign = campaign_from_args(args)
-        summary = run_campaign(campaign, args.out, address=args.address, workers=args.workers,
-                               progress=not args.no_progress)
+        if args.report_only:
+            from .campaign_report import write_campaign_report
+
+            summary = write_campaign_report(args.out)
+        else:
+            summary = run_campaign(campaign, args.out, address=args.address, workers=args.workers,
+                                   progress=not args.no_progress)
     except ValueError as exc:
         print(f"cobotsafe campaign: {exc}", file=sys.stderr)
         return 2
@@ -339,8 +348,7 @@ def run_from_args(args) -> int:
     print(f"report: {out / 'report.md'}  (summary.json, Parquet tables runs/ samples/ contacts/ beside it)")
     for setup, summ in summary["setups"].items():
         print(f"setup {setup} ({'certified' if summ['certified'] else 'NOT certified'}):")
-        for name in campaign.criteria:
-            c = summ["criteria"][name]
+        for name, c in summ["criteria"].items():
             print(f"  {name:<20} r mean {c['r']['mean']:.3f} 1/s (n = {c['r']['n']}), "
                   f"{c['throughput_cycles_per_min']:.2f} cycles/min, violations {c['violations']} "
                   f"({c['unexplained_violations']} unexplained), contacts {c['contacts']}, impacts over limit "

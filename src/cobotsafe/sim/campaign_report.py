@@ -115,8 +115,9 @@ def campaign_summary(frames, params: SimParams) -> Dict:
         "v_pfl_lt_ssm_p": left_tailed_mann_whitney(values["pfl"][1], values["ssm"][1]) if have else nan,
         "v_ssm_lt_mixed_p": left_tailed_mann_whitney(values["ssm"][1], values["mixed"][1]) if have else nan,
     }
-    per_seed = _per_seed(runs) if have else dict(seeds=0, ordering_holds=0, pfl_lt_ssm=0, ssm_lt_mixed=0,
-                                                   undecidable=0)
+    scenarios = int(runs.scenario.nunique())
+    per_seed = _per_seed(runs) if have else dict(seeds=scenarios, ordering_holds=0, pfl_lt_ssm=0, ssm_lt_mixed=0,
+                                                   undecidable=scenarios, means=[])
     robots = sorted(set(runs.robot))
     return {"criteria": out_criteria, "tests": tests, "per_seed": per_seed,
             "robot": robots[0] if len(robots) == 1 else robots, "setup": params.setup,
