@@ -371,15 +371,24 @@ class DepthCamera:
                 at += n
         return t_best
 
+    def human_hits(self, posed: PosedBody) -> tuple:
+        """The nearest body hit per pixel, the body alone: (pixel, link, triangle (global), u, v), pixel ascending
+        (no robot, no static occluder: those are capture's)."""
+        pix, _, link, tri, bu, bv = self._cast_human(posed)
+        return pix, link, tri, bu, bv
+
     def capture(self, posed: PosedBody, *, capsules: Optional[Capsules] = None,
                 occluders: Optional[StaticOccluders] = None, noise_std: float = 0.0, noise_quadratic: float = 0.0,
-                rng=None, depth_image: bool = False) -> CameraFrame:
+                rng=None, depth_image: bool = False, human_hits: Optional[tuple] = None) -> CameraFrame:
         """The visible human points of one frame.
 
         capsules: robot capsules that hide the human (Capsules, or a tuple (a, b, radius));
         occluders: StaticOccluders; noise: each returned point moves along its ray by a normal deviate
         of standard deviation noise_std + noise_quadratic * z^2 [m] (z: its depth [m]; seeded by rng);
-        depth_image: also return the whole frame's depth and source images (casts every pixel).
+        depth_image: also return the whole frame's depth and source images (casts every pixel);
+        human_hits: this camera's human_hits(posed) for the same pose, computed before (what the camera sees of the
+        body alone does not depend on the robot: a simulation that captures one person's instant under several robot
+        states casts the body once).
         """
         if not isinstance(posed, PosedBody):
             raise ValueError(f"posed is a {type(posed).__name__}: expected a PosedBody from HumanBody.pose")
@@ -390,7 +399,7 @@ class DepthCamera:
                 raise ValueError(f"{name} = {s!r}: expected a finite number >= 0 [m, 1/m]")
         noise_std, noise_quadratic = float(noise_std), float(noise_quadratic)
         depth_image = flag("depth_image", depth_image)
-        pix, _, link, tri, bu, bv = self._cast_human(posed)
+        pix, link, tri, bu, bv = human_hits if human_hits is not None else self.human_hits(posed)
         # each hit as a point of its triangle (float64, from the barycentric coordinates): exactly on the
         # mesh; its depth, not the float32 hit distance, decides visibility and fills the depth image
         body = posed.body

@@ -128,6 +128,35 @@ class SurfaceGroups:
     points: object           # points(index) -> (n, 3) [m] the samples `index` in the world
 
 
+HIT_TIMES = 2048      # [-] camera instants whose body-only hits a BodyScene keeps (about 110 kB each): the runs of one
+                      #     scenario under several criteria capture the same instants (frames, samples)
+
+
+class _HitCache:
+    """Each camera's body-only hits (DepthCamera.human_hits) at the last HIT_TIMES (camera, t), stored compact (int32
+    pixels and triangles, int16 links, float32 barycentrics: the casts' own precision, so the values given back are
+    the same bit for bit) and given back as the arrays the camera returns."""
+
+    def __init__(self):
+        self._items: dict = {}
+
+    def get(self, key, make):
+        item = self._items.get(key)
+        if item is None:
+            pix, link, tri, bu, bv = make()
+            item = (pix.astype(np.int32), link.astype(np.int16), tri.astype(np.int32), bu.astype(np.float32),
+                    bv.astype(np.float32))
+            if not (np.array_equal(item[0], pix) and np.array_equal(item[1], link) and np.array_equal(item[2], tri)
+                    and np.array_equal(item[3], bu) and np.array_equal(item[4], bv)):
+                return pix, link, tri, bu, bv          # not representable compact (never for the bundled body)
+            if len(self._items) >= HIT_TIMES:
+                self._items.pop(next(iter(self._items)))
+            self._items[key] = item
+        pix, link, tri, bu, bv = item
+        return (pix.astype(np.int64), link.astype(np.int64), tri.astype(np.int64), bu.astype(np.float64),
+                bv.astype(np.float64))
+
+
 class _TimeCache:
     """The values of the last CACHED_TIMES instants t [s] (a dict in insertion order, oldest dropped)."""
 
@@ -320,6 +349,7 @@ class BodyScene:
         from cobotsafe.human import motion
 
         self._poses, self._surfaces, self._groups_at = _TimeCache(), _TimeCache(), _TimeCache()  # a new motion
+        self._hits = _HitCache()
         body, start, duration = self.body, self.start, self.duration
         rng = np.random.default_rng([self.seed, 11])
         n = int(np.ceil((duration + 1.0) * RATE)) + 1
@@ -402,7 +432,10 @@ class BodyScene:
         from cobotsafe.human.camera import Capsules as Occluders
 
         posed = self.pose(t)
-        clouds = [self._convert(cam.capture(posed, capsules=Occluders(*capsules)).cloud) for cam in self.cameras]
+        occluders = Occluders(*capsules)
+        clouds = [self._convert(cam.capture(posed, capsules=occluders,
+                                            human_hits=self._hits.get((k, t), lambda: cam.human_hits(posed))).cloud)
+                  for k, cam in enumerate(self.cameras)]
         if len(clouds) == 1:
             return clouds[0]
         cat = lambda f: np.concatenate([getattr(c, f) for c in clouds])  # noqa: E731

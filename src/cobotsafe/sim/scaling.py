@@ -140,6 +140,24 @@ class HoldEnvelope:
         return np.maximum(da, db) + self.vmax * self._h
 
 
+_ENVELOPES: "weakref.WeakKeyDictionary" = None
+
+
+def hold_envelope(robot, trajectory) -> HoldEnvelope:
+    """The HoldEnvelope of (robot, trajectory), built once per process for each pair (about 1,500 robot poses) and
+    shared: an envelope is only read. Kept as long as the trajectory object lives."""
+    global _ENVELOPES
+    import weakref
+
+    if _ENVELOPES is None:
+        _ENVELOPES = weakref.WeakKeyDictionary()
+    per_robot = _ENVELOPES.setdefault(trajectory, {})
+    key = (robot.name, robot.inertia, id(robot))
+    if key not in per_robot:
+        per_robot[key] = HoldEnvelope(robot, trajectory)
+    return per_robot[key]
+
+
 @dataclass
 class Decision:
     """One safety-cycle decision (SI units)."""
@@ -221,7 +239,7 @@ class SafetyFunction:
         # a constant reflected mass (M/2 + payload) says nothing of the robot's kinetic energy: that variant is the
         # ISO/TS 15066 two-body bound by construction
         self.impact_model = "two_body" if criterion == "mixed_constant_mass" else params.impact_model
-        self.hold = HoldEnvelope(robot, trajectory)
+        self.hold = hold_envelope(robot, trajectory)
         self.hold_time = params.cycle_period                              # [s] T_c
         horizon = self.hold_time + 0.5 * params.stop_time                 # [s] nominal time to a full stop
         count = int(np.ceil(horizon / spacing)) + 1
