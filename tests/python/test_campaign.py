@@ -28,8 +28,8 @@ from cobotsafe.sim.params import SimParams  # noqa: E402
 from cobotsafe.sim.records import EXECUTION_COLUMNS  # noqa: E402
 from cobotsafe.sim.worker import RunSpec  # noqa: E402
 
-# Tiny: one robot, one scenario, two criteria, 1.5 s simulated each (a few seconds per run).
-TINY = dict(setups=("paper",), robots=("baxter",), seeds=(3,), criteria=("pfl", "mixed"), duration=1.5)
+# Tiny: one robot, two scenarios, two criteria, 1.5 s simulated each (a few seconds per run).
+TINY = dict(setups=("paper",), robots=("baxter",), seeds=(3, 4), criteria=("pfl", "mixed"), duration=1.5)
 RAY = [str(Path(sys.executable).with_name("ray"))]
 
 
@@ -48,7 +48,7 @@ def test_runs_grid_draws_and_ids():
     camp = Campaign(**{**TINY, "seeds": (0, 1), "grid": {"stop_time": (0.4, 0.5)},
                        "draws": {"human_distance": (1.5, 1.7)}})
     runs = camp.runs()
-    assert len(runs) == 2 * 2 * 2                            # seeds x grid x criteria
+    assert len(runs) == 2 * 2 * 2                            # seeds x grid x criteria (TINY: 2 seeds)
     assert len({r.run_id for r in runs}) == len(runs)
     assert [r.run_id for r in runs] == [r.run_id for r in camp.runs()]     # deterministic
     for seed in (0, 1):
@@ -57,7 +57,7 @@ def test_runs_grid_draws_and_ids():
     assert {r.params.stop_time for r in runs} == {0.4, 0.5}
     assert all(r.params.controller == "capture_state" for r in runs)   # the paper setup's fields
     both = Campaign(**{**TINY, "setups": ("paper", "certified")}).runs()
-    assert [r.params.setup for r in both] == ["paper", "paper", "certified", "certified"]
+    assert [r.params.setup for r in both] == ["paper"] * 4 + ["certified"] * 4
     # the id is of the spec: equal specs, equal ids; one field changed, another id
     p = SimParams.for_setup("paper", duration=1.5)
     assert RunSpec("baxter", "pfl", 3, p).run_id == RunSpec("baxter", "pfl", 3, SimParams.for_setup("paper",
@@ -99,10 +99,10 @@ def test_local_campaign_tables_report_and_resume(local_run, tmp_path):
     out, summary = local_run
     frames = read_tables(out)
     runs, samples = frames["runs"], frames["samples"]
-    assert sorted(runs.criterion) == ["mixed", "pfl"] and set(runs.setup) == {"paper"}
+    assert sorted(runs.criterion) == ["mixed", "mixed", "pfl", "pfl"] and set(runs.setup) == {"paper"}
     assert not runs.certified.any()
     n = int(runs.samples.iloc[0])
-    assert n == int(np.floor(1.5 / 0.12 + 1e-9)) + 1 and len(samples) == 2 * n    # one row per recorded sample
+    assert n == int(np.floor(1.5 / 0.12 + 1e-9)) + 1 and len(samples) == 4 * n    # one row per recorded sample
     # summary.json keeps reproduce's keys, pooled
     s = json.loads((out / "summary.json").read_text())
     for name in ("pfl", "mixed"):
@@ -123,19 +123,19 @@ def test_local_campaign_tables_report_and_resume(local_run, tmp_path):
     shutil.copytree(out, copy)
     run_campaign(Campaign(**TINY), copy, workers=1, progress=False, report=False)
     log = [json.loads(line) for line in (copy / "executions.jsonl").read_text().splitlines()]
-    assert log[-1]["executed"] == 0 and log[-1]["skipped"] == 2
+    assert log[-1]["executed"] == 0 and log[-1]["skipped"] == 4
     assert {p.name: p.stat().st_mtime_ns for p in (copy / "runs").glob("*.parquet")} == before
-    more = Campaign(**{**TINY, "seeds": (3, 4), "criteria": ("pfl",)})
+    more = Campaign(**{**TINY, "seeds": (3, 4, 5), "criteria": ("pfl",)})
     run_campaign(more, copy, workers=1, progress=False, report=False)
     log = [json.loads(line) for line in (copy / "executions.jsonl").read_text().splitlines()]
-    assert log[-1]["executed"] == 1 and log[-1]["skipped"] == 1
+    assert log[-1]["executed"] == 1 and log[-1]["skipped"] == 2
     assert finished_ids(copy) >= {r.run_id for r in more.runs()}
     # --report-only: the union of every finished run in the folder
     from cobotsafe.sim.campaign import main
 
     assert main(["--report-only", "--out", str(copy), "--no-progress"]) == 0
     union = json.loads((copy / "summary.json").read_text())
-    assert union["runs"] == 3 and union["per_seed"]["seeds"] == 2 and union["seeds"] == [3, 4]
+    assert union["runs"] == 5 and union["per_seed"]["seeds"] == 3 and union["seeds"] == [3, 4, 5]
 
 
 def _free_port() -> int:
@@ -150,7 +150,7 @@ def _ray(args, env, timeout):
 
 def test_two_node_cluster_gives_the_local_rows(local_run, tmp_path):
     """A Ray head and one more worker node on 127.0.0.1 (`ray start`), one CPU each; the tiny campaign through
-    --address with two actors (one per node, by their CPU); its rows equal the local run's. The cluster is stopped
+    --address with two actors (one per node, by their CPU; one scenario each); its rows equal the local run's. The cluster is stopped
     however the test ends."""
     out_local, _ = local_run
     port = _free_port()
@@ -174,7 +174,7 @@ def test_two_node_cluster_gives_the_local_rows(local_run, tmp_path):
         assert check.stdout.split()[-2:] == ["2", "2"], check.stdout + check.stderr
         out = tmp_path / "campaign-cluster"
         cli = subprocess.run([sys.executable, "-m", "cobotsafe.cli", "campaign", "--setup", "paper", "--robot", "baxter",
-                              "--seeds", "1", "--first-seed", "3", "--criteria", "pfl,mixed", "--duration", "1.5",
+                              "--seeds", "2", "--first-seed", "3", "--criteria", "pfl,mixed", "--duration", "1.5",
                               "--out", str(out), "--address", address, "--workers", "2", "--no-progress"],
                              env=env, timeout=420, capture_output=True, text=True)
         assert cli.returncode == 0, cli.stdout + cli.stderr
@@ -183,4 +183,4 @@ def test_two_node_cluster_gives_the_local_rows(local_run, tmp_path):
         shutil.rmtree(temp, ignore_errors=True)
     _assert_equal_tables(_comparable(read_tables(out_local)), _comparable(read_tables(out)))
     log = json.loads((out / "executions.jsonl").read_text().splitlines()[-1])
-    assert log["address"] == address and log["executed"] == 2
+    assert log["address"] == address and log["executed"] == 4

@@ -220,11 +220,16 @@ def _execute(ray, todo: Sequence[RunSpec], out: Path, workers: Optional[int], pr
     class SimActor:
         """Keeps one SimWorker (its trajectories and models) for every run it is given."""
 
-        def run(self, spec: RunSpec):
-            return spec.run_id, _tables_of(spec)
+        def run(self, specs: List[RunSpec]):
+            return [(spec.run_id, _tables_of(spec)) for spec in specs]
 
+    # One task per scenario (its criteria in a row on one actor): the person, the camera's body-only hits and the
+    # nominal task are then built once for all of them.
+    groups: Dict[Tuple, List[RunSpec]] = {}
+    for spec in todo:
+        groups.setdefault((spec.robot, spec.seed, spec.params), []).append(spec)
     count = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-    count = min(count, len(todo))
+    count = min(count, len(groups))
     pool = ActorPool([SimActor.remote() for _ in range(count)])
     bar = None
     if progress:
@@ -232,10 +237,11 @@ def _execute(ray, todo: Sequence[RunSpec], out: Path, workers: Optional[int], pr
 
         bar = tqdm(total=len(todo), unit="run", desc="campaign", file=sys.stderr)
     try:
-        for run_id, tables in pool.map_unordered(lambda actor, spec: actor.run.remote(spec), list(todo)):
-            _write(out, run_id, tables)
+        for finished in pool.map_unordered(lambda actor, group: actor.run.remote(group), list(groups.values())):
+            for run_id, tables in finished:
+                _write(out, run_id, tables)
             if bar:
-                bar.update(1)
+                bar.update(len(finished))
     finally:
         if bar:
             bar.close()
