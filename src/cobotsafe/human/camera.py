@@ -333,6 +333,15 @@ class DepthCamera:
         v1 = np.clip(np.ceil(v.max(axis=1) + 0.5), -1, self.height - 1).astype(int)
         zmin = z.min(axis=1)
         keep &= (z > _Z_EPS).any(axis=1) & (~front | ((u0 <= u1) & (v0 <= v1)))
+        # a primitive wholly in front of the camera whose window misses the box of the queried pixels, or that lies
+        # wholly behind every one of them, can select none of them: skipped before the per-primitive work (the
+        # loop below would find an empty selection for it; same result)
+        pu, pv = pixels % self.width, pixels // self.width
+        keep &= ~front | ((u0 <= pu.max()) & (u1 >= pu.min()) & (v0 <= pv.max()) & (v1 >= pv.min()))
+        if behind is not None:
+            keep &= ~front | (zmin < behind.max())
+        if not keep.any():
+            return t_best
         # world -> unit-primitive coordinates: x_unit = M (x - centre)
         e3 = axis / np.where(length > 0, length, 1.0)[:, None]
         helper = np.where((np.abs(e3[:, 0]) < 0.9)[:, None], [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
