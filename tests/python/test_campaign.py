@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -144,34 +145,63 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _ray(args, env, timeout):
-    return subprocess.run(RAY + args, env=env, timeout=timeout, capture_output=True, text=True)
+def _start_node(args, env, log: Path) -> subprocess.Popen:
+    """`ray start ... --block` in a session of its own: the node lives as long as this process, and stopping it
+    stops only this node (`ray stop` would stop every Ray node of the machine, a user's running campaign too)."""
+    return subprocess.Popen(RAY + ["start", "--block"] + args, env=env, stdout=log.open("w"), stderr=subprocess.STDOUT,
+                            start_new_session=True)
+
+
+def _stop_nodes(nodes, temp: Path) -> None:
+    for p in nodes:
+        try:
+            os.killpg(p.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+    for p in nodes:
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(timeout=10)
+    # whatever of this cluster outlived its `ray start` (the node processes name its session folder under temp)
+    subprocess.run(["pkill", "-KILL", "-f", str(temp)], timeout=30)
 
 
 def test_two_node_cluster_gives_the_local_rows(local_run, tmp_path):
     """A Ray head and one more worker node on 127.0.0.1 (`ray start`), one CPU each; the tiny campaign through
-    --address with two actors (one per node, by their CPU; one scenario each); its rows equal the local run's. The cluster is stopped
-    however the test ends."""
+    --address with two actors (one per node, by their CPU; one scenario each); its rows equal the local run's. The
+    cluster (only it) is stopped however the test ends."""
     out_local, _ = local_run
     port = _free_port()
-    temp = Path(f"/tmp/cs-ray-{os.getpid()}")             # short: Ray's socket paths must stay under 107 chars
+    temp = Path(f"/tmp/cs-ray-{os.getpid()}-{port}")       # short: Ray's socket paths must stay under 107 chars
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
                PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}")
     address = f"127.0.0.1:{port}"
+    nodes = []
     try:
-        head = _ray(["start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}", "--num-cpus=1",
-                     "--include-dashboard=false", f"--temp-dir={temp}", "--disable-usage-stats"], env, 120)
-        assert head.returncode == 0, head.stdout + head.stderr
-        node = _ray(["start", f"--address={address}", "--node-ip-address=127.0.0.1", "--num-cpus=1"], env, 120)
-        assert node.returncode == 0, node.stdout + node.stderr
-        check = subprocess.run([sys.executable, "-c", (
-            "import ray, time; ray.init(address=%r, log_to_driver=False)\n"
-            "for _ in range(60):\n"
-            "    if len([n for n in ray.nodes() if n['Alive']]) == 2: break\n"
+        nodes.append(_start_node(["--head", "--node-ip-address=127.0.0.1", f"--port={port}", "--num-cpus=1",
+                                  "--include-dashboard=false", f"--temp-dir={temp}", "--disable-usage-stats"], env,
+                                 tmp_path / "head.log"))
+        check = (
+            "import ray, sys, time\n"
+            "for attempt in range(90):\n"
+            "    try:\n"
+            "        ray.init(address=%r, log_to_driver=False); break\n"
+            "    except Exception:\n"
+            "        time.sleep(1)\n"
+            "for _ in range(%d):\n"
+            "    if len([n for n in ray.nodes() if n['Alive']]) == %d: break\n"
             "    time.sleep(1)\n"
-            "print(len([n for n in ray.nodes() if n['Alive']]), int(ray.cluster_resources().get('CPU', 0)))") % address],
-            env=env, timeout=120, capture_output=True, text=True)
-        assert check.stdout.split()[-2:] == ["2", "2"], check.stdout + check.stderr
+            "print(len([n for n in ray.nodes() if n['Alive']]), int(ray.cluster_resources().get('CPU', 0)))")
+        up = subprocess.run([sys.executable, "-c", check % (address, 90, 1)], env=env, timeout=180,
+                            capture_output=True, text=True)
+        assert up.stdout.split()[-2:] == ["1", "1"], up.stdout + up.stderr + (tmp_path / "head.log").read_text()
+        nodes.append(_start_node([f"--address={address}", "--node-ip-address=127.0.0.1", "--num-cpus=1"], env,
+                                 tmp_path / "node.log"))
+        up = subprocess.run([sys.executable, "-c", check % (address, 90, 2)], env=env, timeout=180,
+                            capture_output=True, text=True)
+        assert up.stdout.split()[-2:] == ["2", "2"], up.stdout + up.stderr + (tmp_path / "node.log").read_text()
         out = tmp_path / "campaign-cluster"
         cli = subprocess.run([sys.executable, "-m", "cobotsafe.cli", "campaign", "--setup", "paper", "--robot", "baxter",
                               "--seeds", "2", "--first-seed", "3", "--criteria", "pfl,mixed", "--duration", "1.5",
@@ -179,7 +209,7 @@ def test_two_node_cluster_gives_the_local_rows(local_run, tmp_path):
                              env=env, timeout=420, capture_output=True, text=True)
         assert cli.returncode == 0, cli.stdout + cli.stderr
     finally:
-        _ray(["stop", "--force"], env, 120)
+        _stop_nodes(nodes, temp)
         shutil.rmtree(temp, ignore_errors=True)
     _assert_equal_tables(_comparable(read_tables(out_local)), _comparable(read_tables(out)))
     log = json.loads((out / "executions.jsonl").read_text().splitlines()[-1])
