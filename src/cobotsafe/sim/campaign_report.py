@@ -109,6 +109,10 @@ def campaign_summary(frames, params: SimParams) -> Dict:
         }
     have = all(c in values for c in ("pfl", "ssm", "mixed"))
     nan = float("nan")
+    for name in criteria:
+        r = values[name][0]
+        out_criteria[name]["r"]["deciles"] = [float(x) for x in np.percentile(r, np.arange(10, 100, 10))] \
+            if len(r) else [nan] * 9
     tests = {
         "r_pfl_lt_ssm_p": left_tailed_mann_whitney(values["pfl"][0], values["ssm"][0]) if have else nan,
         "r_ssm_lt_mixed_p": left_tailed_mann_whitney(values["ssm"][0], values["mixed"][0]) if have else nan,
@@ -116,6 +120,9 @@ def campaign_summary(frames, params: SimParams) -> Dict:
         "v_ssm_lt_mixed_p": left_tailed_mann_whitney(values["ssm"][1], values["mixed"][1]) if have else nan,
     }
     scenarios = int(runs.scenario.nunique())
+    # the common-language effect size of each test: P(x < y) for one sample of each (ties count half), U / (n_x n_y)
+    tests["r_pfl_lt_ssm_effect"] = _effect(values["pfl"][0], values["ssm"][0]) if have else nan
+    tests["r_ssm_lt_mixed_effect"] = _effect(values["ssm"][0], values["mixed"][0]) if have else nan
     per_seed = _per_seed(runs) if have else dict(seeds=scenarios, ordering_holds=0, pfl_lt_ssm=0, ssm_lt_mixed=0,
                                                    undecidable=scenarios, means=[])
     robots = sorted(set(runs.robot))
@@ -124,6 +131,15 @@ def campaign_summary(frames, params: SimParams) -> Dict:
             "certified": bool(params.certified), "duration_s": float(params.duration), "runs": int(len(runs)),
             "seeds": sorted(int(s) for s in set(runs.seed)), "samples": int(runs.samples.sum()),
             "simulated_s": float(runs.duration_s.sum()), "wall_time_s": float(runs.wall_time_s.sum())}
+
+
+def _effect(x, y) -> float:
+    """P(X < Y) + P(X = Y)/2 for X from x and Y from y (scipy's U statistic of y over x, normalised)."""
+    from scipy.stats import mannwhitneyu
+
+    if len(x) == 0 or len(y) == 0:
+        return float("nan")
+    return float(mannwhitneyu(y, x, alternative="greater").statistic / (len(x) * len(y)))
 
 
 def _per_seed(runs) -> Dict:
@@ -339,7 +355,12 @@ def campaign_markdown(summary, frames, params: SimParams, figures, campaign) -> 
                       ["ee velocity: PFL < SSM", _p(t["v_pfl_lt_ssm_p"])],
                       ["ee velocity: SSM < Mixed", _p(t["v_ssm_lt_mixed_p"])]], ["hypothesis", "p"]), "",
               "The pooled samples of one run are correlated in time (a sample every 120 ms), which the test does not "
-              "know: its p-values overstate the evidence. The per-seed count below does not pool.", ""]
+              "know: its p-values overstate the evidence. The per-seed count below does not pool.", "",
+              f"Effect sizes (the probability that a sample of the first is below one of the second, 0.5: none): r PFL "
+              f"< SSM {_f(t['r_pfl_lt_ssm_effect'])}, r SSM < Mixed {_f(t['r_ssm_lt_mixed_effect'])}. A rank test "
+              "compares whole distributions, a mean ordering only their centres: deciles of r [1/s] below.", "",
+              _table([[LABELS[c]] + [_f(x) for x in crit[c]["r"]["deciles"]] for c in crit],
+                     ["criterion"] + [f"{10 * k} %" for k in range(1, 10)]), ""]
     lines += ["## Per-seed consistency", "",
               f"Scenarios: {ps['seeds']}; PFL < SSM on {ps['pfl_lt_ssm']}, SSM < Mixed on {ps['ssm_lt_mixed']}, both "
               f"on {ps['ordering_holds']}; undecidable (a criterion without any r sample): {ps['undecidable']}.", ""]
