@@ -59,6 +59,9 @@ def _bootstrap_mean(sums: np.ndarray, counts: np.ndarray, seed: int = 0) -> List
     """95 % percentile interval of the pooled mean sum(sums) / sum(counts), resampling the scenarios (scipy)."""
     if counts.sum() == 0 or len(counts) < 2:
         return [math.nan, math.nan]
+    ratio = sums / np.where(counts > 0, counts, 1)
+    if np.all(counts == counts[0]) and np.all(ratio == ratio[0]):
+        return [float(ratio[0]), float(ratio[0])]          # every scenario the same (PFL's throughput): no spread
     from scipy.stats import bootstrap
 
     def pooled(s, n, axis=-1):
