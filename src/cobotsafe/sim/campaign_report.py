@@ -69,8 +69,12 @@ def _bootstrap_mean(sums: np.ndarray, counts: np.ndarray, seed: int = 0) -> List
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(total > 0, s.sum(axis=axis) / np.maximum(total, 1), np.nan)
 
-    res = bootstrap((sums, counts), pooled, paired=True, vectorized=True, n_resamples=BOOTSTRAP_RESAMPLES,
-                    confidence_level=0.95, method="percentile", random_state=np.random.default_rng(seed))
+    import warnings
+
+    with warnings.catch_warnings():      # nearly constant data (PFL's throughput): scipy warns, the interval is fine
+        warnings.simplefilter("ignore")
+        res = bootstrap((sums, counts), pooled, paired=True, vectorized=True, n_resamples=BOOTSTRAP_RESAMPLES,
+                        confidence_level=0.95, method="percentile", random_state=np.random.default_rng(seed))
     return [float(res.confidence_interval.low), float(res.confidence_interval.high)]
 
 
