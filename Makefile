@@ -24,9 +24,16 @@ $(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 
-# The package with its extension, and the extras tests and tools need (listed in pyproject.toml).
-python: $(PY)
+# The package with its extension, and the extras tests and tools need (listed in pyproject.toml). Installed again
+# only when what the install builds or resolves changed (the C++ sources, the build files, the dependencies): the
+# Python sources are an editable install, read in place. A pip install checks every dependency and sets up an
+# isolated build even when nothing changed (50 s on 2 cores), which a warm `make demo` should not pay.
+PY_STAMP := $(VENV)/.cobotsafe-installed
+PY_INPUTS := pyproject.toml CMakeLists.txt $(shell find include src/core bindings -type f 2>/dev/null)
+python: $(PY_STAMP)
+$(PY_STAMP): $(PY) $(PY_INPUTS)
 	$(PIP) install -q -e ".[test,tools,monitor,view,physics,campaign]"
+	touch $@
 
 cpp: system-deps
 	cmake -S . -B $(BUILD) -G Ninja -DCMAKE_BUILD_TYPE=Release \
