@@ -253,8 +253,8 @@ def _window_note(runs, params: SimParams) -> str:
                  f"{params.allowance_radius:.2f} m (plus up to {1.5 * params.allowance_spacing * math.sqrt(3):.2f} m "
                  "of swept grid) in front of the seen surface: SSM protective-stops before its tool frames reach "
                  "r's window, so its r and ee-velocity samples are few and its Mann-Whitney tests carry little. The "
-                 "paper's SSM ran without any allowance for the person's motion (`--human fast` does the same, and "
-                 "its audits count what that costs). Mixed keeps moving where SSM stops: below d_min it applies PFL.")
+                 "paper's SSM ran without any allowance for the person's motion (the paper setups do the same, and "
+                 "their audits count what that costs). Mixed keeps moving where SSM stops: below d_min it applies PFL.")
     return text + "\n"
 
 
