@@ -185,9 +185,9 @@ class SimParams:
                 and self.perception_gap > 0)
 
 
-# The two people of `cobotsafe reproduce --human`: the premise of the guarantee (slowed to 0.25 m/s, allowance
+# The two people of `cobotsafe view --person`: the premise of the guarantee (slowed to 0.25 m/s, allowance
 # 0.25 m/s) and, beyond it, the scripts at their own speed (hands up to ~1.4 m/s) with the paper's still-person
-# assumption (no allowance): the audits show what happens then.
+# assumption (no allowance): the audits show what happens then (the setups below name whole controllers).
 HUMANS = {"slow": dict(human_peak_speed=0.25, human_speed=0.25, perception_gap=0.10),
           "fast": dict(human_peak_speed=None, human_speed=0.0, perception_gap=0.0)}
 
