@@ -306,7 +306,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--report-only", action="store_true",
                         help="run nothing: write summary.json and report.md over every finished run in --out (several "
-                             "campaigns run into one folder: their union, setups side by side)")
+                             "campaigns run into one folder: their union, setups side by side, --setup's first)")
 
 
 def campaign_from_args(args) -> Campaign:
@@ -343,7 +343,7 @@ def run_from_args(args) -> int:
         if args.report_only:
             from .campaign_report import write_campaign_report
 
-            summary = write_campaign_report(args.out)
+            summary = write_campaign_report(args.out, order=campaign.setups)
         else:
             summary = run_campaign(campaign, args.out, address=args.address, workers=args.workers,
                                    progress=not args.no_progress)

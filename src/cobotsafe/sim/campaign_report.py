@@ -233,9 +233,10 @@ def _frames_of(frames, run_ids):
             frames["contacts"]}
 
 
-def write_campaign_report(out, run_ids: Optional[Sequence[str]] = None) -> Dict:
+def write_campaign_report(out, run_ids: Optional[Sequence[str]] = None, order: Optional[Sequence[str]] = None) -> Dict:
     """summary.json, report.md and the figures (DIR/<setup>/) of the finished runs (of run_ids) in out, the setups
-    side by side; returns the summary (the first setup's pooled figures at the top level, each under "setups")."""
+    side by side in `order` (default: DIR/campaign.json's), the others after them by name; returns the summary (the
+    first setup's pooled figures at the top level, each under "setups")."""
     from .params import SETUPS
 
     out = Path(out)
@@ -244,8 +245,8 @@ def write_campaign_report(out, run_ids: Optional[Sequence[str]] = None) -> Dict:
         raise ValueError(f"campaign folder {out}: no finished run to report")
     campaign = json.loads((out / "campaign.json").read_text()) if (out / "campaign.json").exists() else {}
     present = list(dict.fromkeys(frames["runs"].setup))
-    order = [s for s in campaign.get("setups", []) if s in present] + sorted(
-        s for s in present if s not in campaign.get("setups", []))
+    first = list(order) if order is not None else campaign.get("setups", [])
+    order = [s for s in first if s in present] + sorted(s for s in present if s not in first)
     summaries, sections = {}, []
     for setup in order:
         part = _frames_of(frames, frames["runs"][frames["runs"].setup == setup].run_id)
@@ -271,15 +272,15 @@ def _combined_markdown(summaries: Dict[str, Dict], sections: List[str], campaign
     lines = ["# cobotsafe campaign: " + " | ".join(_setup_label(n, s["certified"]) for n, s in summaries.items()), ""]
     first = next(iter(summaries.values()))
     lines += [f"**What was reproduced.** Lucci et al. 2020 §IV (Table I: r = nᵀJ_ee q̇ / min‖r_os‖, the left-tailed "
-              f"Mann-Whitney tests, the throughput of PFL, SSM and Mixed) in simulation, pooled over "
-              f"{first['per_seed']['seeds']} scenarios ({', '.join(first['robot'] if isinstance(first['robot'], list) else [first['robot']])}, "
-              f"{first['duration_s']:.0f} s simulated per run), under each setup:", ""]
+              f"Mann-Whitney tests, the throughput of PFL, SSM and Mixed) in simulation "
+              f"({', '.join(first['robot'] if isinstance(first['robot'], list) else [first['robot']])}, "
+              f"{first['duration_s']:.0f} s simulated per run), pooled over each setup's scenarios:", ""]
     for name, summ in summaries.items():
         crit, t, ps = summ["criteria"], summ["tests"], summ["per_seed"]
         m = {c: crit[c]["r"]["mean"] for c in ("pfl", "ssm", "mixed") if c in crit}
         ordered = len(m) == 3 and m["pfl"] < m["ssm"] < m["mixed"]
         lines.append(
-            f"- **{_setup_label(name, summ['certified'])}**: mean r "
+            f"- **{_setup_label(name, summ['certified'])}**, {ps['seeds']} scenarios: mean r "
             + ", ".join(f"{LABELS[c]} {_f(v)} (n = {crit[c]['r']['n']})" for c, v in m.items())
             + f" 1/s: {'the paper ordering PFL < SSM < Mixed' if ordered else 'NOT the paper ordering'}; "
             f"Mann-Whitney p = {_p(t['r_pfl_lt_ssm_p'])} (PFL < SSM), {_p(t['r_ssm_lt_mixed_p'])} (SSM < Mixed); "
