@@ -16,6 +16,7 @@ scripted motions and the swept augmentation.
 
 from __future__ import annotations
 
+import copy
 import functools
 from dataclasses import dataclass
 from typing import Optional, Protocol, Tuple
@@ -504,7 +505,15 @@ def make_scene(robot_name: str, seed: int, duration: float, contact: str = "quas
     see BodyScene); spacing [m]: grid spacing of the swept cloud (None: 2 min_distance / sqrt(3)).
 
     The last SCENES scenes are kept per process and returned again for the same arguments (the criteria of one
-    scenario share their person): a BodyScene is a function of time only, and simulate does not change it."""
+    scenario share their person): a BodyScene is a function of time only, and simulate does not change it. A
+    one-camera scene is a view of the two-camera one (the same person, motion and caches, the first camera only):
+    the setups that differ only by the overhead camera share the person and what the first camera sees of it."""
+    if type(cameras) is int and cameras == 1:
+        full = make_scene(robot_name, seed, duration, contact, c_scale, min_distance, station, peak_speed, spacing, 2)
+        if isinstance(full, BodyScene):
+            view = copy.copy(full)         # shallow: the motion, the pose / surface / hit caches are the same objects
+            view.cameras = full.cameras[:1]
+            return view
     args = (robot_name, seed, duration, contact, c_scale, min_distance,
             None if station is None else tuple(sorted(dict(station).items())), peak_speed, spacing, cameras)
     # keyed with the types too: True and 1, or 1.0 and np.float64(1.0), stay apart (BodyScene rejects some)

@@ -26,7 +26,7 @@ from ..checks import flag, integer
 from .params import CRITERIA, SETUPS, SimParams
 from .worker import THREAD_VARIABLES, RunSpec
 
-QUICK_DURATION = 12.0    # [s] simulated per criterion with --quick
+QUICK_DURATION = 5.0     # [s] simulated per criterion with --quick (make demo: 3 setups x 4 criteria within 30 s)
 FULL_DURATION = 200.0    # [s] simulated per criterion otherwise
 ROBOTS = ("baxter", "panda")
 SETUP_ORDER = ("certified", "paper", "paper_natural")
@@ -53,12 +53,15 @@ def run_all(robot: str, seed: int, params: SimParams, *, processes: Optional[int
             criteria: Sequence[str] = CRITERIA) -> Dict[str, object]:
     """{criterion: Run} for every criterion of one setup, in worker processes (run_specs)."""
     specs = [RunSpec(robot, c, seed, params) for c in criteria]
-    return dict(zip(criteria, run_specs(specs, processes=processes, progress=progress, label=f"reproduce {robot}")))
+    runs, _ = run_specs(specs, processes=processes, progress=progress, label=f"reproduce {robot}")
+    return dict(zip(criteria, runs))
 
 
 def run_specs(specs: Sequence[RunSpec], *, processes: Optional[int] = None, progress: bool = True,
-              label: str = "reproduce") -> list:
-    """The Run of every spec, in order, each in a worker process, with a tqdm bar over simulated time."""
+              label: str = "reproduce", groups: Sequence[Tuple[Sequence[int], tuple]] = ()) -> Tuple[list, list]:
+    """(the Run of every spec in order, the result of each group's post-processing), each run in a worker process,
+    with a tqdm bar over simulated time. groups: (spec indices, args): once those runs are done, the same workers
+    run _post_job(runs, *args) (a setup's summary, figures and report) while the others still simulate."""
     processes = processes or min(len(specs), max(1, os.cpu_count() or 1))
     ctx = mp.get_context("spawn")       # fresh interpreters: no Pinocchio/Open3D state crosses a fork
     total = sum(s.params.duration for s in specs)
@@ -76,7 +79,7 @@ def run_specs(specs: Sequence[RunSpec], *, processes: Optional[int] = None, prog
     for var in THREAD_VARIABLES:
         os.environ.setdefault(var, "1")
     try:
-        result = _pool_map(ctx, processes, list(specs), bar)
+        result = _pool_map(ctx, processes, list(specs), bar, groups)
     finally:
         for var, value in saved.items():
             if value is None:
@@ -89,19 +92,60 @@ def run_specs(specs: Sequence[RunSpec], *, processes: Optional[int] = None, prog
     return result
 
 
-def _pool_map(ctx, processes: int, specs, bar):
+def _indexed(args):
+    i, job = args
+    return i, _worker(job)
+
+
+def _pool_map(ctx, processes: int, specs, bar, groups):
+    import multiprocessing
+
+    runs = [None] * len(specs)
+    waiting = [set(indices) for indices, _ in groups]
+    posts = [None] * len(groups)
     with ctx.Manager() as manager:
         queue = manager.Queue()
         with ctx.Pool(processes) as pool:
             # chunksize 1: a long run does not hold shorter ones back behind it in one worker's chunk
-            pending = pool.map_async(_worker, [(spec, queue) for spec in specs], chunksize=1)
-            while not pending.ready():
-                pending.wait(0.2)
+            it = pool.imap_unordered(_indexed, [(i, (spec, queue)) for i, spec in enumerate(specs)], chunksize=1)
+            done = 0
+            while done < len(specs):
+                try:
+                    i, run = it.next(timeout=0.2)
+                except multiprocessing.TimeoutError:
+                    i = None
                 while not queue.empty():
                     dt = queue.get()
                     if bar:
                         bar.update(min(dt, bar.total - bar.n))
-            return pending.get()
+                if i is None:
+                    continue
+                runs[i] = run
+                done += 1
+                for g, rest in enumerate(waiting):
+                    rest.discard(i)
+                    if not rest and posts[g] is None:
+                        indices, args = groups[g]
+                        posts[g] = pool.apply_async(_post_job, ([runs[j] for j in indices],) + tuple(args))
+            return runs, [p.get() for p in posts]
+
+
+def _post_job(runs, name: str, params: SimParams, folder: str, robot: str, seed: int, quick: bool, wall0: float):
+    """One setup's summary.json, figures and report.md in `folder` (in a worker): (summary, report path)."""
+    from .figures import write_figures
+    from .report import summary_of, write_report
+
+    runs = dict(zip(CRITERIA, runs))
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    summary = summary_of(runs, robot, seed, params)
+    full = dict(summary, setup=name, certified=bool(params.certified))
+    (folder / "summary.json").write_text(json.dumps(full, indent=2, allow_nan=True) + "\n")
+    figures = write_figures(runs, params, folder)
+    # wall time: since the start of reproduce, measured by the clock of this machine (perf_counter is per process
+    # but the same clock on Linux, CLOCK_MONOTONIC)
+    path = write_report(runs, summary, figures, params, folder, wall_time=time.perf_counter() - wall0, quick=quick)
+    return full, str(path)
 
 
 def reproduce(robot: str = "baxter", quick: bool = False, seed: int = 2020, out="reproduce-out", *,
@@ -113,8 +157,7 @@ def reproduce(robot: str = "baxter", quick: bool = False, seed: int = 2020, out=
     level, every one's under "setups"). params: one set of parameters instead (its setup name, or "custom", is the
     only setup; its duration wins over quick). duration [s]: simulated per run (wins over quick). Returns the summary dict (the schema of summary.json).
     """
-    from .figures import write_figures
-    from .report import combined_report, summary_of, write_report
+    from .report import combined_report
 
     if robot not in ROBOTS:
         raise ValueError(f"robot = {robot!r}: expected one of {', '.join(ROBOTS)}")
@@ -140,35 +183,18 @@ def reproduce(robot: str = "baxter", quick: bool = False, seed: int = 2020, out=
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
-    results = _run_setups(robot, seed, chosen, processes, progress)
-    summaries, sections = {}, []
-    for name, p in chosen:
-        runs = results[name]
-        summary = summary_of(runs, robot, seed, p)
-        summaries[name] = dict(summary, setup=name, certified=bool(p.certified))
-        folder = out / name
-        folder.mkdir(exist_ok=True)
-        (folder / "summary.json").write_text(json.dumps(summaries[name], indent=2, allow_nan=True) + "\n")
-        figures = write_figures(runs, p, folder)
-        sections.append((name, p, write_report(runs, summary, figures, p, folder, wall_time=time.perf_counter() - wall0,
-                                               quick=quick)))
+    specs = [RunSpec(robot, c, seed, p) for _, p in chosen for c in CRITERIA]
+    groups = [(range(k * len(CRITERIA), (k + 1) * len(CRITERIA)),
+               (name, p, str(out / name), robot, seed, quick, wall0)) for k, (name, p) in enumerate(chosen)]
+    _, posts = run_specs(specs, processes=processes, progress=progress, label=f"reproduce {robot}", groups=groups)
+    summaries = {name: summary for (name, _), (summary, _) in zip(chosen, posts)}
+    sections = [(name, p, Path(path)) for (name, p), (_, path) in zip(chosen, posts)]
     first = chosen[0][0]
     top = dict(summaries[first], setups=summaries)
     (out / "summary.json").write_text(json.dumps(top, indent=2, allow_nan=True) + "\n")
     combined_report(out, summaries, sections, robot=robot, seed=seed, quick=quick,
                     wall_time=time.perf_counter() - wall0)
     return top
-
-
-def _run_setups(robot: str, seed: int, chosen: Sequence[Tuple[str, SimParams]], processes, progress):
-    """{setup: {criterion: Run}}: every (setup, criterion) run in one pool (run_all is the one-setup form)."""
-    if len(chosen) == 1:
-        name, p = chosen[0]
-        return {name: run_all(robot, seed, p, processes=processes, progress=progress)}
-    specs = [RunSpec(robot, c, seed, p) for _, p in chosen for c in CRITERIA]
-    runs = run_specs(specs, processes=processes, progress=progress, label=f"reproduce {robot}")
-    it = iter(runs)
-    return {name: {c: next(it) for c in CRITERIA} for name, _ in chosen}
 
 
 def main(argv=None) -> int:
