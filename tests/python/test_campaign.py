@@ -56,6 +56,12 @@ def test_runs_grid_draws_and_ids():
         drawn = {r.params.human_distance for r in runs if r.seed == seed}
         assert len(drawn) == 1 and 1.5 <= drawn.pop() <= 1.7   # one draw per scenario, every criterion shares it
     assert {r.params.stop_time for r in runs} == {0.4, 0.5}
+    # camera poses as an axis; a field added later (LATER_FIELDS) at its neutral value leaves the id as it was
+    cams = Campaign(**{**TINY, "grid": {"camera_side_shift": (0.0, 0.3)}}).runs()
+    assert sorted({r.params.camera_side_shift for r in cams}) == [0.0, 0.3] and len({r.run_id for r in cams}) == 8
+    base = RunSpec("baxter", "pfl", 3, SimParams.for_setup("paper", duration=1.5))
+    assert "camera_side_shift" not in base.key()["params"]
+    assert "camera_side_shift" in RunSpec("baxter", "pfl", 3, base.params.with_(camera_side_shift=0.3)).key()["params"]
     assert all(r.params.controller == "capture_state" for r in runs)   # the paper setup's fields
     both = Campaign(**{**TINY, "setups": ("paper", "certified")}).runs()
     assert [r.params.setup for r in both] == ["paper"] * 4 + ["certified"] * 4

@@ -406,6 +406,22 @@ def test_paper_controller_is_caught_by_the_audit(task, frozen_reach):
     assert ok.violations == 0 and ok.impacts_over_limit == 0
 
 
+def test_camera_shift_moves_the_main_camera():
+    """SimParams.camera_side_shift / camera_height_shift move the main camera's position (it keeps looking at the
+    chest); out-of-range values are named."""
+    base = make_scene("baxter", SEED, 2.0, peak_speed=0.25, cameras=2)
+    moved = make_scene("baxter", SEED, 2.0, peak_speed=0.25, cameras=2, camera_shift=(0.3, -0.2))
+    assert np.allclose(moved.camera.position - base.camera.position, [0.0, 0.3, -0.2])
+    assert np.array_equal(moved.cameras[1].position, base.cameras[1].position)       # the overhead one stays
+    one = make_scene("baxter", SEED, 2.0, peak_speed=0.25, cameras=1, camera_shift=(0.3, -0.2))
+    assert len(one.cameras) == 1 and np.array_equal(one.camera.position, moved.camera.position)
+    for bad in ((1.5, 0.0), (0.0, float("nan")), (0.1,)):
+        with pytest.raises(ValueError, match="camera_shift"):
+            make_scene("baxter", SEED, 2.0, camera_shift=bad)
+    with pytest.raises(ValueError, match="camera_side_shift"):
+        SimParams(camera_side_shift=2.0).check()
+
+
 def test_human_speed_bound_holds(baxter):
     """The fast person (the scripts at their own tempo) stays within SPEED_BOUND, the contact search's step bound."""
     scene = make_scene("baxter", SEED, 20.0)

@@ -38,7 +38,7 @@ from .worker import RunSpec
 PAPER_CRITERIA = ("pfl", "ssm", "mixed")
 # SimParams fields a campaign may vary (grid or draw): the scenario and the safety function's timing.
 VARIABLE_FIELDS = ("human_distance", "human_peak_speed", "stop_time", "latency", "sensor_rate", "cameras",
-                   "c_scale", "min_distance", "ramp_up_time")
+                   "c_scale", "min_distance", "ramp_up_time", "camera_side_shift", "camera_height_shift")
 TABLES = ("runs", "samples", "contacts")
 
 

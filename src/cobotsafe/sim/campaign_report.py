@@ -42,6 +42,11 @@ def read_tables(out, run_ids: Optional[Sequence[str]] = None) -> Dict[str, "obje
             parts.append(pq.read_table(path).to_pandas())
         frames[name] = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
     if len(frames["runs"]):
+        from .worker import LATER_FIELDS
+
+        for name, neutral in LATER_FIELDS.items():    # rows written before a field existed: its neutral value
+            col = f"p_{name}"
+            frames["runs"][col] = frames["runs"][col].fillna(neutral) if col in frames["runs"] else neutral
         frames["samples"] = frames["samples"][frames["samples"].run_id.isin(frames["runs"].run_id)]
     return frames
 

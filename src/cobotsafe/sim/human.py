@@ -23,7 +23,7 @@ from typing import Optional, Protocol, Tuple
 
 import numpy as np
 
-from ..checks import integer, real
+from ..checks import integer, real, real_array
 
 
 @dataclass(frozen=True)
@@ -238,7 +238,7 @@ class BodyScene:
 
     def __init__(self, robot_name: str, seed: int, duration: float, contact_model, min_distance: float,
                  surface_points: int = 8000, station: Optional[dict] = None, peak_speed: Optional[float] = None,
-                 spacing: Optional[float] = None, cameras: int = 1):
+                 spacing: Optional[float] = None, cameras: int = 1, camera_shift=(0.0, 0.0)):
         from cobotsafe.human.body import HumanBody
         from cobotsafe.human.camera import DepthCamera
 
@@ -257,6 +257,9 @@ class BodyScene:
             raise ValueError(f"min_distance = {min_distance!r}: expected a distance >= 0 [m]")
         if spacing is not None and not real("spacing", spacing, "a grid spacing > 0 [m] or None") > 0:
             raise ValueError(f"spacing = {spacing!r}: expected a grid spacing > 0 [m] or None")
+        shift = real_array("camera_shift", camera_shift)
+        if shift.shape != (2,) or not np.isfinite(shift).all() or np.abs(shift).max() > 1.0:
+            raise ValueError(f"camera_shift = {camera_shift!r}: expected (sideways, up) [m], finite, each within 1 m")
         if integer("surface_points", surface_points, "an integer >= 0") < 0:
             raise ValueError(f"surface_points = {surface_points!r}: expected an integer >= 0")
         given = dict(station or {})
@@ -272,7 +275,10 @@ class BodyScene:
         self.peak_speed = None if peak_speed is None else float(peak_speed)
         x, floor = station["distance"], station["floor"]
         self.start = body.standing(x, 0.0, np.pi, floor=floor)
-        self.camera = DepthCamera.look_at((-0.9, -0.6, floor + 2.05), (x, 0.0, floor + 1.2))
+        # the main camera behind the robot, moved by camera_shift (sideways along y, up along z) and still looking at
+        # the person's chest
+        self.camera = DepthCamera.look_at((-0.9, -0.6 + float(shift[0]), floor + 2.05 + float(shift[1])),
+                                          (x, 0.0, floor + 1.2))
         # the second camera, on the ceiling (2.7 m) above the shared workspace looking down: it sees the hands and
         # arms the robot's links hide from the first one (the clouds are merged)
         # (half the first one's resolution, same field of view: 1 cm per pixel at the hands, a quarter of the rays)
@@ -497,42 +503,47 @@ class BodyScene:
 def make_scene(robot_name: str, seed: int, duration: float, contact: str = "quasi-static", c_scale: float = 1.0,
                min_distance: float = 0.05, station: Optional[dict] = None,
                peak_speed: Optional[float] = None, spacing: Optional[float] = None,
-               cameras: int = 1) -> HumanScene:
+               cameras: int = 1, camera_shift=(0.0, 0.0)) -> HumanScene:
     """The human of the simulation for a robot (its workspace sets where the person stands), seeded.
 
     station: overrides of STATIONS[robot] (distance [m] ahead of the robot base, floor [m]); peak_speed [m/s]:
     the slowed person, no body point faster than this (None: the scripts at their own speed, the "fast" person;
-    see BodyScene); spacing [m]: grid spacing of the swept cloud (None: 2 min_distance / sqrt(3)).
+    see BodyScene); spacing [m]: grid spacing of the swept cloud (None: 2 min_distance / sqrt(3)); camera_shift
+    (sideways, up) [m]: the main camera's position moved from its default (it still looks at the person's chest).
 
     The last SCENES scenes are kept per process and returned again for the same arguments (the criteria of one
     scenario share their person): a BodyScene is a function of time only, and simulate does not change it. A
     one-camera scene is a view of the two-camera one (the same person, motion and caches, the first camera only):
     the setups that differ only by the overhead camera share the person and what the first camera sees of it."""
     if type(cameras) is int and cameras == 1:
-        full = make_scene(robot_name, seed, duration, contact, c_scale, min_distance, station, peak_speed, spacing, 2)
+        full = make_scene(robot_name, seed, duration, contact, c_scale, min_distance, station, peak_speed, spacing, 2,
+                          camera_shift)
         if isinstance(full, BodyScene):
             view = copy.copy(full)         # shallow: the motion, the pose / surface / hit caches are the same objects
             view.cameras = full.cameras[:1]
             return view
     args = (robot_name, seed, duration, contact, c_scale, min_distance,
-            None if station is None else tuple(sorted(dict(station).items())), peak_speed, spacing, cameras)
+            None if station is None else tuple(sorted(dict(station).items())), peak_speed, spacing, cameras,
+            tuple(camera_shift) if isinstance(camera_shift, (tuple, list)) else camera_shift)
     # keyed with the types too: True and 1, or 1.0 and np.float64(1.0), stay apart (BodyScene rejects some)
     key = tuple((type(v), v) for v in args)
     try:
         hash(key)
     except TypeError:      # an unhashable argument: no caching (BodyScene names what is wrong with it)
-        return _build_scene(*args[:6], station, *args[7:])
+        return _build_scene(*args[:6], station, *args[7:10], camera_shift)
     return _cached_scene(key)
 
 
 SCENES = 4   # [-] scenes kept per process by make_scene
 
 
-def _build_scene(robot_name, seed, duration, contact, c_scale, min_distance, station, peak_speed, spacing, cameras):
+def _build_scene(robot_name, seed, duration, contact, c_scale, min_distance, station, peak_speed, spacing, cameras,
+                 camera_shift=(0.0, 0.0)):
     from cobotsafe.contact import ContactModel
 
     return BodyScene(robot_name, seed, duration, ContactModel(contact, scale=c_scale), min_distance,
-                     station=station, peak_speed=peak_speed, spacing=spacing, cameras=cameras)
+                     station=station, peak_speed=peak_speed, spacing=spacing, cameras=cameras,
+                     camera_shift=camera_shift)
 
 
 @functools.lru_cache(maxsize=SCENES)

@@ -46,6 +46,9 @@ class SimParams:
                                      #     body point near the robot is assumed within this of a seen point (the
                                      #     run measures it, docs/simulation.md §3); added to the motion allowance
     cameras: int = 2                 # [-] 1: the depth camera behind the robot; 2: and one overhead (merged clouds)
+    camera_side_shift: float = 0.0   # [m] the main camera's position moved sideways (+y) from its default (it still
+                                     #     looks at the person's chest); within 1 m
+    camera_height_shift: float = 0.0  # [m] the same, upward (+z); within 1 m
     allowance_spacing: float = 0.04  # [m] grid spacing of the swept cloud (<= 2 d_min / sqrt(3); the swept volume
                                      #     reaches 1.5 x spacing x sqrt(3) beyond the allowance, cobotsafe.human.swept)
     human_distance: Optional[float] = None  # [m] the person's station ahead of the robot base (None: the robot's
@@ -81,6 +84,11 @@ class SimParams:
             number(name, "a finite number > 0")
             if getattr(self, name) <= 0:
                 raise ValueError(f"SimParams.{name} = {getattr(self, name)!r}: expected a finite number > 0")
+        for name in ("camera_side_shift", "camera_height_shift"):
+            number(name, "a finite number within 1 m of 0 [m]")
+            if abs(getattr(self, name)) > 1.0:
+                raise ValueError(f"SimParams.{name} = {getattr(self, name)!r}: expected a finite number within 1 m "
+                                 f"of 0 [m]")
         for name in ("latency", "min_distance", "dwell", "human_speed", "perception_gap"):
             number(name, "a finite number >= 0")
             if getattr(self, name) < 0:

@@ -266,7 +266,9 @@ def simulate(robot_name: str, criterion: str, seed: int, params: SimParams, *,
                                                        peak_speed=params.human_peak_speed,
                                                        station=None if params.human_distance is None
                                                        else dict(distance=params.human_distance),
-                                                       spacing=params.allowance_spacing, cameras=params.cameras)
+                                                       spacing=params.allowance_spacing, cameras=params.cameras,
+                                                       camera_shift=(params.camera_side_shift,
+                                                                     params.camera_height_shift))
     sf = safety_factory(robot, traj, params, criterion)
     # the contact model of the run's regions (a scene may be any object with the scene interface: its own model,
     # when it has one, else the run's parameters)

@@ -19,6 +19,9 @@ from ..checks import integer
 from .params import CRITERIA, SimParams
 
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+# SimParams fields added after campaigns were run, with their neutral value: a run id hashes such a field only when
+# it differs from that value, so the ids (and the finished runs) of earlier campaigns stay valid.
+LATER_FIELDS = {"camera_side_shift": 0.0, "camera_height_shift": 0.0}
 # The SimParams fields the nominal trajectory depends on (trajectory.build_task, joint_limits).
 TRAJECTORY_FIELDS = ("velocity_fraction", "accel_per_velocity", "ramp_up_time", "stop_time", "dwell")
 
@@ -47,8 +50,9 @@ class RunSpec:
         self.params.check()
 
     def key(self) -> Dict:
-        """Everything the run depends on, as plain JSON values."""
-        return dict(robot=self.robot, criterion=self.criterion, seed=self.seed, params=asdict(self.params))
+        """Everything the run depends on, as plain JSON values (LATER_FIELDS at their neutral value left out)."""
+        params = {k: v for k, v in asdict(self.params).items() if not (k in LATER_FIELDS and v == LATER_FIELDS[k])}
+        return dict(robot=self.robot, criterion=self.criterion, seed=self.seed, params=params)
 
     @property
     def run_id(self) -> str:
