@@ -168,9 +168,13 @@ def _stop_nodes(nodes, temp: Path) -> None:
         try:
             p.wait(timeout=30)
         except subprocess.TimeoutExpired:
+            pass
+        try:      # whatever of the node outlived its `ray start` in its process group (the per-node agents do)
             os.killpg(p.pid, signal.SIGKILL)
-            p.wait(timeout=10)
-    # whatever of this cluster outlived its `ray start` (the node processes name its session folder under temp)
+        except ProcessLookupError:
+            pass
+        p.wait(timeout=10)
+    # and whatever left the group (the node processes name its session folder under temp)
     subprocess.run(["pkill", "-KILL", "-f", str(temp)], timeout=30)
 
 
