@@ -378,7 +378,7 @@ def combined_report(out: Path, summaries: Dict[str, Dict], sections, *, robot: s
              f"{' | '.join(_setup_label(n, s['certified']) for n, s in summaries.items())}", ""]
     lines += ["**What was reproduced.** The validation of Lucci et al. 2020 §IV in simulation (Table I: r = nᵀJ_ee q̇ / "
               "min‖r_os‖, the left-tailed Mann-Whitney tests, the throughput of PFL, SSM and Mixed) on "
-              f"{robot}, one scenario (seed {seed}), {first['duration_s']:.0f} s simulated per criterion, wall time "
+              f"{robot}, one scenario (seed {seed}), {first['duration_s']:g} s simulated per criterion, wall time "
               f"{wall_time:.0f} s. Per setup:", ""]
     for name, summ in summaries.items():
         crit = summ["criteria"].values()
@@ -387,7 +387,9 @@ def combined_report(out: Path, summaries: Dict[str, Dict], sections, *, robot: s
                      f"{sum(c['impacts_over_limit'] for c in crit)}, over the force limit in MuJoCo "
                      f"{sum(c['forces_over_limit'] for c in crit)}.")
     lines += ["", "One scenario carries little statistical weight: `cobotsafe campaign` pools many seeds "
-              "(docs/simulation.md §10).", ""]
+              "(docs/simulation.md §10); the Baxter campaign of docs/validation/campaigns/baxter/ (the paper setup over "
+              "48 seeds, the certified and natural-speed ones over 8, 60 s each) is the evidence for the paper's claim "
+              "and for the certified setup's audits (docs/simulation.md §11).", ""]
     lines += ["## The setups", ""]
     lines += [f"- **{_setup_label(n, s['certified'])}**: {SETUP_TEXT.get(n, SETUP_TEXT['custom'])}."
               for n, s in summaries.items()]
