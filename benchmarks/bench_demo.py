@@ -22,15 +22,9 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+from bench_robot import machine  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -56,7 +50,7 @@ def main(argv=None) -> int:
         shutil.rmtree(out, ignore_errors=True)
     ordered = sorted(walls)
     result = dict(
-        date=time.strftime("%Y-%m-%d %H:%M"), cpu=_cpu_model(), cores=os.cpu_count(),
+        date=time.strftime("%Y-%m-%d %H:%M"), machine=machine(), cores=os.cpu_count(),
         load_average_before=load_before[0], load_average_after=os.getloadavg()[0], python=platform.python_version(),
         composition=dict(setups=list(SETUP_ORDER), criteria=list(CRITERIA), simulated_s_per_run=QUICK_DURATION),
         wall_s=walls, cpu_s=cpus, wall_p50_s=ordered[len(ordered) // 2], wall_worst_s=ordered[-1],

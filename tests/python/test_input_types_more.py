@@ -686,7 +686,6 @@ def test_sim_person_accepts_numpy_scalars(no_scene_load):
 def test_reproduce_rejects(monkeypatch, tmp_path, name, value, message):
     module = importlib.import_module("cobotsafe.sim.reproduce")
 
-    monkeypatch.setattr(module, "run_all", sentinel)
     monkeypatch.setattr(module, "run_specs", sentinel)
     with pytest.raises(ValueError, match=rf"^{message}$"):
         module.reproduce("baxter", out=tmp_path, **{name: value})
@@ -695,7 +694,6 @@ def test_reproduce_rejects(monkeypatch, tmp_path, name, value, message):
 def test_reproduce_accepts_numpy_scalars(monkeypatch, tmp_path):
     module = importlib.import_module("cobotsafe.sim.reproduce")
 
-    monkeypatch.setattr(module, "run_all", sentinel)
     monkeypatch.setattr(module, "run_specs", sentinel)
     with pytest.raises(Loaded):
         module.reproduce("baxter", quick=np.bool_(True), seed=np.int64(3), out=tmp_path, processes=np.int64(1),

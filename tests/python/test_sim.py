@@ -167,18 +167,24 @@ def test_executed_joint_accelerations_within_capability(baxter, task, frozen_rea
 # ---------------------------------------------------------------------------------------------
 # The independent audit
 # ---------------------------------------------------------------------------------------------
+def _random_cases(robot, seed: int, trials: int = 3):
+    """(trial, q, dq, points, c, 1/m_H) of seeded random states with a person in front (Panda: moved into its
+    workspace), half the points with a free 40 kg human mass."""
+    rng = np.random.default_rng(seed)
+    for trial in range(trials):
+        q, dq = samples.robot_state(robot, rng)
+        pts, c, _, _ = samples.visible_person(rng, 800)
+        if robot.name == "panda":
+            q = robot.random_configuration(rng)
+            pts = pts - [0.5, 0.0, -0.4]
+        yield trial, q, dq, pts, c, np.where(rng.random(len(pts)) < 0.5, 0.0, 1 / 40)
+
+
 @pytest.mark.parametrize("name", ["baxter", "panda"])
 @pytest.mark.parametrize("inertia", ["exact", "constant"])
 def test_dense_audit_agrees_with_the_kernel(name, inertia):
     robot = cs.robots.load(name, inertia=inertia)
-    rng = np.random.default_rng(11)
-    for trial in range(3):
-        q, dq = samples.robot_state(robot, rng)
-        pts, c, _, _ = samples.visible_person(rng, 800)
-        if name == "panda":
-            q = robot.random_configuration(rng)
-            pts = pts - [0.5, 0.0, -0.4]
-        h = np.where(rng.random(len(pts)) < 0.5, 0.0, 1 / 40)
+    for trial, q, dq, pts, c, h in _random_cases(robot, 11):
         st = audit.robot_state(robot, q, dq)
         for crit in ("pfl", "ssm", "mixed"):
             res = cs.scale_robot(robot, q, dq, pts, c, impact_model="two_body", stop_time=0.5, min_distance=0.05, criterion=crit,
@@ -196,14 +202,7 @@ def test_dense_energy_audit_agrees_with_the_kernel(name):
     CRBA) against the kernel's impact_model="energy", every criterion, near and far points (the pure-PFL zone
     included)."""
     robot = cs.robots.load(name)
-    rng = np.random.default_rng(23)
-    for trial in range(3):
-        q, dq = samples.robot_state(robot, rng)
-        pts, c, _, _ = samples.visible_person(rng, 800)
-        if name == "panda":
-            q = robot.random_configuration(rng)
-            pts = pts - [0.5, 0.0, -0.4]
-        h = np.where(rng.random(len(pts)) < 0.5, 0.0, 1 / 40)      # the energy bound holds for any human mass
+    for trial, q, dq, pts, c, h in _random_cases(robot, 23):     # the energy bound holds for any human mass
         st = audit.robot_state(robot, q, dq, impact_model="energy")
         W = dq @ robot.mass_matrix(q) @ dq
         assert st.energy_scale == pytest.approx(1 / math.sqrt(W), rel=1e-12)

@@ -8,7 +8,7 @@
 A campaign is a grid (robots x seeds x criteria x listed values of SimParams fields) and/or a Monte-Carlo draw
 (a SimParams field drawn uniformly per (robot, seed), the same value for every criterion of that scenario, from a
 generator seeded by the campaign's draw seed and the scenario). Every run is one RunSpec, executed by a Ray actor
-that keeps its SimWorker (nominal trajectories, robot and body models loaded once per worker). As each run ends
+whose process keeps its set-up (nominal trajectories, robot and body models loaded once per worker). As each run ends
 the driver writes DIR/runs/<id>.parquet (one row), DIR/samples/<id>.parquet (one row per 120 ms sample) and
 DIR/contacts/<id>.parquet; the run file is written last and atomically, so a run whose file exists is finished and
 a campaign started again over the same DIR skips it (resumable). Each run is deterministic, so the tables do not
@@ -125,22 +125,16 @@ class Campaign:
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# Execution: Ray actors that keep their SimWorker; the driver writes the Parquet files as each run ends
+# Execution: Ray actors that keep their set-up; the driver writes the Parquet files as each run ends
 # ---------------------------------------------------------------------------------------------------------------
 def _tables_of(spec: RunSpec) -> Dict[str, Dict[str, List]]:
-    """Run one spec in this process's SimWorker and return its three tables as column dicts."""
+    """Run one spec in this process and return its three tables as column dicts."""
     from .records import contact_rows, run_row, sample_rows
-    from .worker import SimWorker
+    from .worker import run_spec
 
-    global _WORKER
-    if _WORKER is None:
-        _WORKER = SimWorker()
-    run = _WORKER.run(spec)
+    run = run_spec(spec)
     return dict(runs={k: [v] for k, v in run_row(run, spec).items()}, samples=sample_rows(run, spec),
                 contacts=contact_rows(run, spec))
-
-
-_WORKER = None
 
 
 def finished_ids(out: Path) -> set:
@@ -218,7 +212,7 @@ def _execute(ray, todo: Sequence[RunSpec], out: Path, workers: Optional[int], pr
 
     @ray.remote(num_cpus=1)
     class SimActor:
-        """Keeps one SimWorker (its trajectories and models) for every run it is given."""
+        """One process for every run it is given: its trajectories, models and scenes are built once."""
 
         def run(self, specs: List[RunSpec]):
             return [(spec.run_id, _tables_of(spec)) for spec in specs]
@@ -252,7 +246,7 @@ def _execute(ray, todo: Sequence[RunSpec], out: Path, workers: Optional[int], pr
 # ---------------------------------------------------------------------------------------------------------------
 def _values(name: str, text: str) -> Tuple:
     """'0.2,0.25,none' -> (0.2, 0.25, None); integers for SimParams' integer fields (cameras)."""
-    integer_field = isinstance(getattr(SimParams(), name, 0.0), int) and name != "human_distance"
+    integer_field = isinstance(getattr(SimParams(), name, 0.0), int)
     out = []
     for item in text.split(","):
         item = item.strip()

@@ -21,8 +21,9 @@ import numpy as np
 
 from .metrics import STAT_KEYS, left_tailed_mann_whitney, r_values, stats
 from .params import CRITERIA, SimParams
+from .report import LABELS, _p, _table
+from .report import _f as _report_f
 
-LABELS = {"pfl": "PFL", "ssm": "SSM", "mixed": "Mixed", "mixed_constant_mass": "Mixed, constant mass (M/2)"}
 BOOTSTRAP_RESAMPLES = 2000
 
 
@@ -90,7 +91,7 @@ def _scenario(runs):
 
 
 def campaign_summary(frames, params: SimParams) -> Dict:
-    runs, samples, contacts = frames["runs"], frames["samples"], frames["contacts"]
+    runs, samples = frames["runs"], frames["samples"]
     criteria = [c for c in CRITERIA if c in set(runs.criterion)]
     scen = _scenario(runs)
     runs = runs.assign(scenario=scen)
@@ -175,21 +176,8 @@ def _per_seed(runs) -> Dict:
                 undecidable=int(undecidable), means=rows)
 
 
-def _f(x, digits=3):
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "–"
-    if isinstance(x, (int, np.integer)):
-        return str(int(x))
-    return f"{x:.{digits}f}"
-
-
-def _p(x):
-    return "– (a sample is empty)" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.3g}"
-
-
-def _table(rows, header):
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    return "\n".join(out + ["| " + " | ".join(r) + " |" for r in rows])
+def _f(x, digits: int = 3) -> str:
+    return _report_f(x, digits)
 
 
 def _figures(frames, summary, params: SimParams, out: Path) -> Dict[str, str]:
@@ -349,7 +337,7 @@ def campaign_markdown(summary, frames, params: SimParams, figures, campaign) -> 
               + f"; left-tailed Mann-Whitney p = {_p(t['r_pfl_lt_ssm_p'])} (PFL < SSM) and "
                 f"{_p(t['r_ssm_lt_mixed_p'])} (SSM < Mixed); the ordering holds on {ps['ordering_holds']} of "
                 f"{ps['seeds']} scenarios.", ""]
-    lines += [f"Safety audit: " + "; ".join(
+    lines += ["Safety audit: " + "; ".join(
         f"{LABELS[c]} {crit[c]['unexplained_violations']} unexplained / {crit[c]['explained_violations']} explained "
         f"violations, {crit[c]['contacts']} contacts, {crit[c]['impacts_over_limit']} over the limit, "
         f"{crit[c]['forces_over_limit']} over the force limit in MuJoCo" for c in crit) + ".", ""]

@@ -6,7 +6,7 @@
 Each setup (params.SETUPS: "certified", the library's controller; "paper", the paper's stated assumptions, not
 certified; "paper_natural", the paper's with the person at natural speed) runs the four criteria (pfl, ssm, mixed,
 mixed_constant_mass) on one scenario and seed. Every run goes to a worker process (two at a time on this 2-core
-machine) that keeps its set-up between runs (SimWorker); each run is deterministic, so the result does not depend
+machine) that keeps its set-up between runs (simulate's per-process caches); each run is deterministic, so the result does not depend
 on how they are scheduled. report.md shows the setups side by side, then each in full (DIR/<setup>/ has its
 figures and its own report.md).
 """
@@ -31,30 +31,15 @@ FULL_DURATION = 200.0    # [s] simulated per criterion otherwise
 ROBOTS = ("baxter", "panda")
 SETUP_ORDER = ("certified", "paper", "paper_natural")
 
-_WORKER = None
-
-
 def _worker(args):
     spec, queue = args
-    from .worker import SimWorker
-
-    global _WORKER
-    if _WORKER is None:
-        _WORKER = SimWorker()
+    from .worker import run_spec
 
     def progress(dt):
         if queue is not None:
             queue.put(dt)
 
-    return _WORKER.run(spec, progress=progress)
-
-
-def run_all(robot: str, seed: int, params: SimParams, *, processes: Optional[int] = None, progress: bool = True,
-            criteria: Sequence[str] = CRITERIA) -> Dict[str, object]:
-    """{criterion: Run} for every criterion of one setup, in worker processes (run_specs)."""
-    specs = [RunSpec(robot, c, seed, params) for c in criteria]
-    runs, _ = run_specs(specs, processes=processes, progress=progress, label=f"reproduce {robot}")
-    return dict(zip(criteria, runs))
+    return run_spec(spec, progress=progress)
 
 
 def run_specs(specs: Sequence[RunSpec], *, processes: Optional[int] = None, progress: bool = True,
@@ -74,7 +59,7 @@ def run_specs(specs: Sequence[RunSpec], *, processes: Optional[int] = None, prog
     # Worker processes with one BLAS/OpenMP thread (the children inherit this), also when processes = 1: the
     # workers already use the cores, extra Open3D/OpenBLAS threads only contend (the full run took 8 min with them,
     # 2.5 min without), and one fixed thread configuration keeps the last bits of every product, hence the
-    # closed-loop histories, the same however the runs are spread. Each worker keeps its SimWorker between runs.
+    # closed-loop histories, the same however the runs are spread. Each worker keeps its set-up between runs.
     saved = {var: os.environ.get(var) for var in THREAD_VARIABLES}
     for var in THREAD_VARIABLES:
         os.environ.setdefault(var, "1")

@@ -10,6 +10,7 @@ commanded speed stays safe despite the latency and the hold between two commands
 from __future__ import annotations
 
 import copy
+import weakref
 from dataclasses import dataclass
 from typing import List, Optional, Tuple
 
@@ -140,17 +141,12 @@ class HoldEnvelope:
         return np.maximum(da, db) + self.vmax * self._h
 
 
-_ENVELOPES: "weakref.WeakKeyDictionary" = None
+_ENVELOPES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def hold_envelope(robot, trajectory) -> HoldEnvelope:
     """The HoldEnvelope of (robot, trajectory), built once per process for each pair (about 1,500 robot poses) and
     shared: an envelope is only read. Kept as long as the trajectory object lives."""
-    global _ENVELOPES
-    import weakref
-
-    if _ENVELOPES is None:
-        _ENVELOPES = weakref.WeakKeyDictionary()
     per_robot = _ENVELOPES.setdefault(trajectory, {})
     key = (robot.name, robot.inertia, id(robot))
     if key not in per_robot:
