@@ -25,6 +25,7 @@ from ..kernel import CRITERIA, DEFAULTS, SOLVERS
 from ..regions import CONTACTS, BodyRegion, body_regions, load_table, parse_table, region_names
 from ..profile import read_profile
 from ..robot import INERTIA_MODELS, Robot
+from ..stopping.curve import StopTimeCurve, parse_curves
 from .outputs import OutputConfig, check_destinations, parse_output
 
 ALLOWANCES = ("certified", "distance")
@@ -62,6 +63,10 @@ class SafetyConfig:
     impact_model: str = "energy"
     contact_reaction_time: float = 0.0  # [s] t_r: the drive keeps its velocity this long after a contact, then
                                         #     goes torque-free (energy model; the cell's detection + controller)
+    # [[safety.stop_time_curve]]: T_s [s] as a function of the speed ratio, one curve per payload class
+    # (cobotsafe.stopping.curve, docs/stopping.md); () = the constant stop_time. With curves, stop_time is their
+    # largest value (for any reader that needs one constant) and the monitor evaluates T_s(r) each cycle.
+    stop_time_curve: Tuple[StopTimeCurve, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -211,10 +216,18 @@ def _robot(raw: Mapping, base: Optional[Path]) -> RobotConfig:
 def _safety(raw: Mapping) -> SafetyConfig:
     sec = _section("safety", raw, _fields(SafetyConfig))
     d = SafetyConfig()
+    curves, stop_time = (), number_in("safety.stop_time", sec.get("stop_time", d.stop_time), "s", minimum=0,
+                                      strict=True)
+    if "stop_time_curve" in sec:
+        if "stop_time" in sec:
+            raise ValueError("safety.stop_time and safety.stop_time_curve are both given: expected one of them "
+                             "(a constant T_s or the measured curve)")
+        curves = parse_curves("safety.stop_time_curve", sec["stop_time_curve"])
+        stop_time = max(c.max_stop_time for c in curves)
     return SafetyConfig(
         criterion=one_of("safety.criterion", sec.get("criterion", d.criterion), CRITERIA),
         solver=one_of("safety.solver", sec.get("solver", d.solver), SOLVERS),
-        stop_time=number_in("safety.stop_time", sec.get("stop_time", d.stop_time), "s", minimum=0, strict=True),
+        stop_time=stop_time, stop_time_curve=curves,
         min_distance=number_in("safety.min_distance", sec.get("min_distance", d.min_distance), "m", minimum=0),
         human_speed=number_in("safety.human_speed", sec.get("human_speed", d.human_speed), "m/s", minimum=0),
         actuation_delay=number_in("safety.actuation_delay", sec.get("actuation_delay", d.actuation_delay), "s",

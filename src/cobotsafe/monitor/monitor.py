@@ -24,6 +24,7 @@ import numpy as np
 from .. import _core
 from ..checks import flag, real, real_array
 from ..kernel import CloudIssue, Human, LimitingPair, Result, Workspace, parameters
+from ..stopping.curve import select_curve, speed_ratio
 from . import watchdog as wd
 from .config import CellConfig, resolve_config
 
@@ -141,6 +142,12 @@ class Monitor:
         self._latency = cfg.watchdog.max_compute_time + safety.actuation_delay + cfg.watchdog.clock_tolerance
         self._human_speed = safety.human_speed
         self._human_extra = safety.human_speed * safety.stop_time if safety.human_motion_during_stop else 0.0
+        # T_s from the measured curve of the robot's payload class, evaluated each cycle at the nominal speed ratio,
+        # which bounds the actual one under delta <= 1 (docs/design.md §15); None: the constant stop_time
+        self._motion_during_stop = safety.human_motion_during_stop
+        self._stop_curve = (select_curve(safety.stop_time_curve, robot.payload_mass) if safety.stop_time_curve
+                            else None)
+        self._velocity_limit = np.asarray(robot.velocity_limit, dtype=np.float64)
         # per label code: c [sqrt(N*m)] and 1/m_H [1/kg] (np.take tables)
         model = cfg.contact_model()
         self._c_table, self._h_table = model.coefficients(cfg.regions)
@@ -378,11 +385,16 @@ class Monitor:
             seg = robot.segments(self._q, self._dq, validate=False, path_acceleration=reacting)
             if reacting:  # each point's k from its label (the clouds' loaders fill c, 1/m_H and the labels)
                 np.take(self._k_table, self._labels[:n], out=self._k[:n], mode="clip")
+            stop_time, human_extra = self._stop_time, self._human_extra
+            if self._stop_curve is not None:   # one T_s for the kernel, the allowance and the human's motion
+                stop_time = self._stop_curve.at(speed_ratio(self._dq, self._velocity_limit))
+                human_extra = self._human_speed * stop_time if self._motion_during_stop else 0.0
+                self._params.stop_time = stop_time
             # every age is increased by the clock tolerance (a stamp may be that much late on our clock)
-            e_h = self._human_speed * (max(cloud_age, 0.0) + self._latency) + self._human_extra
+            e_h = self._human_speed * (max(cloud_age, 0.0) + self._latency) + human_extra
             allowance_radii(self._radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=e_h,
                             robot_time=max(joint_age, 0.0) + self._latency, criterion=self._criterion,
-                            mode=self._mode, stop_time=self._stop_time, c_max=self._c_max, h_max=self._h_max,
+                            mode=self._mode, stop_time=stop_time, c_max=self._c_max, h_max=self._h_max,
                             out=self._extra)
             np.add(self._radius, self._extra, out=self._inflated)
             seg.radius = self._inflated          # the kernel validates the segments (radius >= 0, finite) in C++
