@@ -8,15 +8,17 @@
 #include <vector>
 
 #include "cobotsafe/types.hpp"
+#include "extent.hpp"
 #include "pool.hpp"
 #include "setup.hpp"
 
 namespace cobotsafe::detail {
 
-// What one thread of the pair scan writes (solve.cpp): the sphere tests' outputs for the cells and blocks (the
-// spheres themselves are shared and read-only during the scan), its batch, and its counts, summed after the scan.
+// What one thread writes: in the pair scan (solve.cpp), the sphere tests' outputs for the cells and blocks (the
+// spheres themselves are shared and read-only during the scan), its batch, and its counts, summed after the scan;
+// in the cloud's passes (prune.cpp), its part's tally and extent.
 struct ScanScratch {
-    ScanScratch(std::size_t cells, std::size_t blocks);
+    ScanScratch(std::size_t cells, std::size_t blocks, std::size_t sort_keys);
     std::vector<double> cell_pruned, cell_distance;    // as SphereArrays::pruned and ::distance, for the cells
     std::vector<double> block_pruned, block_distance;  // and for the blocks
     // The batched exact solve's lanes (about 100 kB), value-initialised, so that the lanes past a batch's last pair
@@ -26,6 +28,11 @@ struct ScanScratch {
     int paper_iterations = 0;
     std::array<std::uint64_t, max_paper_iterations + 2> histogram{};
     std::uint32_t checks = 0;  // time-budget checks made (the clock is read at every time_check_period-th)
+    // The cloud's passes split over the threads: the tally of this thread's part of the cloud by sort cell, then
+    // the first position of each cell that this part writes (sort_side^3; empty with one thread), and the extent of
+    // its part (of the points, or of the blocks' centres).
+    std::vector<std::uint32_t> sort_counts;
+    Extent extent{};
 };
 
 struct KernelBuffers {

@@ -21,6 +21,19 @@ struct Extent {
     bool valid;
 };
 
+// Adds the extent of another run of points: the values of one pass over both (minima and maxima are exact in any
+// order, and validity is every value's).
+inline void merge_extent(Extent& into, const Extent& part) {
+    for (int a = 0; a < 3; ++a) {
+        into.lo[a] = part.lo[a] < into.lo[a] ? part.lo[a] : into.lo[a];
+        into.hi[a] = into.hi[a] < part.hi[a] ? part.hi[a] : into.hi[a];
+    }
+    into.c_min = part.c_min < into.c_min ? part.c_min : into.c_min;
+    into.c_max = into.c_max < part.c_max ? part.c_max : into.c_max;
+    into.h_min = part.h_min < into.h_min ? part.h_min : into.h_min;
+    into.valid = into.valid && part.valid;
+}
+
 inline Extent point_extent(const double* points, const double* c, const double* h, std::size_t begin,
                            std::size_t end) {
     constexpr double inf = std::numeric_limits<double>::infinity();

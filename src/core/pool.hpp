@@ -2,6 +2,7 @@
 // joined with it; a call hands them one job and waits for it (no thread, allocation or lock held between calls).
 #pragma once
 
+#include <algorithm>
 #include <atomic>
 #include <condition_variable>
 #include <cstddef>
@@ -37,5 +38,34 @@ private:
     void (*job_)(void*, std::size_t) = nullptr;
     void* context_ = nullptr;
 };
+
+// Runs part(t) for t = 0 .. parts - 1 on the pool's threads (t = 0 on the caller; parts at most pool.threads()), and
+// returns once all have returned. part must not throw.
+template <class Part>
+void run_parts(ThreadPool& pool, std::size_t parts, Part& part) noexcept {
+    if (parts <= 1) {
+        part(std::size_t{0});
+        return;
+    }
+    struct Job {
+        Part& part;
+        std::size_t parts;
+        static void run(void* context, std::size_t thread) noexcept {
+            const Job& job = *static_cast<const Job*>(context);
+            if (thread < job.parts) job.part(thread);
+        }
+    } job{part, parts};
+    pool.run(&Job::run, &job);
+}
+
+// Items [begin, end) of part t when n items are split into `parts` contiguous parts whose boundaries are multiples of
+// `align` (so that each part's vector loops run whole vectors); the last part ends at n.
+struct PartRange {
+    std::size_t begin, end;
+};
+inline PartRange part_range(std::size_t n, std::size_t parts, std::size_t t, std::size_t align) noexcept {
+    const auto boundary = [&](std::size_t u) { return u >= parts ? n : std::min(n, n / parts * u / align * align); };
+    return {boundary(t), boundary(t + 1)};
+}
 
 }  // namespace cobotsafe::detail

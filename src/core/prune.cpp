@@ -7,16 +7,23 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "buffers.hpp"
 #include "cloud_sort.hpp"
 #include "extent.hpp"
 #include "kernel.hpp"
 #include "linalg.hpp"
+#include "pool.hpp"
 #include "prune.hpp"
 #include "ratio.hpp"
 
 namespace cobotsafe::detail {
 
 namespace {
+
+// How many threads the cloud's passes over n items run on: each gets at least split_min_points (docs/design.md §9).
+std::size_t cloud_parts(const KernelBuffers& buffers, std::size_t n) noexcept {
+    return std::clamp<std::size_t>(n / split_min_points, 1, buffers.scratch.size());
+}
 
 // A regular grid over a box, the keys of the counting sort that groups blocks into cells: at most max_side
 // cells an axis, none smaller than min_cell, cells numbered x fastest (the cloud's own sort: SortGrid).
@@ -182,27 +189,15 @@ __attribute__((noinline)) void mark_cells_that_may_limit(Kernel& kernel, const S
     }
 }
 
-}  // namespace
-
-// Blocks of block_size (16) consecutive points, each with a bounding sphere, grouped by a coarse grid of their
-// centres (counting sort, so the order of the input does not matter) into cells with spheres too. The cloud
-// is valid (measure_cloud).
-void build_blocks(Kernel& kernel) noexcept {
-    KernelBuffers& buffers = kernel.buffers;
+// Blocks [j0, j1) of the cloud the pair loop reads: each block's box, c and 1/m_H ranges, first input index and
+// sphere; lo and hi widened to the box of their centres.
+void measure_block_range(Kernel& kernel, std::size_t j0, std::size_t j1, double* lo, double* hi) noexcept {
     const HumanView& human = kernel.human;
     const bool sorted = kernel.sorted;
     const double* index = kernel.index;
-    PointBlock* blocks = buffers.blocks.data();
-    PointBlock* cells = buffers.cells.data();
-    std::size_t* block_order = buffers.block_order.data();
-    std::uint32_t* block_cell = buffers.block_cell.data();
-    std::size_t* cell_start = buffers.cell_start.data();
-    std::size_t& block_count = kernel.block_count;
-    std::size_t& cell_count = kernel.cell_count;
+    PointBlock* blocks = kernel.buffers.blocks.data();
     const std::size_t N = human.count;
-    block_count = (N + block_size - 1) / block_size;
-    double lo[3] = {infinity, infinity, infinity}, hi[3] = {-infinity, -infinity, -infinity};
-    for (std::size_t j = 0; j < block_count; ++j) {
+    for (std::size_t j = j0; j < j1; ++j) {
         PointBlock& blk = blocks[j];
         blk.begin = j * block_size;
         blk.end = std::min(N, (j + 1) * block_size);
@@ -223,6 +218,62 @@ void build_blocks(Kernel& kernel) noexcept {
             hi[a] = std::max(hi[a], blk.center[a]);
         }
     }
+}
+
+// Where sort_spatially copies the cloud to.
+struct SortDestination {
+    double* points;  // [m] (x, y, z rows)
+    double* c;       // [sqrt(N*m)]
+    double* h;       // [1/kg]
+    double* index;   // each copied point's index in the input
+};
+
+// Copies input points [begin, end) whose cell is kept to position[cell], position[cell] + 1, ... (in order).
+inline void copy_kept(const HumanView& input, std::size_t begin, std::size_t end, const std::uint32_t* cell_of,
+                      const std::uint8_t* keep, std::uint32_t* position, const SortDestination& to) noexcept {
+    const double* in_h = input.inv_human_mass;
+    for (std::size_t i = begin; i < end; ++i) {
+        const std::uint32_t g = cell_of[i];
+        if (!keep[g]) continue;
+        const std::uint32_t j = position[g]++;
+        for (int a = 0; a < 3; ++a) to.points[3 * j + a] = input.points[3 * i + a];
+        to.c[j] = input.c[i];
+        if (in_h) to.h[j] = in_h[i];
+        to.index[j] = static_cast<double>(i);
+    }
+}
+
+}  // namespace
+
+// Blocks of block_size (16) consecutive points, each with a bounding sphere, grouped by a coarse grid of their
+// centres (counting sort, so the order of the input does not matter) into cells with spheres too. The cloud
+// is valid (measure_cloud).
+void build_blocks(Kernel& kernel) noexcept {
+    KernelBuffers& buffers = kernel.buffers;
+    const HumanView& human = kernel.human;
+    PointBlock* blocks = buffers.blocks.data();
+    PointBlock* cells = buffers.cells.data();
+    std::size_t* block_order = buffers.block_order.data();
+    std::uint32_t* block_cell = buffers.block_cell.data();
+    std::size_t* cell_start = buffers.cell_start.data();
+    std::size_t& block_count = kernel.block_count;
+    std::size_t& cell_count = kernel.cell_count;
+    const std::size_t N = human.count;
+    block_count = (N + block_size - 1) / block_size;
+    // Each block's box and sphere, and the box of the blocks' centres (in parts on the threads: each block is its
+    // own, and the centres' box is exact in any order).
+    const std::size_t parts = cloud_parts(buffers, N);
+    auto measure_blocks = [&](std::size_t t) {
+        const PartRange r = part_range(block_count, parts, t, 1);
+        Extent& centres = buffers.scratch[t].extent;
+        centres = {{infinity, infinity, infinity}, {-infinity, -infinity, -infinity}, 0.0, 0.0, 0.0, true};
+        measure_block_range(kernel, r.begin, r.end, centres.lo, centres.hi);
+    };
+    run_parts(buffers.pool, parts, measure_blocks);
+    Extent centres = buffers.scratch[0].extent;
+    for (std::size_t t = 1; t < parts; ++t) merge_extent(centres, buffers.scratch[t].extent);
+    const double* lo = centres.lo;
+    const double* hi = centres.hi;
     const CellGrid grid(lo, hi, grid_min_cell, grid_side);
     const std::size_t total = grid.size();
     for (std::size_t c = 0; c <= total; ++c) cell_start[c] = 0;
@@ -266,7 +317,17 @@ bool box_is_finite(const Kernel& kernel) noexcept {
 
 bool measure_cloud(Kernel& kernel) noexcept {
     const HumanView& input = kernel.input;
-    const Extent e = cloud_extent(input.points, input.c, input.inv_human_mass, input.count);
+    KernelBuffers& buffers = kernel.buffers;
+    const std::size_t parts = cloud_parts(buffers, input.count);
+    auto measure_part = [&](std::size_t t) {
+        const PartRange r = part_range(input.count, parts, t, split_align);
+        const double* h = input.inv_human_mass;
+        buffers.scratch[t].extent =
+            cloud_extent(input.points + 3 * r.begin, input.c + r.begin, h ? h + r.begin : nullptr, r.end - r.begin);
+    };
+    run_parts(buffers.pool, parts, measure_part);
+    Extent e = buffers.scratch[0].extent;
+    for (std::size_t t = 1; t < parts; ++t) merge_extent(e, buffers.scratch[t].extent);
     for (int a = 0; a < 3; ++a) kernel.cloud_lo[a] = e.lo[a], kernel.cloud_hi[a] = e.hi[a];
     kernel.cloud_c_min = e.c_min, kernel.cloud_c_max = e.c_max, kernel.cloud_h_min = e.h_min;
     return e.valid;
@@ -275,21 +336,44 @@ bool measure_cloud(Kernel& kernel) noexcept {
 // Copies the (validated) cloud in the order of a grid of cells of at least sort_min_cell (SortGrid; counting
 // sort: stable, O(N), no allocation), leaving out the cells that cannot limit (mark_cells_that_may_limit),
 // and makes the copy the cloud the pair loop reads. A cell's points keep their input order.
+// On several threads (a large cloud, docs/design.md §9) each takes a contiguous part of the cloud: its keys and its
+// tally, then, once the tallies are summed, the copy of its points, whose positions in a cell follow those of the
+// parts before it: the order, hence the copy, of one thread.
 void sort_spatially(Kernel& kernel) noexcept {
     KernelBuffers& buffers = kernel.buffers;
     const HumanView& input = kernel.input;
-    double* points = buffers.sorted_points.data();
-    double* c = buffers.sorted_c.data();
-    double* h = buffers.sorted_h.data();
-    double* original = buffers.point_index.data();
+    const SortDestination to{buffers.sorted_points.data(), buffers.sorted_c.data(), buffers.sorted_h.data(),
+                             buffers.point_index.data()};
     std::uint32_t* cell_of = buffers.point_cell.data();
     std::uint32_t* counts = buffers.sort_counts.data();
     const std::uint8_t* sort_keep = buffers.sort_keep.data();
     const std::size_t N = input.count;
     const SortGrid grid(kernel.cloud_lo, kernel.cloud_hi, sort_min_cell, static_cast<int>(sort_side));
     const std::size_t total = grid.size();
-    sort_keys(grid, input.points, N, cell_of);
-    count_keys(cell_of, N, total, counts);
+    const std::size_t parts = cloud_parts(buffers, N);
+    if (parts == 1) {
+        sort_keys(grid, input.points, N, cell_of);
+        count_keys(cell_of, N, total, counts);
+    } else {
+        auto tally_part = [&](std::size_t t) {
+            const PartRange r = part_range(N, parts, t, split_align);
+            sort_keys(grid, input.points + 3 * r.begin, r.end - r.begin, cell_of + r.begin);
+            count_keys(cell_of + r.begin, r.end - r.begin, total, buffers.scratch[t].sort_counts.data());
+        };
+        run_parts(buffers.pool, parts, tally_part);
+        // counts[g]: cell g's points in all parts; each part's tally becomes its offset in the cell (the points of
+        // the parts before it).
+        for (std::size_t g = 0; g < total; ++g) {
+            std::uint32_t before = 0;
+            for (std::size_t t = 0; t < parts; ++t) {
+                std::uint32_t& part_count = buffers.scratch[t].sort_counts[g];
+                const std::uint32_t n = part_count;
+                part_count = before;
+                before += n;
+            }
+            counts[g] = before;
+        }
+    }
     with_criterion(kernel.params.criterion, [&](auto criterion) {
         constexpr Criterion C = decltype(criterion)::value;
         if constexpr (rule_of(C).pairs == PairRule::ratio) mark_cells_that_may_limit<C>(kernel, grid, counts);
@@ -301,22 +385,23 @@ void sort_spatially(Kernel& kernel) noexcept {
         counts[g] = kept;
         kept += n;
     }
-    const double* in_h = input.inv_human_mass;
-    for (std::size_t i = 0; i < N; ++i) {
-        const std::uint32_t g = cell_of[i];
-        if (!sort_keep[g]) continue;
-        const std::uint32_t j = counts[g]++;
-        for (int a = 0; a < 3; ++a) points[3 * j + a] = input.points[3 * i + a];
-        c[j] = input.c[i];
-        if (in_h) h[j] = in_h[i];
-        original[j] = static_cast<double>(i);
+    if (parts == 1) {
+        copy_kept(input, 0, N, cell_of, sort_keep, counts, to);
+    } else {
+        auto copy_part = [&](std::size_t t) {
+            const PartRange r = part_range(N, parts, t, split_align);
+            std::uint32_t* position = buffers.scratch[t].sort_counts.data();
+            for (std::size_t g = 0; g < total; ++g) position[g] += counts[g];
+            copy_kept(input, r.begin, r.end, cell_of, sort_keep, position, to);
+        };
+        run_parts(buffers.pool, parts, copy_part);
     }
     HumanView& human = kernel.human;
     human.count = kept;
-    human.points = points;
-    human.c = c;
-    human.inv_human_mass = in_h ? h : nullptr;
-    kernel.index = original;
+    human.points = to.points;
+    human.c = to.c;
+    human.inv_human_mass = input.inv_human_mass ? to.h : nullptr;
+    kernel.index = to.index;
     kernel.sorted = true;
     kernel.point_delta = buffers.sorted_point_delta.data();
 }

@@ -140,5 +140,10 @@ constexpr std::size_t sort_side = 32;      // the cloud is re-ordered through a 
 constexpr double sort_min_cell = 0.1;      // [m] ... no smaller than this
 constexpr std::size_t grid_side = 16;      // blocks are grouped in a grid of at most 16^3 cells ...
 constexpr double grid_min_cell = 0.15;     // [m] ... no smaller than this
+// The cloud's passes (measuring, sorting, blocking) are split over the workspace's threads when each thread gets at
+// least split_min_points points (below, handing the parts out costs more than it saves), in parts whose boundaries
+// are multiples of split_align points (whole vectors and whole blocks).
+constexpr std::size_t split_min_points = 16384;
+constexpr std::size_t split_align = 64;
 
 }  // namespace cobotsafe::detail

@@ -11,12 +11,13 @@ namespace cobotsafe {
 
 namespace detail {
 
-ScanScratch::ScanScratch(std::size_t cells, std::size_t blocks)
+ScanScratch::ScanScratch(std::size_t cells, std::size_t blocks, std::size_t sort_keys)
     : cell_pruned(cells + SphereArrays::lanes),
       cell_distance(cells + SphereArrays::lanes),
       block_pruned(blocks + SphereArrays::lanes),
       block_distance(blocks + SphereArrays::lanes),
-      batch(1) {}
+      batch(1),
+      sort_counts(sort_keys) {}
 
 KernelBuffers::KernelBuffers(std::size_t max_segments, std::size_t max_points, std::size_t threads)
     : setup(max_segments),
@@ -51,7 +52,8 @@ KernelBuffers::KernelBuffers(std::size_t max_segments, std::size_t max_points, s
       impact_zone(max_segments),
       pool(threads) {
     scratch.reserve(threads);
-    for (std::size_t t = 0; t < threads; ++t) scratch.emplace_back(cells.size(), blocks.size());
+    const std::size_t split_keys = threads > 1 ? sort_counts.size() : 0;  // the cloud's passes, split (prune.cpp)
+    for (std::size_t t = 0; t < threads; ++t) scratch.emplace_back(cells.size(), blocks.size(), split_keys);
 }
 
 }  // namespace detail

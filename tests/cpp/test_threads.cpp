@@ -140,6 +140,66 @@ TEST(Threads, EveryThreadCountGivesOneThreadsResult) {
                 cobotsafe::simd_path_name(cobotsafe::simd_path()));
 }
 
+// Clouds large enough that the cloud's passes (measuring, sorting, blocking) are split over the threads too
+// (split_min_points = 16,384 a thread): sizes that are and are not multiples of the parts' alignment, spread
+// clouds (many sort cells) and dense ones, with and without 1/m_H, and an invalid value in a later part (the same
+// refusal, naming the same point).
+TEST(Threads, CloudPassesSplitOverThreadsGiveOneThreadsResult) {
+    std::size_t compared = 0, limited = 0, reordered = 0;
+    const std::size_t cases = support::case_count(8);
+    for (std::size_t n = 0; n < cases; ++n) {
+        std::mt19937_64 rng(support::case_seed(933, n));
+        const int points = 16384 * (2 + static_cast<int>(n % 3)) + static_cast<int>(n % 4) * 17 - (n % 2 == 0 ? 1 : 0);
+        Scene sc = crowded_scene(rng, 4 + static_cast<int>(n % 5), points);
+        give_energy(sc);
+        if (n % 3 == 1) {  // spread: a room-sized cloud, many sort cells, most of them ruled out
+            std::uniform_real_distribution<double> u(-3.0, 3.0);
+            for (std::size_t i = 0; i < sc.points.size(); i += 7) sc.points[i] += u(rng);
+        }
+        if (n % 4 == 2) sc.inv_human_mass.clear();  // no human mass: 1/m_H = 0 for all
+        std::vector<cobotsafe::Workspace> workspaces;
+        for (std::size_t t = 1; t <= 4; ++t) workspaces.emplace_back(sc.segment_count(), sc.point_count(), t);
+        for (const Criterion criterion : {Criterion::mixed, Criterion::ssm, Criterion::pfl})
+            for (const bool per_point : {false, true}) {
+                Parameters params = sc.parameters(criterion);
+                params.per_point = per_point;
+                const Outcome one = run(sc, params, workspaces[0]);
+                ASSERT_EQ(one.status, Status::ok);
+                limited += one.result.delta < 1.0;
+                reordered += one.result.reordered;
+                for (std::size_t t = 2; t <= 4; ++t) {
+                    SCOPED_TRACE(testing::Message() << "case " << n << " " << support::name(criterion) << " points "
+                                                    << points << " per_point " << per_point << " threads " << t);
+                    ExpectSame(one, run(sc, params, workspaces[t - 1]));
+                    ++compared;
+                }
+            }
+        // A non-finite coordinate, then a negative c, in the last part: refused alike, naming the same point.
+        for (const int bad : {0, 1}) {
+            Scene broken = sc;
+            const std::size_t i = broken.point_count() - 1 - static_cast<std::size_t>(n) * 5;
+            if (bad == 0) broken.points[3 * i + 1] = std::nan("");
+            else broken.c[i] = -0.5;
+            const Parameters params = broken.parameters(Criterion::mixed);
+            const Outcome one = run(broken, params, workspaces[0]);
+            EXPECT_NE(one.status, Status::ok);
+            EXPECT_EQ(one.result.issue.index, static_cast<long>(i));
+            for (std::size_t t = 2; t <= 4; ++t) {
+                const Outcome many = run(broken, params, workspaces[t - 1]);
+                EXPECT_EQ(many.status, one.status);
+                EXPECT_EQ(many.result.issue.index, one.result.issue.index);
+                EXPECT_STREQ(many.result.issue.quantity, one.result.issue.quantity);
+                EXPECT_EQ(many.result.delta, 0.0);
+            }
+        }
+        if (support::failures_so_far() > 0) break;
+    }
+    EXPECT_GT(limited, compared / 6);
+    EXPECT_GT(reordered, compared / 6);  // the sort ran: its split was compared
+    std::printf("[          ] %zu comparisons of split cloud passes with 2-4 threads on %s\n", compared,
+                cobotsafe::simd_path_name(cobotsafe::simd_path()));
+}
+
 TEST(Threads, AWorkspaceReusedAcrossScenesAndTheBudgetStillStops) {
     std::mt19937_64 rng(support::case_seed(932, 0));
     cobotsafe::Workspace one(16, 4000, 1), two(16, 4000, 2);
