@@ -122,8 +122,12 @@ class InputConfig:
 @dataclass(frozen=True)
 class RosConfig:
     distro: str = "jazzy"               # "jazzy" or "humble": message definitions and type hashes
-    domain_id: int = 0                  # [-] ROS_DOMAIN_ID
+    domain_id: Optional[int] = None     # [-] ROS domain id; None (not set): ROS_DOMAIN_ID, else 0, as rmw_zenoh
     router: str = "tcp/127.0.0.1:7447"  # Zenoh router endpoint (rmw_zenoh's default)
+    router_listen: Tuple[str, ...] = ()  # endpoints a router started by `--start-router` listens on; () = the
+                                        #     router endpoint's port on 127.0.0.1 ("tcp/[::]:7447": all, as rmw_zenohd)
+    shared_memory: bool = False         # Zenoh shared memory for the monitor's session and a router it starts
+                                        #     (rmw_zenoh ships it off; docs/monitor-io.md)
 
 
 @dataclass(frozen=True)
@@ -365,8 +369,11 @@ def _ros(raw: Mapping) -> RosConfig:
     sec = _section("ros", raw, _fields(RosConfig))
     d = RosConfig()
     return RosConfig(distro=one_of("ros.distro", sec.get("distro", d.distro), DISTROS),
-                     domain_id=integer_in("ros.domain_id", sec.get("domain_id", d.domain_id), minimum=0, maximum=232),
-                     router=text("ros.router", sec.get("router", d.router)))
+                     domain_id=None if "domain_id" not in sec else integer_in("ros.domain_id", sec["domain_id"],
+                                                                              minimum=0, maximum=232),
+                     router=text("ros.router", sec.get("router", d.router)),
+                     router_listen=unique_names("ros.router_listen", sec.get("router_listen", [])),
+                     shared_memory=flag("ros.shared_memory", sec.get("shared_memory", d.shared_memory)))
 
 
 def _view(raw: Mapping) -> ViewConfig:
