@@ -119,7 +119,8 @@ class LiveMonitor:
         if node is None:
             from .zenoh_io import RosNode  # optional extra [monitor] (zenoh): the cobotsafe CLI imports this module
 
-            node = RosNode(router or cfg.ros.router, domain_id=cfg.ros.domain_id, distro=cfg.ros.distro, mode=mode)
+            node = RosNode(router or cfg.ros.router, domain_id=cfg.ros.domain_id, distro=cfg.ros.distro, mode=mode,
+                           shared_memory=cfg.ros.shared_memory)
         self.node = node
         built: List = []       # the outputs this monitor built (and closes again if a later one fails)
         try:
@@ -333,7 +334,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--router", default=None, help="Zenoh router endpoint, e.g. tcp/127.0.0.1:7447 "
                                                        "(default: ros.router of the config)")
     parser.add_argument("--start-router", action="store_true",
-                        help="start a Zenoh router on that endpoint in this process (127.0.0.1 only)")
+                        help="start a Zenoh router in this process, listening on ros.router_listen (default: the "
+                             "router endpoint's port on 127.0.0.1)")
+    parser.add_argument("--router-listen", action="append", default=None, metavar="ENDPOINT",
+                        help="with --start-router: an endpoint the router listens on instead of ros.router_listen "
+                             "(repeatable), e.g. tcp/[::]:7447 for every interface, as rmw_zenohd")
     parser.add_argument("--mode", choices=("peer", "client"), default="peer",
                         help="Zenoh session mode: peer (rmw_zenoh's default) or client (all through the router)")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: Ctrl-C)")
@@ -362,22 +367,51 @@ def _status_printer():
     return show
 
 
+def router_listen(cfg: CellConfig, endpoint: str, listen: Optional[List[str]] = None) -> Tuple[str, ...]:
+    """The endpoints a router started by ``--start-router`` listens on: ``listen`` (--router-listen), else
+    ros.router_listen, else the port of ``endpoint`` (the one the monitor connects to) on 127.0.0.1. ValueError
+    when none of them has that port on the endpoint's host or on every interface: the monitor would not reach
+    the router it started."""
+    from .zenoh_io import listen_endpoints, parse_endpoint  # optional extra [monitor] (zenoh)
+
+    host, port = parse_endpoint(endpoint, "--router")
+    if listen:
+        where, chosen = "--router-listen", listen_endpoints(listen, "--router-listen")
+    elif cfg.ros.router_listen:
+        where, chosen = "ros.router_listen", listen_endpoints(cfg.ros.router_listen, "ros.router_listen")
+    else:
+        if host not in ("127.0.0.1", "localhost"):
+            raise ValueError(f"--start-router with --router {endpoint}: expected a 127.0.0.1 endpoint, or the "
+                             f"endpoints to listen on in ros.router_listen / --router-listen (by default the "
+                             f"monitor starts its router on the loopback interface only)")
+        return (f"tcp/127.0.0.1:{port}",)
+    reachable = {(host, port), ("0.0.0.0", port), ("::", port)}
+    if host == "localhost":
+        reachable.add(("127.0.0.1", port))
+    if not any(parse_endpoint(ep) in reachable for ep in chosen):
+        raise ValueError(f"{where} = {list(chosen)}: none of them is {endpoint} (the monitor's router endpoint) or "
+                         f"port {port} on every interface: expected one the monitor can connect to")
+    return chosen
+
+
 def run_from_args(args) -> int:
     from .zenoh_io import Router, parse_endpoint  # optional extra [monitor] (zenoh)
 
     try:
         cfg = resolve_config(args.config)
         endpoint = args.router or cfg.ros.router
-        host, port = parse_endpoint(endpoint, "--router")
+        parse_endpoint(endpoint, "--router")
         if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
             raise ValueError(f"--duration = {args.duration}: expected a number of seconds > 0")
         router = None
+        if args.router_listen and not args.start_router:
+            raise ValueError("--router-listen without --start-router: expected both (it sets where the started "
+                             "router listens)")
         if args.start_router:
-            if host not in ("127.0.0.1", "localhost"):
-                raise ValueError(f"--start-router with --router {endpoint}: expected a 127.0.0.1 endpoint (the "
-                                 f"monitor starts routers on the loopback interface only)")
-            router = Router(port, "127.0.0.1")
-            print(f"cobotsafe monitor: Zenoh router listening on {router.endpoint}", file=sys.stderr)
+            listen = router_listen(cfg, endpoint, args.router_listen)
+            router = Router(listen=listen, shared_memory=cfg.ros.shared_memory)
+            print(f"cobotsafe monitor: Zenoh router listening on {', '.join(router.listen)}"
+                  f"{' (shared memory)' if cfg.ros.shared_memory else ''}", file=sys.stderr)
     except ValueError as exc:
         print(f"cobotsafe monitor: {exc}", file=sys.stderr)
         return 2

@@ -206,6 +206,28 @@ def cloud_msg(store, t_ns: int, points, labels, *, frame_id: str = "base", label
         point_step=step, row_step=step * len(pts), data=arr.view(np.uint8), is_dense=True)
 
 
+def cloud_cdr_parts(store, msg) -> Tuple[bytes, memoryview, bytes]:
+    """A sensor_msgs/PointCloud2 as little-endian CDR in three parts, (head, data, tail), whose concatenation is
+    ``store.serialize_cdr(msg, POINT_CLOUD2)`` byte for byte: the head (encapsulation, header, fields, steps and
+    the data's length), the data itself (a view of msg.data, not a copy) and the tail (is_dense).
+
+    A publisher writes them one after the other into its buffer (RosNode's Publisher.publish_cdr: a shared-memory
+    buffer), so that the cloud's bytes are copied once, into the sample, instead of into a serialized message
+    first. Only the head depends on the stamp: a camera re-serializes that much per frame.
+    """
+    data = np.ascontiguousarray(msg.data).view(np.uint8).reshape(-1)
+    empty = store.types[POINT_CLOUD2](header=msg.header, height=msg.height, width=msg.width, fields=msg.fields,
+                                      is_bigendian=msg.is_bigendian, point_step=msg.point_step,
+                                      row_step=msg.row_step, data=np.zeros(0, np.uint8), is_dense=msg.is_dense)
+    raw = bytes(store.serialize_cdr(empty, POINT_CLOUD2))
+    # ... row_step (uint32), the data's length (uint32, 0 here), no data, is_dense (bool): the data's bytes go
+    # right after its length (uint8 needs no alignment) and is_dense right after them
+    if raw[:4] != b"\x00\x01\x00\x00" or raw[-5:-1] != b"\x00\x00\x00\x00":
+        raise ValueError(f"PointCloud2 CDR of an empty cloud ends {raw[-5:]!r}: expected little-endian CDR with the "
+                         f"data's length 0 before is_dense")
+    return raw[:-5] + len(data).to_bytes(4, "little"), memoryview(data), raw[-1:]
+
+
 # ---------------------------------------------------------------------------------------------
 # JointState
 # ---------------------------------------------------------------------------------------------

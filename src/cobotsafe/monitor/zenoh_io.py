@@ -19,6 +19,14 @@ of it. What it offers:
 - QoS as rmw_zenoh maps it (congestion control BLOCK only for reliable keep_all; transient_local
   publishers are zenoh-ext AdvancedPublishers with a cache), with two SDK 0.1.8 defects worked around
   here (its congestion-control lookup, its late-joiner discovery of namespaced topics): docs/monitor-io.md §2.
+- One ROS node a RosNode: one node liveliness token, every publisher and subscription an entity of it
+  (the SDK alone declares a node per entity). Every sample carries rmw_zenoh's 33-byte attachment
+  (sequence number, source time, publisher gid), which rmw_zenoh's subscriptions require.
+- Zenoh shared memory (``shared_memory=True``; off by default, as in rmw_zenoh's shipped configs): the
+  session, and a router started here, announce SHM support; payloads of at least SHM_MIN_BYTES are written
+  into a buffer of this node's SHM pool and published from it (same bytes on the wire), so that a
+  subscriber on this host maps them instead of receiving them through the router's TCP links.
+- ``domain_id=None`` is ROS_DOMAIN_ID (else 0), as rcl and rmw_zenoh resolve it.
 
 The SDK fetches message definitions from GitHub when it is not given them; every definition here
 comes from the shipped ``msgs/`` tree, so nothing is fetched at run time. The SDK computes no hash
@@ -35,7 +43,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import logging
 import os
 import re
 import socket
@@ -46,7 +53,7 @@ import time
 from collections import Counter
 from dataclasses import MISSING, dataclass, fields as dataclass_fields, is_dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -61,6 +68,10 @@ MODES = ("peer", "client")
 RECONNECT_INIT_PERIOD = 0.25  # [s] first retry after a lost router link
 RECONNECT_MAX_PERIOD = 1.0    # [s] retries back off to at most this period
 HEARTBEAT_PERIOD = 1.0  # [s] sample-miss heartbeat of reliable transient_local publishers (sporadic)
+MAX_DOMAIN_ID = 232     # [-] the largest ROS domain id (ROS 2's DDS port mapping; rmw_zenoh keeps the range)
+SHM_POOL_SIZE = 48 * 1024 * 1024  # [B] a node's shared-memory pool (rmw_zenoh's transport_optimization pool_size)
+SHM_MIN_BYTES = 512     # [B] smaller payloads are sent as plain bytes (rmw_zenoh's message_size_threshold)
+CDR_ENCODING = "application/cdr"
 
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
                "uint32", "int64", "uint64", "string", "wstring"}
@@ -175,30 +186,77 @@ def free_port(host: str = "127.0.0.1") -> int:
         return int(s.getsockname()[1])
 
 
-def _router_config(host: str, port: int) -> "zenoh.Config":
+def ros_domain_id(domain_id: Optional[int] = None) -> int:
+    """The ROS domain: ``domain_id`` when given (a cell's ros.domain_id), else ROS_DOMAIN_ID, else 0 (as rcl
+    resolves it for rmw_zenoh, whose key expressions and liveliness tokens start with it)."""
+    where = "domain_id"
+    if domain_id is None:
+        env = os.environ.get("ROS_DOMAIN_ID", "").strip()
+        if not env:
+            return 0
+        where, domain_id = "ROS_DOMAIN_ID", env
+        try:
+            domain_id = int(env)
+        except ValueError:
+            raise ValueError(f"ROS_DOMAIN_ID is {env!r}: expected an integer ROS domain id in "
+                             f"[0, {MAX_DOMAIN_ID}]") from None
+    if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not 0 <= domain_id <= MAX_DOMAIN_ID:
+        raise ValueError(f"{where} is {domain_id!r}: expected an integer ROS domain id in [0, {MAX_DOMAIN_ID}]")
+    return domain_id
+
+
+def _shm_json(enabled: bool) -> str:
+    if not isinstance(enabled, bool):
+        raise ValueError(f"shared_memory is {enabled!r}: expected true or false")
+    return "true" if enabled else "false"
+
+
+def _router_config(listen: Sequence[str], shared_memory: bool) -> "zenoh.Config":
     conf = zenoh.Config()
     conf.insert_json5("mode", '"router"')
-    conf.insert_json5("listen/endpoints", json.dumps([f"tcp/{host}:{port}"]))
+    conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     # A cell's router is found by its address, never by multicast scouting on the plant network.
     conf.insert_json5("scouting/multicast/enabled", "false")
+    # Shared memory reaches a subscriber only when the router in between supports it too (else the
+    # publisher's session copies the buffer onto the TCP link).
+    conf.insert_json5("transport/shared_memory/enabled", _shm_json(shared_memory))
     return conf
+
+
+def listen_endpoints(endpoints: Sequence[str], where: str = "listen") -> Tuple[str, ...]:
+    """Checked 'tcp/<host>:<port>' endpoints a router listens on (ValueError naming the index otherwise)."""
+    if isinstance(endpoints, str) or not len(endpoints):
+        raise ValueError(f"{where} is {endpoints!r}: expected a non-empty list of Zenoh TCP endpoints such as "
+                         f"['tcp/127.0.0.1:7447'] or ['tcp/[::]:7447'] (all interfaces, as rmw_zenohd)")
+    for i, ep in enumerate(endpoints):
+        parse_endpoint(ep, f"{where}[{i}]")
+    return tuple(endpoints)
 
 
 class Router:
     """A Zenoh router in this process, listening on ``tcp/<host>:<port>`` until :meth:`close`.
 
-    Bound to 127.0.0.1 by default; ValueError if the port is taken (the message names it).
+    Bound to 127.0.0.1 by default; ``listen``: the endpoints to listen on instead (e.g. ``['tcp/[::]:7447']``,
+    all interfaces, as rmw_zenohd); ``endpoint`` is the first. ``shared_memory``: announce Zenoh SHM support
+    (needed between SHM-enabled sessions that link through this router). ValueError if a port is taken (the
+    message names it).
     """
 
-    def __init__(self, port: int = 7447, host: str = "127.0.0.1"):
-        if not isinstance(port, int) or not 0 < port < 65536:
-            raise ValueError(f"router port is {port!r}: expected an integer in [1, 65535]")
-        self.host, self.port = host, port
-        self.endpoint = f"tcp/{host}:{port}"
+    def __init__(self, port: int = 7447, host: str = "127.0.0.1", *, listen: Optional[Sequence[str]] = None,
+                 shared_memory: bool = False):
+        if listen is None:
+            if not isinstance(port, int) or not 0 < port < 65536:
+                raise ValueError(f"router port is {port!r}: expected an integer in [1, 65535]")
+            listen = (f"tcp/{host}:{port}",)
+        self.listen = listen_endpoints(listen)
+        self.host, self.port = parse_endpoint(self.listen[0])
+        self.endpoint = self.listen[0]
+        self.shared_memory = shared_memory
         try:
-            self._session = zenoh.open(_router_config(host, port))
+            self._session = zenoh.open(_router_config(self.listen, shared_memory))
         except Exception as exc:  # zenoh raises ZError (a plain Exception) when it cannot listen
-            raise ValueError(f"cannot start a Zenoh router on {self.endpoint}: {exc} (is the port taken?)") from exc
+            raise ValueError(f"cannot start a Zenoh router on {', '.join(self.listen)}: {exc} (is the port "
+                             f"taken?)") from exc
 
     def close(self) -> None:
         if self._session is not None:
@@ -217,10 +275,13 @@ class RouterProcess:
 
     READY = "cobotsafe zenoh router listening on "
 
-    def __init__(self, port: Optional[int] = None, host: str = "127.0.0.1", start: bool = True):
+    def __init__(self, port: Optional[int] = None, host: str = "127.0.0.1", start: bool = True, *,
+                 shared_memory: bool = False):
         self.host = host
         self.port = free_port(host) if port is None else port
         self.endpoint = f"tcp/{host}:{self.port}"
+        self.shared_memory = shared_memory
+        _shm_json(shared_memory)
         self._proc: Optional[subprocess.Popen] = None
         if start:
             self.start()
@@ -233,7 +294,8 @@ class RouterProcess:
         env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "cobotsafe.monitor.zenoh_io", "router", "--port", str(self.port),
-             "--host", self.host], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+             "--host", self.host] + (["--shared-memory"] if self.shared_memory else []),
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         deadline = time.monotonic() + timeout
         line = ""
         while time.monotonic() < deadline:
@@ -298,21 +360,6 @@ def _plain(value):
 # --------------------------------------------------------------------------- the node
 
 
-class _SdkErrorCounter(logging.Handler):
-    """Counts the SDK's 'could not deserialize' errors per topic: the SDK logs them and drops the sample."""
-
-    _PATTERN = re.compile(r"Error deserializing message on topic (\S+?):")
-
-    def __init__(self, node: "RosNode"):
-        super().__init__(level=logging.ERROR)
-        self._node = node
-
-    def emit(self, record: logging.LogRecord) -> None:
-        m = self._PATTERN.search(record.getMessage())
-        if m is not None:
-            self._node._reject(m.group(1), "undecodable", record.getMessage())
-
-
 @dataclass(frozen=True)
 class Endpoint:
     """One publisher ('MP') or subscription ('MS') as its rmw_zenoh liveliness token announces it."""
@@ -339,14 +386,36 @@ class Endpoint:
         return "transient_local" if len(fields) > 1 and fields[1] == "1" else "volatile"
 
 
+def decode_payload(store, payload, type_name: str):
+    """A sample's CDR payload (zenoh.ZBytes) -> the decoded message (rosbags' class of ``type_name``).
+
+    zenoh-python 1.10's ZBytes offers no buffer protocol, so ``to_bytes()`` (one copy, out of shared memory
+    too) is the only way to its bytes; rosbags then decodes from a memoryview of them, so that array fields
+    (a PointCloud2's data) are views into those bytes instead of a second copy (rosbags slices its input,
+    which copies a bytes object but not a memoryview). Raises ValueError on a payload that is no valid CDR of
+    the type.
+    """
+    from rosbags.serde import SerdeError  # the SDK's dependency
+
+    raw = payload.to_bytes()
+    if not raw:
+        raise ValueError(f"empty payload: expected a CDR {type_name}")
+    try:
+        return store.deserialize_cdr(memoryview(raw), type_name)
+    except SerdeError as exc:   # not a ValueError
+        raise ValueError(str(exc)) from exc
+
+
 def _sdk_subscriber_class():
-    """The SDK's subscriber with its late-joiner discovery fixed for namespaced topics.
+    """The SDK's subscriber with its late-joiner discovery fixed for namespaced topics, and its decoding ours.
 
     For a transient_local subscription the SDK looks for the topic's publishers through their liveliness
     tokens, then queries their caches. zenoh-ros2-sdk 0.1.8 writes the topic into that liveliness pattern
     with only its first '/' mangled ('%jtc/speed_scaling_input' instead of rmw_zenoh's
     '%jtc%speed_scaling_input'), so it finds no publisher of a namespaced topic; this subclass builds the
-    pattern with every '/' mangled, as the tokens are written.
+    pattern with every '/' mangled, as the tokens are written. Samples (live ones and cache replies) are
+    decoded by :func:`decode_payload` (no copy of array fields); one that does not decode is passed to
+    ``on_undecodable(text)`` (the node counts it) instead of the SDK's log line.
     """
     global _FixedSubscriber
     if _FixedSubscriber is None:
@@ -354,6 +423,18 @@ def _sdk_subscriber_class():
         from zenoh_ros2_sdk.utils import mangle_name  # optional extra [monitor]
 
         class FixedSubscriber(ROS2Subscriber):
+            def __init__(self, *args, on_undecodable: Callable[[str], None], **kwargs):
+                self.on_undecodable = on_undecodable   # before the SDK declares it: samples may come at once
+                super().__init__(*args, **kwargs)
+
+            def _process_sample(self, sample):
+                try:
+                    msg = decode_payload(self.session_mgr.store, sample.payload, self.msg_type)
+                except ValueError as exc:
+                    self.on_undecodable(f"{type(exc).__name__}: {exc}")
+                    return
+                self.callback(msg)
+
             def _discover_publishers(self):
                 pattern = (f"@ros2_lv/{self.domain_id}/*/*/*/MP/*/*/*/{mangle_name(self.topic)}/"
                            f"{self.dds_type_name}/{self.type_hash}/*")
@@ -371,7 +452,13 @@ _FixedSubscriber = None
 
 
 class Publisher:
-    """A ROS 2 publisher of one shipped type on one topic (see :meth:`RosNode.publisher`)."""
+    """A ROS 2 publisher of one shipped type on one topic (see :meth:`RosNode.publisher`).
+
+    Every publish goes through :meth:`publish_cdr`: one put with rmw_zenoh's attachment, from a shared-memory
+    buffer when the node has shared memory and the payload is large enough. ``published``: samples sent;
+    ``shm_published``: of those, sent from shared memory; ``shm_fallbacks``: large ones sent as bytes because
+    the node's pool was full (the subscribers still hold its buffers).
+    """
 
     def __init__(self, node: "RosNode", topic: str, type_name: str, sdk_publisher):
         self._node = node
@@ -379,12 +466,46 @@ class Publisher:
         self.type_name = type_name
         self._pub = sdk_publisher
         self.key_expression: str = sdk_publisher.keyexpr
+        self.gid: bytes = sdk_publisher.publisher_gid
         self.published = 0
+        self.shm_published = 0
+        self.shm_fallbacks = 0
 
     def publish(self, **fields: Any) -> None:
         """Publish one message; nested messages are given as dicts (``header={"stamp": {...}, "frame_id": ...}``)."""
         values = self._node._build_fields(self.type_name, fields)
-        self._pub.publish(**values)
+        raw = self._node._session.store.serialize_cdr(self._pub.msg_class(**values), self.type_name)
+        # rosbags returns a memoryview of a bytearray: hand over the bytearray itself (no copy to bytes)
+        self.publish_cdr(raw.obj if isinstance(raw.obj, bytearray) and raw.nbytes == len(raw.obj) else bytes(raw))
+
+    def publish_cdr(self, *parts: Union[bytes, bytearray, memoryview]) -> None:
+        """Publish one message given as its CDR payload (encapsulation header included), in consecutive parts:
+        they are written one after the other into the node's shared-memory buffer (or joined), so that a large
+        array (a PointCloud2's data as bytes, see ros_msgs.cloud_cdr_parts) is copied once, into the sample."""
+        size = sum(len(part) for part in parts)
+        payload = None
+        if self._node.shared_memory and size >= SHM_MIN_BYTES:
+            payload = self._node._shm_buffer(size)
+            if payload is None:
+                self.shm_fallbacks += 1
+            else:
+                at = 0
+                for part in parts:
+                    # zenoh-python 1.10's ZShmMut takes bytes or bytearray only (no buffer protocol): another
+                    # bytes-like part (a memoryview) is copied to bytes first
+                    payload[at:at + len(part)] = part if isinstance(part, (bytes, bytearray)) else bytes(part)
+                    at += len(part)
+                payload = zenoh.ZBytes(payload)
+        if payload is None:
+            payload = parts[0] if len(parts) == 1 else b"".join(parts)
+        elif isinstance(payload, zenoh.ZBytes):
+            self.shm_published += 1
+        pub = self._pub
+        # rmw_zenoh's attachment (sequence number, source timestamp [ns], gid): its subscriptions drop a sample
+        # without one, so no path publishes without it
+        attachment = pub._create_attachment(pub.sequence_number, time.time_ns())
+        pub.pub.put(payload, encoding=zenoh.Encoding(CDR_ENCODING), attachment=attachment)
+        pub.sequence_number += 1
         self.published += 1
 
     @property
@@ -405,7 +526,9 @@ class RosNode:
 
     ``router``: 'tcp/<host>:<port>'; ``mode``: 'peer' (rmw_zenoh's default: peers also link directly,
     so an established peer link survives a router restart) or 'client' (everything goes through the
-    router); ``distro``: 'jazzy' (RIHS01 type hashes) or 'humble' (``TypeHashNotSupported``).
+    router); ``distro``: 'jazzy' (RIHS01 type hashes) or 'humble' (``TypeHashNotSupported``);
+    ``domain_id``: the ROS domain (None: ROS_DOMAIN_ID, else 0); ``node_name``: the one ROS node this
+    session is in the graph; ``shared_memory``: Zenoh SHM (module docstring; rmw_zenoh's default is off).
 
     The SDK keeps one session per process, so only one RosNode may be open at a time in a process.
     """
@@ -413,17 +536,23 @@ class RosNode:
     _open_lock = threading.Lock()
     _open_node: Optional["RosNode"] = None
 
-    def __init__(self, router: str = "tcp/127.0.0.1:7447", *, domain_id: int = 0, distro: str = "jazzy",
-                 mode: str = "peer", node_name: str = "cobotsafe_monitor"):
+    def __init__(self, router: str = "tcp/127.0.0.1:7447", *, domain_id: Optional[int] = None,
+                 distro: str = "jazzy", mode: str = "peer", node_name: str = "cobotsafe_monitor",
+                 shared_memory: bool = False):
         self.router_ip, self.router_port = parse_endpoint(router)
         self.router = router
-        if not isinstance(domain_id, int) or not 0 <= domain_id <= 232:
-            raise ValueError(f"domain_id is {domain_id!r}: expected an integer ROS domain id in [0, 232]")
+        domain_id = ros_domain_id(domain_id)
+        _shm_json(shared_memory)
+        if not isinstance(node_name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", node_name):
+            raise ValueError(f"node_name is {node_name!r}: expected a ROS node name (a letter, then letters, "
+                             f"digits or '_')")
         if distro not in DISTROS:
             raise ValueError(f"distro is {distro!r}: expected one of {DISTROS}")
         if mode not in MODES:
             raise ValueError(f"mode is {mode!r}: expected one of {MODES}")
         self.domain_id, self.distro, self.mode, self.node_name = domain_id, distro, mode, node_name
+        self.shared_memory = shared_memory
+        self._shm_provider = None
         self._definitions = message_definitions()
         self._hashes: Dict[str, str] = {}
         self._rejected: Counter = Counter()
@@ -437,8 +566,7 @@ class RosNode:
             self._session = self._open_session()
             RosNode._open_node = self
         self._register_types()
-        self._error_counter = _SdkErrorCounter(self)
-        logging.getLogger("zenoh_ros2_sdk.subscriber").addHandler(self._error_counter)
+        self._declare_node()
 
     # -- session
 
@@ -451,7 +579,8 @@ class RosNode:
         previous = os.environ.get("ZENOH_CONFIG_OVERRIDE")
         # Reconnect to a lost router within RECONNECT_MAX_PERIOD (rmw_zenoh's default backs off to 4 s).
         override = (f'mode="{self.mode}";connect/retry={{period_init_ms:{int(RECONNECT_INIT_PERIOD * 1000)},'
-                    f'period_max_ms:{int(RECONNECT_MAX_PERIOD * 1000)},period_increase_factor:2}}')
+                    f'period_max_ms:{int(RECONNECT_MAX_PERIOD * 1000)},period_increase_factor:2}};'
+                    f'transport/shared_memory/enabled={_shm_json(self.shared_memory)}')
         os.environ["ZENOH_CONFIG_OVERRIDE"] = override if not previous else f"{previous};{override}"
         try:
             return ZenohSession.get_instance(self.router_ip, self.router_port)
@@ -463,6 +592,39 @@ class RosNode:
                 os.environ.pop("ZENOH_CONFIG_OVERRIDE", None)
             else:
                 os.environ["ZENOH_CONFIG_OVERRIDE"] = previous
+
+    def _declare_node(self) -> None:
+        """This session's one ROS node: its id taken from the entity counter (rmw_zenoh numbers a context's nodes
+        and entities from one counter), every entity the SDK creates put in it, one NN liveliness token."""
+        from zenoh_ros2_sdk.entity import NodeEntity  # optional extra [monitor]
+        from zenoh_ros2_sdk.keyexpr import node_liveliness_keyexpr  # optional extra [monitor]
+
+        session = self._session
+        self.node_id = session.get_next_entity_id()
+        session.get_next_node_id = lambda: self.node_id   # the SDK asks for a node per entity: always this one
+        node = NodeEntity(domain_id=self.domain_id, session_id=session.session_id, node_id=self.node_id,
+                          node_name=self.node_name)
+        self.node_token_key = node_liveliness_keyexpr(node)
+        self._node_token = session.liveliness.declare_token(self.node_token_key)
+
+    def _adopt(self, entity):
+        """An SDK entity joins this node: its own node token (one per entity in the SDK) is withdrawn."""
+        entity.node_token.undeclare()
+        entity.node_token = None
+        self._entities.append(entity)
+        return entity
+
+    def _shm_buffer(self, size: int):
+        """A buffer of ``size`` bytes [B] from this node's SHM pool (created on first use), or None when the pool
+        is full even after reclaiming the buffers that subscribers have released."""
+        from zenoh import shm  # the wheel's shared-memory module (the [monitor] extra's eclipse-zenoh has it)
+
+        if self._shm_provider is None:
+            self._shm_provider = shm.ShmProvider.default_backend(SHM_POOL_SIZE)
+        try:
+            return self._shm_provider.alloc(size, shm.GarbageCollect())
+        except Exception:  # ZError 'out of memory': every chunk is still held by a subscriber
+            return None
 
     def _register_types(self) -> None:
         # Dependencies first, so that every nested type is in the SDK's type store before its users.
@@ -559,7 +721,7 @@ class RosNode:
             pub.pub = self._session.session.declare_publisher(pub.keyexpr, **options)
         pub._put_extra_kwargs = {}
         wrapped = Publisher(self, topic, type_name, pub)
-        self._entities.append(wrapped)
+        self._adopt(pub)
         return wrapped
 
     def _build_fields(self, type_name: str, values: Mapping[str, Any]) -> Dict[str, Any]:
@@ -622,10 +784,11 @@ class RosNode:
 
         # transient_local: the SDK queries the publishers' caches for their history when it subscribes
         sub = _sdk_subscriber_class()(topic, type_name, guarded, msg_definition=self._definitions[type_name],
-                             node_name=self.node_name, domain_id=self.domain_id, router_ip=self.router_ip,
-                             router_port=self.router_port, type_hash=self.type_hash(type_name),
-                             qos=self._qos(durability, "reliable", "keep_last", 10))
-        self._entities.append(sub)
+                                      node_name=self.node_name, domain_id=self.domain_id, router_ip=self.router_ip,
+                                      router_port=self.router_port, type_hash=self.type_hash(type_name),
+                                      qos=self._qos(durability, "reliable", "keep_last", 10),
+                                      on_undecodable=lambda text: self._reject(topic, "undecodable", text))
+        self._adopt(sub)
 
     def subscribe_messages(self, topic: str, type_name: str, callback: Callable[[Any, float], None]) -> None:
         """``callback(message, receive_time [s])`` for every message: the decoded message object, its ROS fields
@@ -674,11 +837,14 @@ class RosNode:
     # -- lifetime
 
     def close(self) -> None:
-        logging.getLogger("zenoh_ros2_sdk.subscriber").removeHandler(self._error_counter)
         for entity in reversed(self._entities):
             with contextlib.suppress(Exception):  # best effort: the session goes next anyway
                 entity.close()
         self._entities.clear()
+        if getattr(self, "_node_token", None) is not None:
+            with contextlib.suppress(Exception):
+                self._node_token.undeclare()
+            self._node_token = None
         with RosNode._open_lock:
             if self._session is not None:
                 self._session.close()
@@ -703,9 +869,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     r = sub.add_parser("router", help="run a Zenoh router on tcp/<host>:<port>")
     r.add_argument("--port", type=int, default=7447)
     r.add_argument("--host", default="127.0.0.1")
+    r.add_argument("--shared-memory", action="store_true", help="announce Zenoh shared-memory support")
     args = parser.parse_args(argv)
     try:
-        router = Router(args.port, args.host)
+        router = Router(args.port, args.host, shared_memory=args.shared_memory)
     except ValueError as exc:
         print(f"cobotsafe: {exc}", file=sys.stderr)
         return 2
