@@ -11,6 +11,8 @@
   cobotsafe view                                          3-D web view of the simulator's scene (127.0.0.1)
   cobotsafe audit-impacts --robot R --cases N --out DIR   the impact audit in MuJoCo (docs/validation.md)
   cobotsafe campaign --setup paper|certified --robot R --seeds N --duration S --out DIR [--address A] [--workers W]
+  cobotsafe stopping --bag B --config CELL.toml --out DIR stop events in a bag -> stopping times, distances, T_s curve
+  cobotsafe stopbag --source synthetic|simulator --out BAG   a bag of stops with known stopping behaviour
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ _MODULE_COMMANDS = (
     ("view", "cobotsafe.view.cli", "3-D web view (viser) of the simulator's scene, bound to 127.0.0.1"),
     ("campaign", "cobotsafe.sim.campaign", "validation campaigns on Ray: many seeds and scenarios, Parquet, pooled report"),
     ("audit-impacts", "cobotsafe.audit_cli", "the impact audit in MuJoCo: peak contact force / limit (docs/validation.md)"),
+    ("stopping", "cobotsafe.stopping.cli", "stopping time and distance from a bag's stops: report and the T_s curve"),
+    ("stopbag", "cobotsafe.stopping.sources", "write a bag of stops with known stopping behaviour (synthetic, simulator)"),
 )
 
 
