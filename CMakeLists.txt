@@ -76,13 +76,14 @@ if(COBOTSAFE_BUILD_TESTS)
     tests/cpp/test_zone_boundary.cpp
     tests/cpp/test_impact.cpp
     tests/cpp/test_threads.cpp
+    tests/cpp/test_pool.cpp
     tests/cpp/test_simd.cpp)
   # Only the public headers: the tests must not lean on the kernel's internals (src/core) ...
   target_include_directories(cobotsafe_tests PRIVATE tests/cpp)
   # ... except the unit tests of the reflected-mass bounds, of the batched ratio solve and of the validation's
-  # fast PSD path and of the spatial sort's keys, numerical building blocks tested on their own.
+  # fast PSD path, of the spatial sort's keys and of the thread pool, building blocks tested on their own.
   set_source_files_properties(tests/cpp/test_mass_bound.cpp tests/cpp/test_ratio_ends.cpp tests/cpp/test_psd_fast.cpp
-    tests/cpp/test_cloud_sort.cpp PROPERTIES
+    tests/cpp/test_cloud_sort.cpp tests/cpp/test_pool.cpp PROPERTIES
     INCLUDE_DIRECTORIES "${CMAKE_CURRENT_SOURCE_DIR}/src/core")
   if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
     target_compile_options(cobotsafe_tests PRIVATE -Wall -Wextra)

@@ -1,7 +1,7 @@
 """Message in -> delta out: the online monitor's cycle on a serialised ROS 2 PointCloud2, with the kernel
 alone measured in the same run.
 
-    .venv/bin/python benchmarks/monitor_latency.py [--calls 500] [--rounds 5] [--cpu 0] [--json PATH]
+    .venv/bin/python benchmarks/monitor_latency.py [--calls 500] [--rounds 5] [--cpu 0] [--threads 1] [--json PATH]
 
 Path timed per call (the bundled Baxter cell, its certified allowance, 14 segments: the longest capsule of
 each of the 14 arm links, as workloads P and F of docs/benchmarks.md):
@@ -12,7 +12,8 @@ Rows: "F 217,088" (512 x 424 frame: every pixel a human point, benchmarks/scenes
 paper's workload: 5,000 points of the human model seen by the simulated camera) and "3F 651,264" (three cameras'
 full frames fused into one cloud), each with its baseline
 "kernel alone" (cs.scale on the same inflated segments and points, float64 arrays ready) and the monitor's
-overhead = path - kernel. Targets: p99 <= 5 ms for F and <= 1 ms for P on one core (issue 6), <= 10 ms for the
+overhead = path - kernel. --threads T runs the monitor's kernel (cycle.threads) and the kernel alone on T threads
+(pinned to CPUs cpu .. cpu + T - 1). Targets: p99 <= 5 ms for F and <= 1 ms for P on one core (issue 6), <= 10 ms for the
 three fused frames (issue 23). Interleaved
 rounds spread bursts of load from other processes over all rows.
 """
@@ -20,6 +21,7 @@ rounds spread bursts of load from other processes over all rows.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -104,18 +106,24 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--seed", type=int, default=2020)
     parser.add_argument("--cpu", type=int, default=0, help="pin to this CPU (-1: no pinning)")
+    parser.add_argument("--threads", type=int, default=1,
+                        help="the kernel's threads (the cell's cycle.threads; pinned to CPUs cpu .. cpu + threads - 1)")
     parser.add_argument("--json", type=Path, default=HERE / "results" / "monitor_latency.json")
     parser.add_argument("--mix-workloads", action="store_true",
                         help="alternate the workloads' rounds (each round starts with the other's data in cache)")
     args = parser.parse_args(argv)
+    if args.threads < 1:
+        parser.error(f"--threads = {args.threads}: expected at least 1")
     if args.cpu >= 0:
-        os.sched_setaffinity(0, {args.cpu})
+        os.sched_setaffinity(0, set(range(args.cpu, args.cpu + args.threads)))
     cfg = load_cell("baxter")
+    cfg = dataclasses.replace(cfg, cycle=dataclasses.replace(cfg.cycle, threads=args.threads))
     robot = baxter14()
     store = typestore(cfg.ros.distro)
     print(f"machine: {machine()}")
     print(f"python {platform.python_version()}, numpy {np.__version__}, cobotsafe {cs.__version__}; "
-          f"pinned to CPU {args.cpu}" if args.cpu >= 0 else "not pinned")
+          f"pinned to CPUs {args.cpu}-{args.cpu + args.threads - 1}" if args.cpu >= 0 else "not pinned")
+    print(f"kernel threads: {args.threads}")
     print(f"cell {cfg.name}: {cfg.safety.criterion}, allowance {cfg.safety.allowance}, v_h {cfg.safety.human_speed} m/s, "
           f"robot {len(robot)} segments")
     rows = {}
@@ -144,13 +152,16 @@ def main(argv=None) -> int:
         seg.radius = np.asarray(robot.radius) + out.allowance
         pts64 = np.ascontiguousarray(np.asarray(points, dtype=np.float32), dtype=np.float64)
         c = cfg.contact_model().coefficients(cfg.regions)[0][labels]
-        kernel_res = cs.scale(seg, pts64, c, stop_time=cfg.safety.stop_time, min_distance=cfg.safety.min_distance,
-                              criterion=cfg.safety.criterion)
+        params = cs.Parameters(stop_time=cfg.safety.stop_time, min_distance=cfg.safety.min_distance,
+                               criterion=cfg.safety.criterion)
+        workspace = cs.Workspace(len(robot), len(points), args.threads)
+        human = cs.Human(pts64, c)
+        kernel_res = cs.Result()
+        workspace.scale(seg, human, params, kernel_res)
         assert kernel_res.delta == out.kernel_delta, (kernel_res.delta, out.kernel_delta)
 
-        def kernel(seg=seg, pts64=pts64, c=c):
-            return cs.scale(seg, pts64, c, stop_time=cfg.safety.stop_time, min_distance=cfg.safety.min_distance,
-                            criterion=cfg.safety.criterion)
+        def kernel(seg=seg, human=human, params=params, workspace=workspace, res=kernel_res):
+            return workspace.scale(seg, human, params, res)
 
         rows[name] = {"path": (path, []), "kernel alone": (kernel, []), "delta": out.delta,
                       "kernel_delta": out.kernel_delta, "points": len(points), "bytes": len(raw)}
@@ -180,7 +191,7 @@ def main(argv=None) -> int:
         for r in rows.values():
             timed_rounds([r])
     result = {"machine": machine(), "python": platform.python_version(), "numpy": np.__version__,
-              "cobotsafe": cs.__version__, "cpu": args.cpu, "cell": cfg.name, "segments": len(robot),
+              "cobotsafe": cs.__version__, "cpu": args.cpu, "threads": args.threads, "cell": cfg.name, "segments": len(robot),
               "allowance": cfg.safety.allowance, "date": time.strftime("%Y-%m-%d %H:%M"),
               "mix_workloads": args.mix_workloads, "rows": {}}
     print(f"\n| workload | row | p50 [ms] | p99 [ms] | worst [ms] | target p99 |")

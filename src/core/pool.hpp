@@ -1,9 +1,11 @@
 // The Workspace's worker threads (Workspace(max_segments, max_points, threads)): started once with the workspace,
-// joined with it; a call hands them one job and waits for it (no thread, allocation or lock held between calls).
+// joined with it; a call hands them jobs and waits for each (no thread or allocation per call, no lock held between
+// calls; the workers wait busy for a short while after a job, then sleep).
 #pragma once
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <cstddef>
 #include <mutex>
@@ -26,15 +28,25 @@ public:
     // returned. The job must not throw.
     void run(void (*job)(void* context, std::size_t thread), void* context) noexcept;
 
+    // How long a worker waits busy for the next job, and the caller for the workers to finish, before sleeping on a
+    // condition variable: a call hands out several jobs in a row (the cloud's passes, then the pair scan), and
+    // waking a sleeping thread costs tens of microseconds (47 us p50 on the VM of docs/benchmarks.md), more than
+    // a pass on a part of the cloud. After a call the workers spin this long, then sleep until the next.
+    // The first pause_time of it with pause instructions only, the rest yielding the CPU at each step.
+    static constexpr std::chrono::microseconds spin_time{200}, pause_time{10};
+
 private:
     void work(std::size_t thread) noexcept;
 
     std::vector<std::thread> workers_;
     std::mutex mutex_;
     std::condition_variable start_, finished_;
-    std::size_t generation_ = 0;  // the job's number: a worker runs each once
-    std::size_t running_ = 0;     // workers still in the current job
-    bool stopping_ = false;
+    std::atomic<std::size_t> generation_{0};  // the job's number: a worker runs each once
+    std::atomic<std::size_t> running_{0};     // workers still in the current job
+    std::atomic<std::size_t> sleeping_{0};    // workers asleep on start_
+    std::atomic<bool> caller_waiting_{false}; // the caller asleep on finished_
+    std::atomic<bool> stopping_{false};
+    // The current job, written by the caller before generation_ is advanced, read by the workers after they see it.
     void (*job_)(void*, std::size_t) = nullptr;
     void* context_ = nullptr;
 };
