@@ -7,7 +7,8 @@ Link points are the segment endpoints (Robot.positions: a_k, b_k), named "<segme
 run from the trigger t0 to the first sample from which the joint (point) stays at rest to the window's end, so a
 stop is never shorter than the time to its last moving sample (it is up to one sample period long). Distances are
 path lengths from the state at t0 (interpolated between samples) through every sample to the event's rest: the
-travel, overshoot and return included, never less than the straight distance.
+travel, overshoot and return included, never less than the straight distance; a link point's on the positions of
+q interpolated linearly between samples (`substeps` a sample).
 
 The T_s sample (docs/stopping.md §2): the kernel's SSM term d / T_s assumes a point moving at v covers at most
 v T_s before rest, and the human allowance during the stop needs T_s >= the stop's duration. Per segment k, the
@@ -71,7 +72,8 @@ def _path_length(x: np.ndarray) -> np.ndarray:
 
 
 def measure_event(robot, joints: JointSeries, event: StopEvent, *, rest_speed: float, rest_point_speed: float,
-                  min_point_speed: float, source: str = "", payload: float = 0.0) -> EventMeasurement:
+                  min_point_speed: float, source: str = "", payload: float = 0.0,
+                  substeps: int = 8) -> EventMeasurement:
     t0 = event.trigger_time
     q0, dq0 = interpolate(joints, t0)
     window = slice(event.first, event.last + 1)
@@ -85,7 +87,12 @@ def measure_event(robot, joints: JointSeries, event: StopEvent, *, rest_speed: f
     point_stop = _rest_times(joints.t, t0, np.asarray(speeds) > rest_point_speed, event.first)
     seg0 = robot.segments(q0, dq0, validate=False)
     va0, vb0 = np.linalg.norm(seg0.va, axis=1), np.linalg.norm(seg0.vb, axis=1)
-    ends = [robot.positions(q) for q in path_q]
+    # positions on q interpolated linearly between samples, `substeps` a sample: the chords of a point's curved path
+    # through the samples alone fall short of its arc by up to ~1e-3 (relative, 100 Hz), short by ~1e-5 with 8
+    w = np.arange(substeps)[:, None] / substeps
+    dense = np.vstack([(path_q[:-1, None] + w[None] * np.diff(path_q, axis=0)[:, None]).reshape(-1, path_q.shape[1]),
+                       path_q[-1:]])
+    ends = [robot.positions(q) for q in dense]
     A = np.array([a for a, _ in ends])                 # (n, L, 3)
     B = np.array([b for _, b in ends])
     step_a = np.linalg.norm(np.diff(A, axis=0), axis=-1)  # (n-1, L)

@@ -4,7 +4,7 @@
 
 joints: the measured sensor_msgs/JointState samples in the robot's joint order, at their header stamps [s] (the
 sensor's sampling times, which the kinematics belong to), with the message's velocity or, where the driver leaves
-it empty, central differences of the positions. trigger: the value [-] of a speed scaling topic
+it empty, backward differences of the positions. trigger: the value [-] of a speed scaling topic
 (control_msgs/SpeedScalingFactor or std_msgs/Float64: 0 = stop) or, for a JointState topic (a commanded
 trajectory), its speed ratio max_j |qdot_j| / velocity_limit_j (0 = commanded to rest), at the bag's log times [s]
 (a Float64 has no stamp). Anything the tool cannot use raises ValueError naming the bag, the topic and what was
@@ -47,7 +47,7 @@ class TriggerSeries:
 
 def joint_series(t, q, dq=None) -> JointSeries:
     """A JointSeries from arrays, checked: at least 3 samples, stamps strictly increasing, finite values. dq None:
-    central differences of q (one-sided at the ends)."""
+    backward differences of q."""
     t = np.asarray(t, dtype=np.float64)
     q = np.asarray(q, dtype=np.float64)
     if t.ndim != 1 or len(t) < 3:
@@ -57,11 +57,14 @@ def joint_series(t, q, dq=None) -> JointSeries:
     back = np.flatnonzero(~(np.diff(t) > 0))
     if back.size:
         i = int(back[0]) + 1
-        raise ValueError(f"joint state {i} is stamped {t[i]!r} s, not after the previous {t[i - 1]!r} s: expected "
+        raise ValueError(f"joint state {i} is stamped {float(t[i])!r} s, not after the previous {float(t[i - 1])!r} s: expected "
                          f"strictly increasing stamps")
     source = "message"
-    if dq is None:
-        dq, source = np.gradient(q, t, axis=0), "differences"
+    if dq is None:   # backward differences: causal (a restart after the release does not reach back into the stop)
+        dq = np.empty_like(q)      # and late by half a sample, so a stop is never found early
+        dq[1:] = np.diff(q, axis=0) / np.diff(t)[:, None]
+        dq[0] = dq[1]
+        source = "differences"
     dq = np.asarray(dq, dtype=np.float64)
     if dq.shape != q.shape:
         raise ValueError(f"joint velocities have shape {dq.shape}: expected {q.shape}, as the positions")
@@ -69,7 +72,7 @@ def joint_series(t, q, dq=None) -> JointSeries:
         bad = np.argwhere(~np.isfinite(arr))
         if bad.size:
             i, j = (int(x) for x in bad[0])
-            raise ValueError(f"joint state {i}: {name}[{j}] = {arr[i, j]!r}: expected a finite value")
+            raise ValueError(f"joint state {i}: {name}[{j}] = {float(arr[i, j])!r}: expected a finite value")
     return JointSeries(t=t, q=q, dq=dq, velocity_source=source)
 
 
