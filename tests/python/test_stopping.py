@@ -277,3 +277,33 @@ def test_command_line_errors_name_the_input(tmp_path, capsys):
     assert cobotsafe_main(["stopping", "--bag", str(tmp_path / "missing"), "--config", str(tmp_path / "no.toml"),
                            "--out", str(tmp_path / "o")]) == 2
     assert "no.toml does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["speed_scaling", "command"])
+def test_other_triggers_give_the_same_events(panda, tmp_path, kind):
+    """A control_msgs/SpeedScalingFactor drop, and a commanded trajectory (JointState) whose velocity goes to 0:
+    the same stops as the Float64 trigger."""
+    from cobotsafe.monitor.bag import BagWriter
+    from cobotsafe.monitor.ros_msgs import JOINT_STATE, SPEED_SCALING_FACTOR, joint_state_msg, speed_scaling_msg
+    rec = synthetic_stops(panda, seed=5, stops=3)
+    msgtype = SPEED_SCALING_FACTOR if kind == "speed_scaling" else JOINT_STATE
+    with BagWriter(tmp_path / "bag") as w:
+        w.add_topic("/joint_states", JOINT_STATE)
+        w.add_topic("/trigger", msgtype)
+        events = sorted([(int(round(t * 1e9)), 0, i) for i, t in enumerate(rec.t)] +
+                        [(int(round(t * 1e9)), 1, i) for i, t in enumerate(rec.trigger_t)])
+        for t_ns, which, i in events:
+            if which == 0:
+                w.write("/joint_states", t_ns, joint_state_msg(w.store, t_ns, rec.joint_names, rec.q[i], rec.dq[i]))
+            elif kind == "speed_scaling":
+                w.write("/trigger", t_ns, speed_scaling_msg(w.store, rec.trigger_value[i]))
+            else:   # the commanded velocity: the motion's while the trigger is 1, zero from the drop on
+                t = rec.trigger_t[i]
+                command = rec.state(t)[1] * (rec.trigger_value[i] > 0)
+                w.write("/trigger", t_ns, joint_state_msg(w.store, t_ns, rec.joint_names, rec.state(t)[0], command))
+    res = analyse([tmp_path / "bag"], CELL, trigger_topic="/trigger", rest_speed=REST, rest_point_speed=REST,
+                  robot=panda)
+    _, ms, _ = measured(panda, rec)
+    assert len(res.measurements) == 3
+    assert [m.trigger_time for m in res.measurements] == pytest.approx([m.trigger_time for m in ms], abs=1e-9)
+    assert [m.stop_time for m in res.measurements] == pytest.approx([m.stop_time for m in ms], abs=1e-9)
