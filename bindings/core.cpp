@@ -159,8 +159,8 @@ cobotsafe::Status run_scale(cobotsafe::Workspace& ws, const SegmentsView& seg, c
 }
 
 // load_cloud(xyz (N,3) any strides, labels (N,) any stride, table_c, table_inv_mass|None, points_out (>=N,3),
-// c_out, inv_mass_out|None, codes_out (int32)) -> (CloudIssue, index): cobotsafe::load_labelled_cloud on NumPy views of a message's
-// buffer. Each (coordinate, label) dtype pair is its own overload, taken without conversion (noconvert), so
+// c_out, inv_mass_out|None, codes_out (int32), workspace=None) -> (CloudIssue, index): cobotsafe::load_labelled_cloud on
+// NumPy views of a message's buffer (split over the workspace's threads when one is given). Each (coordinate, label) dtype pair is its own overload, taken without conversion (noconvert), so
 // an unsupported dtype is a TypeError for the caller to fall back on, never a silent copy.
 using Out = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
 using OptOut = std::optional<Out>;
@@ -172,7 +172,7 @@ void def_load_cloud(nb::module_& m) {
         [](nb::ndarray<const Coord, nb::ndim<2>, nb::device::cpu> xyz,
            nb::ndarray<const Label, nb::ndim<1>, nb::device::cpu> labels, const Vector& table_c,
            const OptVector& table_inv_mass, Out points_out, Out c_out, const OptOut& inv_mass_out,
-           nb::ndarray<std::int32_t, nb::c_contig, nb::device::cpu> codes_out) {
+           nb::ndarray<std::int32_t, nb::c_contig, nb::device::cpu> codes_out, cobotsafe::Workspace* workspace) {
             const std::size_t n = xyz.shape(0);
             if (xyz.shape(1) != 3)
                 throw std::invalid_argument("load_cloud: xyz has shape " + shape_text(xyz) + ": expected (N, 3)");
@@ -194,18 +194,22 @@ void def_load_cloud(nb::module_& m) {
             cobotsafe::CloudCheck check;
             {
                 nb::gil_scoped_release unlocked;
-                check = cobotsafe::load_labelled_cloud(n, coords, codes, table_c.data(),
-                                                       table_inv_mass ? table_inv_mass->data() : nullptr,
-                                                       table_c.shape(0), points_out.data(), c_out.data(),
-                                                       inv_mass_out ? inv_mass_out->data() : nullptr,
-                                                       codes_out.data());
+                const double* inv_mass_table = table_inv_mass ? table_inv_mass->data() : nullptr;
+                double* inv_mass = inv_mass_out ? inv_mass_out->data() : nullptr;
+                check = workspace != nullptr
+                            ? cobotsafe::load_labelled_cloud(*workspace, n, coords, codes, table_c.data(), inv_mass_table,
+                                                             table_c.shape(0), points_out.data(), c_out.data(),
+                                                             inv_mass, codes_out.data())
+                            : cobotsafe::load_labelled_cloud(n, coords, codes, table_c.data(), inv_mass_table,
+                                                             table_c.shape(0), points_out.data(), c_out.data(),
+                                                             inv_mass, codes_out.data());
             }
             return nb::make_tuple(check.issue, check.index);
         },
         "xyz"_a.noconvert(), "labels"_a.noconvert(), "table_c"_a.noconvert(), "table_inv_mass"_a.noconvert().none(),
         // outputs: a converted copy would be written and thrown away, so only the exact buffers are taken
         "points_out"_a.noconvert(), "c_out"_a.noconvert(), "inv_mass_out"_a.noconvert().none(),
-        "codes_out"_a.noconvert());
+        "codes_out"_a.noconvert(), "workspace"_a = nb::none());
 }
 
 template <class Coord>

@@ -15,6 +15,8 @@
 #include <cstring>
 #include <type_traits>
 
+#include "cobotsafe/workspace.hpp"
+
 namespace cobotsafe {
 
 enum class CloudIssue : int {
@@ -102,6 +104,49 @@ CloudCheck load_labelled_cloud(std::size_t count, Strided<Coord> xyz, Strided<La
         if (with_mass) inv_mass[i] = table_inv_mass[code];
     }
     return check;
+}
+
+// load_labelled_cloud on the workspace's threads (Workspace::run_parts), in contiguous parts of at least
+// split_cloud_points points each (one part below that): the same outputs, and the same first offending point (each
+// part stops at its own first; the earliest part with one holds the cloud's first).
+constexpr std::size_t split_cloud_points = 16384;
+
+template <class Coord, class Label>
+CloudCheck load_labelled_cloud(Workspace& workspace, std::size_t count, Strided<Coord> xyz, Strided<Label> label,
+                               const double* table_c, const double* table_inv_mass, std::size_t regions,
+                               double* points, double* c, double* inv_mass, std::int32_t* codes = nullptr) noexcept {
+    std::size_t parts = count / split_cloud_points;
+    parts = parts < 1 ? 1 : (parts > workspace.threads() ? workspace.threads() : parts);
+    if (parts <= 1)
+        return load_labelled_cloud(count, xyz, label, table_c, table_inv_mass, regions, points, c, inv_mass, codes);
+    struct Job {
+        std::size_t count, parts;
+        Strided<Coord> xyz;
+        Strided<Label> label;
+        const double *table_c, *table_inv_mass;
+        std::size_t regions;
+        double *points, *c, *inv_mass;
+        std::int32_t* codes;
+        CloudCheck checks[Workspace::max_threads];
+
+        static void run(void* context, std::size_t t) noexcept {
+            Job& j = *static_cast<Job*>(context);
+            const std::size_t begin = j.count * t / j.parts, end = j.count * (t + 1) / j.parts;
+            Strided<Coord> xyz = j.xyz;
+            Strided<Label> label = j.label;
+            xyz.data += static_cast<std::ptrdiff_t>(begin) * xyz.stride;
+            label.data += static_cast<std::ptrdiff_t>(begin) * label.stride;
+            CloudCheck check = load_labelled_cloud(
+                end - begin, xyz, label, j.table_c, j.table_inv_mass, j.regions, j.points + 3 * begin, j.c + begin,
+                j.inv_mass ? j.inv_mass + begin : nullptr, j.codes ? j.codes + begin : nullptr);
+            check.index += begin;
+            j.checks[t] = check;
+        }
+    } job{count, parts, xyz, label, table_c, table_inv_mass, regions, points, c, inv_mass, codes, {}};
+    workspace.run_parts(parts, &Job::run, &job);
+    for (std::size_t t = 0; t < parts; ++t)
+        if (job.checks[t].issue != CloudIssue::none) return job.checks[t];
+    return {};
 }
 
 }  // namespace cobotsafe

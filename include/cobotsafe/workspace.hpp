@@ -42,6 +42,12 @@ public:
     // entry k_max + 1 counts pairs that hit the cap without converging. Entry 0 is unused.
     const std::array<std::uint64_t, max_paper_iterations + 2>& paper_iteration_histogram() const noexcept;
 
+    // Runs part(context, t) for t = 0 .. parts - 1 on the workspace's threads (t = 0 on the caller; parts clamped to
+    // 1 .. threads()) and returns once all have returned: the caller's own passes over a cloud between calls (the
+    // workspace overload of load_labelled_cloud, cobotsafe/cloud.hpp) on the threads that the calls use. part must
+    // not throw; not to be called from inside a part, nor while a scale() call runs on this workspace.
+    void run_parts(std::size_t parts, void (*part)(void* context, std::size_t t), void* context) noexcept;
+
 private:
     friend struct KernelAccess;
 

@@ -316,6 +316,15 @@ class Workspace:
         return self._workspace.scale(segments._arrays(), human.points, human.c, human.inv_human_mass,
                                      human.stiffness, params, result)
 
+    def load_cloud(self, xyz, labels, table_c, table_inv_mass, points_out, c_out, inv_mass_out, codes_out):
+        """cobotsafe::load_labelled_cloud (cobotsafe/cloud.hpp) split over this workspace's threads: a sensor's
+        cloud (xyz (N, 3) float32/float64 and labels (N,) integer or float codes, any strides, e.g. views of a
+        PointCloud2's buffer) converted into the float64 outputs and checked in one pass. Returns (CloudIssue,
+        index of the first offending point); a dtype the loader does not take is a TypeError (the caller converts).
+        Not while a scale() call runs on this workspace."""
+        return _core.load_cloud(xyz, labels, table_c, table_inv_mass, points_out, c_out, inv_mass_out, codes_out,
+                                self._workspace)
+
     def __repr__(self) -> str:
         return f"Workspace(max_segments={self.max_segments}, max_points={self.max_points}, threads={self.threads})"
 

@@ -82,6 +82,24 @@ std::size_t Workspace::threads() const noexcept { return buffers_ ? buffers_->sc
 
 Workspace::~Workspace() = default;
 
+void Workspace::run_parts(std::size_t parts, void (*part)(void*, std::size_t), void* context) noexcept {
+    parts = std::clamp<std::size_t>(parts, 1, threads());
+    if (parts == 1 || !buffers_) {
+        part(context, 0);
+        return;
+    }
+    struct Job {
+        void (*part)(void*, std::size_t);
+        void* context;
+        std::size_t parts;
+        static void run(void* job, std::size_t t) noexcept {
+            const Job& j = *static_cast<const Job*>(job);
+            if (t < j.parts) j.part(j.context, t);
+        }
+    } job{part, context, parts};
+    buffers_->pool.run(&Job::run, &job);
+}
+
 Workspace::Workspace(Workspace&& other) noexcept
     : max_segments_(other.max_segments_), max_points_(other.max_points_), buffers_(std::move(other.buffers_)) {
     other.max_segments_ = other.max_points_ = 0;

@@ -128,3 +128,64 @@ TEST(Cloud, FloatLabelsMustBeIntegralCodes) {
 }
 
 }  // namespace
+
+namespace {
+
+// The workspace overload (split over its threads, from split_cloud_points points a part): the same outputs as one
+// pass, bit for bit, and the same first offending point wherever the bad points lie (one part, several, a part's
+// first or last point), for 1 to 4 threads.
+TEST(Cloud, SplitOverAWorkspacesThreadsAsOnePass) {
+    std::mt19937 rng(11);
+    const std::size_t regions = 12;
+    std::vector<double> table_c(regions), table_h(regions);
+    for (std::size_t k = 0; k < regions; ++k) table_c[k] = 0.1 + 0.05 * k, table_h[k] = 1.0 / (1.0 + k);
+    std::size_t compared = 0;
+    for (const std::size_t n : {std::size_t{100}, cobotsafe::split_cloud_points * 2 - 1, cobotsafe::split_cloud_points * 3 + 17,
+                                std::size_t{70001}}) {
+        std::vector<float> xyz;
+        std::vector<std::uint16_t> labels;
+        const Records clean = make_records<std::uint16_t>(n, 16, 12, rng, regions, xyz, labels);
+        const auto load = [&](const Records& r, cobotsafe::Workspace* ws, std::vector<double>& points,
+                              std::vector<double>& c, std::vector<double>& h, std::vector<std::int32_t>& codes) {
+            points.assign(3 * n, -1.0), c.assign(n, -1.0), h.assign(n, -1.0), codes.assign(n, -1);
+            cobotsafe::Strided<float> coords{r.bytes.data() + 1, 16, 4};
+            cobotsafe::Strided<std::uint16_t> lab{r.bytes.data() + 1 + 12, 16, 0};
+            return ws ? cobotsafe::load_labelled_cloud(*ws, n, coords, lab, table_c.data(), table_h.data(), regions,
+                                                       points.data(), c.data(), h.data(), codes.data())
+                      : cobotsafe::load_labelled_cloud(n, coords, lab, table_c.data(), table_h.data(), regions,
+                                                       points.data(), c.data(), h.data(), codes.data());
+        };
+        std::vector<double> p1, c1, h1, pt, ct, ht;
+        std::vector<std::int32_t> k1, kt;
+        const auto one = load(clean, nullptr, p1, c1, h1, k1);
+        ASSERT_EQ(one.issue, CloudIssue::none);
+        for (std::size_t threads = 1; threads <= 4; ++threads) {
+            cobotsafe::Workspace ws(1, 1, threads);
+            const auto many = load(clean, &ws, pt, ct, ht, kt);
+            ASSERT_EQ(many.issue, CloudIssue::none) << n << " points, " << threads << " threads";
+            EXPECT_EQ(std::memcmp(p1.data(), pt.data(), p1.size() * sizeof(double)), 0);
+            EXPECT_EQ(std::memcmp(c1.data(), ct.data(), c1.size() * sizeof(double)), 0);
+            EXPECT_EQ(std::memcmp(h1.data(), ht.data(), h1.size() * sizeof(double)), 0);
+            EXPECT_EQ(k1, kt);
+            ++compared;
+            // Bad points: the first of a later part, the last point, and in two parts at once.
+            for (const std::size_t first : {n - 1, n / 2, n / 4 + 1, std::size_t{0}}) {
+                Records bad = clean;
+                const float nan = std::numeric_limits<float>::quiet_NaN();
+                const std::uint16_t out_of_range = 40;
+                std::memcpy(bad.bytes.data() + 1 + first * 16 + 4, &nan, 4);
+                if (first + 3 * n / 4 < n) std::memcpy(bad.bytes.data() + 1 + (first + 3 * n / 4) * 16 + 12, &out_of_range, 2);
+                const auto serial = load(bad, nullptr, p1, c1, h1, k1);
+                const auto split = load(bad, &ws, pt, ct, ht, kt);
+                EXPECT_EQ(serial.issue, CloudIssue::non_finite);
+                EXPECT_EQ(serial.index, first);
+                EXPECT_EQ(split.issue, serial.issue) << n << " points, " << threads << " threads, bad " << first;
+                EXPECT_EQ(split.index, serial.index) << n << " points, " << threads << " threads, bad " << first;
+            }
+            load(clean, nullptr, p1, c1, h1, k1);  // the reference outputs again
+        }
+    }
+    EXPECT_EQ(compared, 16u);
+}
+
+}  // namespace

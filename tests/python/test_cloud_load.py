@@ -5,6 +5,8 @@ the same delta from the monitor; and both against NumPy's own conversion of the 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -94,3 +96,26 @@ def test_fused_loader_rejects_like_the_numpy_path(cell, fault):
     for mon in (fused, plain):
         out = mon.step(10.01)
         assert out.delta == 0.0 and not out.ok
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_a_cloud_split_over_the_kernels_threads_loads_and_rejects_as_one_thread(cell, threads):
+    """cycle.threads > 1: a large cloud is converted in parts on the kernel's threads (cobotsafe/cloud.hpp's
+    workspace overload); the buffers, the cycle's outputs and a rejection's message are those of one thread."""
+    robot, cfg = cell
+    many_cfg = dataclasses.replace(cfg, cycle=dataclasses.replace(cfg.cycle, threads=threads))
+    rng = np.random.default_rng(5)
+    xyz, lab = records(rng, 3 * 16384 + 77, np.uint16)
+    one, many = fresh(robot, cfg), fresh(robot, many_cfg)
+    assert many._workspace.threads == threads
+    assert one.cloud(10.0, xyz, lab) and many.cloud(10.0, xyz, lab)
+    n = len(xyz)
+    for name in ("_points", "_c", "_labels") + (() if one._quasi_static else ("_h",)):
+        assert np.array_equal(getattr(one, name)[:n], getattr(many, name)[:n]), name
+    a, b = one.step(10.01), many.step(10.01)
+    assert a.ok and b.ok and a.delta == b.delta and a.limiting == b.limiting and a.region == b.region
+    for k, i in enumerate((n - 5, 2 * 16384 + 1)):   # a bad point in the last part, then one in an earlier part too
+        xyz[i, 0] = np.nan
+        assert not one.cloud(11.0 + k, xyz, lab) and not many.cloud(11.0 + k, xyz, lab)
+        assert one.watchdog.cloud.detail == many.watchdog.cloud.detail
+        assert many.watchdog.cloud.detail.startswith(f"point {i} ")

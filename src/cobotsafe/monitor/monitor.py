@@ -21,7 +21,6 @@ from typing import Callable, Dict, Optional
 
 import numpy as np
 
-from .. import _core
 from ..checks import flag, real, real_array
 from ..kernel import CloudIssue, Human, LimitingPair, Result, Workspace, parameters
 from ..stopping.curve import select_curve, speed_ratio
@@ -324,7 +323,9 @@ class Monitor:
         h_table = None if self._quasi_static else self._h_table
         h_out = None if self._quasi_static else self._h
         try:
-            issue, i = _core.load_cloud(pts, lab, self._c_table, h_table, self._points, self._c, h_out, self._labels)
+            # on the kernel's threads (cycle.threads)
+            issue, i = self._workspace.load_cloud(pts, lab, self._c_table, h_table, self._points, self._c, h_out,
+                                                  self._labels)
         except TypeError:
             return False
         if issue == CloudIssue.none:
