@@ -5,8 +5,6 @@ the monotonicity in T_s the proof rests on."""
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 

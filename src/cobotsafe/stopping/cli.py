@@ -26,7 +26,7 @@ from ..checks import number_in
 from .events import Skipped, find_events
 from .fit import CurveFit, fit_curves
 from .measure import EventMeasurement, measure_event
-from .series import JointSeries, read_bag
+from .series import read_bag
 
 
 @dataclass
@@ -97,14 +97,11 @@ def analyse(bags: Sequence, config, *, payloads: Optional[Sequence[float]] = Non
     if out is not None:
         from .report import write_report
 
-        config_text = None
-        check_cell = None
-        if cfg.source is not None:
-            config_text = Path(cfg.source).read_text(encoding="utf-8")
-            base = Path(cfg.source).resolve().parent
+        config_text = None if cfg.source is None else Path(cfg.source).read_text(encoding="utf-8")
+        base = None if cfg.source is None else Path(cfg.source).resolve().parent
 
-            def check_cell(text: str) -> None:
-                parse_config(tomllib.loads(text), base=base, source=str(Path(out) / "cell.toml"))
+        def check_cell(text: str) -> None:   # relative paths as in the original file's folder
+            parse_config(tomllib.loads(text), base=base, source=str(Path(out) / "cell.toml"))
 
         meta = {"bags": ", ".join(map(str, bags)), "payloads [kg]": ", ".join(f"{p:g}" for p in payloads),
                 "trigger topic": topic, "joint topic": cfg.inputs.joint_state_topic,

@@ -27,7 +27,7 @@ from .series import JointSeries
 
 
 def curve_toml(fits: Sequence[CurveFit], *, margin: float, margin_time: float) -> str:
-    lines = [f"# T_s [s] against the speed ratio max_j |qdot_j| / velocity_limit_j [-], measured by cobotsafe stopping:",
+    lines = ["# T_s [s] against the speed ratio max_j |qdot_j| / velocity_limit_j [-], measured by cobotsafe stopping:",
              f"# at each breakpoint (1 + {margin:g}) x the slowest stop at or below that speed + {margin_time:g} s;",
              "# the monitor takes the value at the first breakpoint >= the nominal speed ratio (docs/stopping.md).",
              "# It replaces safety.stop_time (give one of the two)."]
@@ -69,6 +69,13 @@ def _md_table(header: Sequence[str], rows: List[Sequence]) -> List[str]:
     return out
 
 
+def _save(plt, fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _figures(out: Path, measurements, fits, series: Dict[str, JointSeries], robot) -> List[Path]:
     import matplotlib  # optional extra [sim]
 
@@ -89,10 +96,7 @@ def _figures(out: Path, measurements, fits, series: Dict[str, JointSeries], robo
     ax.set_ylim(bottom=0.0)
     ax.legend(fontsize=8)
     ax.set_title("measured stops and the fitted envelope")
-    fig.tight_layout()
-    paths.append(out / "stop_time_vs_speed.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(_save(plt, fig, out / "stop_time_vs_speed.png"))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     vlim = np.asarray(robot.velocity_limit, dtype=float)
@@ -106,10 +110,7 @@ def _figures(out: Path, measurements, fits, series: Dict[str, JointSeries], robo
     ax.set_title("the stops")
     if len(measurements) <= 12:
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(out / "stops.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(_save(plt, fig, out / "stops.png"))
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     v = np.concatenate([m.point_speed for m in measurements])
@@ -123,10 +124,7 @@ def _figures(out: Path, measurements, fits, series: Dict[str, JointSeries], robo
     ax.set_ylabel("stopping distance (path length) [m]")
     ax.legend(fontsize=8)
     ax.set_title("stopping distance of the link points")
-    fig.tight_layout()
-    paths.append(out / "distances.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(_save(plt, fig, out / "distances.png"))
     return paths
 
 
