@@ -12,6 +12,7 @@ This module has no dependency beyond NumPy: the cell configuration and the monit
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 from typing import Mapping, Sequence, Tuple
 
@@ -44,7 +45,7 @@ class StopTimeCurve:
         r = float(ratio)
         if not r >= 0.0:
             raise ValueError(f"speed ratio = {ratio!r}: expected a number >= 0 [-]")
-        i = int(np.searchsorted(self.speed_ratio, r, side="left"))
+        i = bisect.bisect_left(self.speed_ratio, r)     # the first breakpoint >= r
         if i == len(self.speed_ratio):
             raise ValueError(f"speed ratio max_j |qdot_j| / velocity_limit_j = {r:.6g} is above the stop-time "
                              f"curve's top {self.top:.6g} (payload class {self.payload:g} kg): the stopping "
