@@ -110,6 +110,7 @@ def test_velocities_from_position_differences(panda):
 def test_simulator_braking_is_recovered(panda):
     """The simulator's plant: stop = latency + sigma x T_s, up to one sample (and REST_SIM x T_s / 0.05 rad/s
     before, the path moving at >= 0.05 rad/s at the end of an exact stop); never later than that."""
+    pytest.importorskip("toppra")      # the simulator's task (extra [sim])
     rest = 1e-4
     rec = simulator_stops(panda, seed=3, stops=5, rate=100.0)
     _, ms, skipped = measured(panda, rec, rest=rest)
