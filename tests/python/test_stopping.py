@@ -58,6 +58,18 @@ def dense_points(robot, rec, t0, t1, step=2e-4):
     return np.linalg.norm(np.diff(P, axis=0), axis=-1).sum(axis=0), np.linalg.norm(pa - pb, axis=1) / (2 * h)
 
 
+def dense_point_stop_times(robot, rec, t0, t1, rest, step=2e-4):
+    """(2L,) [s] after t0: the last time each link point moves faster than `rest` [m/s] in the exact motion
+    (speeds by differences of dense positions), 0 for a point that never does."""
+    ts = np.arange(t0, t1 + 2 * step, step)
+    P = np.array([np.stack(robot.positions(rec.state(t)[0]), axis=1).reshape(-1, 3) for t in ts])
+    speed = np.linalg.norm(np.diff(P, axis=0), axis=-1) / step          # at the midpoints
+    mid = 0.5 * (ts[1:] + ts[:-1])
+    moving = speed > rest
+    last = np.where(moving.any(axis=0), len(mid) - 1 - np.argmax(moving[::-1], axis=0), -1)
+    return np.where(last >= 0, mid[np.maximum(last, 0)] - t0, 0.0)
+
+
 @pytest.mark.parametrize("seed", range(6))
 @pytest.mark.parametrize("rate", [100.0, 250.0])
 def test_synthetic_stops_are_recovered_within_one_sample(panda, seed, rate):
@@ -90,6 +102,11 @@ def test_synthetic_link_points_against_dense_sampling(panda, seed):
         # joint path between samples is not straight where a joint starts braking or stops (docs/stopping.md §4)
         assert np.allclose(m.point_distance, dist, rtol=1e-3, atol=1e-7), (seed, (m.point_distance - dist) / dist)
         assert np.allclose(m.point_speed, speed, rtol=1e-5, atol=1e-6)
+        # a point's stop time: the first sample after its last one faster than the rest speed, one period at most late
+        true_stop = dense_point_stop_times(panda, rec, k.trigger_time, k.trigger_time + k.stop_time, REST)
+        err = m.point_stop_time - true_stop
+        assert (err >= -4e-4).all() and (err <= 0.01 + 4e-4).all(), (seed, err)
+        assert (m.point_stop_time <= m.stop_time + 1e-12).all()
         # every point of a segment travels at most S_k and starts at most at v_k: the S/v time bounds each endpoint's
         ends = m.point_distance.reshape(-1, 2).max(axis=1)
         assert (m.segment_distance >= ends - 1e-12).all()

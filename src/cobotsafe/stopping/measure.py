@@ -4,8 +4,9 @@ initial speed; and the event's T_s sample, the smallest stop time the kernel's S
     m = measure_event(robot, joints, event, rest_speed=0.01, rest_point_speed=0.005, min_point_speed=0.05)
 
 Link points are the segment endpoints (Robot.positions: a_k, b_k), named "<segment>.a" and "<segment>.b". Times
-run from the trigger t0 to the first sample from which the joint (point) stays at rest to the window's end, so a
-stop is never shorter than the time to its last moving sample (it is up to one sample period long). Distances are
+run from the trigger t0 to the first sample from which the joint stays at rest to the window's end (a link point:
+after its last sample faster than rest_point_speed before the robot's rest), so a stop is never shorter than the
+time to its last moving sample (it is up to one sample period longer). Distances are
 path lengths from the state at t0 (interpolated between samples) through every sample to the event's rest: the
 travel, overshoot and return included, never less than the straight distance; a link point's on the positions of
 q interpolated linearly between samples (`substeps` a sample).
@@ -61,6 +62,8 @@ def point_names(segment_names) -> Tuple[str, ...]:
 def _rest_times(t: np.ndarray, t0: float, moving: np.ndarray, first: int) -> np.ndarray:
     """Per column of moving (samples first.., columns): t of the first sample after its last moving one, - t0."""
     n = moving.shape[0]
+    if n == 0:
+        return np.full(moving.shape[1], t[first] - t0)
     last_moving = np.where(moving.any(axis=0), n - 1 - np.argmax(moving[::-1], axis=0), -1)
     return t[np.minimum(first + last_moving + 1, len(t) - 1)] - t0   # moving to the end: the last sample
 
@@ -79,12 +82,13 @@ def measure_event(robot, joints: JointSeries, event: StopEvent, *, rest_speed: f
     window = slice(event.first, event.last + 1)
     joint_stop = _rest_times(joints.t, t0, np.abs(joints.dq[window]) > rest_speed, event.first)
     path_q = np.vstack([q0[None], joints.q[event.first:event.rest + 1]])
-    # link points: speed at every sample of the window, positions to the event's rest
-    speeds = []
-    for q, dq in zip(joints.q[window], joints.dq[window]):
+    # link points: speed at every sample before the robot's rest (from there on every joint is at rest, and so is
+    # every point, whatever a slow creep within rest_speed makes of a distal point's speed), positions to the rest
+    speeds = np.zeros((event.rest - event.first, 2 * len(robot.segment_names)))
+    for i, (q, dq) in enumerate(zip(joints.q[event.first:event.rest], joints.dq[event.first:event.rest])):
         seg = robot.segments(q, dq, validate=False)
-        speeds.append(np.column_stack([np.linalg.norm(seg.va, axis=1), np.linalg.norm(seg.vb, axis=1)]).ravel())
-    point_stop = _rest_times(joints.t, t0, np.asarray(speeds) > rest_point_speed, event.first)
+        speeds[i] = np.column_stack([np.linalg.norm(seg.va, axis=1), np.linalg.norm(seg.vb, axis=1)]).ravel()
+    point_stop = _rest_times(joints.t, t0, speeds > rest_point_speed, event.first)
     seg0 = robot.segments(q0, dq0, validate=False)
     va0, vb0 = np.linalg.norm(seg0.va, axis=1), np.linalg.norm(seg0.vb, axis=1)
     # positions on q interpolated linearly between samples, `substeps` a sample: the chords of a point's curved path
