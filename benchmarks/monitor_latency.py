@@ -94,6 +94,12 @@ def workloads(seed: int):
             "3F 651,264": (q, dq, fused, labels_from_c(fused_c, regions))}
 
 
+# The path's stages, timed in every call: CDR -> message, message -> NumPy views, Monitor.cloud (the C++ conversion
+# and checks), Monitor.step (all of it) and its timed section (robot update, allowance, kernel: MonitorOutput's
+# compute_time), the reply's serialisation.
+STAGES = ("decode", "views", "Monitor.cloud", "Monitor.step", "compute (in step)", "reply")
+
+
 def stats(seconds) -> dict:
     ms = np.asarray(seconds) * 1e3
     return {"p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99)), "worst_ms": float(ms.max()),
@@ -136,15 +142,27 @@ def main(argv=None) -> int:
         now = t_stamp * 1e-9 + 0.02          # the cloud is 20 ms old when the cycle runs
         mon.joint_state(now - 0.005, q, dq)
         count = [0]
+        stages = {name: [] for name in STAGES}   # each stage's time in every call of the path [s]
 
-        def path(raw=raw, mon=mon, now=now):
+        def path(raw=raw, mon=mon, now=now, stages=stages):
+            clock = time.perf_counter
+            t0 = clock()
             msg = store.deserialize_cdr(raw, POINT_CLOUD2)
+            t1 = clock()
             pts, lab = cloud_arrays(msg, cfg.inputs.label_field)
             count[0] += 1
+            t2 = clock()
             # a fresh stamp each call (the monitor rejects repeated stamps as out of order)
             mon.cloud(stamp_seconds(msg.header) + count[0] * 1e-6, pts, lab)
+            t3 = clock()
             out = mon.step(now + count[0] * 1e-6)
-            return store.serialize_cdr(speed_scaling_msg(store, out.delta), SPEED_SCALING_FACTOR), out
+            t4 = clock()
+            reply = store.serialize_cdr(speed_scaling_msg(store, out.delta), SPEED_SCALING_FACTOR)
+            t5 = clock()
+            for name, a, b in zip(STAGES, (t0, t1, t2, t3, t3, t4), (t1, t2, t3, t4, t4, t5)):
+                stages[name].append(b - a)
+            stages["compute (in step)"][-1] = out.compute_time   # the step's timed section: robot, allowance, kernel
+            return reply, out
 
         _, out = path()
         assert out.ok, out.detail
@@ -163,7 +181,7 @@ def main(argv=None) -> int:
         def kernel(seg=seg, human=human, params=params, workspace=workspace, res=kernel_res):
             return workspace.scale(seg, human, params, res)
 
-        rows[name] = {"path": (path, []), "kernel alone": (kernel, []), "delta": out.delta,
+        rows[name] = {"path": (path, []), "kernel alone": (kernel, []), "stages": stages, "delta": out.delta,
                       "kernel_delta": out.kernel_delta, "points": len(points), "bytes": len(raw)}
     per_round = max(1, args.calls // args.rounds)
 
@@ -172,6 +190,9 @@ def main(argv=None) -> int:
             for r in group:
                 for _ in range(5):
                     r[fn_name][0]()
+        for r in group:
+            for times in r["stages"].values():
+                times.clear()
         for _ in range(args.rounds):
             for r in group:
                 for fn_name in ("path", "kernel alone"):
@@ -208,6 +229,13 @@ def main(argv=None) -> int:
         print(f"| {name} | kernel alone | {s_kernel['p50_ms']:.3f} | {s_kernel['p99_ms']:.3f} | "
               f"{s_kernel['worst_ms']:.3f} | |")
         print(f"| {name} | overhead (p50) | {overhead['p50_ms']:.3f} | {overhead['p99_ms']:.3f} | | |")
+        result["rows"][name]["stages"] = {stage: stats(times) for stage, times in r["stages"].items()}
+    # Where the path's time goes (the C++ calls: Monitor.cloud's conversion, the kernel inside Monitor.step; the
+    # rest is Python: CDR decoding, the views, the step's bookkeeping, the reply's serialisation).
+    print(f"\n| workload | " + " | ".join(f"{stage} p50 [ms]" for stage in STAGES) + " |")
+    print("|---" * (len(STAGES) + 1) + "|")
+    for name, row in result["rows"].items():
+        print(f"| {name} | " + " | ".join(f"{row['stages'][stage]['p50_ms']:.3f}" for stage in STAGES) + " |")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=2))
     print(f"\nwrote {args.json}")
