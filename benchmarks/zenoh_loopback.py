@@ -1,11 +1,18 @@
 """Zenoh loopback: PointCloud2 latency between two processes, and message in -> δ out through the live monitor.
 
     .venv/bin/python benchmarks/zenoh_loopback.py [--messages 300] [--big-messages 100] [--quick]
+                                                  [--shared-memory both|on|off]
                                                   [--json benchmarks/results/zenoh_loopback.json]
 
 The script starts a Zenoh router (a child process on a free 127.0.0.1 port); every session is a
 client of it, so every sample crosses two TCP hops (publisher -> router -> subscriber), as with
-rmw_zenoh's router on the same host.
+rmw_zenoh's router on the same host. `--shared-memory` (default both: every row twice, off then on, each
+with its own router): with it on, the router and every session enable Zenoh's shared memory
+(transport/shared_memory/enabled, ros.shared_memory of the cell) and the clouds are published from a buffer
+of the publisher's SHM pool, so only a reference to it crosses the TCP links; off is rmw_zenoh's default.
+Every cloud is published the same way in both modes: its CDR built once (ros_msgs.cloud_cdr_parts: head, data,
+tail), the stamp written into the head per frame, the three parts written one after the other into the sample
+(RosNode's Publisher.publish_cdr): into the SHM buffer, or joined into one bytes object.
 
 1. transport: a publisher process sends N PointCloud2 of 5,000 and of 217,088 points (x, y, z float32
    + uint16 label, 16 bytes a point: 80 kB and 3.5 MB) at 30 Hz, keep_all (congestion control BLOCK:
@@ -40,6 +47,7 @@ import json
 import multiprocessing
 import os
 import platform
+import struct
 import sys
 import threading
 import time
@@ -51,6 +59,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DEBUG = bool(os.environ.get("ZENOH_LOOPBACK_DEBUG"))
 SIZES = (5_000, 217_088)
+SHM_MODES = {"both": (False, True), "off": (False,), "on": (True,)}
 CLOUD_TOPIC = "/cobotsafe/human_cloud"
 CONTROLLER = "joint_trajectory_controller"
 
@@ -63,46 +72,73 @@ def _stats(ms) -> dict:
             "p99_ms": round(float(np.percentile(ms, 99)), 3), "worst_ms": round(float(ms.max()), 3)}
 
 
-def _stamp(fields: dict) -> int:
-    """Stamp a message's fields with the time now; returns it [ns]."""
-    ns = time.time_ns()
-    fields["header"]["stamp"] = {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
-    return ns
-
-
 # ---------------------------------------------------------------------------------------------- 1. transport
 
-def _transport_publisher(endpoint, points, count, rate, ready, go, done):
+class CloudFrames:
+    """A camera's clouds, ready to publish: the CDR (ros_msgs.cloud_cdr_parts) of each kind built once, the stamp
+    written into a copy of its head per frame (the stamp's sec and nanosec are the CDR's first 8 bytes after the
+    4-byte encapsulation), so that a frame costs the copy of its data into the sample and little else."""
+
+    def __init__(self, store, kinds: dict):
+        from cobotsafe.monitor import ros_msgs as rm
+
+        self._parts = {}
+        for kind, (pts, labels) in kinds.items():
+            head, data, tail = rm.cloud_cdr_parts(store, rm.cloud_msg(store, 0, pts, labels))
+            self._parts[kind] = (head, bytes(data), tail)   # ZShmMut takes bytes, not a view
+        # the stamp's place in the head, checked against rosbags once
+        kind = next(iter(kinds))
+        probe = rm.cloud_cdr_parts(store, rm.cloud_msg(store, 1_234_567_890_123_456_789, *kinds[kind]))[0]
+        if probe != self._stamped(kind, 1_234_567_890_123_456_789):
+            raise RuntimeError("the PointCloud2 head's stamp is not at bytes 4-12: CloudFrames needs updating")
+
+    def _stamped(self, kind, ns: int) -> bytearray:
+        head = bytearray(self._parts[kind][0])
+        struct.pack_into("<iI", head, 4, ns // 1_000_000_000, ns % 1_000_000_000)
+        return head
+
+    def publish(self, pub, kind) -> int:
+        """Publish a frame of `kind` stamped now; returns the stamp [ns]."""
+        ns = time.time_ns()
+        _, data, tail = self._parts[kind]
+        pub.publish_cdr(self._stamped(kind, ns), data, tail)
+        return ns
+
+
+def _transport_publisher(endpoint, points, count, rate, shm, ready, go, done, counts):
     from cobotsafe.monitor import ros_msgs as rm
     from cobotsafe.monitor import zenoh_io as z
 
     store = rm.typestore("jazzy")
     labels = np.arange(points, dtype=np.int64) % 12
     pts = np.random.default_rng(points).normal(size=(points, 3))
-    fields = z._plain(rm.cloud_msg(store, 0, pts, labels))
-    with z.RosNode(endpoint, mode="client", node_name="camera") as node:
+    frames = CloudFrames(store, {"cloud": (pts, labels)})
+    with z.RosNode(endpoint, mode="client", node_name="camera", shared_memory=shm) as node:
         pub = node.publisher("/bench/cloud", "sensor_msgs/msg/PointCloud2", history="keep_all")
         ready.set()
         go.wait(60)
         start = time.perf_counter()
         for i in range(count):
-            _stamp(fields)
-            pub.publish(**fields)
+            frames.publish(pub, "cloud")
             delay = start + (i + 1) / rate - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
+        counts.put({"published": pub.published, "shm_published": pub.shm_published,
+                    "shm_fallbacks": pub.shm_fallbacks})
         done.wait(60)
 
 
-def transport(endpoint: str, points: int, count: int, rate: float) -> dict:
+def transport(endpoint: str, points: int, count: int, rate: float, shm: bool = False) -> dict:
     from cobotsafe.monitor import zenoh_io as z
 
     ctx = multiprocessing.get_context("spawn")
     got = []
-    with z.RosNode(endpoint, mode="client", node_name="bench_sink") as node:
+    load = os.getloadavg()
+    with z.RosNode(endpoint, mode="client", node_name="bench_sink", shared_memory=shm) as node:
         node.subscribe_cloud("/bench/cloud", lambda stamp, p, lab, frame, received: got.append(received - stamp))
-        ready, go, done = ctx.Event(), ctx.Event(), ctx.Event()
-        proc = ctx.Process(target=_transport_publisher, args=(endpoint, points, count, rate, ready, go, done))
+        ready, go, done, counts = ctx.Event(), ctx.Event(), ctx.Event(), ctx.Queue()
+        proc = ctx.Process(target=_transport_publisher, args=(endpoint, points, count, rate, shm, ready, go, done,
+                                                              counts))
         proc.start()
         try:
             if not ready.wait(60):
@@ -112,12 +148,14 @@ def transport(endpoint: str, points: int, count: int, rate: float) -> dict:
             deadline = time.monotonic() + count / rate + 30
             while len(got) < count and time.monotonic() < deadline:
                 time.sleep(0.05)
+            sent = counts.get(timeout=30)
         finally:
             done.set()
             proc.join(60)
         rejected = node.rejected
     lat = np.array(got) * 1e3
-    row = {"points": points, "bytes": 16 * points, "sent": count, "received": len(got), "rate_hz": rate,
+    row = {"points": points, "shared_memory": shm, "bytes": 16 * points, "sent": count, "received": len(got),
+           "rate_hz": rate, "publisher": sent, "load_average": load,
            "rejected": {f"{t} {r}": n for (t, r), n in rejected.items()}}
     row.update(_stats(lat[5:]))  # the first few carry connection warm-up
     return row
@@ -129,12 +167,13 @@ CYCLE = {}   # extra [cycle] keys of the live runs (--realtime-priority, --gil-s
 RESERVE = [True]   # inputs.expected_points = the run's cloud size (--no-reserve: 0)
 
 
-def _cell(endpoint: str, max_cloud_age: float = 0.1, expected_points: int = 0):
+def _cell(endpoint: str, max_cloud_age: float = 0.1, expected_points: int = 0, shm: bool = False):
     from cobotsafe.monitor import cell_path, load_config
 
     raw = tomllib.loads(cell_path("baxter").read_text())
     raw["outputs"] = [{"type": "speed_scaling", "controller": CONTROLLER}]
     raw["ros"]["router"] = endpoint
+    raw["ros"]["shared_memory"] = shm
     raw["watchdog"].update(ramp_time=0.0, max_cloud_age=max_cloud_age)
     raw["cycle"].update(rate=100.0, step_on_cloud=True, **CYCLE)
     raw["inputs"]["expected_points"] = expected_points
@@ -190,13 +229,13 @@ def frame_cloud():
     return cs.robots.load("baxter"), q, dq, points, labels
 
 
-def _robot_driver(endpoint, names, q, dq, ready, go, stop):
+def _robot_driver(endpoint, names, q, dq, shm, ready, go, stop):
     """Child process: the robot driver, measured and nominal JointState at 100 Hz until `stop`."""
     from cobotsafe.monitor import ros_msgs as rm
     from cobotsafe.monitor import zenoh_io as z
 
     store = rm.typestore("jazzy")
-    with z.RosNode(endpoint, mode="client", node_name="robot_driver") as node:
+    with z.RosNode(endpoint, mode="client", node_name="robot_driver", shared_memory=shm) as node:
         joints = node.publisher("/joint_states", "sensor_msgs/msg/JointState")
         nominal = node.publisher("/cobotsafe/nominal_joint_states", "sensor_msgs/msg/JointState")
         ready.set()
@@ -210,17 +249,16 @@ def _robot_driver(endpoint, names, q, dq, ready, go, stop):
             time.sleep(max(0.0, next_joint - time.monotonic()))
 
 
-def _camera(endpoint, pts, labels, clouds, cloud_rate, hold, ready, go, results):
+def _camera(endpoint, pts, labels, clouds, cloud_rate, hold, shm, ready, go, results):
     """Child process: the camera (PointCloud2 at cloud_rate, near / far person every `hold` clouds) and a
     subscriber of the controller's SpeedScalingFactor, in the same process so both use one clock."""
     from cobotsafe.monitor import ros_msgs as rm
     from cobotsafe.monitor import zenoh_io as z
 
     store = rm.typestore("jazzy")
-    near = z._plain(rm.cloud_msg(store, 0, pts, labels))
-    far = z._plain(rm.cloud_msg(store, 0, pts + np.array([10.0, 0.0, 0.0]), labels))
+    frames = CloudFrames(store, {"near": (pts, labels), "far": (pts + np.array([10.0, 0.0, 0.0]), labels)})
     factors = []
-    with z.RosNode(endpoint, mode="client", node_name="camera") as node:
+    with z.RosNode(endpoint, mode="client", node_name="camera", shared_memory=shm) as node:
         node.subscribe(f"/{CONTROLLER}/speed_scaling_input", "control_msgs/msg/SpeedScalingFactor",
                        lambda m: factors.append((m.receive_time, m.fields["factor"])))
         cloud = node.publisher(CLOUD_TOPIC, "sensor_msgs/msg/PointCloud2")
@@ -231,12 +269,11 @@ def _camera(endpoint, pts, labels, clouds, cloud_rate, hold, ready, go, results)
         start = time.perf_counter()
         for i in range(clouds):
             kind = "near" if (i // hold) % 2 == 0 else "far"
-            fields = near if kind == "near" else far
-            sends.append((_stamp(fields), kind, i % hold == 0))
-            cloud.publish(**fields)
+            sends.append((frames.publish(cloud, kind), kind, i % hold == 0))
             time.sleep(max(0.0, start + (i + 1) / cloud_rate - time.perf_counter()))
         time.sleep(0.5)
-        results.put((sends, list(factors)))
+        results.put((sends, list(factors), {"published": cloud.published, "shm_published": cloud.shm_published,
+                                            "shm_fallbacks": cloud.shm_fallbacks}))
 
 
 def _pinned(cpus, target, *args):
@@ -247,14 +284,15 @@ def _pinned(cpus, target, *args):
 
 
 def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0, hold: int = 3,
-              max_cloud_age: float = 0.1, monitor_cpu: int = None, cloud: str = "shuffled") -> dict:
+              max_cloud_age: float = 0.1, monitor_cpu: int = None, cloud: str = "shuffled", shm: bool = False) -> dict:
     """cloud: "shuffled" (near_cloud: the camera's person grown to `points` by copies in random order, which the
     kernel re-orders) or "frame" (frame_cloud: a 217,088-point depth frame in pixel order)."""
     from cobotsafe.monitor.live import LiveMonitor
 
     robot, q, dq, pts, labels = near_cloud(points) if cloud == "shuffled" else frame_cloud()
     points = len(pts)
-    cfg = _cell(endpoint, max_cloud_age, points if RESERVE[0] else 0)
+    cfg = _cell(endpoint, max_cloud_age, points if RESERVE[0] else 0, shm)
+    load = os.getloadavg()
     ctx = multiprocessing.get_context("spawn")
     outs, done_at, receipts = [], [], {}
     before = os.sched_getaffinity(0)
@@ -273,10 +311,10 @@ def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0,
     live = LiveMonitor(cfg, mode="client", on_output=on_output, on_message=on_message)
     results = ctx.Queue()
     ready_d, ready_c, go, stop = ctx.Event(), ctx.Event(), ctx.Event(), ctx.Event()
-    driver = ctx.Process(target=_pinned, args=(others, _robot_driver, endpoint, robot.joint_names, q, dq, ready_d, go,
-                                               stop))
-    camera = ctx.Process(target=_pinned, args=(others, _camera, endpoint, pts, labels, clouds, cloud_rate, hold, ready_c,
-                                               go, results))
+    driver = ctx.Process(target=_pinned, args=(others, _robot_driver, endpoint, robot.joint_names, q, dq, shm, ready_d,
+                                               go, stop))
+    camera = ctx.Process(target=_pinned, args=(others, _camera, endpoint, pts, labels, clouds, cloud_rate, hold, shm,
+                                               ready_c, go, results))
     driver.start()
     camera.start()
     try:
@@ -286,7 +324,7 @@ def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0,
         th.start()
         time.sleep(0.3)
         go.set()
-        sends, factors = results.get(timeout=clouds / cloud_rate + 60)
+        sends, factors, camera_counts = results.get(timeout=clouds / cloud_rate + 60)
         live.stop()
         th.join(30)
     finally:
@@ -333,7 +371,8 @@ def live_path(endpoint: str, points: int, clouds: int, cloud_rate: float = 30.0,
     compute = {kind: np.array([o.compute_time for o in ran if (not o.ok or o.delta < 1.0) == (kind == "near")]) * 1e3
                for kind in ("near", "far")}
     near_delta = [o.delta for o in ok if o.delta < 1.0]
-    row = {"points": points, "cloud": cloud, "clouds_sent": len(sends), "cloud_rate_hz": cloud_rate,
+    row = {"points": points, "cloud": cloud, "shared_memory": shm, "load_average": load, "camera": camera_counts,
+           "clouds_sent": len(sends), "cloud_rate_hz": cloud_rate,
            "changes": sum(1 for s_ in sends if s_[2]), "cycles": len(outs), "ok_cycles": len(ok),
            "stops": live.monitor.stops, "rejected": live.monitor.rejected,
            "superseded_clouds": live.stats.superseded_clouds,
@@ -362,7 +401,7 @@ def main(argv=None) -> int:
     parser.add_argument("--big-messages", type=int, default=100, help="217,088-point clouds in the transport test")
     parser.add_argument("--live-clouds", type=int, default=300,
                         help="clouds through the live monitor (5,000 points; a third of it for 217,088)")
-    parser.add_argument("--quick", action="store_true", help="a tenth of the messages")
+    parser.add_argument("--quick", action="store_true", help="a tenth of the messages (both SHM modes by default)")
     parser.add_argument("--pin-monitor", type=int, default=None, metavar="CPU",
                         help="run the live monitor on CPU alone, the router and the publishers on the other cores")
     parser.add_argument("--realtime-priority", type=int, default=0, metavar="P",
@@ -371,6 +410,9 @@ def main(argv=None) -> int:
                         help="the cell's cycle.gil_switch_interval [s] (default: the cell's, Python's 0.005)")
     parser.add_argument("--no-reserve", action="store_true",
                         help="inputs.expected_points = 0: the monitor allocates for the first cloud in its first cycle")
+    parser.add_argument("--shared-memory", choices=tuple(SHM_MODES), default="both",
+                        help="Zenoh shared memory: both (every row without, then with it), on, off (rmw_zenoh's "
+                             "default)")
     parser.add_argument("--json", type=Path, default=ROOT / "benchmarks" / "results" / "zenoh_loopback.json")
     args = parser.parse_args(argv)
     if args.no_reserve:
@@ -394,33 +436,40 @@ def main(argv=None) -> int:
     everything = os.sched_getaffinity(0)
     if args.pin_monitor is not None:  # the router (started now) and the transport test keep off the monitor's core
         os.sched_setaffinity(0, (everything - {args.pin_monitor}) or everything)
-    with z.RouterProcess() as router:
-        for points, n in zip(SIZES, (args.messages, args.big_messages)):
-            n = max(int(n * scale), 20)
-            row = transport(router.endpoint, points, n, 30.0)
-            record["transport"].append(row)
-            print(f"transport {points:>7} points ({row['bytes'] / 1e6:.2f} MB) x {row['sent']} at 30 Hz: "
-                  f"{row['received']}/{row['sent']} received, latency p50 {row['p50_ms']} ms, p99 {row['p99_ms']} ms, "
-                  f"worst {row['worst_ms']} ms", flush=True)
-        # 217,088 near points take the kernel tens of ms (see the compute figures): 10 Hz frames, held for
-        # 2 frames, and a 250 ms max_cloud_age keep that run from superseding frames and stopping between them.
-        for points, rate, hold, age, cloud in ((SIZES[0], 30.0, 3, 0.1, "shuffled"),
-                                               (SIZES[1], 10.0, 2, 0.25, "shuffled"), (SIZES[1], 10.0, 2, 0.25, "frame")):
-            n = max(int(args.live_clouds * scale * rate / 30.0), 20)
-            row = live_path(router.endpoint, points, n, rate, hold, age, args.pin_monitor, cloud)
-            record["live"].append(row)
-            for kind in ("far", "near"):
-                r = row[kind]
-                what = "pixel-order frame" if cloud == "frame" else "points"
-                print(f"live path {points:>7} {what}, {kind} frames: message in -> δ out p50 {r['in_to_out_ms']['p50_ms']} "
-                      f"ms, p99 {r['in_to_out_ms']['p99_ms']} ms, worst {r['in_to_out_ms']['worst_ms']} ms "
-                      f"({r['in_to_out_ms']['n']} changes; p50 camera -> monitor {r['camera_to_monitor_ms']['p50_ms']} ms, "
-                      f"monitor receipt -> published {r['monitor_receipt_to_published_ms']['p50_ms']} ms (p99 "
-                      f"{r['monitor_receipt_to_published_ms']['p99_ms']}), published -> received "
-                      f"{r['published_to_received_ms']['p50_ms']} ms); compute p50 {r['compute_ms']['p50_ms']} ms, "
-                      f"p99 {r['compute_ms']['p99_ms']} ms", flush=True)
-            print(f"  near δ {row['near_delta_range']}, stops {row['stops']}, superseded {row['superseded_clouds']}",
-                  flush=True)
+    for shm in SHM_MODES[args.shared_memory]:
+        mode = "shm" if shm else "tcp"
+        with z.RouterProcess(shared_memory=shm) as router:
+            for points, n in zip(SIZES, (args.messages, args.big_messages)):
+                n = max(int(n * scale), 20)
+                row = transport(router.endpoint, points, n, 30.0, shm)
+                record["transport"].append(row)
+                print(f"[{mode}] transport {points:>7} points ({row['bytes'] / 1e6:.2f} MB) x {row['sent']} at 30 Hz: "
+                      f"{row['received']}/{row['sent']} received ({row['publisher']['shm_published']} from shared "
+                      f"memory), latency p50 {row['p50_ms']} ms, p99 {row['p99_ms']} ms, worst {row['worst_ms']} ms "
+                      f"(load {row['load_average'][0]:.2f})", flush=True)
+            # 217,088 near points take the kernel tens of ms on a slow machine (see the compute figures): 10 Hz
+            # frames, held for 2 frames, and a 250 ms max_cloud_age keep that run from superseding frames and
+            # stopping between them.
+            for points, rate, hold, age, cloud in ((SIZES[0], 30.0, 3, 0.1, "shuffled"),
+                                                   (SIZES[1], 10.0, 2, 0.25, "shuffled"),
+                                                   (SIZES[1], 10.0, 2, 0.25, "frame")):
+                n = max(int(args.live_clouds * scale * rate / 30.0), 20)
+                row = live_path(router.endpoint, points, n, rate, hold, age, args.pin_monitor, cloud, shm)
+                record["live"].append(row)
+                for kind in ("far", "near"):
+                    r = row[kind]
+                    what = "pixel-order frame" if cloud == "frame" else "points"
+                    print(f"[{mode}] live path {points:>7} {what}, {kind} frames: message in -> δ out p50 "
+                          f"{r['in_to_out_ms']['p50_ms']} ms, p99 {r['in_to_out_ms']['p99_ms']} ms, worst "
+                          f"{r['in_to_out_ms']['worst_ms']} ms ({r['in_to_out_ms']['n']} changes; p50 camera -> "
+                          f"monitor {r['camera_to_monitor_ms']['p50_ms']} ms, monitor receipt -> published "
+                          f"{r['monitor_receipt_to_published_ms']['p50_ms']} ms (p99 "
+                          f"{r['monitor_receipt_to_published_ms']['p99_ms']}), published -> received "
+                          f"{r['published_to_received_ms']['p50_ms']} ms); compute p50 {r['compute_ms']['p50_ms']} "
+                          f"ms, p99 {r['compute_ms']['p99_ms']} ms", flush=True)
+                print(f"  near δ {row['near_delta_range']}, stops {row['stops']}, superseded "
+                      f"{row['superseded_clouds']}, camera {row['camera']}, load {row['load_average'][0]:.2f}",
+                      flush=True)
     record["load_average_after"] = os.getloadavg()
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(record, indent=2) + "\n")
