@@ -6,9 +6,9 @@ Every output takes a MonitorOutput (or a bare δ) per cycle and publishes it:
 =================  ==========================================  ==========================================
 output             topic / target                              value
 =================  ==========================================  ==========================================
-speed_scaling      ``/<controller>/speed_scaling_input``       control_msgs/msg/SpeedScalingFactor
-                   (ros2_controllers' joint_trajectory_        ``factor = δ``; reliable, transient_local,
-                   controller subscribes to it)                depth 1
+speed_scaling      ``<ns>/<controller>/speed_scaling_input``   control_msgs/msg/SpeedScalingFactor
+                   or a full ``topic`` (ros2_controllers'      ``factor = δ``; reliable, transient_local,
+                   joint_trajectory_controller reads it)       depth 1
 float64            a configured topic (``/cobotsafe/delta``)   std_msgs/msg/Float64 ``data = δ``
 override           a configured topic                          std_msgs/msg/Int16 ``data = floor(100 δ)``
                    (``/cobotsafe/speed_override``; CNR's
@@ -146,7 +146,8 @@ class _Published:
 
 
 class SpeedScalingOutput(_Published):
-    """control_msgs/msg/SpeedScalingFactor on /<controller>/speed_scaling_input (``factor = δ``)."""
+    """control_msgs/msg/SpeedScalingFactor on /<controller>/speed_scaling_input, or on ``topic`` (a namespaced
+    controller's, a remapped one) when given (``factor = δ``)."""
 
     def __init__(self, node, controller: str = "scaled_joint_trajectory_controller", topic: Optional[str] = None):
         super().__init__()
@@ -514,14 +515,28 @@ def _controller(key: str, value) -> str:
     return controller
 
 
+def _empty_or_topic(key: str, value) -> str:
+    """'' (not set) or an absolute ROS name ('/robot1', '/robot1/jtc/speed_scaling_input')."""
+    return value if value == "" else ros_topic(key, value)
+
+
+def _speed_scaling_topic(settings: Mapping[str, Any]) -> str:
+    # a controller's ~/speed_scaling_input lives in its controller manager's namespace
+    return settings["topic"] or f"{settings['namespace']}/{settings['controller']}/speed_scaling_input"
+
+
 register(OutputType(
     "speed_scaling", "ros",
-    (OutputKey("controller", "scaled_joint_trajectory_controller", _controller, "a controller name (no '/')"),),
+    (OutputKey("controller", "scaled_joint_trajectory_controller", _controller, "a controller name (no '/')"),
+     OutputKey("namespace", "", _empty_or_topic,
+               "the controller manager's namespace, e.g. `\"/robot1\"` (`\"\"`: none)"),
+     OutputKey("topic", "", _empty_or_topic,
+               "a full topic name instead of `<namespace>/<controller>/speed_scaling_input` (`\"\"`: that one)")),
     build=lambda oc, ctx: SpeedScalingOutput(ctx.node, oc.controller, oc.topic),
     destination=lambda s: s["topic"],
-    derive=lambda s: {"topic": f"/{s['controller']}/speed_scaling_input"},
-    target="`/<controller>/speed_scaling_input`", message="`control_msgs/msg/SpeedScalingFactor`",
-    value="`factor = δ`"))
+    derive=lambda s: {"topic": _speed_scaling_topic(s)},
+    target="`<namespace>/<controller>/speed_scaling_input`, or `topic`",
+    message="`control_msgs/msg/SpeedScalingFactor`", value="`factor = δ`"))
 register(OutputType(
     "float64", "ros", (topic_key("topic", "/cobotsafe/delta"),),
     build=lambda oc, ctx: Float64Output(ctx.node, oc.topic), destination=lambda s: s["topic"],
