@@ -42,14 +42,14 @@ def _cell(router: str, **sections):
     return load_config(raw)
 
 
-def _publish_cell_inputs(endpoint, names, q, dq, points, labels, cloud_rate, joint_rate, ready, stop):
+def _publish_cell_inputs(endpoint, names, q, dq, points, labels, cloud_rate, joint_rate, ready, stop, shm=False):
     """Child process: the camera (PointCloud2 at cloud_rate) and the robot driver (measured and nominal
-    JointState at joint_rate), stamped with the send time, until `stop` is set."""
+    JointState at joint_rate), stamped with the send time, until `stop` is set; `shm`: Zenoh shared memory."""
     from cobotsafe.monitor import ros_msgs as rm
     from cobotsafe.monitor import zenoh_io as zc
 
     store = rm.typestore("jazzy")
-    with zc.RosNode(endpoint, mode="client", node_name="cell_inputs") as node:
+    with zc.RosNode(endpoint, mode="client", node_name="cell_inputs", shared_memory=shm) as node:
         cloud = node.publisher("/cobotsafe/human_cloud", "sensor_msgs/msg/PointCloud2")
         joints = node.publisher("/joint_states", "sensor_msgs/msg/JointState")
         nominal = node.publisher("/cobotsafe/nominal_joint_states", "sensor_msgs/msg/JointState")
@@ -117,12 +117,16 @@ def _run_live(live, duration):
     return th, done
 
 
-@pytest.mark.parametrize("criterion", ["mixed", "pfl"])
-def test_live_factor_equals_the_kernel_on_the_same_inputs(baxter_scene, criterion, capsys):
+@pytest.mark.parametrize("criterion, shm", [("mixed", False), ("pfl", False), ("mixed", True)])
+def test_live_factor_equals_the_kernel_on_the_same_inputs(baxter_scene, criterion, shm, capsys):
+    """With Zenoh shared memory on (router, camera, monitor: ros.shared_memory) as off, every factor is the
+    kernel's δ on the same inputs: SHM changes how the cloud travels, not the decision."""
     robot, q, dq, points, labels, c_table = baxter_scene
     ctx = multiprocessing.get_context("spawn")
-    with z.RouterProcess() as router:
-        cfg = _cell(router.endpoint, safety={"criterion": criterion}, watchdog={"ramp_time": 0.0})
+    with z.RouterProcess(shared_memory=shm) as router:
+        cfg = _cell(router.endpoint, safety={"criterion": criterion}, watchdog={"ramp_time": 0.0},
+                    ros={"shared_memory": shm})
+        assert cfg.ros.shared_memory is shm
         outs = []
         # compute time 0 (an injected timer): the cell's 10 ms bound is not what is tested here, and a loaded
         # machine would overrun cycles (δ = 0) until too few are left to compare
@@ -141,10 +145,11 @@ def test_live_factor_equals_the_kernel_on_the_same_inputs(baxter_scene, criterio
                                 lambda m: factors.append(m.fields["factor"]))
             ready, stop = ctx.Event(), ctx.Event()
             proc = ctx.Process(target=_publish_cell_inputs, args=(
-                router.endpoint, robot.joint_names, q, dq, points, labels, 30.0, 100.0, ready, stop))
+                router.endpoint, robot.joint_names, q, dq, points, labels, 30.0, 100.0, ready, stop, shm))
             proc.start()
             try:
                 assert ready.wait(30), "publisher process did not start"
+                assert live.node.shared_memory is shm
                 th, done = _run_live(live, 60.0)
                 th.join(90)
             finally:
@@ -159,6 +164,10 @@ def test_live_factor_equals_the_kernel_on_the_same_inputs(baxter_scene, criterio
     ok = [o for o in outs if o.ok]
     assert len(ok) >= 40, f"only {len(ok)} ok cycles of {len(outs)}: {live.summary()}"
     assert live.monitor.rejected == {}
+    # the clouds came through shared memory exactly when it is on (the joint states are under SHM_MIN_BYTES)
+    clouds = live.node.received[cfg.inputs.cloud_topic]
+    assert clouds > 0 and live.node.shm_received.get(cfg.inputs.cloud_topic, 0) == (clouds if shm else 0)
+    assert live.node.shm_received.get(cfg.inputs.joint_state_topic, 0) == 0
     # Every cycle's δ was published, in order, and the run ended with δ = 0.
     published = [o.delta for o in outs] + [0.0]
     assert factors[-1] == 0.0
@@ -191,7 +200,7 @@ def test_live_factor_equals_the_kernel_on_the_same_inputs(baxter_scene, criterio
         assert all(o.delta <= bare.delta for o in ok)
     with capsys.disabled():
         d = np.array([o.delta for o in ok])
-        print(f"\nlive {criterion}: {len(outs)} cycles, {len(ok)} ok, δ {d.min():.4f}..{d.max():.4f} "
+        print(f"\nlive {criterion}{' (shared memory)' if shm else ''}: {len(outs)} cycles, {len(ok)} ok, δ {d.min():.4f}..{d.max():.4f} "
               f"(scale_robot without allowance {bare.delta:.4f}), {len(factors)} factors received")
 
 

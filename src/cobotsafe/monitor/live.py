@@ -281,6 +281,10 @@ class LiveMonitor:
         p50, p99, worst = s.percentiles()
         lines = [f"live monitor: {s.cycles} cycles, cycle time p50 {_ms(p50)} ms, p99 {_ms(p99)} ms, worst {_ms(worst)} ms"]
         lines.append("  messages: " + (", ".join(f"{t} {n}" for t, n in sorted(s.messages.items())) or "none"))
+        if getattr(self.node, "shared_memory", False):   # an SHM setup that silently fell back shows here
+            shm = getattr(self.node, "shm_received", {})
+            lines.append("  in shared memory: " + ", ".join(f"{t} {shm.get(t, 0)} of {n}"
+                                                             for t, n in sorted(self.node.received.items())))
         lines.append("  rejected: " + (", ".join(f"{k} {v}" for k, v in sorted(self.monitor.rejected.items())) or "none"))
         lines.append("  stopped cycles (delta = 0): " +
                      (", ".join(f"{k} {v}" for k, v in sorted(self.monitor.stops.items())) or "none"))

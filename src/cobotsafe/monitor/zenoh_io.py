@@ -415,7 +415,8 @@ def _sdk_subscriber_class():
     '%jtc%speed_scaling_input'), so it finds no publisher of a namespaced topic; this subclass builds the
     pattern with every '/' mangled, as the tokens are written. Samples (live ones and cache replies) are
     decoded by :func:`decode_payload` (no copy of array fields); one that does not decode is passed to
-    ``on_undecodable(text)`` (the node counts it) instead of the SDK's log line.
+    ``on_undecodable(text)`` (the node counts it) instead of the SDK's log line. ``on_sample(in_shm)`` is told
+    of every sample, and whether it arrived in shared memory.
     """
     global _FixedSubscriber
     if _FixedSubscriber is None:
@@ -423,11 +424,14 @@ def _sdk_subscriber_class():
         from zenoh_ros2_sdk.utils import mangle_name  # optional extra [monitor]
 
         class FixedSubscriber(ROS2Subscriber):
-            def __init__(self, *args, on_undecodable: Callable[[str], None], **kwargs):
-                self.on_undecodable = on_undecodable   # before the SDK declares it: samples may come at once
+            def __init__(self, *args, on_undecodable: Callable[[str], None], on_sample: Callable[[bool], None],
+                         **kwargs):
+                # set before the SDK declares the subscriber: samples may come at once
+                self.on_undecodable, self.on_sample = on_undecodable, on_sample
                 super().__init__(*args, **kwargs)
 
             def _process_sample(self, sample):
+                self.on_sample(sample.payload.as_shm() is not None)
                 try:
                     msg = decode_payload(self.session_mgr.store, sample.payload, self.msg_type)
                 except ValueError as exc:
@@ -556,6 +560,8 @@ class RosNode:
         self._definitions = message_definitions()
         self._hashes: Dict[str, str] = {}
         self._rejected: Counter = Counter()
+        self._received: Counter = Counter()
+        self._shm_received: Counter = Counter()
         self.last_error: Dict[Tuple[str, str], str] = {}
         self._lock = threading.Lock()
         self._entities: List[Any] = []
@@ -672,6 +678,24 @@ class RosNode:
             self._rejected[(topic, reason)] += 1
             self.last_error[(topic, reason)] = detail or reason
 
+    def _count(self, topic: str, in_shm: bool) -> None:
+        with self._lock:
+            self._received[topic] += 1
+            if in_shm:
+                self._shm_received[topic] += 1
+
+    @property
+    def received(self) -> Dict[str, int]:
+        """topic -> samples received (decodable or not)."""
+        with self._lock:
+            return dict(self._received)
+
+    @property
+    def shm_received(self) -> Dict[str, int]:
+        """topic -> samples that arrived in shared memory (0 with SHM on: the router or the publisher has it off)."""
+        with self._lock:
+            return dict(self._shm_received)
+
     @property
     def rejected(self) -> Dict[Tuple[str, str], int]:
         """(topic, reason) -> number of received messages that could not be used."""
@@ -787,7 +811,8 @@ class RosNode:
                                       node_name=self.node_name, domain_id=self.domain_id, router_ip=self.router_ip,
                                       router_port=self.router_port, type_hash=self.type_hash(type_name),
                                       qos=self._qos(durability, "reliable", "keep_last", 10),
-                                      on_undecodable=lambda text: self._reject(topic, "undecodable", text))
+                                      on_undecodable=lambda text: self._reject(topic, "undecodable", text),
+                                      on_sample=lambda in_shm: self._count(topic, in_shm))
         self._adopt(sub)
 
     def subscribe_messages(self, topic: str, type_name: str, callback: Callable[[Any, float], None]) -> None:
