@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import os
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any, Mapping, Optional, Tuple, Union
@@ -27,6 +27,7 @@ from ..profile import read_profile
 from ..robot import INERTIA_MODELS, Robot
 from ..stopping.curve import StopTimeCurve, parse_curves
 from .outputs import OutputConfig, check_destinations, parse_output
+from .skeletons import SkeletonConfig, parse_skeleton
 
 ALLOWANCES = ("certified", "distance")
 IMPACT_MODELS = ("energy", "two_body")
@@ -152,6 +153,7 @@ class CellConfig:
     ros: RosConfig
     view: ViewConfig
     source: Optional[str] = None        # the file it was read from
+    skeleton: Optional[SkeletonConfig] = None   # None (no [skeleton]): the labelled cloud is the only human input
 
     @property
     def regions(self) -> Tuple[str, ...]:
@@ -194,6 +196,7 @@ def _fields(cls) -> Tuple[str, ...]:
 # Parsing
 # ---------------------------------------------------------------------------------------------
 _TOP = ("name", "description", "robot", "safety", "contact", "watchdog", "cycle", "inputs", "outputs", "ros", "view")
+_TOP += ("skeleton",)   # [skeleton]: people as keypoints (cobotsafe.monitor.skeletons)
 def _resolve(path: str, base: Optional[Path]) -> str:
     try:
         p = Path(path).expanduser()
@@ -396,6 +399,7 @@ def parse_config(raw: Mapping, *, base: Optional[Path] = None, source: Optional[
         description=text("description", raw.get("description", ""), empty=True),
         robot=_robot(raw, base), safety=_safety(raw), contact=contact, watchdog=_watchdog(raw), cycle=_cycle(raw),
         inputs=_inputs(raw, contact.regions), outputs=_outputs(raw), ros=_ros(raw), view=_view(raw), source=source)
+    cfg = replace(cfg, skeleton=parse_skeleton(raw, base, cfg.cycle.rate))
     wd = cfg.watchdog
     if cfg.cycle.rate > 0 and 1.0 / cfg.cycle.rate > wd.max_cloud_age:
         raise ValueError(f"cycle.rate = {cfg.cycle.rate:g}: a cycle period of {1.0 / cfg.cycle.rate:g} s exceeds "
