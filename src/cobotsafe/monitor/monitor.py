@@ -26,6 +26,7 @@ from ..kernel import CloudIssue, Human, LimitingPair, Result, Workspace, paramet
 from ..stopping.curve import select_curve, speed_ratio
 from . import watchdog as wd
 from .config import CellConfig, resolve_config
+from .skeletons import SkeletonInput
 
 
 @dataclass(frozen=True)
@@ -132,7 +133,10 @@ class Monitor:
         # the injected timer says was on time (a loaded machine's cycle, then δ = 0 in a test comparing values)
         self._kernel_budget = timer is time.perf_counter
         self._hook = compute_hook
-        self.watchdog = wd.Watchdog(cfg.watchdog)
+        skel = cfg.skeleton
+        self._use_cloud = skel is None or skel.with_cloud      # [skeleton] alone: no cloud input
+        self.watchdog = wd.Watchdog(cfg.watchdog, cloud=self._use_cloud,
+                                    skeleton_age=None if skel is None else skel.max_age)
         safety = cfg.safety
         self._criterion, self._solver = safety.criterion, safety.solver
         self._stop_time, self._min_distance = safety.stop_time, safety.min_distance
@@ -151,6 +155,9 @@ class Monitor:
         model = cfg.contact_model()
         self._c_table, self._h_table = model.coefficients(cfg.regions)
         self._regions = cfg.regions
+        # people as skeletons (docs/human.md §11): checked, tracked and sampled when they arrive
+        self.skeletons = (None if skel is None else
+                          SkeletonInput(skel, model, cfg.regions, safety.human_speed))
         self._quasi_static = not self._h_table.any()   # all 1/m_H = 0: the kernel's default, no per-point array
         self._c_max = float(self._c_table.max())
         self._h_max = float(self._h_table.max())
@@ -206,9 +213,10 @@ class Monitor:
 
     def reject(self, kind: str, reason: str, detail: str) -> None:
         """Count an input an adapter could not even decode (kind "joint_state" or "cloud"); poisons the stream."""
-        stream = {"joint_state": self.watchdog.joint, "cloud": self.watchdog.cloud}.get(kind)
+        stream = {"joint_state": self.watchdog.joint, "cloud": self.watchdog.cloud,
+                  "skeleton": self.watchdog.skeleton}.get(kind)
         if stream is None:
-            raise ValueError(f"kind = {kind!r}: expected 'joint_state' or 'cloud'")
+            raise ValueError(f"kind = {kind!r}: expected 'joint_state', 'cloud' or 'skeleton'")
         self.watchdog.reject(stream, reason, detail)
 
     def latest_cloud(self):
@@ -274,6 +282,36 @@ class Monitor:
         stream.accept(float(stamp))
         self._clouds_loaded += 1
         return True
+
+    def skeleton(self, stamp: float, keypoints, *, ids=None, confidence=None,
+                 received: Optional[float] = None) -> bool:
+        """Offer a skeleton frame (the cell's [skeleton] section): stamp [s] (capture time), keypoints (P, K, 3) [m]
+        in the robot base frame, every person seen at that stamp in the set's keypoint order ((K, 3): one person),
+        ids (P,) distinct track ids (default 0..P-1: the producer keeps each person's place), confidence (P, K) [-]
+        or None. Returns True when accepted; a rejected frame (lost keypoints, bone lengths, jumps:
+        cobotsafe.human.track) is counted as "skeleton.<reason>" and stops the cycles (invalid_skeleton)."""
+        if self.skeletons is None:
+            raise ValueError("Monitor.skeleton: the cell has no [skeleton] section: expected one naming the "
+                             "keypoint set (docs/monitor.md §2)")
+        dog, stream = self.watchdog, self.watchdog.skeleton
+        bad = dog.check_stamp(stream, stamp, self._received(received))
+        if bad is None:
+            bad = self.skeletons.offer(float(stamp), keypoints, ids, confidence)
+        if bad is not None:
+            dog.reject(stream, *bad)
+            return False
+        stream.accept(float(stamp))
+        self._clouds_loaded += 1     # a new human input: an earlier overrun says nothing about it
+        return True
+
+    def _grow(self, total: int) -> None:
+        """Room for `total` points, keeping the loaded cloud (the skeleton's points go after it)."""
+        if total <= self._capacity:
+            return
+        n = self._n
+        kept = (self._points[:n].copy(), self._labels[:n].copy(), self._c[:n].copy(), self._h[:n].copy())
+        self._reserve(total)
+        self._points[:n], self._labels[:n], self._c[:n], self._h[:n] = kept
 
     def reserve(self, points: int) -> None:
         """Prepare for clouds of up to `points` points: the monitor's buffers and its kernel Workspace, so that the
@@ -380,7 +418,14 @@ class Monitor:
             per_point = self.config.view.enabled and self.config.view.per_point
         tol = self.config.watchdog.clock_tolerance
         robot = self.robot
-        n = self._n
+        n = self._n if self._use_cloud else 0
+        skel = self.skeletons
+        if skel is not None:    # the skeleton's points after the cloud's (fused: one kernel call for both)
+            m = skel.count
+            self._grow(n + m)
+            self._points[n:n + m], self._c[n:n + m] = skel.points, skel.c
+            self._h[n:n + m], self._labels[n:n + m] = skel.h, skel.labels
+            n += m
         try:
             reacting = self._reaction_time > 0.0
             seg = robot.segments(self._q, self._dq, validate=False, path_acceleration=reacting)
@@ -392,7 +437,10 @@ class Monitor:
                 human_extra = self._human_speed * stop_time if self._motion_during_stop else 0.0
                 self._params.stop_time = stop_time
             # every age is increased by the clock tolerance (a stamp may be that much late on our clock)
-            e_h = self._human_speed * (max(cloud_age, 0.0) + self._latency) + human_extra
+            e_h = (self._human_speed * (max(cloud_age, 0.0) + self._latency) + human_extra) if self._use_cloud else 0.0
+            if skel is not None:    # one inflation serves every point: the larger of the two allowances
+                e_h = max(e_h, skel.allowance(max(now - self.watchdog.skeleton.stamp, 0.0) + self._latency,
+                                              stop_time, self._motion_during_stop))
             allowance_radii(self._radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=e_h,
                             robot_time=max(joint_age, 0.0) + self._latency, criterion=self._criterion,
                             mode=self._mode, stop_time=stop_time, c_max=self._c_max, h_max=self._h_max,

@@ -44,6 +44,7 @@ from .config import resolve_config
 from .monitor import CSV_FIELDS, Monitor, MonitorOutput
 from .outputs import SPAN_FIELDS, OutputContext, build_outputs, close_all, select_outputs
 from .ros_msgs import MessageFeeder
+from .skeleton_io import make_feeder
 
 # Fewer settled stopped cycles than this between two messages are written one by one (short dropouts keep their
 # per-cycle rows, as the view and the recording draw them); this many or more become one fault span.
@@ -201,7 +202,7 @@ def replay(bag, config, out=None, *, rate: Optional[float] = None, progress: boo
     strict = flag("strict", strict)
     cfg = resolve_config(config)
     mon = monitor if monitor is not None else Monitor.from_config(cfg)
-    feeder = MessageFeeder(mon, cfg)
+    feeder = make_feeder(mon, cfg)     # + the [skeleton] topic when the cell has one
     rate = cfg.cycle.rate if rate is None else rate
     if not (math.isfinite(rate) and rate >= 0):
         raise ValueError(f"rate = {rate!r}: expected a number >= 0 [Hz]")
@@ -286,11 +287,11 @@ def replay(bag, config, out=None, *, rate: Optional[float] = None, progress: boo
                     kind = feeder.handle(m.topic, m.msg, now)
                     if kind is not None:
                         accepted[kind] += 1
-                    if m.topic == cfg.inputs.cloud_topic:
+                    if m.topic in feeder.frame_topics:     # a cloud or a skeleton frame
                         frames += 1
                         if cfg.cycle.step_on_cloud:
                             cycle(now)
-                            if kind == "cloud":
+                            if kind in ("cloud", "skeleton"):
                                 cloud_cycles.append(len(stamps) - 1)
                     if bar is not None:
                         bar.update(1)

@@ -12,7 +12,9 @@ depth camera with the robot's capsules occluding, each point labelled with its b
 
 Topics (the bundled cells' input mapping): /joint_states (sensor_msgs/JointState: q, and qdot = qdot_n since
 the path rate is 1) and /cobotsafe/nominal_joint_states (q_n, qdot_n) at joint_rate; /cobotsafe/human_cloud
-(sensor_msgs/PointCloud2: x, y, z FLOAT32 and label UINT16) at cloud_rate. Header stamps are the sample times;
+(sensor_msgs/PointCloud2: x, y, z FLOAT32 and label UINT16) at cloud_rate; with keypoint_set, also
+/cobotsafe/skeletons at cloud_rate (geometry_msgs/PoseArray or cobotsafe_msgs/Keypoints: the keypoints of the
+same person's body model, exactly, cobotsafe.human.skeleton.keypoints_of). Header stamps are the sample times;
 the log (receipt) time adds joint_delay / cloud_delay. Times start at `start` [s] (ROS time must be >= 0).
 """
 
@@ -35,6 +37,7 @@ from ..sim.params import SimParams
 from ..sim.trajectory import build_task
 from .bag import BagWriter
 from .ros_msgs import JOINT_STATE, POINT_CLOUD2, cloud_msg, joint_state_msg, seconds_to_ns
+from .skeleton_io import MESSAGE_TYPES, keypoints_msg, pose_array_msg, register_types
 
 
 BASE_FRAMES = {"baxter": "base", "panda": "panda_link0"}   # the robot base frame the clouds are given in
@@ -56,6 +59,13 @@ class SimJoint:
     dq: np.ndarray           # (nq,) [rad/s] nominal joint velocity qdot_n
 
 
+@dataclass(frozen=True)
+class SimSkeleton:
+    stamp_ns: int            # [ns] capture time (the cloud's)
+    log_ns: int              # [ns] receipt time
+    keypoints: np.ndarray    # (1, K, 3) float64 [m] robot base frame: the person's keypoints
+
+
 @dataclass
 class SimRecording:
     robot: str
@@ -67,14 +77,20 @@ class SimRecording:
     frames: List[SimFrame] = field(default_factory=list)
     frame_id: str = "base"
     topics: Tuple[str, str, str] = ("/joint_states", "/cobotsafe/nominal_joint_states", "/cobotsafe/human_cloud")
+    skeletons: List[SimSkeleton] = field(default_factory=list)
+    keypoint_set: str = ""                         # "" = no skeleton topic
+    skeleton_topic: str = "/cobotsafe/skeletons"
+    skeleton_message: str = "pose_array"           # or "keypoints" (cobotsafe_msgs/Keypoints)
 
 
 def record_scene(robot_name: str = "baxter", *, seed: int = 1, duration: float = 5.0, cloud_rate: float = 30.0,
                  joint_rate: float = 100.0, cloud_delay: float = 0.02, joint_delay: float = 0.002,
                  start: float = 100.0, peak_speed: Optional[float] = 0.25, regions: Optional[Sequence[str]] = None,
-                 task_offset: float = 0.0, frame_id: Optional[str] = None, robot=None, scene=None) -> SimRecording:
+                 task_offset: float = 0.0, frame_id: Optional[str] = None, robot=None, scene=None,
+                 keypoint_set: Optional[str] = None, skeleton_message: str = "pose_array") -> SimRecording:
     """Sample the simulator's scene: joint states at joint_rate [Hz], camera clouds at cloud_rate [Hz] over
-    `duration` [s]. task_offset [s]: where in the nominal cycle the recording starts."""
+    `duration` [s]. task_offset [s]: where in the nominal cycle the recording starts. keypoint_set: also the
+    person's keypoints of that set with every cloud (skeleton_message "pose_array" or "keypoints")."""
     # cobotsafe.checks: real numbers (Python or NumPy, not bool or str), an integer seed (the simulator's person)
     seed = integer("seed", seed)
     for name, v in (("duration", duration), ("cloud_rate", cloud_rate), ("joint_rate", joint_rate)):
@@ -98,6 +114,15 @@ def record_scene(robot_name: str = "baxter", *, seed: int = 1, duration: float =
     code = {r: i for i, r in enumerate(regions)}
     rec = SimRecording(robot=robot_name, joint_names=tuple(robot.joint_names), regions=regions, scene=person.name,
                        max_point_speed=float(person.max_point_speed), frame_id=frame_id)
+    kset = None
+    if keypoint_set is not None:
+        from ..human.keypoints import keypoint_set as _kset
+        from ..human.skeleton import keypoints_of
+
+        if skeleton_message not in MESSAGE_TYPES:
+            raise ValueError(f"skeleton_message = {skeleton_message!r}: expected one of {', '.join(MESSAGE_TYPES)}")
+        kset = _kset(keypoint_set)
+        rec.keypoint_set, rec.skeleton_message = kset.name, skeleton_message
     radius = np.asarray(robot.radius, dtype=float)
     for k in range(int(np.floor(duration * joint_rate + 1e-9)) + 1):
         t = k / joint_rate
@@ -116,6 +141,9 @@ def record_scene(robot_name: str = "baxter", *, seed: int = 1, duration: float =
         stamp = seconds_to_ns(start + t)
         rec.frames.append(SimFrame(stamp, stamp + seconds_to_ns(cloud_delay),
                                    np.asarray(cloud.points, dtype=np.float32), labels))
+        if kset is not None:
+            rec.skeletons.append(SimSkeleton(stamp, stamp + seconds_to_ns(cloud_delay),
+                                             keypoints_of(kset, person.pose(t))[None]))
     return rec
 
 
@@ -126,17 +154,27 @@ def write_bag(rec: SimRecording, path, *, storage: str = "mcap", distro: str = "
     joint_topic, nominal_topic, cloud_topic = rec.topics if topics is None else topics
     path = Path(path)
     events = [(j.log_ns, 0, i) for i, j in enumerate(rec.joints)] + [(f.log_ns, 1, i) for i, f in enumerate(rec.frames)]
+    events += [(k.log_ns, 2, i) for i, k in enumerate(rec.skeletons)]
     events.sort()
     with BagWriter(path, storage=storage, distro=distro) as w:
         store = w.store
         w.add_topic(joint_topic, JOINT_STATE)
         w.add_topic(nominal_topic, JOINT_STATE)
         w.add_topic(cloud_topic, POINT_CLOUD2)
+        if rec.skeletons:
+            register_types(store)
+            w.add_topic(rec.skeleton_topic, MESSAGE_TYPES[rec.skeleton_message])
         for log_ns, kind, i in events:
             if kind == 0:
                 j = rec.joints[i]
                 w.write(joint_topic, log_ns, joint_state_msg(store, j.stamp_ns, rec.joint_names, j.q, j.dq))
                 w.write(nominal_topic, log_ns, joint_state_msg(store, j.stamp_ns, rec.joint_names, j.q, j.dq))
+            elif kind == 2:
+                k = rec.skeletons[i]
+                msg = (pose_array_msg(store, k.stamp_ns, k.keypoints, frame_id=rec.frame_id)
+                       if rec.skeleton_message == "pose_array" else
+                       keypoints_msg(store, k.stamp_ns, rec.keypoint_set, k.keypoints, frame_id=rec.frame_id))
+                w.write(rec.skeleton_topic, log_ns, msg)
             else:
                 f = rec.frames[i]
                 w.write(cloud_topic, log_ns, cloud_msg(store, f.stamp_ns, f.points, f.labels, frame_id=rec.frame_id))
@@ -153,12 +191,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--storage", default="mcap", choices=("mcap", "sqlite3"))
     parser.add_argument("--distro", default="jazzy", choices=("jazzy", "humble"))
     parser.add_argument("--peak-speed", type=float, default=0.25, help="the person's point speed bound [m/s]")
+    parser.add_argument("--keypoints", default=None, choices=("coco17", "body25", "mocap23"),
+                        help="also the person's keypoints of this set on /cobotsafe/skeletons")
+    parser.add_argument("--skeleton-message", default="pose_array", choices=("pose_array", "keypoints"),
+                        help="geometry_msgs/PoseArray or cobotsafe_msgs/Keypoints")
     parser.add_argument("--out", required=True, help="new rosbag2 folder")
 
 
 def run_from_args(args) -> int:
     try:
-        rec = record_scene(args.robot, seed=args.seed, duration=args.duration, peak_speed=args.peak_speed)
+        rec = record_scene(args.robot, seed=args.seed, duration=args.duration, peak_speed=args.peak_speed,
+                           keypoint_set=args.keypoints, skeleton_message=args.skeleton_message)
         path = write_bag(rec, args.out, storage=args.storage, distro=args.distro)
     except ValueError as exc:
         print(f"cobotsafe simbag: {exc}", file=sys.stderr)

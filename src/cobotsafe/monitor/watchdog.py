@@ -31,15 +31,20 @@ INVALID_CLOUD = "invalid_cloud"
 OVERRUN = "overrun"
 KERNEL_ERROR = "kernel_error"
 CLOCK_BACKWARDS = "clock_backwards"
+# the skeleton input ([skeleton]): no frame yet, its frame too old, a frame rejected (lost keypoints, bone lengths
+# off, jumps: cobotsafe.human.track)
+NO_SKELETON = "no_skeleton"
+STALE_SKELETON = "stale_skeleton"
+INVALID_SKELETON = "invalid_skeleton"
 REASONS = (NO_JOINT_STATE, NO_CLOUD, STALE_JOINT_STATE, STALE_CLOUD, INVALID_JOINT_STATE, INVALID_CLOUD,
-           OVERRUN, KERNEL_ERROR, CLOCK_BACKWARDS)
+           OVERRUN, KERNEL_ERROR, CLOCK_BACKWARDS, NO_SKELETON, STALE_SKELETON, INVALID_SKELETON)
 
 
 class Stream:
     """One input stream: the stamp of its last accepted input and whether that input may be used."""
 
     def __init__(self, kind: str):
-        self.kind = kind                 # "joint_state" or "cloud"
+        self.kind = kind                 # "joint_state", "cloud" or "skeleton"
         self.stamp: Optional[float] = None   # [s] stamp of the last accepted input (None: none yet)
         self.valid = False
         self.fault = "no_" + kind        # "" when valid
@@ -61,10 +66,18 @@ class Stream:
 class Watchdog:
     """Decides per cycle whether the inputs may be used; counts rejections and stops; runs the ramp."""
 
-    def __init__(self, limits: WatchdogConfig):
+    def __init__(self, limits: WatchdogConfig, *, cloud: bool = True, skeleton_age: Optional[float] = None):
+        """cloud: whether cycles need the cloud; skeleton_age [s]: the skeleton frame's max age when cycles need
+        one (None: no skeleton input)."""
         self.limits = limits
         self.joint = Stream("joint_state")
         self.cloud = Stream("cloud")
+        self.skeleton = Stream("skeleton")
+        self._checked = [(self.joint, limits.max_joint_age, STALE_JOINT_STATE)]
+        if cloud:
+            self._checked.append((self.cloud, limits.max_cloud_age, STALE_CLOUD))
+        if skeleton_age is not None:
+            self._checked.append((self.skeleton, skeleton_age, STALE_SKELETON))
         self.rejected: Counter = Counter()   # "<stream>.<reason>" -> inputs rejected
         self.stops: Counter = Counter()      # reason -> cycles that emitted delta = 0 for it
         self._recovered_at: Optional[float] = None   # [s] first good cycle after the last stop
@@ -93,10 +106,10 @@ class Watchdog:
 
     # -- cycles ------------------------------------------------------------------------------
     def check(self, now: float) -> Tuple[str, str, float, float]:
-        """(reason, detail, joint age [s], cloud age [s]) at cycle time `now`; reason "" when both may be used."""
+        """(reason, detail, joint age [s], cloud age [s]) at cycle time `now`; reason "" when every stream the cycles
+        need may be used (the cloud's age is nan without a cloud input; the skeleton's is now - skeleton.stamp)."""
         joint_age = cloud_age = float("nan")
-        for stream, max_age, stale in ((self.joint, self.limits.max_joint_age, STALE_JOINT_STATE),
-                                       (self.cloud, self.limits.max_cloud_age, STALE_CLOUD)):
+        for stream, max_age, stale in self._checked:
             if not stream.valid:
                 return stream.fault, stream.detail, joint_age, cloud_age
             age = now - stream.stamp
@@ -108,7 +121,7 @@ class Watchdog:
                 return stream.fault, stream.detail, joint_age, cloud_age
             if stream is self.joint:
                 joint_age = age
-            else:
+            elif stream is self.cloud:
                 cloud_age = age
             if age > max_age:
                 return stale, f"{stream.kind} is {age:.6f} s old: more than {max_age:g} s", joint_age, cloud_age
