@@ -189,19 +189,16 @@ def free_port(host: str = "127.0.0.1") -> int:
 def ros_domain_id(domain_id: Optional[int] = None) -> int:
     """The ROS domain: ``domain_id`` when given (a cell's ros.domain_id), else ROS_DOMAIN_ID, else 0 (as rcl
     resolves it for rmw_zenoh, whose key expressions and liveliness tokens start with it)."""
+    given = domain_id
     where = "domain_id"
     if domain_id is None:
-        env = os.environ.get("ROS_DOMAIN_ID", "").strip()
-        if not env:
+        given = os.environ.get("ROS_DOMAIN_ID", "").strip()
+        if not given:
             return 0
-        where, domain_id = "ROS_DOMAIN_ID", env
-        try:
-            domain_id = int(env)
-        except ValueError:
-            raise ValueError(f"ROS_DOMAIN_ID is {env!r}: expected an integer ROS domain id in "
-                             f"[0, {MAX_DOMAIN_ID}]") from None
+        where = "ROS_DOMAIN_ID"
+        domain_id = int(given) if re.fullmatch(r"\d+", given) else None
     if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not 0 <= domain_id <= MAX_DOMAIN_ID:
-        raise ValueError(f"{where} is {domain_id!r}: expected an integer ROS domain id in [0, {MAX_DOMAIN_ID}]")
+        raise ValueError(f"{where} is {given!r}: expected an integer ROS domain id in [0, {MAX_DOMAIN_ID}]")
     return domain_id
 
 
