@@ -1,0 +1,297 @@
+"""Skeletons in the monitor (docs/monitor.md, docs/human.md §11): the track filter and its checks, the [skeleton]
+section, Monitor.skeleton (several people, fused with a cloud), the stop reasons, and bags end to end (PoseArray
+and cobotsafe_msgs/Keypoints from the simulator's body model, replayed).
+
+Every monitor here has timer = 0 (no overrun whatever the machine's load). The delta of an accepted frame is
+checked against an independent recomputation: the allowance computed here from the documented formula
+(e_h = speed x (age + latency) + covering radius + keypoint error), the capsules sampled, the kernel called.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pinocchio")
+pytest.importorskip("open3d")
+
+import cobotsafe as cs  # noqa: E402
+from cobotsafe.contact import ContactModel  # noqa: E402
+from cobotsafe.human.keypoints import keypoint_set  # noqa: E402
+from cobotsafe.human.skeleton import capsule_body, keypoints_of, part_coefficients, sample_surface  # noqa: E402
+from cobotsafe.human.track import SkeletonTracker, TrackFault, TrackLimits  # noqa: E402
+from cobotsafe.monitor import Monitor, load_config  # noqa: E402
+from cobotsafe.monitor.config import cell_path  # noqa: E402
+from cobotsafe.monitor.monitor import allowance_radii  # noqa: E402
+from cobotsafe.regions import region_names  # noqa: E402
+
+import skeleton_reference as R  # noqa: E402
+
+KSET = keypoint_set("coco17")
+
+
+def neutral_keypoints(x=0.9, y=0.0, heading=math.pi, scale=1.0):
+    b = R.body()
+    kp = keypoints_of(KSET, b.pose(np.zeros(b.nq), b.standing(x, y, heading, floor=-0.95)))
+    centre = kp.mean(axis=0)
+    return centre + scale * (kp - centre)
+
+
+# -- the track ------------------------------------------------------------------------------------
+def test_velocity_is_the_least_squares_slope_and_waits_for_the_window():
+    rng = np.random.default_rng(1)
+    tr = SkeletonTracker(KSET, TrackLimits(velocity_window=0.1, min_frames=3))
+    v = np.array([0.8, -0.3, 0.1])                      # [m/s]
+    kp0 = neutral_keypoints()
+    speeds = []
+    for k in range(8):
+        t = 10.0 + k / 30
+        frame = tr.update(t, (kp0 + v * (t - 10.0) + rng.normal(0, 1e-4, kp0.shape))[None], [7])
+        speeds.append(frame.people[0].speed)
+    assert speeds[0] is None and speeds[1] is None and speeds[2] is not None
+    assert frame.people[0].frames == 4                   # 0.1 s at 30 Hz: this frame and the three before
+    assert speeds[-1] == pytest.approx(np.linalg.norm(v), abs=0.02)
+    assert frame.people[0].scale == pytest.approx(1.0, abs=1e-3)     # noise 0.1 mm; lengths stored to 0.1 mm
+
+
+def test_the_person_size_is_measured_from_the_bones():
+    tr = SkeletonTracker(KSET)
+    frame = tr.update(1.0, neutral_keypoints(scale=1.12)[None], [0])
+    assert frame.people[0].scale == pytest.approx(1.12, rel=1e-6)
+    body = capsule_body(KSET, frame.people[0].keypoints, scale=frame.people[0].scale)
+    np.testing.assert_allclose(body.radius, 1.12 * np.array([p.radius for p in KSET.parts]))
+    with pytest.raises(TrackFault, match=r"size 0.500 x the body model .*expected 0.75 to 1.3") as err:
+        SkeletonTracker(KSET).update(1.0, neutral_keypoints(scale=0.5)[None], [0])
+    assert err.value.reason == "bone_length"
+
+
+@pytest.mark.parametrize("fault, reason, message", [
+    ("nan", "lost", r"person 3 \(entry 0\): keypoint 9 \(left_wrist\) is missing: position \[nan"),
+    ("confidence", "lost", r"keypoint 4 \(right_ear\) is missing: confidence 0.1 < skeleton.min_confidence = 0.3"),
+    ("stretch", "bone_length", r"bone left_forearm is .* expected within skeleton.bone_tolerance = 0.25"),
+    ("jump", "jump", r"keypoint 10 \(right_wrist\) moved at 1[0-9].\d+ m/s .*max_keypoint_speed = 6 m/s"),
+])
+def test_a_bad_frame_is_rejected_with_its_reason_and_leaves_the_tracks(fault, reason, message):
+    tr = SkeletonTracker(KSET)
+    kp = neutral_keypoints()
+    tr.update(1.0, kp[None], [3])
+    bad = kp.copy()
+    conf = None
+    if fault == "nan":
+        bad[9] = np.nan
+    elif fault == "confidence":
+        conf = np.ones((1, 17))
+        conf[0, 4] = 0.1
+    elif fault == "stretch":
+        bad[9] = bad[7] + 1.5 * (bad[9] - bad[7])
+    else:
+        bad[10] += [0.4, 0.0, 0.0]
+    with pytest.raises(TrackFault, match=message) as err:
+        tr.update(1.0 + 1 / 30, bad[None], [3], conf)
+    assert err.value.reason == reason
+    # the track still holds the good frame: the next good one is checked against it (no jump: it is still)
+    frame = tr.update(1.0 + 2 / 30, kp[None], [3])
+    assert frame.people[0].frames == 2
+
+
+def test_a_gap_restarts_the_track():
+    tr = SkeletonTracker(KSET, TrackLimits(max_gap=0.1))
+    kp = neutral_keypoints()
+    tr.update(1.0, kp[None], [0])
+    far = kp + [0.5, 0, 0]                 # 2.5 m/s over the 0.2 s gap is no jump anyway; 0.5 m in 0.2 s
+    frame = tr.update(1.2, far[None], [0])
+    assert frame.people[0].frames == 1     # restarted: no velocity yet
+
+
+# -- the monitor ----------------------------------------------------------------------------------
+def cell(**skeleton):
+    raw = tomllib.loads(cell_path("baxter").read_text())
+    raw["outputs"] = []
+    raw["skeleton"] = {"keypoint_set": "coco17", **skeleton}
+    return raw
+
+
+def monitor(**skeleton):
+    cfg = load_config(cell(**skeleton))
+    return Monitor(R.robot(), cfg, timer=lambda: 0.0)
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("sampling", "grid", "skeleton.sampling = 'grid': expected one of 'surface', 'axis'"),
+    ("keypoint_set", "coco18", "skeleton.keypoint_set = 'coco18': keypoint set 'coco18': neither a bundled set"),
+    ("max_age", 0.005, "skeleton.max_age = 0.005 s is shorter than the cycle period 1 / cycle.rate = 0.01 s"),
+    ("epsilon", 0.0, "skeleton.epsilon = 0.0: expected a number >= 0.001"),
+    ("colour", 1, "skeleton.colour"),
+    ("min_frames", 1, "skeleton.min_frames = 1: expected an integer in [2, 1000]"),
+])
+def test_bad_skeleton_sections_name_the_key(key, value, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        load_config(cell(**{key: value}))
+
+
+def expected_delta(q, dq, people, speeds, age, cfg, eps=0.02, keypoint_error=0.02):
+    """The monitor's delta recomputed: capsules, samples, e_h by the documented formula, allowance, kernel."""
+    model = ContactModel(cfg.contact.model)
+    cp, hp, _ = part_coefficients(KSET, model, region_names())
+    pts, ks = [], []
+    for kp in people:
+        p, k, _ = sample_surface(capsule_body(KSET, kp), eps)
+        pts.append(p)
+        ks.append(k)
+    pts, ks = np.concatenate(pts), np.concatenate(ks)
+    wd, safety = cfg.watchdog, cfg.safety
+    latency = wd.max_compute_time + safety.actuation_delay + wd.clock_tolerance
+    e_h = max(speeds) * (age + latency) + eps + keypoint_error
+    seg = R.robot().segments(q, dq)
+    c_table, h_table = model.coefficients(cfg.regions)
+    extra = allowance_radii(seg.radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=e_h,
+                            robot_time=latency, criterion=safety.criterion, mode=safety.allowance,
+                            stop_time=safety.stop_time, c_max=float(c_table.max()), h_max=float(h_table.max()))
+    seg.radius = seg.radius + extra
+    res = cs.scale(seg, pts, cp[ks], stop_time=safety.stop_time, min_distance=safety.min_distance,
+                   criterion=safety.criterion)
+    return res.delta, e_h
+
+
+def test_a_skeleton_gives_the_recomputed_delta_iso_speed_first_then_the_measured_one():
+    mon = monitor()
+    cfg = mon.config
+    rng = np.random.default_rng(5)
+    q, dq, _ = R.scene(rng)
+    kp = neutral_keypoints(x=0.75)
+    v = np.array([-0.5, 0.0, 0.0])
+    assert mon.step(0.5).reason == "no_joint_state"
+    outs = []
+    for k in range(6):
+        t = 1.0 + k / 30
+        mon.joint_state(t, q, dq)
+        assert mon.skeleton(t, kp + v * (t - 1.0))
+        outs.append((t, mon.step(t + 0.004)))
+    # first two frames: no velocity yet -> ISO 13855's 1.6 m/s; then the measured 0.5 m/s + 0.5 margin
+    for k, (t, out) in enumerate(outs):
+        assert out.ok, out.detail
+        speed = 1.6 if k < 2 else 0.5 + 0.5        # ISO 13855, then the measured speed + skeleton.speed_margin
+        want, e_h = expected_delta(q, dq, [kp + v * (t - 1.0)], [speed], 0.004, cfg)
+        assert out.kernel_delta == pytest.approx(want, abs=1e-9) and out.human_allowance == pytest.approx(e_h, abs=1e-9)
+    assert outs[-1][1].points == mon.skeletons.count and outs[-1][1].region in region_names()
+
+
+@pytest.mark.parametrize("fault, reason", [("nan", "lost"), ("jump", "jump"), ("stretch", "bone_length")])
+def test_a_lost_or_implausible_track_stops_the_robot_with_its_reason(fault, reason):
+    mon = monitor()
+    q, dq, _ = R.scene(np.random.default_rng(2))
+    kp = neutral_keypoints()
+    mon.joint_state(1.0, q, dq)
+    assert mon.skeleton(1.0, kp)
+    assert mon.step(1.001).ok
+    bad = kp.copy()
+    if fault == "nan":
+        bad[0] = np.nan
+    elif fault == "jump":
+        bad += [0.5, 0.0, 0.0]
+    else:
+        bad[16] = bad[14] + 1.35 * (bad[16] - bad[14])      # the right shank 35 % longer (the ankle at 4.6 m/s)
+    assert not mon.skeleton(1.0 + 1 / 30, bad)
+    out = mon.step(1.0 + 1 / 30 + 0.001)
+    assert (out.ok, out.delta, out.reason) == (False, 0.0, "invalid_skeleton")
+    assert reason in out.detail or {"lost": "missing", "jump": "moved at", "bone_length": "bone"}[reason] in out.detail
+    assert mon.rejected == {f"skeleton.{reason}": 1}
+    # a good frame afterwards: the track restarts, delta comes back through the ramp
+    assert mon.skeleton(1.0 + 2 / 30, kp)
+    mon.joint_state(1.0 + 2 / 30, q, dq)
+    back = mon.step(1.0 + 2 / 30 + 0.001)
+    assert back.ok and back.ramp_limit == 0.0
+
+
+def test_no_skeleton_and_a_stale_one_stop_and_a_skeleton_cell_needs_no_cloud():
+    mon = monitor(max_age=0.1)
+    q, dq, _ = R.scene(np.random.default_rng(3))
+    mon.joint_state(1.0, q, dq)
+    assert mon.step(1.0).reason == "no_skeleton"
+    mon.skeleton(1.0, neutral_keypoints())
+    assert mon.step(1.01).ok                     # no cloud was ever given
+    mon.joint_state(1.12, q, dq)
+    out = mon.step(1.12)
+    assert out.reason == "stale_skeleton" and "0.12" in out.detail
+    with pytest.raises(ValueError, match="the cell has no \\[skeleton\\] section"):
+        raw = cell()
+        del raw["skeleton"]
+        Monitor(R.robot(), load_config(raw), timer=lambda: 0.0).skeleton(1.0, neutral_keypoints())
+
+
+def test_several_people_and_a_fused_cloud():
+    rng = np.random.default_rng(8)
+    q, dq, _ = R.scene(rng)
+    a, b = neutral_keypoints(x=0.8, y=0.35), neutral_keypoints(x=0.7, y=-0.4, heading=math.pi - 0.4)
+    t = 2.0
+
+    def run(mon, people, ids=None, cloud=None):
+        mon.joint_state(t, q, dq)
+        if people is not None:
+            assert mon.skeleton(t, people, ids=ids)
+        if cloud is not None:
+            assert mon.cloud(t, *cloud)
+        return mon.step(t + 0.002)
+
+    both = run(monitor(), np.stack([a, b]), ids=[4, 9])
+    one_a, one_b = run(monitor(), a), run(monitor(), b)
+    assert both.ok and both.kernel_delta == min(one_a.kernel_delta, one_b.kernel_delta)
+    assert both.kernel_delta == expected_delta(q, dq, [a, b], [1.6], 0.002, monitor().config)[0]
+    with pytest.raises(AssertionError):
+        run(monitor(), np.stack([a, b]), ids=[4, 4])      # ids must be distinct
+    # fused: the cell needs both streams; the kernel sees both; delta <= either alone
+    posed = R.body().pose(np.zeros(R.body().nq), R.body().standing(1.0, 0.6, math.pi, floor=-0.95))
+    cl = R.body().sample(posed, 3000, rng=1)
+    fused = monitor(with_cloud=True)
+    fused.joint_state(t, q, dq)
+    fused.skeleton(t, a)
+    assert fused.step(t + 0.002).reason == "no_cloud"
+    out = run(monitor(with_cloud=True), a, cloud=(cl.points, cl.labels))
+    raw = cell()
+    del raw["skeleton"]
+    cloud_only = Monitor(R.robot(), load_config(raw), timer=lambda: 0.0)
+    alone = run(cloud_only, None, cloud=(cl.points, cl.labels))
+    assert out.ok and out.points == 3000 + len(sample_surface(capsule_body(KSET, a), 0.02)[0])
+    assert out.kernel_delta <= min(alone.kernel_delta, one_a.kernel_delta)
+
+
+# -- bags end to end ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def recording():
+    from cobotsafe.monitor.simbag import record_scene
+
+    return record_scene("baxter", seed=1, duration=1.0, keypoint_set="coco17")
+
+
+@pytest.mark.parametrize("message", ["pose_array", "keypoints"])
+def test_a_bag_of_skeletons_replays_as_the_monitor_fed_directly(recording, message, tmp_path):
+    from dataclasses import replace as dc_replace
+
+    from cobotsafe.monitor.replay import replay
+    from cobotsafe.monitor.simbag import write_bag
+
+    rec = dc_replace(recording, skeleton_message=message)
+    write_bag(rec, tmp_path / "bag")
+    raw = cell(message=message)
+    raw["cycle"] = {"rate": 0.0, "step_on_cloud": True}
+    mon = Monitor(R.robot(), load_config(raw), timer=lambda: 0.0)
+    res = replay(tmp_path / "bag", raw, monitor=mon)
+    assert res.accepted["skeleton"] == len(rec.skeletons) and "cloud" not in res.accepted and not res.rejected
+    # the same frames offered directly to a fresh monitor, cycling where the replay cycled (after each frame)
+    direct = Monitor(R.robot(), load_config(raw), timer=lambda: 0.0)
+    joints = iter(rec.joints)
+    j = next(joints)
+    want = []
+    for k in rec.skeletons:
+        while j is not None and j.log_ns <= k.log_ns:
+            direct.joint_state(j.stamp_ns * 1e-9, j.q, j.dq, received=j.log_ns * 1e-9)
+            j = next(joints, None)
+        direct.skeleton(k.stamp_ns * 1e-9, k.keypoints, received=k.log_ns * 1e-9)
+        want.append(direct.step(k.log_ns * 1e-9).delta)
+    got = res.delta[res.cloud_cycles]
+    np.testing.assert_array_equal(got, np.array(want))
+    assert (got > 0).any()
