@@ -75,12 +75,15 @@ def capsule_body(kset: KeypointSet, keypoints, scale: float = 1.0, margin: float
     return CapsuleBody(kset, A @ kp, B @ kp, radius)
 
 
-def _frame(axis: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors perpendicular to the unit `axis` and to each other."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(axis, helper)
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(axis, e1)
+def _frame(axis: np.ndarray) -> np.ndarray:
+    """(3, 3): rows the unit `axis` and two unit vectors perpendicular to it and to each other (plain arithmetic:
+    np.cross's axis handling costs more than the products for one vector)."""
+    x, y, z = axis.tolist()
+    hx, hy, hz = (1.0, 0.0, 0.0) if abs(x) < 0.9 else (0.0, 1.0, 0.0)
+    e1 = np.array([y * hz - z * hy, z * hx - x * hz, x * hy - y * hx])
+    e1 /= math.sqrt(float(e1 @ e1))
+    a, b, c = e1.tolist()
+    return np.array([[x, y, z], [a, b, c], [y * c - z * b, z * a - x * c, x * b - y * a]])
 
 
 def _capsule_surface(a: np.ndarray, b: np.ndarray, r: float, eps: float) -> np.ndarray:
@@ -94,7 +97,7 @@ def _capsule_surface(a: np.ndarray, b: np.ndarray, r: float, eps: float) -> np.n
     d = b - a
     L = float(np.linalg.norm(d))
     axis = d / L if L > 1e-12 else np.array([0.0, 0.0, 1.0])
-    e1, e2 = _frame(axis)
+    frame = _frame(axis)
     U = math.pi * r + L
     n = int(math.ceil(U / eps)) + 1
     u = np.linspace(0.0, U, n)
@@ -112,7 +115,8 @@ def _capsule_surface(a: np.ndarray, b: np.ndarray, r: float, eps: float) -> np.n
     k = np.arange(int(m.sum())) - start[ring]
     theta = 2.0 * math.pi * k / m[ring]
     rr = rho[ring]
-    return (a + np.outer(along[ring], axis) + np.outer(rr * np.cos(theta), e1) + np.outer(rr * np.sin(theta), e2))
+    local = np.column_stack([along[ring], rr * np.cos(theta), rr * np.sin(theta)])   # (axis, e1, e2) coordinates
+    return local @ frame + a
 
 
 def _positive(name: str, value, unit: str) -> float:
