@@ -217,3 +217,28 @@ def test_a_radius_too_small_is_caught_by_the_reference():
         mp, mc, mh = R.mesh_cloud(posed, model, seed=i)
         above += R.kernel_delta(q, dq, ps, cp[ks], hp[ks], 0.0) > R.kernel_delta(q, dq, mp, mc, mh, 0.0) + 1e-9
     assert above > 0
+
+
+def test_the_simulators_person_as_a_skeleton_against_its_own_surface_cloud():
+    """End to end on the simulator's scene: its person's keypoints through the monitor's skeleton stage (check,
+    track, sample) against the simulator's dense labelled surface of the same person, Baxter on its task."""
+    from cobotsafe.monitor.skeletons import SkeletonConfig, SkeletonInput
+    from cobotsafe.sim.human import make_scene
+    from cobotsafe.sim.params import SimParams
+    from cobotsafe.sim.trajectory import build_task
+
+    traj = build_task(R.robot(), SimParams())
+    person = make_scene("baxter", 3, 6.0)
+    model = ContactModel()
+    stage = SkeletonInput(SkeletonConfig(), model, region_names(), 1.6)
+    kset = stage.kset
+    limited = 0
+    for t in np.arange(0.0, 6.0, 0.25):
+        q, dq, _ = traj.state(float(t))
+        assert stage.offer(10.0 + t, keypoints_of(kset, person.pose(float(t)))) is None
+        d_skeleton = R.kernel_delta(q, dq, stage.points, stage.c, stage.h, stage.cover)
+        surface = person.surface(float(t))
+        d_cloud = R.kernel_delta(q, dq, surface.points, surface.c, surface.inv_mass, 0.0)
+        assert d_skeleton <= d_cloud, (t, d_skeleton, d_cloud)
+        limited += d_cloud < 1.0
+    assert limited > 0
