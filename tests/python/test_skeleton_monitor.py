@@ -295,3 +295,23 @@ def test_a_bag_of_skeletons_replays_as_the_monitor_fed_directly(recording, messa
     got = res.delta[res.cloud_cycles]
     np.testing.assert_array_equal(got, np.array(want))
     assert (got > 0).any()
+
+
+def test_shipped_skeleton_definitions_hash_as_ros_jazzy():
+    """The shipped geometry_msgs definitions (the live PoseArray subscription) have the fields and the RIHS01
+    hashes of rosbags' built-in Jazzy store; cobotsafe_msgs/Keypoints hashes the same by both implementations."""
+    from rosbags import typesys
+
+    from cobotsafe.monitor import zenoh_io as z
+
+    ours = typesys.get_typestore(typesys.Stores.EMPTY)
+    types = {}
+    for name, text in z.message_definitions().items():
+        types.update(typesys.get_types_from_msg(text, name))
+    ours.register(types)
+    jazzy = typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
+    for name in ("geometry_msgs/msg/Point", "geometry_msgs/msg/Quaternion", "geometry_msgs/msg/Pose",
+                 "geometry_msgs/msg/PoseArray"):
+        assert ours.fielddefs[name] == jazzy.fielddefs[name], name
+        assert z.type_hash(name) == jazzy.hash_rihs01(name), name
+    assert z.type_hash("cobotsafe_msgs/msg/Keypoints") == ours.hash_rihs01("cobotsafe_msgs/msg/Keypoints")
