@@ -19,6 +19,8 @@ from typing import Any, Mapping, Optional, Tuple, Union
 
 from .. import _core
 from .. import robots as _robots
+from ..cell_geometry import CellGeometry
+from ..clamping import MARGIN, THICKNESS
 from ..checks import flag, integer_in, known_dotted_keys, number_in, one_of, ros_topic, text, unique_names
 from ..contact import ContactModel
 from ..kernel import CRITERIA, DEFAULTS, SOLVERS
@@ -140,6 +142,16 @@ class ViewConfig:
 
 
 @dataclass(frozen=True)
+class GeometryConfig:
+    """[geometry]: the cell's rigid shapes and the reach that decides clamped or free (docs/design.md §16)."""
+
+    shapes: CellGeometry = field(default_factory=CellGeometry)  # [[geometry.plane]], [[geometry.box]], [[geometry.mesh]]
+    margin: float = MARGIN              # [m] added to every region's thickness
+    thickness: Mapping[str, float] = field(default_factory=dict)  # region -> [m] part depth (THICKNESS + overrides)
+    pinch_segments: Tuple[str, ...] = ()  # robot segments that pinch on their own (a gripper's jaws)
+
+
+@dataclass(frozen=True)
 class CellConfig:
     name: str
     description: str
@@ -153,6 +165,7 @@ class CellConfig:
     ros: RosConfig
     view: ViewConfig
     source: Optional[str] = None        # the file it was read from
+    geometry: Optional[GeometryConfig] = None   # None (no [geometry]): contact.model holds for every point
     skeleton: Optional[SkeletonConfig] = None   # None (no [skeleton]): the labelled cloud is the only human input
 
     @property
@@ -195,7 +208,8 @@ def _fields(cls) -> Tuple[str, ...]:
 # ---------------------------------------------------------------------------------------------
 # Parsing
 # ---------------------------------------------------------------------------------------------
-_TOP = ("name", "description", "robot", "safety", "contact", "watchdog", "cycle", "inputs", "outputs", "ros", "view")
+_TOP = ("name", "description", "robot", "safety", "contact", "watchdog", "cycle", "inputs", "outputs", "ros", "view",
+        "geometry")
 _TOP += ("skeleton",)   # [skeleton]: people as keypoints (cobotsafe.monitor.skeletons)
 def _resolve(path: str, base: Optional[Path]) -> str:
     try:
@@ -359,6 +373,26 @@ def _inputs(raw: Mapping, table: Mapping[str, BodyRegion]) -> InputConfig:
     )
 
 
+def _geometry(raw: Mapping, base: Optional[Path], contact: ContactConfig) -> Optional[GeometryConfig]:
+    if "geometry" not in raw:
+        return None
+    sec = _section("geometry", raw, ("plane", "box", "mesh", "margin", "thickness", "pinch_segments"))
+    if contact.model != "quasi-static":
+        raise ValueError(f"geometry is given with contact.model = {contact.model!r}: expected contact.model = "
+                         f"'quasi-static' (the geometry decides which points may take the transient limits)")
+    margin = number_in("geometry.margin", sec.get("margin", MARGIN), "m", minimum=0, maximum=1)
+    given = sec.get("thickness", {})
+    if not isinstance(given, Mapping):
+        raise ValueError(f"geometry.thickness is a {type(given).__name__}: expected a table region = depth [m]")
+    thickness = dict(THICKNESS)
+    for name, value in given.items():
+        if name not in contact.regions:
+            raise ValueError(f"geometry.thickness.{name}: unknown region: expected one of {', '.join(contact.regions)}")
+        thickness[name] = number_in(f"geometry.thickness.{name}", value, "m", minimum=0, strict=True, maximum=2)
+    return GeometryConfig(shapes=CellGeometry.parse(sec, base=base), margin=margin, thickness=thickness,
+                          pinch_segments=unique_names("geometry.pinch_segments", sec.get("pinch_segments", [])))
+
+
 def _outputs(raw: Mapping) -> Tuple[OutputConfig, ...]:
     entries = raw.get("outputs", [{"type": "csv"}, {"type": "bag"}])
     if not isinstance(entries, list):
@@ -398,7 +432,8 @@ def parse_config(raw: Mapping, *, base: Optional[Path] = None, source: Optional[
         name=text("name", raw.get("name", Path(source).stem if source else "cell")),
         description=text("description", raw.get("description", ""), empty=True),
         robot=_robot(raw, base), safety=_safety(raw), contact=contact, watchdog=_watchdog(raw), cycle=_cycle(raw),
-        inputs=_inputs(raw, contact.regions), outputs=_outputs(raw), ros=_ros(raw), view=_view(raw), source=source)
+        inputs=_inputs(raw, contact.regions), outputs=_outputs(raw), ros=_ros(raw), view=_view(raw), source=source,
+        geometry=_geometry(raw, base, contact))
     cfg = replace(cfg, skeleton=parse_skeleton(raw, base, cfg.cycle.rate))
     wd = cfg.watchdog
     if cfg.cycle.rate > 0 and 1.0 / cfg.cycle.rate > wd.max_cloud_age:

@@ -40,6 +40,9 @@ from .urdf import RobotMeshes
 COLOURINGS = ("region", "delta")            # cloud colour modes: by body region, by per-point delta
 _COLOURING_LABELS = {"region": "body region", "delta": "per-point δ"}
 CAPSULE_OPACITY = 0.35                      # [-] capsules are translucent so the meshes show through
+CELL_COLOR = (150, 150, 160)                # the cell's rigid shapes ([geometry]: tables, walls, fixtures)
+CELL_OPACITY = 0.3                          # [-] translucent: the person behind a table stays visible
+PLANE_SIZE = 4.0                            # [m] side of the square drawn for an (unbounded) plane
 DEFAULT_CAMERA = ((1.1, -2.9, 1.3), (0.7, 0.0, 0.1))   # [m] (position, look-at) in the robot base frame
 
 
@@ -208,7 +211,33 @@ class WebView:
         kwargs.setdefault("title", f"cobotsafe monitor: {cfg.name}")
         view = cls(monitor.robot, **kwargs)
         view.regions = tuple(cfg.regions)
+        if cfg.geometry is not None:
+            view.show_geometry(cfg.geometry.shapes)
         return view
+
+    def show_geometry(self, geometry) -> List:
+        """Draw the cell's rigid shapes (cobotsafe.cell_geometry.CellGeometry, robot base frame) under /cell: boxes
+        and meshes as they are, a plane as a PLANE_SIZE square about its point. Returns the scene handles."""
+        from scipy.spatial.transform import Rotation
+        scene, handles = self.server.scene, []
+        for shape in geometry.shapes:
+            name = f"/cell/{shape.name}"
+            if shape.kind == "box":
+                x, y, z, w = Rotation.from_matrix(shape.rotation).as_quat()
+                handles.append(scene.add_box(name, CELL_COLOR, tuple(shape.size), opacity=CELL_OPACITY,
+                                             wxyz=(w, x, y, z), position=tuple(shape.center)))
+            elif shape.kind == "plane":
+                # a thin slab whose top face is the plane (the rigid side is behind it)
+                thick = 0.005
+                handles.append(scene.add_box(name, CELL_COLOR, (PLANE_SIZE, PLANE_SIZE, thick), opacity=CELL_OPACITY,
+                                             wxyz=tuple(_shortest_arc(shape.normal)),
+                                             position=tuple(shape.point - 0.5 * thick * shape.normal)))
+            else:
+                handles.append(scene.add_mesh_simple(name, shape.vertices.astype(np.float32),
+                                                     shape.triangles.astype(np.uint32), color=CELL_COLOR,
+                                                     opacity=CELL_OPACITY, side="double"))
+        self.geometry_handles = handles
+        return handles
 
     def follow(self, monitor, **kwargs):
         """A callback drawing `monitor`'s outputs here (cobotsafe.view.follow.MonitorFollower; keyword arguments

@@ -1,0 +1,146 @@
+"""Clamped or free: which human points may take ISO/TS 15066's transient limits (docs/design.md §16).
+
+    model = ClampingModel(geometry, regions, segment_bodies=robot.segment_joints)
+    dist = model.surface_distance(points)                   # once per cloud: (N,) [m] to the nearest rigid shape
+    reach = model.reach(labels)                             # (N,) [m] the part's thickness + margin
+    clamped = model.decide(points, dist, reach, human_allowance, a, b, va, vb, radius, horizon)   # each cycle
+
+A point is **free** (transient c, 1/m_H) only when nothing rigid can be behind it within its reach when a contact
+happens: no cell shape within reach + the human allowance in any direction, and not within reach of two of the
+robot's rigid bodies (a pinch between links), each moved by the farthest its axis can travel before the robot is at
+rest. Everything else, and anything that cannot be decided (a NaN distance), is **clamped** (quasi-static c,
+1/m_H = 0). The decision is per point: a point clamped for one segment is clamped for all (the kernel takes one c
+per point). Vectorised over the cloud with NumPy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Optional, Sequence
+
+import numpy as np
+
+from .cell_geometry import CellGeometry
+
+# [m] the depth of each body region through which a rigid surface behind it can press it against the robot: an
+# upper (95th-percentile adult) value of the part's dimension, rounded up (hand: thickness at the metacarpals with
+# the fingers flexed; arm and leg parts: their diameter; torso regions: the chest, abdomen and buttock depths; head:
+# glabella to back of the head). A cell's risk assessment may set its own ([geometry.thickness]).
+THICKNESS = {
+    "skull_forehead": 0.21, "face": 0.21, "neck": 0.14, "back_shoulders": 0.30, "chest": 0.30, "abdomen": 0.35,
+    "pelvis": 0.30, "upper_arm": 0.12, "lower_arm": 0.09, "hand": 0.05, "thigh": 0.20, "lower_leg": 0.14,
+}
+MARGIN = 0.05   # [m] added to every thickness: the capsule fit, the cloud's depth noise, soft tissue
+
+
+@dataclass(frozen=True)
+class ClampingModel:
+    """The clamping decision of one cell (SI units).
+
+    geometry       : the cell's rigid shapes (cobotsafe.cell_geometry.CellGeometry), robot base frame
+    regions        : label code i -> region name
+    segment_bodies : (L,) the rigid body of each robot segment (Robot.segment_joints): two segments of one body
+                     cannot pinch a point between them
+    thickness      : region -> [m] part depth (default THICKNESS); margin [m] added to each
+    pinch_segments : indices of segments that pinch on their own (a gripper's jaws): a point within their reach is
+                     clamped
+    """
+
+    geometry: CellGeometry
+    regions: Sequence[str]
+    segment_bodies: np.ndarray
+    thickness: Mapping[str, float] = field(default_factory=lambda: dict(THICKNESS))
+    margin: float = MARGIN
+    pinch_segments: Sequence[int] = ()
+
+    def __post_init__(self):
+        missing = [r for r in self.regions if r not in self.thickness]
+        if missing:
+            raise ValueError(f"region {missing[0]!r} has no thickness: expected one of {', '.join(self.thickness)} "
+                             f"or a [geometry.thickness] entry for it [m]")
+        object.__setattr__(self, "regions", tuple(self.regions))
+        object.__setattr__(self, "segment_bodies", np.asarray(self.segment_bodies, dtype=np.int64))
+        object.__setattr__(self, "pinch_segments", tuple(int(k) for k in self.pinch_segments))
+        # [m] per label code: the reach behind a point of that region
+        object.__setattr__(self, "_reach_table", np.array([self.thickness[r] + self.margin for r in self.regions]))
+
+    def reach(self, labels: np.ndarray, out: Optional[np.ndarray] = None) -> np.ndarray:
+        """(N,) [m] thickness + margin of each point's region (labels: codes into `regions`, already checked)."""
+        return np.take(self._reach_table, labels, out=out, mode="clip")
+
+    def surface_distance(self, points: np.ndarray) -> np.ndarray:
+        """(N,) [m] signed distance of each point to the nearest cell shape (+inf without shapes): once per cloud."""
+        return self.geometry.distance(points)
+
+    def decide(self, points: np.ndarray, surface_distance: np.ndarray, reach: np.ndarray, human_allowance: float,
+               a: np.ndarray, b: np.ndarray, va: np.ndarray, vb: np.ndarray, radius: np.ndarray, horizon: float,
+               out: Optional[np.ndarray] = None) -> np.ndarray:
+        """(N,) bool: True where the point is clamped (docs/design.md §16).
+
+        human_allowance e [m]: how far a human point may be from where the cloud shows it; horizon Λ [s]: how long the
+        robot may still move before it is at rest (the inputs' ages, the latency and the stop time); a, b, va, vb
+        (L, 3) [m], [m/s] and radius (L,) [m]: the robot's segments now (axis velocities, radii not inflated).
+        Every test is written as "not (free)", so that a NaN clamps; a tie clamps.
+        """
+        n = len(points)
+        clamped = np.empty(n, dtype=bool) if out is None else out
+        # a cell shape within reach of where the person may be, before any push
+        np.logical_not(surface_distance - human_allowance > reach, out=clamped)
+        if len(radius) == 0:
+            return clamped
+        e, lam = float(human_allowance), float(horizon)
+        speed = np.maximum(np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1))   # [m/s] bounds every axis point
+        touch = radius + e + speed * lam            # (L,) [m] segment k can touch p only if |p - axis_k| <= touch_k
+        lo = np.minimum(a, b).min(axis=0) - touch.max()
+        hi = np.maximum(a, b).max(axis=0) + touch.max()
+        rows = np.flatnonzero(~clamped)
+        rows = rows[np.all((points[rows] >= lo) & (points[rows] <= hi), axis=1)]   # the others no segment can touch
+        if rows.size == 0:
+            return clamped
+        rq, dq = reach[rows], surface_distance[rows]
+        dist = _axis_distances(np.ascontiguousarray(points[rows].T), a, b)    # (L, F) [m] to each segment's axis
+        # u_jk [m/s]: the fastest any point of segment j moves relative to any point of segment k (the norm of an
+        # affine function of (s_j, s_k) is largest at a vertex: the four endpoint pairs)
+        ends = np.stack([va, vb], axis=1)            # (L, 2, 3)
+        rel = np.linalg.norm(ends[:, None, :, None, :] - ends[None, :, None, :, :], axis=-1).max(axis=(2, 3))
+        bodies = self.segment_bodies
+        pinched = np.zeros(len(rows), dtype=bool)
+        for k in range(len(radius)):
+            touched = np.flatnonzero(~(dist[k] > touch[k]))
+            if touched.size == 0:
+                continue
+            if k in self.pinch_segments:
+                pinched[touched] = True
+                continue
+            # carried by segment k up to speed_k * Λ toward a cell shape
+            hit = ~(dq[touched] - e - speed[k] * lam > rq[touched])
+            # ... or toward another rigid body of the robot, which closes on segment k at most at u_jk
+            others = bodies != bodies[k]
+            if others.any():
+                anvil = radius[others] + e + rel[others, k] * lam                 # (J,) [m]
+                hit |= np.any(~(dist[others][:, touched] > anvil[:, None] + rq[touched][None, :]), axis=0)
+            pinched[touched[hit]] = True
+        clamped[rows[pinched]] = True
+        return clamped
+
+
+def _axis_distances(xyz: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(L, F) [m] distance from each point (columns xyz (3, F)) to each segment a_k-b_k (a zero-length one: to a_k).
+    Column arithmetic, one segment at a time: no (F, L, 3) temporary."""
+    out = np.empty((len(a), xyz.shape[1]))
+    for k in range(len(a)):
+        ab = b[k] - a[k]
+        length2 = float(ab @ ab)
+        r = [xyz[i] - a[k][i] for i in range(3)]
+        if length2 > 0.0:
+            t = r[0] * (ab[0] / length2)
+            t += r[1] * (ab[1] / length2)
+            t += r[2] * (ab[2] / length2)
+            np.clip(t, 0.0, 1.0, out=t)
+            for i in range(3):
+                r[i] -= t * ab[i]
+        d2 = r[0] * r[0]
+        d2 += r[1] * r[1]
+        d2 += r[2] * r[2]
+        np.sqrt(d2, out=out[k])
+    return out
