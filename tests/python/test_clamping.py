@@ -83,10 +83,11 @@ def test_plane_signed_distance_matches_dense_sampling(rng=np.random.default_rng(
 
 def test_mesh_distance_equals_the_closed_form_box(tmp_path, rng=np.random.default_rng(26)):
     """A box as an STL mesh read and queried by Open3D against the closed form: two independent computations."""
-    trimesh = pytest.importorskip("trimesh")
-    pytest.importorskip("open3d")
+    o3d = pytest.importorskip("open3d")
     size, center, rpy = np.array([0.6, 0.4, 0.1]), np.array([0.5, -0.2, 0.3]), np.array([0.1, -0.2, 0.7])
-    trimesh.creation.box(extents=size).export(tmp_path / "box.stl")
+    cube = o3d.geometry.TriangleMesh.create_box(*size).translate(-size / 2)     # centred on the origin
+    cube.compute_triangle_normals()
+    assert o3d.io.write_triangle_mesh(str(tmp_path / "box.stl"), cube)
     geo = CellGeometry.parse({"mesh": [{"name": "m", "file": "box.stl", "position": center.tolist(),
                                          "rpy": rpy.tolist()}]}, base=tmp_path)
     mesh = geo.shapes[0]
@@ -96,10 +97,11 @@ def test_mesh_distance_equals_the_closed_form_box(tmp_path, rng=np.random.defaul
 
 
 def test_an_open_mesh_is_a_surface(tmp_path):
-    trimesh = pytest.importorskip("trimesh")
-    pytest.importorskip("open3d")
-    sheet = trimesh.Trimesh(vertices=[[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], faces=[[0, 1, 2], [0, 2, 3]])
-    sheet.export(tmp_path / "sheet.stl")
+    o3d = pytest.importorskip("open3d")
+    sheet = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]),
+                                      o3d.utility.Vector3iVector([[0, 1, 2], [0, 2, 3]]))
+    sheet.compute_triangle_normals()
+    assert o3d.io.write_triangle_mesh(str(tmp_path / "sheet.stl"), sheet)
     mesh = CellGeometry.parse({"mesh": [{"file": str(tmp_path / "sheet.stl")}]}).shapes[0]
     assert not mesh.watertight
     np.testing.assert_allclose(mesh.distance(np.array([[0.5, 0.5, 0.2], [0.5, 0.5, -0.3]])), [0.2, 0.3], atol=1e-6)
