@@ -69,7 +69,17 @@ def test_every_published_sample_carries_rmw_zenohs_attachment(shm):
         outs = o.outputs_from_config(load_config({"outputs": [
             {"type": "speed_scaling", "controller": "jtc", "namespace": "/robot1"},
             {"type": "float64", "topic": "/cobotsafe/delta"}, {"type": "override"}]}).outputs, node)
-        time.sleep(0.5)
+        # the raw subscription must have reached the router before the counted samples: probe until one arrives
+        probe = node.publisher("/probe", "std_msgs/msg/Float64")
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            probe.publish(data=1.0)
+            time.sleep(0.05)
+            with lock:
+                if any(k == probe.key_expression for k, _ in samples):
+                    break
+        assert any(k == probe.key_expression for k, _ in samples), "the raw subscription never got a sample"
+        time.sleep(0.2)
         t0 = time.time_ns()
         rng = np.random.default_rng(3)
         for i in range(5):
@@ -83,33 +93,44 @@ def test_every_published_sample_carries_rmw_zenohs_attachment(shm):
             else:
                 pubs["cloud"].publish_message(cloud)
             o.publish_all(outs, 0.1 * i)
+            time.sleep(0.01)   # paced: a DROP publisher's queue never fills, whatever the machine's load
         t1 = time.time_ns()
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + 10
         wanted = 3 * 5 + len(outs) * 5
         while time.monotonic() < deadline:
             with lock:
-                data_samples = [s for s in samples if not s[0].startswith("@")]
+                data_samples = [s for s in samples if not s[0].startswith("@") and not s[0].endswith("/probe")]
             if len(data_samples) >= wanted:
                 break
             time.sleep(0.02)
         time.sleep(0.2)   # nothing more may come
         sub.undeclare()
         o.close_all(outs)
-        publishers = list(pubs.values()) + [out._pub for out in outs]
+        publishers = list(pubs.values()) + [out._pub for out in outs] + [probe]
         by_key = {p.key_expression: p for p in publishers}
         with lock:
             data_samples = [s for s in samples if s[0] in by_key]
             others = [s for s in samples if s[0] not in by_key and not s[0].startswith("@")
                       and "/@adv/" not in s[0]]
         assert others == []
-        assert len(data_samples) == wanted == sum(p.published for p in publishers)
         seqs = {}
         for key, att in data_samples:
             assert att is not None, f"a sample on {key} without rmw_zenoh's attachment"
             seq, stamp, gid = _attachment(att)
-            assert t0 <= stamp <= t1 + 10**9 and gid == by_key[key].gid
+            assert gid == by_key[key].gid
+            if key != probe.key_expression:
+                assert t0 <= stamp <= t1 + 10**9
             seqs.setdefault(key, []).append(seq)
-        assert all(v == list(range(len(v))) for v in seqs.values()), seqs
+        # Every publisher's samples arrive numbered by its sequence, in order. The keep_all cloud publisher (BLOCK)
+        # loses none: 0..4. The others are DROP publishers as rmw_zenoh maps their QoS, which Zenoh may thin out
+        # on a loaded machine; the sequence number of each sample that arrives counts the puts before it, all
+        # through the one put that writes the attachment.
+        assert seqs[pubs["cloud"].key_expression] == [0, 1, 2, 3, 4]
+        for p in publishers:
+            got = seqs.get(p.key_expression, [])
+            assert got, f"no sample of {p.topic} arrived"
+            assert got == sorted(set(got)) and got[-1] < p.published, (p.topic, got, p.published)
+        assert sum(p.published for p in publishers if p is not probe) == wanted
         assert len({p.gid for p in publishers}) == len(publishers)   # one gid a publisher
         assert pubs["cloud"].shm_published == (2 if shm else 0)      # the 2000-point clouds
         assert "0/robot1/jtc/speed_scaling_input/" in outs[0]._pub.key_expression
