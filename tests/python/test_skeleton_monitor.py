@@ -315,3 +315,22 @@ def test_shipped_skeleton_definitions_hash_as_ros_jazzy():
         assert ours.fielddefs[name] == jazzy.fielddefs[name], name
         assert z.type_hash(name) == jazzy.hash_rihs01(name), name
     assert z.type_hash("cobotsafe_msgs/msg/Keypoints") == ours.hash_rihs01("cobotsafe_msgs/msg/Keypoints")
+
+
+def test_the_commands_record_and_replay_a_skeleton_bag(tmp_path, capsys):
+    """cobotsafe simbag --keypoints, then cobotsafe replay with the bundled baxter_skeleton cell: every skeleton
+    frame is accepted and cycled on; the CSV has a row per cycle with the skeleton's points."""
+    from cobotsafe.monitor.replay import main as replay_main
+    from cobotsafe.monitor.replay import read_csv
+    from cobotsafe.monitor.simbag import main as simbag_main
+
+    bag = tmp_path / "skel"
+    assert simbag_main(["--duration", "0.5", "--keypoints", "coco17", "--out", str(bag)]) == 0
+    assert replay_main([str(bag), "--config", "baxter_skeleton", "--out", str(tmp_path / "r"), "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "16 skeletons (coco17, pose_array) on /cobotsafe/skeletons" in text
+    assert "accepted: joint_state 51, skeleton 16" in text and "rejected: none" in text
+    assert "not read (topics the config does not map): /cobotsafe/human_cloud 16" in text   # with_cloud = false
+    rows = read_csv(tmp_path / "r" / "delta.csv")
+    assert len(rows["stamp"]) > 16
+    assert (rows["points"] > 10000).sum() >= 10         # cycles on the skeleton's samples (13,400 a person)

@@ -208,7 +208,9 @@ def run_from_args(args) -> int:
         return 1
     points = sum(len(f.points) for f in rec.frames)
     print(f"wrote {path}: {len(rec.joints)} joint states x 2 topics, {len(rec.frames)} clouds "
-          f"({points / max(1, len(rec.frames)):.0f} points per frame on average), {args.storage}; person: {rec.scene}")
+          f"({points / max(1, len(rec.frames)):.0f} points per frame on average), {args.storage}; person: {rec.scene}"
+          + (f"; {len(rec.skeletons)} skeletons ({rec.keypoint_set}, {rec.skeleton_message}) on {rec.skeleton_topic}"
+             if rec.skeletons else ""))
     return 0
 
 
