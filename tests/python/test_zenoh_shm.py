@@ -89,6 +89,12 @@ def _publish_clouds(endpoint, shm, seed, ready, go, counts):
         pub = node.publisher(TOPIC, "sensor_msgs/msg/PointCloud2", history="keep_all")
         ready.set()
         go.wait(30)
+        # the subscription's liveliness token has reached this session (it travels with its declaration): a
+        # loaded machine may take longer than any fixed sleep
+        deadline = time.monotonic() + 30
+        while not any(e.kind == "MS" for e in node.endpoints(TOPIC, timeout=0.5)) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.2)
         for i, (t_ns, points, labels) in enumerate(_clouds(seed)):
             msg = rm_.cloud_msg(store, t_ns, points, labels)
             if i % 2:
@@ -122,7 +128,6 @@ def _receive(shm: bool, seed: int, monkeypatch):
         proc.start()
         try:
             assert ready.wait(30), "publisher process did not start"
-            time.sleep(0.5)   # the publisher learns of this subscription through the router
             go.set()
             published = counts.get(timeout=60)
             deadline = time.monotonic() + 10
