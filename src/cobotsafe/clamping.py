@@ -5,10 +5,10 @@
     reach = model.reach(labels)                             # (N,) [m] the part's thickness + margin
     clamped = model.decide(points, dist, reach, human_allowance, a, b, va, vb, radius, horizon)   # each cycle
 
-A point is **free** (transient c, 1/m_H) only when nothing rigid can be behind it within its reach when a contact
-happens: no cell shape within reach + the human allowance in any direction, and not within reach of two of the
-robot's rigid bodies (a pinch between links), each moved by the farthest its axis can travel before the robot is at
-rest. Everything else, and anything that cannot be decided (a NaN distance), is **clamped** (quasi-static c,
+A point is **free** (transient c, 1/m_H) only when nothing rigid can be within its reach (the part's thickness and
+a margin) while the robot touches it before being at rest: no cell shape, in any direction, where the person may
+be or where a push may carry the point; no second rigid body of the robot closing on the body that pushes it; no
+pinching segment. Everything else, and anything that cannot be decided (a NaN), is **clamped** (quasi-static c,
 1/m_H = 0). The decision is per point: a point clamped for one segment is clamped for all (the kernel takes one c
 per point). Vectorised over the cloud with NumPy.
 """
@@ -90,6 +90,7 @@ class ClampingModel:
             return clamped
         e, lam = float(human_allowance), float(horizon)
         speed = np.maximum(np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1))   # [m/s] bounds every axis point
+        fastest = float(speed.max())                # [m/s] the farthest any push can carry a point: fastest * Λ
         touch = radius + e + speed * lam            # (L,) [m] segment k can touch p only if |p - axis_k| <= touch_k
         lo = np.minimum(a, b).min(axis=0) - touch.max()
         hi = np.maximum(a, b).max(axis=0) + touch.max()
@@ -99,28 +100,27 @@ class ClampingModel:
             return clamped
         rq, dq = reach[rows], surface_distance[rows]
         dist = _axis_distances(np.ascontiguousarray(points[rows].T), a, b)    # (L, F) [m] to each segment's axis
-        # u_jk [m/s]: the fastest any point of segment j moves relative to any point of segment k (the norm of an
-        # affine function of (s_j, s_k) is largest at a vertex: the four endpoint pairs)
+        touched = np.any(~(dist > touch[:, None]), axis=0)
+        # pushed (by one segment, or handed from one to the next) onto a cell shape
+        pinned = ~(dq - e - fastest * lam > rq)
+        # ... or against another rigid body j of the robot: p riding on a segment k of another body approaches j at
+        # most at u_jk, the fastest any point of j moves relative to any point of k (the norm of an affine function
+        # of (s_j, s_k) is largest at a vertex: the four endpoint pairs); riding on j's own body it keeps its distance
         ends = np.stack([va, vb], axis=1)            # (L, 2, 3)
         rel = np.linalg.norm(ends[:, None, :, None, :] - ends[None, :, None, :, :], axis=-1).max(axis=(2, 3))
+        # and a segment of another body must reach p, which a push may carry toward it (handed from one segment to
+        # the next, by at most fastest * Λ)
         bodies = self.segment_bodies
-        pinched = np.zeros(len(rows), dtype=bool)
-        for k in range(len(radius)):
-            touched = np.flatnonzero(~(dist[k] > touch[k]))
-            if touched.size == 0:
-                continue
-            if k in self.pinch_segments:
-                pinched[touched] = True
-                continue
-            # carried by segment k up to speed_k * Λ toward a cell shape
-            hit = ~(dq[touched] - e - speed[k] * lam > rq[touched])
-            # ... or toward another rigid body of the robot, which closes on segment k at most at u_jk
-            others = bodies != bodies[k]
-            if others.any():
-                anvil = radius[others] + e + rel[others, k] * lam                 # (J,) [m]
-                hit |= np.any(~(dist[others][:, touched] > anvil[:, None] + rq[touched][None, :]), axis=0)
-            pinched[touched[hit]] = True
-        clamped[rows[pinched]] = True
+        reaches = ~(dist > (radius + e + (speed + fastest) * lam)[:, None])       # (L, F)
+        for j in range(len(radius)):
+            other = bodies != bodies[j]
+            if other.any():
+                anvil = radius[j] + e + float(rel[j, other].max()) * lam
+                pinned |= ~(dist[j] > anvil + rq) & np.any(reaches[other], axis=0)
+        # ... or into a segment that pinches on its own (a gripper's jaws), moving toward a point pushed toward it
+        for g in self.pinch_segments:
+            pinned |= ~(dist[g] > radius[g] + e + (speed[g] + fastest) * lam)
+        clamped[rows[touched & pinned]] = True
         return clamped
 
 

@@ -234,8 +234,8 @@ def random_scene(rng, n=300, hugging=0.0):
 def reference_decision(m, points, labels, seg, e, horizon, tol):
     """The rule of docs/design.md §16 evaluated point by point from dense samples: each shape's distance from its
     sampled surface (and the inside from the box coordinates), each segment's distance from 2001 samples of its
-    axis, the relative speeds from a 21 x 21 grid of the two segments' velocity fields. Returns (clamped, unsure):
-    unsure where an inequality is within tol of its bound (the sampling cannot tell)."""
+    axis, the speeds and relative speeds from 21 samples of each segment's velocity field (pairs: a 21 x 21 grid).
+    Returns (clamped, unsure): unsure where an inequality is within tol of its bound (the sampling cannot tell)."""
     a, b, va, vb, radius = seg
     L = len(radius)
     s = np.linspace(0.0, 1.0, 2001)
@@ -263,18 +263,18 @@ def reference_decision(m, points, labels, seg, e, horizon, tol):
             d_shape = min(d_shape, d)
         dist = np.linalg.norm(axis - p, axis=2).min(axis=1)                          # (L,)
         checks = [(d_shape - e, reach)]                                               # clamped when lhs <= rhs
-        for k in range(L):
-            if dist[k] > radius[k] + e + speed[k] * horizon + tol:
-                continue
-            if abs(dist[k] - (radius[k] + e + speed[k] * horizon)) <= tol:
-                unsure[i] = True
-            if k in m.pinch_segments:
-                checks.append((0.0, 1.0))
-                continue
-            checks.append((d_shape - e - speed[k] * horizon, reach))
+        touch = dist - radius - e - speed * horizon                                   # <= 0: k can touch p
+        unsure[i] |= bool(np.any(np.abs(touch) <= tol))
+        if np.any(touch <= 0):
+            checks.append((d_shape - e - speed.max() * horizon, reach))
+            reaches = dist - radius - e - (speed + speed.max()) * horizon                # <= 0: k can reach p
+            unsure[i] |= bool(np.any(np.abs(reaches) <= tol))
             for j in range(L):
-                if m.segment_bodies[j] != m.segment_bodies[k]:
-                    checks.append((dist[j] - radius[j] - e - rel[j, k] * horizon, reach))
+                other = m.segment_bodies != m.segment_bodies[j]
+                if other.any() and np.any(reaches[other] <= 0):
+                    checks.append((dist[j] - radius[j] - e - rel[j, other].max() * horizon, reach))
+            for g in m.pinch_segments:
+                checks.append((dist[g] - radius[g] - e - (speed[g] + speed.max()) * horizon, 0.0))
         clamped[i] = any(lhs <= rhs for lhs, rhs in checks)
         unsure[i] |= any(abs(lhs - rhs) <= tol for lhs, rhs in checks)
     return clamped, unsure

@@ -22,6 +22,8 @@ from typing import Callable, Dict, Optional
 import numpy as np
 
 from ..checks import flag, real, real_array
+from ..clamping import ClampingModel
+from ..contact import ContactModel
 from ..kernel import CloudIssue, Human, LimitingPair, Result, Workspace, parameters
 from ..stopping.curve import select_curve, speed_ratio
 from . import watchdog as wd
@@ -57,6 +59,7 @@ class MonitorOutput:
     allowance: Optional[np.ndarray] = None    # (L,) [m] radius inflation per segment (None if not computed)
     q: Optional[np.ndarray] = None            # (nq,) [rad] joint positions used
     point_delta: Optional[np.ndarray] = None  # (N,) [-] per-point kernel delta, when requested
+    clamped: Optional[np.ndarray] = None      # (N,) bool: the point took the quasi-static limits ([geometry] only)
 
     def row(self) -> Dict[str, object]:
         """The scalar fields, for CSV and logs: the limiting pair's flat (segment, point; s, distance,
@@ -161,6 +164,16 @@ class Monitor:
         self._quasi_static = not self._h_table.any()   # all 1/m_H = 0: the kernel's default, no per-point array
         self._c_max = float(self._c_table.max())
         self._h_max = float(self._h_table.max())
+        self._c_max_clamped, self._h_max_clamped = self._c_max, self._h_max
+        # [geometry]: each cycle decides per point clamped (the tables above) or free (the transient ones), §16 of
+        # docs/design.md; the allowance then bounds the larger transient c and 1/m_H
+        self._clamping = self._clamping_model(cfg, robot)
+        if self._clamping is not None:
+            free = ContactModel("transient", scale=cfg.contact.c_scale, table=cfg.contact.regions)
+            self._c_free_table, self._h_free_table = free.coefficients(cfg.regions)
+            self._quasi_static = False
+            self._c_max = max(self._c_max, float(self._c_free_table.max()))
+            self._h_max = max(self._h_max, float(self._h_free_table.max()))
         # the PFL term (docs/design.md §11). The certified allowance's bound on the PFL speed, c_max sqrt(lambda +
         # h_max), also bounds the energy model's c' v (Cauchy-Schwarz: v^2 <= lambda q^T B q), so it holds for both.
         self._impact_model = safety.impact_model
@@ -186,6 +199,9 @@ class Monitor:
         self._workspace = Workspace(len(self._radius), 0, cfg.cycle.threads)   # the kernel's memory, grown with the cloud buffers
         self._points = np.empty((0, 3))
         self._labels = np.empty(0, dtype=np.int32)
+        self._surface = self._reach = self._c_free = self._h_free = self._c_used = self._h_used = np.empty(0)
+        self._clamped = np.empty(0, dtype=bool)
+        self._clamping_ready = -1      # the cloud size the per-cloud clamping buffers hold (-1: none)
         self._c = np.empty(0)
         self._h = np.empty(0)
         self._k = np.empty(0)
@@ -194,6 +210,50 @@ class Monitor:
         self.cycles = 0
         self._clouds_loaded = 0        # accepted clouds so far (identifies the cloud a cycle uses)
         self._overran_cloud = -1       # the accepted cloud whose latest kernel call overran (-1: none)
+
+    def _larger_all_clamped(self, seg, res, clamped, n, reacting, e_h, joint_age, stop_time, t0, first):
+        """The geometry's result, or the all-clamped one (every point quasi-static, with its own allowance) when its δ
+        is larger: both are safe, so the larger is, and the transient c and 1/m_H of the free points enlarge the
+        certified allowance (b_k of docs/monitor.md §4), which can cost more than they gain. Run only where the
+        all-clamped allowance is smaller for some segment (else the geometry's δ is the larger: the kernel's δ falls
+        with the radius and rises with c and 1/m_H) and where the time left holds 1.5 x the first call (`first` [s])
+        and 0.5 ms more; marks every point clamped when the all-clamped result is taken."""
+        extra = np.empty_like(self._extra)
+        allowance_radii(self._radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=e_h,
+                        robot_time=max(joint_age, 0.0) + self._latency, criterion=self._criterion, mode=self._mode,
+                        stop_time=stop_time, c_max=self._c_max_clamped, h_max=self._h_max_clamped, out=extra)
+        if not (extra < self._extra).any():
+            return res
+        budget = self.config.watchdog.max_compute_time - (self._timer() - t0)
+        if budget < 1.5 * first + 5e-4:
+            return res
+        self._params.time_budget = budget if self._kernel_budget else 0.0
+        geometry_radius = seg.radius
+        seg.radius = self._radius + extra
+        other = Result()
+        self._workspace.scale(seg, Human(self._points[:n], self._c[:n], self._h[:n], self._k[:n] if reacting else None),
+                              self._params, other)
+        if other.timed_out or not other.delta > res.delta:
+            seg.radius = geometry_radius
+            return res
+        self._extra[:] = extra
+        clamped[:] = True
+        return other
+
+    @staticmethod
+    def _clamping_model(cfg: CellConfig, robot) -> Optional[ClampingModel]:
+        geo = cfg.geometry
+        if geo is None:
+            return None
+        names = tuple(robot.segment_names)
+        pinch = []
+        for i, name in enumerate(geo.pinch_segments):
+            if name not in names:
+                raise ValueError(f"geometry.pinch_segments[{i}] = {name!r}: expected a segment of the robot "
+                                 f"({', '.join(names)})")
+            pinch.append(names.index(name))
+        return ClampingModel(geo.shapes, cfg.regions, robot.segment_joints, thickness=geo.thickness,
+                             margin=geo.margin, pinch_segments=pinch)
 
     @classmethod
     def from_config(cls, config, **kwargs) -> "Monitor":
@@ -330,6 +390,12 @@ class Monitor:
         self._c = np.empty(cap)
         self._h = np.empty(cap)
         self._k = np.empty(cap)
+        if self._clamping is not None:   # per cloud: distance to the cell, reach, transient c and 1/m_H; per cycle:
+            self._surface, self._reach = np.empty(cap), np.empty(cap)   # the decision and the c, 1/m_H it gives
+            self._c_free, self._h_free = np.empty(cap), np.empty(cap)
+            self._c_used, self._h_used = np.empty(cap), np.empty(cap)
+            self._clamped = np.empty(cap, dtype=bool)
+            self._clamping_ready = -1
         self._workspace = Workspace(len(self._radius), cap, self.config.cycle.threads)
         self._capacity = cap
 
@@ -353,7 +419,18 @@ class Monitor:
             bad = self._load_cloud_fused(np.array(pts, dtype=np.float64), np.array(lab, dtype=np.float64), n)
             if bad is False:   # cannot happen (its own dtypes); a rejection, never a cloud left half loaded
                 bad = "shape", f"points of dtype {pts.dtype} and labels of dtype {lab.dtype}: the loader refused them"
+        if bad is None and self._clamping is not None:
+            self._prepare_clamping(n)
         return bad
+
+    def _prepare_clamping(self, n: int) -> None:
+        """Once per accepted cloud: each point's distance to the cell's shapes, reach and transient c, 1/m_H."""
+        labels = self._labels[:n]
+        self._clamping_ready = n
+        self._surface[:n] = self._clamping.surface_distance(self._points[:n])
+        self._clamping.reach(labels, out=self._reach[:n])
+        np.take(self._c_free_table, labels, out=self._c_free[:n], mode="clip")
+        np.take(self._h_free_table, labels, out=self._h_free[:n], mode="clip")
 
     def _load_cloud_fused(self, pts, lab, n):
         """The one-pass C++ conversion and check (cobotsafe/cloud.hpp) on the message's strided views: None when
@@ -441,10 +518,28 @@ class Monitor:
             if skel is not None:    # one inflation serves every point: the larger of the two allowances
                 e_h = max(e_h, skel.allowance(max(now - self.watchdog.skeleton.stamp, 0.0) + self._latency,
                                               stop_time, self._motion_during_stop))
+            c, h, clamped = self._c[:n], None if self._quasi_static else self._h[:n], None
+            c_max, h_max = self._c_max, self._h_max
+            if self._clamping is not None:
+                # the cloud's points (a skeleton's, after them, keep their own c and 1/m_H)
+                nc = self._n if self._use_cloud else 0
+                if self._clamping_ready != nc:    # the buffers were regrown since the cloud came
+                    self._prepare_clamping(nc)
+                # Λ: the robot may move for the joint state's age and the latency, then for the stop (docs/design.md §16)
+                horizon = max(joint_age, 0.0) + self._latency + stop_time
+                clamped = self._clamping.decide(self._points[:nc], self._surface[:nc], self._reach[:nc], e_h, seg.a,
+                                                seg.b, seg.va, seg.vb, self._radius, horizon, out=self._clamped[:nc])
+                c, h = self._c_used[:n], self._h_used[:n]
+                np.copyto(c, self._c[:n])                     # the loader's quasi-static c (and the skeleton's)
+                np.copyto(h[nc:], self._h[nc:n])
+                np.copyto(c[:nc], self._c_free[:nc], where=~clamped)
+                np.copyto(h[:nc], self._h_free[:nc])
+                h[:nc][clamped] = 0.0                         # clamped: 1/m_H = 0
+                if n:    # the allowance bounds the c and 1/m_H of this cycle's points (docs/monitor.md §4)
+                    c_max, h_max = float(c.max()), float(h.max())
             allowance_radii(self._radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=e_h,
                             robot_time=max(joint_age, 0.0) + self._latency, criterion=self._criterion,
-                            mode=self._mode, stop_time=stop_time, c_max=self._c_max, h_max=self._h_max,
-                            out=self._extra)
+                            mode=self._mode, stop_time=stop_time, c_max=c_max, h_max=h_max, out=self._extra)
             np.add(self._radius, self._extra, out=self._inflated)
             seg.radius = self._inflated          # the kernel validates the segments (radius >= 0, finite) in C++
             if self._hook is not None:
@@ -457,10 +552,13 @@ class Monitor:
                 params = self._params
                 params.per_point = per_point
                 params.time_budget = budget if self._kernel_budget else 0.0   # 0: no budget
-                human = Human(self._points[:n], self._c[:n], None if self._quasi_static else self._h[:n],
-                              self._k[:n] if reacting else None)
+                human = Human(self._points[:n], c, h, self._k[:n] if reacting else None)
                 res = Result()   # a new one each cycle: the outputs keep its arrays
+                t1 = timer()
                 self._workspace.scale(seg, human, params, res)
+                if clamped is not None and res.delta < 1.0 and not res.timed_out and not clamped.all():
+                    res = self._larger_all_clamped(seg, res, clamped, n, reacting, e_h, joint_age, stop_time, t0,
+                                                   timer() - t1)
         except ValueError as exc:
             return self._stop(now, wd.KERNEL_ERROR, str(exc), compute=timer() - t0, joint_age=joint_age,
                               cloud_age=cloud_age)
@@ -487,4 +585,4 @@ class Monitor:
             surface_distance=lim.distance + allowance[k] if k >= 0 else _NAN, region=region,
             joint_age=joint_age, cloud_age=cloud_age, compute_time=compute, joint_stamp=self.watchdog.joint.stamp,
             cloud_stamp=self.watchdog.cloud.stamp, points=n, human_allowance=e_h, allowance=allowance, q=self._q,
-            point_delta=res.point_delta)
+            point_delta=res.point_delta, clamped=None if clamped is None else clamped.copy())
