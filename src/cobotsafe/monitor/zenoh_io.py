@@ -486,21 +486,21 @@ class Publisher:
         size = sum(len(part) for part in parts)
         payload = None
         if self._node.shared_memory and size >= SHM_MIN_BYTES:
-            payload = self._node._shm_buffer(size)
-            if payload is None:
+            buffer = self._node._shm_buffer(size)
+            if buffer is None:
                 self.shm_fallbacks += 1
             else:
                 at = 0
                 for part in parts:
                     # zenoh-python 1.10's ZShmMut takes bytes or bytearray only (no buffer protocol): another
                     # bytes-like part (a memoryview) is copied to bytes first
-                    payload[at:at + len(part)] = part if isinstance(part, (bytes, bytearray)) else bytes(part)
+                    buffer[at:at + len(part)] = part if isinstance(part, (bytes, bytearray)) else bytes(part)
                     at += len(part)
-                payload = zenoh.ZBytes(payload)
-        if payload is None:
-            payload = parts[0] if len(parts) == 1 else b"".join(parts)
-        elif isinstance(payload, zenoh.ZBytes):
-            self.shm_published += 1
+                payload = zenoh.ZBytes(buffer)
+                self.shm_published += 1
+        if payload is None:   # ZBytes takes bytes or bytearray: anything else is joined into bytes
+            one = len(parts) == 1 and isinstance(parts[0], (bytes, bytearray))
+            payload = parts[0] if one else b"".join(parts)
         pub = self._pub
         # rmw_zenoh's attachment (sequence number, source timestamp [ns], gid): its subscriptions drop a sample
         # without one, so no path publishes without it
