@@ -334,3 +334,17 @@ def test_the_commands_record_and_replay_a_skeleton_bag(tmp_path, capsys):
     rows = read_csv(tmp_path / "r" / "delta.csv")
     assert len(rows["stamp"]) > 16
     assert (rows["points"] > 10000).sum() >= 10         # cycles on the skeleton's samples (13,400 a person)
+
+
+def test_nobody_seen_is_an_empty_frame_and_bad_arrays_are_rejected():
+    mon = monitor()
+    q, dq, _ = R.scene(np.random.default_rng(4))
+    mon.joint_state(1.0, q, dq)
+    assert mon.skeleton(1.0, np.zeros((0, 17, 3)))          # a PoseArray of 0 poses: nobody in view
+    out = mon.step(1.001)
+    assert out.ok and out.points == 0 and out.kernel_delta == 1.0
+    assert not mon.skeleton(1.01, np.zeros((2, 16, 3)))
+    assert not mon.skeleton(1.02, np.zeros((9, 17, 3)))     # more than skeleton.max_people = 8
+    assert not mon.skeleton(1.03, np.zeros((1, 17, 3)), ids=[0.5])
+    assert mon.rejected == {"skeleton.shape": 2, "skeleton.ids": 1}
+    assert mon.step(1.04).reason == "invalid_skeleton"

@@ -139,7 +139,8 @@ class SkeletonInput:
                                    f"{self.config.max_people}")
         if ids is None:
             ids = list(range(P))
-        ids = [int(i) for i in np.asarray(ids).reshape(-1)] if np.asarray(ids).dtype.kind in "iu" else None
+        ids_arr = np.asarray(ids).reshape(-1)
+        ids = [int(i) for i in ids_arr] if ids_arr.dtype.kind in "iu" or ids_arr.size == 0 else None
         if ids is None or len(ids) != P or len(set(ids)) != P:
             return None, ("ids", f"ids: expected {P} distinct integers (one per person)")
         if confidence is not None:
