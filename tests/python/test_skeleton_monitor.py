@@ -348,3 +348,36 @@ def test_nobody_seen_is_an_empty_frame_and_bad_arrays_are_rejected():
     assert not mon.skeleton(1.03, np.zeros((1, 17, 3)), ids=[0.5])
     assert mon.rejected == {"skeleton.shape": 2, "skeleton.ids": 1}
     assert mon.step(1.04).reason == "invalid_skeleton"
+
+
+def test_the_skeleton_monitor_never_above_the_cloud_monitor_on_the_simulators_scene():
+    """End to end, monitor against monitor on the same scene: the simulator's person as its keypoints (a cell
+    with [skeleton], the ISO speed throughout: min_frames never reached, keypoint_error 0 for exact keypoints)
+    against the same person as the simulator's dense labelled surface cloud (the Baxter cell), the same joint
+    states and ages: the skeleton's delta is never higher (docs/design.md §17: 0 excess measured)."""
+    from cobotsafe.sim.human import make_scene
+    from cobotsafe.sim.params import SimParams
+    from cobotsafe.sim.trajectory import build_task
+
+    traj = build_task(R.robot(), SimParams())
+    person = make_scene("baxter", 2, 6.0)
+    skel = monitor(keypoint_error=0.0, min_frames=1000, max_age=0.2)
+    raw = cell()
+    del raw["skeleton"]
+    cloud = Monitor(R.robot(), load_config(raw), timer=lambda: 0.0)
+    code = {r: i for i, r in enumerate(region_names())}
+    compared = limited = 0
+    for t in np.arange(0.0, 6.0, 0.1):
+        q, dq, _ = traj.state(float(t))
+        stamp = 10.0 + t
+        skel.joint_state(stamp, q, dq)
+        cloud.joint_state(stamp, q, dq)
+        assert skel.skeleton(stamp, keypoints_of(KSET, person.pose(float(t))))
+        surface = person.surface(float(t))
+        assert cloud.cloud(stamp, surface.points, np.array([code[r] for r in surface.regions]))
+        a, b = skel.step(stamp + 0.01), cloud.step(stamp + 0.01)
+        assert a.ok and b.ok
+        assert a.kernel_delta <= b.kernel_delta, (t, a.kernel_delta, b.kernel_delta)
+        compared += 1
+        limited += b.kernel_delta < 1.0
+    assert compared == 60 and limited >= 10
