@@ -381,3 +381,24 @@ def test_the_skeleton_monitor_never_above_the_cloud_monitor_on_the_simulators_sc
         compared += 1
         limited += b.kernel_delta < 1.0
     assert compared == 60 and limited >= 10
+
+
+def test_a_keypoint_set_file_beside_the_cell(tmp_path):
+    """skeleton.keypoint_set as a path is taken from the cell file's folder; its radii are the capsules'."""
+    from importlib import resources
+
+    text = resources.files("cobotsafe").joinpath("data/keypoints/coco17.toml").read_text()
+    (tmp_path / "sets").mkdir()
+    (tmp_path / "sets" / "wide.toml").write_text(text.replace("trunk = 0.180", "trunk = 0.250"))
+    raw = cell(keypoint_set="sets/wide.toml")
+    lines = [f"[{name}]\n" + "".join(f"{k} = {v!r}\n".replace("'", '"') for k, v in sec.items())
+             for name, sec in raw.items() if isinstance(sec, dict)]
+    (tmp_path / "cell.toml").write_text("\n".join(lines).replace("True", "true").replace("False", "false"))
+    cfg = load_config(tmp_path / "cell.toml")
+    assert cfg.skeleton.keypoint_set == str(tmp_path / "sets" / "wide.toml")
+    mon = Monitor(R.robot(), cfg, timer=lambda: 0.0)
+    trunk = [p.name for p in mon.skeletons.kset.parts].index("trunk")
+    assert mon.skeletons.kset.parts[trunk].radius == 0.25
+    (tmp_path / "sets" / "wide.toml").write_text(text.replace("trunk = 0.180, ", ""))
+    with pytest.raises(ValueError, match=r"skeleton.keypoint_set = 'sets/wide.toml': .*wide.toml: fit.radius: trunk"):
+        load_config(tmp_path / "cell.toml")
