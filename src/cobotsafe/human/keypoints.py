@@ -78,6 +78,15 @@ def _fail(where: str, message: str):
     raise ValueError(f"{where}: {message}")
 
 
+def _entry(where: str, entry, keys) -> None:
+    """An array-of-tables entry: a table with no key outside `keys`."""
+    if not isinstance(entry, dict):
+        _fail(where, f"is a {type(entry).__name__}: expected a table")
+    extra = sorted(set(entry) - keys)
+    if extra:
+        _fail(where, f"unknown key(s) {', '.join(extra)}: expected {', '.join(sorted(keys))}")
+
+
 def parse_keypoint_set(table, source: str, *, require_fit: bool = True) -> KeypointSet:
     """A KeypointSet from a parsed TOML table; ValueError naming the file, the entry, the key and the value."""
     if not isinstance(table, dict):
@@ -94,11 +103,7 @@ def parse_keypoint_set(table, source: str, *, require_fit: bool = True) -> Keypo
     names, links, at = [], [], []
     for i, kp in enumerate(kps):
         where = f"{source}: keypoint {i}"
-        if not isinstance(kp, dict):
-            _fail(where, f"is a {type(kp).__name__}: expected a table")
-        extra = sorted(set(kp) - _KEYPOINT_KEYS)
-        if extra:
-            _fail(where, f"unknown key(s) {', '.join(extra)}: expected {', '.join(sorted(_KEYPOINT_KEYS))}")
+        _entry(where, kp, _KEYPOINT_KEYS)
         n, link, pos = kp.get("name"), kp.get("link"), kp.get("at")
         if not isinstance(n, str) or not n:
             _fail(where, f"name = {n!r}: expected a keypoint name")
@@ -113,11 +118,7 @@ def parse_keypoint_set(table, source: str, *, require_fit: bool = True) -> Keypo
         links.append(link)
         at.append([float(v) for v in pos])
     fit = table.get("fit", {})
-    if not isinstance(fit, dict):
-        _fail(source, f"fit is a {type(fit).__name__}: expected a table")
-    extra = sorted(set(fit) - _FIT_KEYS)
-    if extra:
-        _fail(f"{source}: fit", f"unknown key(s) {', '.join(extra)}: expected {', '.join(sorted(_FIT_KEYS))}")
+    _entry(f"{source}: fit", fit, _FIT_KEYS)
     radii, lengths = fit.get("radius", {}), fit.get("length", {})
     known_regions = set(region_names())
     parts, seen = [], set()
@@ -126,11 +127,7 @@ def parse_keypoint_set(table, source: str, *, require_fit: bool = True) -> Keypo
         _fail(source, "no [[part]] entries")
     for j, p in enumerate(raw_parts):
         where = f"{source}: part {j}"
-        if not isinstance(p, dict):
-            _fail(where, f"is a {type(p).__name__}: expected a table")
-        extra = sorted(set(p) - _PART_KEYS)
-        if extra:
-            _fail(where, f"unknown key(s) {', '.join(extra)}: expected {', '.join(sorted(_PART_KEYS))}")
+        _entry(where, p, _PART_KEYS)
         pname = p.get("name")
         if not isinstance(pname, str) or not pname or pname in seen:
             _fail(where, f"name = {pname!r}: expected a part name used once")
