@@ -4,7 +4,8 @@
     frame = tracker.update(stamp, people, ids)   # people (P, K, 3) [m]; raises TrackFault(reason, detail)
     frame.people[i].scale, frame.people[i].speed  # [-] size vs the body model, [m/s] fastest keypoint or None
 
-A frame is checked as a whole and changes the tracks only when every person in it passes (docs/human.md §11):
+A frame is checked as a whole, in this order (missing keypoints in every person first, then person by person its
+jumps and bones), and changes the tracks only when every person in it passes (docs/human.md §11):
 
 - `lost`: a keypoint missing (not finite, or its confidence below TrackLimits.min_confidence);
 - `bone_length`: a bone (a part whose ends differ) longer or shorter than scale x the body model's by more than
@@ -101,7 +102,8 @@ class SkeletonTracker:
 
     def _scale(self, p: int, pid: int, kp: np.ndarray, track: Optional[_Track]) -> float:
         lim = self.limits
-        length = np.linalg.norm(self._B @ kp - self._A @ kp, axis=1)
+        with np.errstate(over="ignore", invalid="ignore"):    # a huge coordinate: an infinite bone, rejected below
+            length = np.linalg.norm(self._B @ kp - self._A @ kp, axis=1)
         if track is not None:
             scale = track.scale
         elif lim.scale > 0:
@@ -113,7 +115,7 @@ class SkeletonTracker:
                 raise TrackFault(BONE_LENGTH, f"person {pid} (entry {p}): size {scale:.3f} x the body model "
                                               f"(median bone ratio): expected {lo:g} to {hi:g}")
         ratio = length / (scale * self._model_length)
-        off = np.abs(ratio - 1.0) > lim.bone_tolerance
+        off = ~(np.abs(ratio - 1.0) <= lim.bone_tolerance)     # NaN (an overflowed length) is off too
         if off.any():
             b = int(np.flatnonzero(off)[0])
             raise TrackFault(BONE_LENGTH, f"person {pid} (entry {p}): bone {self._bone_names[b]} is "
@@ -130,16 +132,18 @@ class SkeletonTracker:
         new: Dict[int, _Track] = {}
         out: List[PersonFrame] = []
         names = self.kset.names
+        for p, pid in enumerate(ids):      # a missing keypoint first, in any person: the most basic fault
+            self._check_present(p, pid, people[p], None if confidence is None else confidence[p])
         for p, pid in enumerate(ids):
             kp = people[p]
-            self._check_present(p, pid, kp, None if confidence is None else confidence[p])
             track = self._tracks.get(pid)
             if track is not None and not (0.0 < stamp - track.history[-1][0] <= lim.max_gap):
                 track = None                       # a gap: the track starts again
             if track is not None:
                 t0, k0 = track.history[-1]
-                step = np.linalg.norm(kp - k0, axis=1) / (stamp - t0)
-                fast = step > lim.max_keypoint_speed
+                with np.errstate(over="ignore", invalid="ignore"):
+                    step = np.linalg.norm(kp - k0, axis=1) / (stamp - t0)
+                fast = ~(step <= lim.max_keypoint_speed)
                 if fast.any():
                     k = int(np.flatnonzero(fast)[0])
                     raise TrackFault(JUMP, f"person {pid} (entry {p}): keypoint {k} ({names[k]}) moved at "
