@@ -127,6 +127,8 @@ def monitor(**skeleton):
     ("epsilon", 0.0, "skeleton.epsilon = 0.0: expected a number >= 0.001"),
     ("colour", 1, "skeleton.colour"),
     ("min_frames", 1, "skeleton.min_frames = 1: expected an integer in [2, 1000]"),
+    ("topic", "/cobotsafe/human_cloud", "skeleton.topic = '/cobotsafe/human_cloud' is also inputs.cloud_topic: "
+                                        "expected a topic of its own"),
 ])
 def test_bad_skeleton_sections_name_the_key(key, value, message):
     with pytest.raises(ValueError, match=re.escape(message)):

@@ -434,7 +434,7 @@ def parse_config(raw: Mapping, *, base: Optional[Path] = None, source: Optional[
         robot=_robot(raw, base), safety=_safety(raw), contact=contact, watchdog=_watchdog(raw), cycle=_cycle(raw),
         inputs=_inputs(raw, contact.regions), outputs=_outputs(raw), ros=_ros(raw), view=_view(raw), source=source,
         geometry=_geometry(raw, base, contact))
-    cfg = replace(cfg, skeleton=parse_skeleton(raw, base, cfg.cycle.rate))
+    cfg = replace(cfg, skeleton=parse_skeleton(raw, base, cfg.cycle.rate, cfg.inputs))
     wd = cfg.watchdog
     if cfg.cycle.rate > 0 and 1.0 / cfg.cycle.rate > wd.max_cloud_age:
         raise ValueError(f"cycle.rate = {cfg.cycle.rate:g}: a cycle period of {1.0 / cfg.cycle.rate:g} s exceeds "

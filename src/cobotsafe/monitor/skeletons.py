@@ -57,9 +57,10 @@ class SkeletonConfig:
                            max_gap=self.max_age, scale=self.scale, min_confidence=self.min_confidence)
 
 
-def parse_skeleton(raw: Mapping, base: Optional[Path], rate: float = 0.0) -> Optional[SkeletonConfig]:
+def parse_skeleton(raw: Mapping, base: Optional[Path], rate: float = 0.0, inputs=None) -> Optional[SkeletonConfig]:
     """The [skeleton] section (None when absent); ValueError naming the dotted key. rate [Hz]: cycle.rate, whose
-    period may not exceed skeleton.max_age (a dropped frame must stop the robot within one period)."""
+    period may not exceed skeleton.max_age (a dropped frame must stop the robot within one period); inputs: the
+    cell's InputConfig, whose topics skeleton.topic may not reuse."""
     if "skeleton" not in raw:
         return None
     sec = raw["skeleton"]
@@ -94,6 +95,10 @@ def parse_skeleton(raw: Mapping, base: Optional[Path], rate: float = 0.0) -> Opt
         min_frames=integer_in("skeleton.min_frames", sec.get("min_frames", d.min_frames), minimum=2, maximum=1000),
         scale=num("scale", "-", 0.0), min_confidence=num("min_confidence", "-", 0.0, maximum=1.0),
         max_people=integer_in("skeleton.max_people", sec.get("max_people", d.max_people), minimum=1, maximum=1000))
+    if inputs is not None:
+        for key in ("joint_state_topic", "nominal_topic", "cloud_topic"):
+            if getattr(inputs, key) == cfg.topic:
+                raise ValueError(f"skeleton.topic = {cfg.topic!r} is also inputs.{key}: expected a topic of its own")
     if rate > 0 and 1.0 / rate > cfg.max_age:
         raise ValueError(f"skeleton.max_age = {cfg.max_age:g} s is shorter than the cycle period 1 / cycle.rate = "
                          f"{1.0 / rate:g} s: expected max_age >= the period (a dropped frame must stop the robot "
