@@ -266,3 +266,20 @@ def test_router_listen_endpoints(tmp_path, capsys):
     assert f"Zenoh router listening on tcp/0.0.0.0:{p2}" in err
     assert lv.main(["--config", str(toml), "--router-listen", f"tcp/0.0.0.0:{p2}"]) == 2
     assert "--router-listen without --start-router" in capsys.readouterr().err
+
+
+def test_command_line_with_shared_memory(tmp_path, capsys):
+    """`cobotsafe monitor --start-router` with ros.shared_memory = true: the router and the monitor's session
+    enable it; the summary says how many samples came through it (none here: no inputs are published)."""
+    port = z.free_port()
+    toml = tmp_path / "cell.toml"
+    toml.write_text(f'[ros]\nrouter = "tcp/127.0.0.1:{port}"\nshared_memory = true\n[[outputs]]\ntype = "float64"\n')
+    assert load_config(toml).ros.shared_memory is True
+    rc = lv.main(["--config", str(toml), "--start-router", "--duration", "0.3", "--no-status"])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    assert f"Zenoh router listening on tcp/127.0.0.1:{port} (shared memory)" in captured.err
+    assert "in shared memory:" in captured.out
+    toml.write_text('[ros]\nshared_memory = "yes"\n')
+    assert lv.main(["--config", str(toml), "--duration", "0.3"]) == 2
+    assert "ros.shared_memory = 'yes'" in capsys.readouterr().err
