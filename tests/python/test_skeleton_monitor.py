@@ -348,7 +348,10 @@ def test_nobody_seen_is_an_empty_frame_and_bad_arrays_are_rejected():
     assert not mon.skeleton(1.01, np.zeros((2, 16, 3)))
     assert not mon.skeleton(1.02, np.zeros((9, 17, 3)))     # more than skeleton.max_people = 8
     assert not mon.skeleton(1.03, np.zeros((1, 17, 3)), ids=[0.5])
-    assert mon.rejected == {"skeleton.shape": 2, "skeleton.ids": 1}
+    assert not mon.skeleton(1.035, np.zeros((1, 17, 3)), confidence=np.ones(16))
+    assert not mon.skeleton(1.036, np.zeros((1, 17, 3)), confidence="high")
+    assert mon.rejected == {"skeleton.shape": 4, "skeleton.ids": 1}
+    assert mon.watchdog.skeleton.detail.startswith("confidence of shape (): expected (1, 17) values")
     assert mon.step(1.04).reason == "invalid_skeleton"
 
 

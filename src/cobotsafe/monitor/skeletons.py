@@ -142,23 +142,26 @@ class SkeletonInput:
         if P > self.config.max_people:
             return None, ("shape", f"{P} people in one frame: expected at most skeleton.max_people = "
                                    f"{self.config.max_people}")
-        if ids is None:
-            ids = list(range(P))
-        ids_arr = np.asarray(ids).reshape(-1)
+        given = list(range(P)) if ids is None else ids
+        ids_arr = np.asarray(given).reshape(-1)
         ids = [int(i) for i in ids_arr] if ids_arr.dtype.kind in "iu" or ids_arr.size == 0 else None
         if ids is None or len(ids) != P or len(set(ids)) != P:
-            return None, ("ids", f"ids: expected {P} distinct integers (one per person)")
+            return None, ("ids", f"ids = {ids_arr.tolist()[:20]}: expected {P} distinct integers (one per person)")
         if confidence is not None:
-            confidence = np.asarray(confidence, dtype=np.float64).reshape(P, K) if np.size(confidence) == P * K \
-                else None
-            if confidence is None:
-                return None, ("shape", f"confidence: expected ({P}, {K}) values in [0, 1]")
+            try:
+                conf = np.asarray(confidence, dtype=np.float64)
+            except (TypeError, ValueError):
+                conf = None
+            if conf is None or conf.size != P * K:
+                return None, ("shape", f"confidence of shape {np.shape(confidence)}: expected ({P}, {K}) values "
+                                       f"in [0, 1] (one per keypoint of each person)")
+            confidence = conf.reshape(P, K)
         return (arr, ids, confidence), None
 
     def offer(self, stamp: float, people, ids=None, confidence=None) -> Optional[Tuple[str, str]]:
         """Check and take one frame; (reason, detail) when it is rejected (the previous frame is gone either way:
         the caller poisons the stream)."""
-        self.points = np.empty((0, 3))
+        self._set(np.empty((0, 3)), np.empty(0, dtype=np.int64), 0.0, ())   # the previous frame is gone
         parsed, bad = self._arrays(people, ids, confidence)
         if bad is not None:
             return bad
@@ -182,12 +185,15 @@ class SkeletonInput:
             part.append(k)
             cover = max(cover, eps)
             speeds.append(self._human_speed if person.speed is None else person.speed + cfg.speed_margin)
-        part_all = np.concatenate(part) if part else np.empty(0, dtype=np.int64)
-        self.points = np.concatenate(pts) if pts else np.empty((0, 3))
-        self.c, self.h = self._c_part[part_all], self._h_part[part_all]
-        self.labels = self._label_part[part_all]
-        self.cover, self.speeds, self.people = cover, tuple(speeds), len(frame.people)
+        self._set(np.concatenate(pts) if pts else np.empty((0, 3)),
+                  np.concatenate(part) if part else np.empty(0, dtype=np.int64), cover, tuple(speeds))
         return None
+
+    def _set(self, points, part, cover: float, speeds) -> None:
+        """The current frame's samples, their coefficients and labels (all at once: never of two frames)."""
+        self.points = points
+        self.c, self.h, self.labels = self._c_part[part], self._h_part[part], self._label_part[part]
+        self.cover, self.speeds, self.people = cover, speeds, len(speeds)
 
     def allowance(self, time: float, stop_time: float, motion_during_stop: bool) -> float:
         """[m] e_h of the skeleton's points: each person's speed over `time` [s] (age + latency; + T_s with
