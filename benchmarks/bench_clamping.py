@@ -13,8 +13,9 @@ and the table's included). Timed, p50 / p99 / worst over the cycles:
             all-clamped kernel call where it may give the larger δ), with and without [geometry] on the same
             inputs: the difference is what the decision costs the cycle
 Each workload runs at its joint velocity and at 0.1 x (a slower robot leaves more points free).
-The cycle's compute bound is watchdog.max_compute_time = 10 ms; it is lifted here (1 s), so that every cycle is
-timed to its end, and the times are compared with it.
+The cycle's compute bound is watchdog.max_compute_time = 10 ms (it also enters the allowance, so it is kept): the
+kernel's own budget is off here (an injected timer), every cycle is timed to its end, and the cycles over the
+bound, which the monitor stops, are counted.
 """
 
 from __future__ import annotations
@@ -49,7 +50,9 @@ def geometry_config(cfg):
 
 
 def run(cfg, robot, q, dq, points, labels, cycles: int):
-    mon = Monitor(robot, cfg)
+    # the real clock through another callable: the kernel's own budget is off, so that a cycle over the bound is timed
+    # to its end (the monitor then stops it, reason overrun, and the row counts it)
+    mon = Monitor(robot, cfg, timer=lambda: time.perf_counter())
     mon.reserve(len(points))
     t0 = 1000.0
     prepare, decide, compute, outs, shares = [], [], [], [], []
@@ -61,15 +64,17 @@ def run(cfg, robot, q, dq, points, labels, cycles: int):
         assert mon.cloud(now, points, labels, received=now)
         prepare.append(time.perf_counter() - start)
         out = mon.step(now + 0.002)
-        assert out.ok, out.detail     # the bound is lifted (below): every cycle is timed to its end
+        assert out.ok or out.reason == "overrun", out.detail
         compute.append(out.compute_time)
         outs.append(out)
         if model is not None:    # the decision alone, on the cycle's own inputs
             n = len(points)
             seg = robot.segments(q, dq, validate=False)
             start = time.perf_counter()
-            mask = model.decide(mon._points[:n], mon._surface[:n], mon._reach[:n], out.human_allowance, seg.a, seg.b,
-                                seg.va, seg.vb, np.asarray(robot.radius), 0.6)
+            e_h = cfg.safety.human_speed * (0.002 + mon._latency)         # the cycle's: inputs 2 ms old
+            horizon = 0.002 + mon._latency + cfg.safety.stop_time
+            mask = model.decide(mon._points[:n], mon._slack[:n], mon._reach[:n], e_h, seg.a, seg.b, seg.va, seg.vb,
+                                np.asarray(robot.radius), horizon, columns=mon._xyz[:, :n])
             decide.append(time.perf_counter() - start)
             shares.append(mask.mean())
     return prepare, decide, compute, outs, shares
@@ -80,7 +85,9 @@ def measure(base, geo, robot, q, dq, points, labels, cycles: int) -> dict:
     prepare, decide, with_geo, outs, shares = run(geo, robot, q, dq, points, labels, cycles)
     return {"prepare": stats(prepare), "decide": stats(decide), "step_without": stats(plain),
             "step_with": stats(with_geo), "clamped_share": float(np.mean(shares)),
-            "all_clamped_taken": float(np.mean([o.clamped.all() for o in outs])), "points": len(points)}
+            "all_clamped_taken": float(np.mean([o.ok and o.clamped.all() for o in outs])),
+            "overruns_without": int(sum(t > base.watchdog.max_compute_time for t in plain)),
+            "overruns_with": int(sum(not o.ok for o in outs)), "points": len(points)}
 
 
 def main(argv=None) -> int:
@@ -95,8 +102,6 @@ def main(argv=None) -> int:
     if args.cpu >= 0:
         os.sched_setaffinity(0, {args.cpu})
     base = load_cell("baxter")
-    # the compute bound lifted to 1 s so that no cycle is cut at 10 ms: the times are compared with it afterwards
-    base = dataclasses.replace(base, watchdog=dataclasses.replace(base.watchdog, max_compute_time=1.0))
     geo = geometry_config(base)
     robot = baxter14()
     print(f"machine: {machine()}")
@@ -110,7 +115,8 @@ def main(argv=None) -> int:
             row = measure(base, geo, robot, q, factor * dq, points, labels, args.cycles)
             rows[f"{name}, {factor:g} x q_dot"] = row
             print(f"{name}, {factor:g} x q_dot: {100 * row['clamped_share']:.1f} % of the points clamped by the "
-                  f"geometry; the all-clamped result taken in {100 * row['all_clamped_taken']:.0f} % of the cycles")
+                  f"geometry; the all-clamped result taken in {100 * row['all_clamped_taken']:.0f} % of the cycles; "
+                  f"cycles over 10 ms: {row['overruns_without']} without, {row['overruns_with']} with the geometry")
             for key in ("prepare", "decide", "step_without", "step_with"):
                 s = row[key]
                 print(f"  {key:<13} p50 {s['p50_ms']:7.3f} ms  p99 {s['p99_ms']:7.3f} ms  "

@@ -219,7 +219,10 @@ class CellGeometry:
 
     def distance(self, points: np.ndarray) -> np.ndarray:
         """(N,) [m] signed distance of each point to the nearest shape (+inf without shapes; NaN stays NaN)."""
-        xyz = _columns(points)
+        return self.column_distance(_columns(points))
+
+    def column_distance(self, xyz: np.ndarray) -> np.ndarray:
+        """The same from the points' coordinate columns xyz (3, N) [m]."""
         d = np.full(xyz.shape[1], np.inf)
         for shape in self.shapes:
             np.minimum(d, shape.column_distance(xyz), out=d)    # NaN propagates: the decision clamps it

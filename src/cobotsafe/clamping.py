@@ -1,9 +1,9 @@
 """Clamped or free: which human points may take ISO/TS 15066's transient limits (docs/design.md §16).
 
     model = ClampingModel(geometry, regions, segment_bodies=robot.segment_joints)
-    dist = model.surface_distance(points)                   # once per cloud: (N,) [m] to the nearest rigid shape
-    reach = model.reach(labels)                             # (N,) [m] the part's thickness + margin
-    clamped = model.decide(points, dist, reach, human_allowance, a, b, va, vb, radius, horizon)   # each cycle
+    reach = model.reach(labels)                             # once per cloud: (N,) [m] the part's thickness + margin
+    slack = model.slack(points, labels)                     # (N,) [m] distance to the nearest rigid shape - reach
+    clamped = model.decide(points, slack, reach, human_allowance, a, b, va, vb, radius, horizon)   # each cycle
 
 A point is **free** (transient c, 1/m_H) only when nothing rigid can be within its reach (the part's thickness and
 a margin) while the robot touches it before being at rest: no cell shape, in any direction, where the person may
@@ -69,55 +69,74 @@ class ClampingModel:
         return np.take(self._reach_table, labels, out=out, mode="clip")
 
     def surface_distance(self, points: np.ndarray) -> np.ndarray:
-        """(N,) [m] signed distance of each point to the nearest cell shape (+inf without shapes): once per cloud."""
+        """(N,) [m] signed distance of each point to the nearest cell shape (+inf without shapes)."""
         return self.geometry.distance(points)
 
-    def decide(self, points: np.ndarray, surface_distance: np.ndarray, reach: np.ndarray, human_allowance: float,
+    def slack(self, points: Optional[np.ndarray], labels: np.ndarray, out: Optional[np.ndarray] = None,
+              columns: Optional[np.ndarray] = None) -> np.ndarray:
+        """(N,) [m] once per cloud: the distance to the nearest cell shape minus the point's reach (NaN stays NaN).
+        points (N, 3) [m], or their coordinate columns (3, N) as `columns` (points then None)."""
+        d = self.surface_distance(points) if columns is None else self.geometry.column_distance(columns)
+        return np.subtract(d, self.reach(labels), out=out)
+
+    def decide(self, points: np.ndarray, slack: np.ndarray, reach: np.ndarray, human_allowance: float,
                a: np.ndarray, b: np.ndarray, va: np.ndarray, vb: np.ndarray, radius: np.ndarray, horizon: float,
-               out: Optional[np.ndarray] = None) -> np.ndarray:
+               out: Optional[np.ndarray] = None, columns: Optional[np.ndarray] = None) -> np.ndarray:
         """(N,) bool: True where the point is clamped (docs/design.md §16).
 
-        human_allowance e [m]: how far a human point may be from where the cloud shows it; horizon Λ [s]: how long the
-        robot may still move before it is at rest (the inputs' ages, the latency and the stop time); a, b, va, vb
-        (L, 3) [m], [m/s] and radius (L,) [m]: the robot's segments now (axis velocities, radii not inflated).
-        Every test is written as "not (free)", so that a NaN clamps; a tie clamps.
+        points (N, 3) [m] (or their coordinate columns (3, N), `columns`, when the caller keeps them); slack and reach
+        (N,) [m] from :meth:`slack` and :meth:`reach`; human_allowance e [m]: how far a human point may be from where
+        the cloud shows it; horizon Λ [s]: how long the robot may still move before it is at rest (the inputs' ages,
+        the latency and the stop time); a, b, va, vb (L, 3) [m], [m/s] and radius (L,) [m]: the robot's segments now
+        (axis velocities, radii not inflated). Every test is written as "not (free)", so that a NaN clamps; a tie
+        clamps.
         """
-        n = len(points)
-        clamped = np.empty(n, dtype=bool) if out is None else out
-        # a cell shape within reach of where the person may be, before any push
-        np.logical_not(surface_distance - human_allowance > reach, out=clamped)
+        e, lam = float(human_allowance), float(horizon)
+        free = slack > e              # (S): no cell shape within reach of where the person may be
+        clamped = np.logical_not(free, out=None if out is None else out)
         if len(radius) == 0:
             return clamped
-        e, lam = float(human_allowance), float(horizon)
         speed = np.maximum(np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1))   # [m/s] bounds every axis point
+        if not (np.isfinite(e) and np.isfinite(lam) and np.isfinite(speed).all() and np.isfinite(a).all()
+                and np.isfinite(b).all() and np.isfinite(radius).all()):
+            clamped[:] = True         # the robot's motion cannot be bounded: every point may be pinned
+            return clamped
         fastest = float(speed.max())                # [m/s] the farthest any push can carry a point: fastest * Λ
         touch = radius + e + speed * lam            # (L,) [m] segment k can touch p only if |p - axis_k| <= touch_k
         lo = np.minimum(a, b).min(axis=0) - touch.max()
         hi = np.maximum(a, b).max(axis=0) + touch.max()
-        rows = np.flatnonzero(~clamped)
-        rows = rows[np.all((points[rows] >= lo) & (points[rows] <= hi), axis=1)]   # the others no segment can touch
+        rows = np.flatnonzero(free)
+        xyz = np.ascontiguousarray(points[rows].T) if columns is None else columns[:, rows]
+        near = np.ones(len(rows), dtype=bool)       # inside the box around all that the robot can touch
+        for i in range(3):
+            near &= xyz[i] >= lo[i]
+            near &= xyz[i] <= hi[i]
+        rows, xyz = rows[near], xyz[:, near]
         if rows.size == 0:
             return clamped
-        rq, dq = reach[rows], surface_distance[rows]
-        dist = _axis_distances(np.ascontiguousarray(points[rows].T), a, b)    # (L, F) [m] to each segment's axis
+        rq, sq = reach[rows], slack[rows]
+        dist = _axis_distances(xyz, a, b)           # (L, F) [m] to each segment's axis
         touched = np.any(~(dist > touch[:, None]), axis=0)
-        # pushed (by one segment, or handed from one to the next) onto a cell shape
-        pinned = ~(dq - e - fastest * lam > rq)
-        # ... or against another rigid body j of the robot: p riding on a segment k of another body approaches j at
-        # most at u_jk, the fastest any point of j moves relative to any point of k (the norm of an affine function
-        # of (s_j, s_k) is largest at a vertex: the four endpoint pairs); riding on j's own body it keeps its distance
+        # (C) pushed (by one segment, or handed from one to the next) onto a cell shape
+        pinned = ~(sq - e - fastest * lam > 0.0)
+        # (P) against another rigid body j of the robot: p riding on a segment k of another body approaches j at most
+        # at u_jk, the fastest any point of j moves relative to any point of k (the norm of an affine function of
+        # (s_j, s_k) is largest at a vertex: the four endpoint pairs); riding on j's own body it keeps its distance.
+        # And a segment of another body must reach p, which a push may carry toward it (by at most fastest * Λ).
         ends = np.stack([va, vb], axis=1)            # (L, 2, 3)
         rel = np.linalg.norm(ends[:, None, :, None, :] - ends[None, :, None, :, :], axis=-1).max(axis=(2, 3))
-        # and a segment of another body must reach p, which a push may carry toward it (handed from one segment to
-        # the next, by at most fastest * Λ)
         bodies = self.segment_bodies
+        other = bodies[:, None] != bodies[None, :]                                # (L, L): j and k on two bodies
+        closing = np.where(other, rel, -np.inf).max(axis=1)                       # (L,) U_j [m/s], -inf: one body
         reaches = ~(dist > (radius + e + (speed + fastest) * lam)[:, None])       # (L, F)
-        for j in range(len(radius)):
-            other = bodies != bodies[j]
-            if other.any():
-                anvil = radius[j] + e + float(rel[j, other].max()) * lam
-                pinned |= ~(dist[j] > anvil + rq) & np.any(reaches[other], axis=0)
-        # ... or into a segment that pinches on its own (a gripper's jaws), moving toward a point pushed toward it
+        order = np.argsort(bodies, kind="stable")
+        starts = np.flatnonzero(np.r_[True, np.diff(bodies[order]) != 0])
+        by_body = np.logical_or.reduceat(reaches[order], starts, axis=0)          # (B, F): some segment of body b
+        body_of = np.searchsorted(bodies[order][starts], bodies)                  # (L,) row of by_body
+        by_other = by_body.sum(axis=0)[None, :] > by_body[body_of]                # (L, F): another body reaches p
+        anvil = radius + e + closing * lam                                        # (L,) [m], -inf: no other body
+        pinned |= np.any(~(dist > anvil[:, None] + rq[None, :]) & by_other, axis=0)
+        # (G) into a segment that pinches on its own (a gripper's jaws), moving toward a point pushed toward it
         for g in self.pinch_segments:
             pinned |= ~(dist[g] > radius[g] + e + (speed[g] + fastest) * lam)
         clamped[rows[touched & pinned]] = True
@@ -126,21 +145,26 @@ class ClampingModel:
 
 def _axis_distances(xyz: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(L, F) [m] distance from each point (columns xyz (3, F)) to each segment a_k-b_k (a zero-length one: to a_k).
-    Column arithmetic, one segment at a time: no (F, L, 3) temporary."""
+    Column arithmetic, one segment at a time: measured 3-6 x faster here than one pass over (L, F) blocks or einsum
+    over (L, 3, F)."""
     out = np.empty((len(a), xyz.shape[1]))
+    x, y, z = xyz
     for k in range(len(a)):
         ab = b[k] - a[k]
         length2 = float(ab @ ab)
-        r = [xyz[i] - a[k][i] for i in range(3)]
+        rx, ry, rz = x - a[k, 0], y - a[k, 1], z - a[k, 2]
         if length2 > 0.0:
-            t = r[0] * (ab[0] / length2)
-            t += r[1] * (ab[1] / length2)
-            t += r[2] * (ab[2] / length2)
+            t = rx * (ab[0] / length2)
+            t += ry * (ab[1] / length2)
+            t += rz * (ab[2] / length2)
             np.clip(t, 0.0, 1.0, out=t)
-            for i in range(3):
-                r[i] -= t * ab[i]
-        d2 = r[0] * r[0]
-        d2 += r[1] * r[1]
-        d2 += r[2] * r[2]
-        np.sqrt(d2, out=out[k])
+            rx -= t * ab[0]
+            ry -= t * ab[1]
+            rz -= t * ab[2]
+        rx *= rx
+        ry *= ry
+        rz *= rz
+        rx += ry
+        rx += rz
+        np.sqrt(rx, out=out[k])
     return out

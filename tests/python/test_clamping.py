@@ -30,7 +30,7 @@ def model(*shapes, bodies=(0,), pinch=()):
 def decide(m, points, labels, e, a, b, va, vb, radius, horizon):
     points = np.asarray(points, float)
     labels = np.asarray(labels)
-    return m.decide(points, m.surface_distance(points), m.reach(labels), e, np.asarray(a, float), np.asarray(b, float),
+    return m.decide(points, m.slack(points, labels), m.reach(labels), e, np.asarray(a, float), np.asarray(b, float),
                     np.asarray(va, float), np.asarray(vb, float), np.asarray(radius, float), horizon)
 
 
@@ -170,15 +170,21 @@ def test_unsure_is_clamped():
     p = np.array([[0.0, 0.0, 0.05], [2.0, 2.0, 2.0]])                  # inside the box; far away
     d = m.surface_distance(p)
     assert d[0] < 0 and d[1] > 1
-    r = m.reach(np.array([HAND, HAND]))
+    lab = np.array([HAND, HAND])
+    r = m.reach(lab)
     args = [np.asarray(TOOL[k], float) for k in ("a", "b", "va", "vb", "radius")]
-    assert list(m.decide(p, d, r, E, *args, HORIZON)) == [True, False]
+    assert list(m.decide(p, d - r, r, E, *args, HORIZON)) == [True, False]
     d[1] = np.nan                                                       # a distance that cannot be computed
-    assert list(m.decide(p, d, r, E, *args, HORIZON)) == [True, True]
-    r[1] = np.nan
+    assert list(m.decide(p, d - r, r, E, *args, HORIZON)) == [True, True]
     d[1] = 5.0
-    assert m.decide(p, d, r, E, *args, HORIZON)[1]
-    assert m.decide(p, d, m.reach(np.array([HAND, HAND])), np.nan, *args, HORIZON).all()   # NaN allowance
+    r_nan = r.copy()
+    r_nan[1] = np.nan                                                   # a reach that cannot be computed
+    assert m.decide(p, d - r_nan, r_nan, E, *args, HORIZON)[1]
+    assert m.decide(p, d - r, r, np.nan, *args, HORIZON).all()          # NaN allowance
+    assert m.decide(p, d - r, r, E, *args, np.nan).all()                # NaN horizon
+    bad = [x.copy() for x in args]
+    bad[2][0, 1] = np.nan                                               # a NaN velocity
+    assert m.decide(p, d - r, r, E, *bad, HORIZON).all()
 
 
 def test_a_point_between_two_links_is_clamped_and_one_link_alone_is_not():
@@ -285,7 +291,7 @@ def test_the_decision_equals_a_brute_force_reference_on_random_scenes():
     for seed in range(8):
         rng = np.random.default_rng(2400 + seed)
         m, points, labels, seg, e, horizon = random_scene(rng, n=250, hugging=0.3)
-        got = m.decide(points, m.surface_distance(points), m.reach(labels), e, *seg, horizon)
+        got = m.decide(points, m.slack(points, labels), m.reach(labels), e, *seg, horizon)
         want, unsure = reference_decision(m, points, labels, seg, e, horizon, tol=0.006)
         sure = ~unsure
         bad = np.flatnonzero(sure & (got != want))
@@ -347,7 +353,7 @@ def test_no_simulated_push_pins_a_free_point():
     for seed in range(10):
         rng = np.random.default_rng(2500 + seed)
         m, points, labels, seg, e, horizon = random_scene(rng, n=300, hugging=0.8)
-        got = m.decide(points, m.surface_distance(points), m.reach(labels), e, *seg, horizon)
+        got = m.decide(points, m.slack(points, labels), m.reach(labels), e, *seg, horizon)
         pinned = simulate_pins(m, points, labels, seg, e, horizon, rng)
         assert not np.any(pinned & ~got), (seed, np.flatnonzero(pinned & ~got)[:5])
         pins += int(pinned.sum())

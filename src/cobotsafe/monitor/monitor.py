@@ -53,7 +53,7 @@ class MonitorOutput:
     cloud_age: float             # [s] now - cloud stamp (nan if none)
     compute_time: float          # [s] measured compute time of this cycle
     joint_stamp: float           # [s] stamp of the joint state used (nan if none)
-    cloud_stamp: float           # [s] stamp of the cloud used (nan if none)
+    cloud_stamp: float           # [s] stamp of the cloud used (nan if none; [skeleton] without a cloud: the frame's)
     points: int                  # [-] human points in the cloud used
     human_allowance: float       # [m] e_h: how far a human point may have moved (nan if not computed)
     allowance: Optional[np.ndarray] = None    # (L,) [m] radius inflation per segment (None if not computed)
@@ -199,7 +199,8 @@ class Monitor:
         self._workspace = Workspace(len(self._radius), 0, cfg.cycle.threads)   # the kernel's memory, grown with the cloud buffers
         self._points = np.empty((0, 3))
         self._labels = np.empty(0, dtype=np.int32)
-        self._surface = self._reach = self._c_free = self._h_free = self._c_used = self._h_used = np.empty(0)
+        self._slack = self._reach = self._c_free = self._h_free = self._c_used = self._h_used = np.empty(0)
+        self._xyz = np.empty((3, 0))
         self._clamped = np.empty(0, dtype=bool)
         self._clamping_ready = -1      # the cloud size the per-cloud clamping buffers hold (-1: none)
         self._c = np.empty(0)
@@ -280,11 +281,27 @@ class Monitor:
         self.watchdog.reject(stream, reason, detail)
 
     def latest_cloud(self):
-        """(stamp [s], points (N, 3) [m], labels (N,)) copies of the usable cloud, or None."""
-        st = self.watchdog.cloud
-        if not st.valid:
-            return None
-        return st.stamp, self._points[: self._n].copy(), self._labels[: self._n].copy()
+        """(stamp [s], points (N, 3) [m], labels (N,)) copies of the usable human points, or None: the cloud's,
+        then with [skeleton] the skeleton's samples, as the kernel indexes them; the stamp is the outputs'
+        cloud_stamp (the cloud's; a [skeleton] cell without a cloud: the skeleton frame's)."""
+        dog = self.watchdog
+        points, labels = [], []
+        if self._use_cloud:
+            if not dog.cloud.valid:
+                return None
+            points.append(self._points[: self._n])
+            labels.append(self._labels[: self._n])
+        if self.skeletons is not None:
+            if not dog.skeleton.valid:
+                return None
+            points.append(self.skeletons.points)
+            labels.append(self.skeletons.labels)
+        return self._human_stamp(), np.concatenate(points), np.concatenate(labels).astype(np.int32)
+
+    def _human_stamp(self) -> float:
+        """[s] the stamp the outputs carry as cloud_stamp: the cloud's, or a [skeleton] cell's frame without one."""
+        st = self.watchdog.cloud if self._use_cloud else self.watchdog.skeleton
+        return _NAN if st.stamp is None else st.stamp
 
     # -- inputs --------------------------------------------------------------------------------
     def _received(self, received: Optional[float]) -> Optional[float]:
@@ -390,8 +407,9 @@ class Monitor:
         self._c = np.empty(cap)
         self._h = np.empty(cap)
         self._k = np.empty(cap)
-        if self._clamping is not None:   # per cloud: distance to the cell, reach, transient c and 1/m_H; per cycle:
-            self._surface, self._reach = np.empty(cap), np.empty(cap)   # the decision and the c, 1/m_H it gives
+        if self._clamping is not None:   # per cloud: coordinate columns, slack to the cell, reach, transient c and
+            self._xyz = np.empty((3, cap))                                # 1/m_H; per cycle: the decision and the
+            self._slack, self._reach = np.empty(cap), np.empty(cap)       # c, 1/m_H it gives
             self._c_free, self._h_free = np.empty(cap), np.empty(cap)
             self._c_used, self._h_used = np.empty(cap), np.empty(cap)
             self._clamped = np.empty(cap, dtype=bool)
@@ -424,11 +442,13 @@ class Monitor:
         return bad
 
     def _prepare_clamping(self, n: int) -> None:
-        """Once per accepted cloud: each point's distance to the cell's shapes, reach and transient c, 1/m_H."""
+        """Once per accepted cloud: each point's coordinates as columns, its reach, its distance to the cell's shapes
+        less the reach, its transient c and 1/m_H."""
         labels = self._labels[:n]
         self._clamping_ready = n
-        self._surface[:n] = self._clamping.surface_distance(self._points[:n])
+        self._xyz[:, :n] = self._points[:n].T
         self._clamping.reach(labels, out=self._reach[:n])
+        self._clamping.slack(None, labels, out=self._slack[:n], columns=self._xyz[:, :n])
         np.take(self._c_free_table, labels, out=self._c_free[:n], mode="clip")
         np.take(self._h_free_table, labels, out=self._h_free[:n], mode="clip")
 
@@ -462,7 +482,7 @@ class Monitor:
             stamp=now, delta=0.0, ok=False, reason=reason, detail=detail, kernel_delta=kernel_delta, ramp_limit=0.0,
             limiting=LimitingPair(), segment_name="", surface_distance=_NAN, region=None, joint_age=joint_age, cloud_age=cloud_age, compute_time=compute,
             joint_stamp=_NAN if dog.joint.stamp is None else dog.joint.stamp,
-            cloud_stamp=_NAN if dog.cloud.stamp is None else dog.cloud.stamp,
+            cloud_stamp=self._human_stamp(),
             points=self._n if dog.cloud.valid else 0, human_allowance=_NAN)
 
     def step(self, now: float, *, per_point: Optional[bool] = None, rerun_overrun: bool = True) -> MonitorOutput:
@@ -527,16 +547,19 @@ class Monitor:
                     self._prepare_clamping(nc)
                 # Λ: the robot may move for the joint state's age and the latency, then for the stop (docs/design.md §16)
                 horizon = max(joint_age, 0.0) + self._latency + stop_time
-                clamped = self._clamping.decide(self._points[:nc], self._surface[:nc], self._reach[:nc], e_h, seg.a,
-                                                seg.b, seg.va, seg.vb, self._radius, horizon, out=self._clamped[:nc])
+                clamped = self._clamping.decide(self._points[:nc], self._slack[:nc], self._reach[:nc], e_h, seg.a,
+                                                seg.b, seg.va, seg.vb, self._radius, horizon, out=self._clamped[:nc],
+                                                columns=self._xyz[:, :nc])
                 c, h = self._c_used[:n], self._h_used[:n]
                 np.copyto(c, self._c[:n])                     # the loader's quasi-static c (and the skeleton's)
                 np.copyto(h[nc:], self._h[nc:n])
                 np.copyto(c[:nc], self._c_free[:nc], where=~clamped)
                 np.copyto(h[:nc], self._h_free[:nc])
                 h[:nc][clamped] = 0.0                         # clamped: 1/m_H = 0
-                if n:    # the allowance bounds the c and 1/m_H of this cycle's points (docs/monitor.md §4)
-                    c_max, h_max = float(c.max()), float(h.max())
+                if n:    # the allowance bounds the c and 1/m_H of this cycle's points (docs/monitor.md §4); the
+                    # energy model's PFL speed c' v <= c sqrt(lambda) needs no 1/m_H (the comment at _impact_model)
+                    c_max = float(c.max())
+                    h_max = 0.0 if self._impact_model == "energy" else float(h.max())
             allowance_radii(self._radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=e_h,
                             robot_time=max(joint_age, 0.0) + self._latency, criterion=self._criterion,
                             mode=self._mode, stop_time=stop_time, c_max=c_max, h_max=h_max, out=self._extra)
@@ -584,5 +607,5 @@ class Monitor:
             ramp_limit=cap, limiting=lim, segment_name=robot.segment_names[k] if k >= 0 else "",
             surface_distance=lim.distance + allowance[k] if k >= 0 else _NAN, region=region,
             joint_age=joint_age, cloud_age=cloud_age, compute_time=compute, joint_stamp=self.watchdog.joint.stamp,
-            cloud_stamp=self.watchdog.cloud.stamp, points=n, human_allowance=e_h, allowance=allowance, q=self._q,
+            cloud_stamp=self._human_stamp(), points=n, human_allowance=e_h, allowance=allowance, q=self._q,
             point_delta=res.point_delta, clamped=None if clamped is None else clamped.copy())
