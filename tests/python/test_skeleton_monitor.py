@@ -407,3 +407,29 @@ def test_a_keypoint_set_file_beside_the_cell(tmp_path):
     (tmp_path / "sets" / "wide.toml").write_text(text.replace("trunk = 0.180, ", ""))
     with pytest.raises(ValueError, match=r"skeleton.keypoint_set = 'sets/wide.toml': .*wide.toml: fit.radius: trunk"):
         load_config(tmp_path / "cell.toml")
+
+
+def test_latest_cloud_is_what_the_kernel_indexed_for_the_view():
+    """The view draws Monitor.latest_cloud() for an output of the same cloud_stamp: with skeletons it holds the
+    skeleton's samples (after the cloud's when fused), so the limiting point indexes into it."""
+    q, dq, _ = R.scene(np.random.default_rng(6))
+    mon = monitor()
+    mon.joint_state(3.0, q, dq)
+    mon.skeleton(3.0, neutral_keypoints(x=0.7))
+    out = mon.step(3.002)
+    stamp, points, labels = mon.latest_cloud()
+    assert stamp == out.cloud_stamp == 3.0 and len(points) == out.points == mon.skeletons.count
+    assert out.limiting.point >= 0 and out.region == region_names()[labels[out.limiting.point]]
+    np.testing.assert_array_equal(points, mon.skeletons.points)
+    fused = monitor(with_cloud=True)
+    posed = R.body().pose(np.zeros(R.body().nq), R.body().standing(1.0, 0.6, math.pi, floor=-0.95))
+    cl = R.body().sample(posed, 500, rng=2)
+    fused.joint_state(3.0, q, dq)
+    fused.cloud(2.99, cl.points, cl.labels)
+    fused.skeleton(3.0, neutral_keypoints(x=0.7))
+    out = fused.step(3.002)
+    stamp, points, labels = fused.latest_cloud()
+    assert stamp == out.cloud_stamp == 2.99 and len(points) == out.points == 500 + fused.skeletons.count
+    np.testing.assert_array_equal(points[:500], cl.points)
+    np.testing.assert_array_equal(labels[500:], fused.skeletons.labels)
+    assert out.region == region_names()[labels[out.limiting.point]]
