@@ -242,3 +242,26 @@ def test_the_simulators_person_as_a_skeleton_against_its_own_surface_cloud():
         assert d_skeleton <= d_cloud, (t, d_skeleton, d_cloud)
         limited += d_cloud < 1.0
     assert limited > 0
+
+
+def test_keypoint_errors_within_the_bound_are_covered_by_the_allowance():
+    """Keypoints off by up to e_kp (each, in any direction): the samples of the measured capsules with the
+    allowance of covering radius + e_kp never give a higher delta than the body model's dense cloud, nor than
+    the dense capsules of the true keypoints (design.md §17: the surfaces are within e_kp)."""
+    rng = np.random.default_rng(31)
+    model = ContactModel()
+    kset = keypoint_set("body25")
+    cp, hp, _ = part_coefficients(kset, model, region_names())
+    e_kp = 0.03
+    for i in range(16):
+        q, dq, posed = R.scene(rng)
+        true = keypoints_of(kset, posed)
+        off = rng.normal(size=true.shape)
+        off *= (e_kp * rng.uniform(0.5, 1.0, (len(true), 1))) / np.linalg.norm(off, axis=1, keepdims=True)
+        ps, ks, cover = sample_surface(capsule_body(kset, true + off), 0.02)
+        d_skeleton = R.kernel_delta(q, dq, ps, cp[ks], hp[ks], cover + e_kp)
+        mp, mc, mh = R.mesh_cloud(posed, model, seed=i)
+        body = capsule_body(kset, true)
+        dense, kd = R.capsule_surface_dense(body.a, body.b, body.radius, 40000, rng)
+        assert d_skeleton <= R.kernel_delta(q, dq, mp, mc, mh, 0.0), i
+        assert d_skeleton <= R.kernel_delta(q, dq, dense, cp[kd], hp[kd], 0.0), i
