@@ -265,3 +265,27 @@ def test_keypoint_errors_within_the_bound_are_covered_by_the_allowance():
         dense, kd = R.capsule_surface_dense(body.a, body.b, body.radius, 40000, rng)
         assert d_skeleton <= R.kernel_delta(q, dq, mp, mc, mh, 0.0), i
         assert d_skeleton <= R.kernel_delta(q, dq, dense, cp[kd], hp[kd], 0.0), i
+
+
+def test_the_keypoints_displacement_bounds_the_body_moving_after_the_frame():
+    """The skeleton of frame t with the allowance of covering radius + the largest keypoint displacement until
+    t + dt never gives a higher delta than the body model's dense cloud at t + dt (design.md §17: a capsule
+    whose ends move by d has its surface within d; the hand turning about the wrist stays in its sphere)."""
+    from cobotsafe.human.motion import MOTIONS
+
+    rng = np.random.default_rng(41)
+    model = ContactModel()
+    kset = keypoint_set("coco17")
+    cp, hp, _ = part_coefficients(kset, model, region_names())
+    b = R.body()
+    for i in range(16):
+        q, dq, _ = R.scene(rng)
+        traj = MOTIONS[sorted(MOTIONS)[i % len(MOTIONS)]](b, start=b.standing(), seed=R.HELD_OUT_SEEDS[i % 4])
+        k = int(rng.integers(len(traj.times) - 6))
+        place = b.standing(rng.uniform(0.5, 1.0), rng.uniform(-0.3, 0.3), math.pi, floor=-0.95)
+        now, later = (b.pose(traj.q[j], place @ traj.base[j]) for j in (k, k + int(rng.integers(1, 6))))
+        kp_now, kp_later = keypoints_of(kset, now), keypoints_of(kset, later)
+        moved = float(np.linalg.norm(kp_later - kp_now, axis=1).max())
+        ps, ks, cover = sample_surface(capsule_body(kset, kp_now), 0.02)
+        mp, mc, mh = R.mesh_cloud(later, model, seed=i)
+        assert R.kernel_delta(q, dq, ps, cp[ks], hp[ks], cover + moved) <= R.kernel_delta(q, dq, mp, mc, mh, 0.0), i
