@@ -9,14 +9,15 @@
 #include "linalg.hpp"
 #include "ratio.hpp"
 
-// A range batch (every batch without pruning) has AVX-512F versions of the loops beside the portable ones
-// (Avx512Loops, below): the first tests and the packing, which GCC does not vectorise (each pair written to the
-// next free entry), the ends, the list and gather of the searches, the second ends and the Newton rounds. They do
-// the same operations in the same order, so the two give the same batch to the bit.
+// A range batch (every batch without pruning) has AVX-512F and AVX2 versions of the loops beside the portable ones
+// (Avx512Loops and Avx2Loops, below): the first tests and the packing, which GCC does not vectorise (each pair
+// written to the next free entry), the ends, the list and gather of the searches, the second ends and the Newton
+// rounds. They do the same operations in the same order, so the three give the same batch to the bit.
 #if COBOTSAFE_AVX512_INTRINSICS
 #include <immintrin.h>
 
 #include "avx512_points.hpp"
+#include "batch_avx2.hpp"
 #include "batch_avx512.hpp"
 #endif
 
@@ -467,6 +468,28 @@ struct Avx512Loops {
         newton_round_avx512(seg, inv_T, b, left);
     }
 };
+// ... and the AVX2 ones (batch_avx2.hpp), for a range batch on the avx2 path.
+struct Avx2Loops {
+    template <Criterion C>
+    static std::size_t pack(const SegmentSetup& seg, const PairSource& cloud, PairBatch& b) {
+        return avx2::pack_range<C>(seg, cloud, b);
+    }
+    template <Criterion C>
+    static void ends(const SegmentSetup& seg, double inv_T, PairBatch& b) {
+        avx2::ratio_ends<C>(seg, inv_T, b, whole_vectors(b.m));
+    }
+    static std::size_t list_second(PairBatch& b) { return avx2::list_second(b); }
+    template <Criterion C>
+    static void gather(PairBatch& b, std::size_t left) { avx2::gather_searches<C>(b, left); }
+    static void second_ends(const SegmentSetup& seg, double inv_T, PairBatch& b, std::size_t left) {
+        avx2::second_ends(seg, inv_T, b, left);
+    }
+    static void newton_round(const SegmentSetup& seg, double inv_T, PairBatch& b, std::size_t left) {
+        avx2::newton_round(seg, inv_T, b, left);
+    }
+};
+
+inline bool on_avx2_path() { return loaded_simd_path == SimdPath::avx2; }
 #endif
 
 template <Criterion C, class Loops>
@@ -531,6 +554,7 @@ void solve(const SegmentSetup& seg, double inv_T, const PairSource& cloud, PairB
     if (b.n == 0) return;
 #if COBOTSAFE_AVX512_INTRINSICS
     if (b.range && on_avx512_path()) return solve_with<C, Avx512Loops>(seg, inv_T, cloud, b);
+    if (b.range && on_avx2_path()) return solve_with<C, Avx2Loops>(seg, inv_T, cloud, b);
 #endif
     solve_with<C, PortableLoops>(seg, inv_T, cloud, b);
 }
@@ -542,6 +566,7 @@ unsigned wanted_lanes(const PairBatch& b, std::size_t j, double threshold, bool 
     if (per_point) return (1u << lanes) - 1u;
 #if COBOTSAFE_AVX512_INTRINSICS
     if (on_avx512_path()) return wanted_lanes_avx512(b, j, threshold);
+    if (on_avx2_path()) return avx2::wanted_lanes(b, j, threshold);
 #endif
     unsigned want = 0;
     for (std::size_t q = 0; q < lanes; ++q) {
