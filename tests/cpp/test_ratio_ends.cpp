@@ -12,6 +12,7 @@
 #include <cstring>
 #include <memory>
 #include <random>
+#include <vector>
 
 #include "batch.hpp"
 #include "ratio.hpp"
@@ -190,7 +191,27 @@ TEST(RatioEnds, KernelBatchesMatchOnePairAtATime) {
 // What compare_range_with_listed saw.
 struct PackingCounts {
     std::size_t compared = 0, zone = 0, away = 0, solved = 0;
+    // The packed pairs by what the one-pair code makes of them (end_decision, then second_end): the minimum at the
+    // end tested first, no L > 0, for the windows, at the other end, or inside (the Newton searches).
+    std::size_t at_first = 0, no_interval = 0, windows = 0, at_second = 0, inside = 0;
 };
+
+// What the one-pair code makes of packed pair j of `listed` (the portable batch of points first + solved[j]).
+void count_class(const Scene& sc, const SegmentSetup& seg, Criterion criterion, std::size_t point,
+                 PackingCounts& counts) {
+    const double c = criterion == Criterion::ssm ? 0.0 : sc.c[point];
+    const RatioProblem p = problem_of(sc, seg, point, c);
+    const cobotsafe::detail::EndValues e = cobotsafe::detail::end_values(p);
+    const cobotsafe::detail::EndDecision d = cobotsafe::detail::end_decision(p, e);
+    if (d.state == cobotsafe::detail::end_second) {
+        const cobotsafe::detail::SecondEnd o = cobotsafe::detail::second_end(p, e.lo, e.hi, e.first_lo, e.phi_first);
+        ++(o.done != 0.0 ? counts.at_second : counts.inside);
+    } else if (d.state == cobotsafe::detail::end_windows) {
+        ++counts.windows;
+    } else {
+        ++(d.delta == cobotsafe::detail::infinity ? counts.no_interval : counts.at_first);
+    }
+}
 
 // The batch of points [first, first + count) of scene sc, every segment and both criteria, as a range (the AVX-512F
 // loops where the CPU has them) and listed by index (the portable loops): the same lists, states, values and s.
@@ -207,6 +228,7 @@ void compare_range_with_listed(const Scene& sc, std::size_t first, std::size_t c
         for (const Criterion criterion : {Criterion::mixed, Criterion::ssm}) {
             for (PairBatch* b : {range.get(), listed.get()}) {
                 b->n = count;
+                b->m = b->n_single = 0;  // what a batch of 0 pairs leaves (exact_pairs returns at once), not the last
                 b->range = b == range.get();
                 for (std::size_t j = 0; j < count; ++j) b->point[j] = first + j;
                 cobotsafe::detail::exact_pairs(seg, 1.0 / sc.stop_time, criterion, source, *b);
@@ -228,6 +250,7 @@ void compare_range_with_listed(const Scene& sc, std::size_t first, std::size_t c
                 ASSERT_EQ(bits(range->end_delta[j]), bits(listed->end_delta[j])) << "packed pair " << j;
                 ASSERT_EQ(bits(range->end_s[j]), bits(listed->end_s[j])) << "packed pair " << j;
                 ++counts.solved;
+                count_class(sc, seg, criterion, first + listed->solved[j], counts);
             }
             counts.compared += count;
         }
@@ -302,6 +325,46 @@ TEST(RatioEnds, RangeEndsMatchWhereTheMassVanishes) {
     }
     EXPECT_GT(counts.solved, 1000u);
     EXPECT_GT(vanishing, counts.solved / 8) << "the contact term must drop out at s = 0, where L > 0, for many pairs";
+}
+
+// Range batches of every size from 0 to 40 pairs and sizes about the multiples of 4, 8 and 64 up to the full 256
+// (the AVX2 loops take four pairs a step and the ratio's eight, the AVX-512 ones eight, with a remainder; a batch of
+// 0 pairs returns at once), against the portable loops of the same points listed by index, bit for bit, on the
+// SIMD path that runs (make test runs it on every one). Every class of pair occurs: the contact zone, moving away,
+// and of the packed ones the minimum at the end tested first, the other end and inside (the Newton searches; no
+// L > 0 and the windows are rare among packed pairs, whose L's majorant is positive, and only counted); a lane of a remainder read from the wrong place, or a search moved to the wrong lane, changes a state
+// or a value.
+TEST(RatioEnds, RangeBatchesOfEverySizeMatchIndexedBatches) {
+    std::vector<std::size_t> sizes;
+    for (std::size_t n = 0; n <= 40; ++n) sizes.push_back(n);
+    for (const std::size_t n : {63, 64, 65, 127, 128, 129, 191, 193, 252, 253, 254, 255, 256}) sizes.push_back(n);
+    PackingCounts counts;
+    std::size_t empty = 0;
+    for (std::size_t n = 0; n < cases() / 100 + 3; ++n) {
+        const std::uint64_t seed = support::case_seed(913, n);
+        std::mt19937_64 rng(seed);
+        const Scene sc = random_case(rng, n, 600);
+        SCOPED_TRACE(testing::Message() << "case " << n << " seed 0x" << std::hex << seed);
+        const std::size_t N = sc.point_count();
+        for (const std::size_t size : sizes) {
+            if (size > N) continue;
+            const std::size_t first = rng() % (N - size + 1);
+            SCOPED_TRACE(testing::Message() << size << " pairs from point " << first);
+            compare_range_with_listed(sc, first, size, counts);
+            if (HasFatalFailure()) return;
+            empty += size == 0 ? 1 : 0;
+        }
+    }
+    EXPECT_GT(empty, 0u);
+    EXPECT_GT(counts.zone, 100u);
+    EXPECT_GT(counts.away, 1000u);
+    EXPECT_GT(counts.at_first, 1000u);
+    EXPECT_GT(counts.at_second, 100u);
+    EXPECT_GT(counts.inside, 1000u);
+    std::printf("  range batches: %zu pairs, %zu in the contact zone, %zu moving away; packed: %zu at the end tested "
+                "first, %zu with no L > 0, %zu for the windows, %zu at the other end, %zu inside\n",
+                counts.compared, counts.zone, counts.away, counts.at_first, counts.no_interval, counts.windows,
+                counts.at_second, counts.inside);
 }
 
 }  // namespace
