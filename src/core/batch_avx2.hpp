@@ -27,7 +27,15 @@
 namespace cobotsafe::detail::avx2 {
 
 #define COBOTSAFE_AVX2_INLINE __attribute__((target("avx2"), always_inline)) inline
+// GCC schedules these loops before register allocation too, minding the 16 registers (-fschedule-insns
+// -fsched-pressure, off by default on x86-64): it interleaves the independent chains of a step better, and the
+// options change no operation (contraction stays off, and AVX2 without FMA has none to contract). W without pruning
+// 3.8 % faster on the avx2 path (paired A/B, docs/benchmarks.md).
+#if defined(__clang__)
 #define COBOTSAFE_AVX2_FUNCTION __attribute__((target("avx2")))
+#else
+#define COBOTSAFE_AVX2_FUNCTION __attribute__((target("avx2"), optimize("schedule-insns", "sched-pressure")))
+#endif
 
 using V = __m256d;
 using Mask = __m256d;  // lanes of all ones (true) or all zeros (false), as a compare gives them
