@@ -1,7 +1,7 @@
-// The batched solve's loops (batch.cpp) four pairs or searches a step with AVX2 intrinsics, for a range batch on
-// the avx2 path: the first tests and the packing (pack_range), the list and gather of the searches, make_problem,
-// end_values and end_decision (ratio_ends), second_end (second_ends) and newton_lane_step (newton_round), with one
-// evaluate() for the three. batch_avx512.hpp's operations in the same order (no FMA, no contraction), so every lane
+// The batched solve's loops (batch.cpp) with AVX2 intrinsics, for a range batch on the avx2 path: the first tests
+// and the packing (pack_range), the list and gather of the searches four pairs a step, and make_problem, end_values
+// and end_decision (ratio_ends), second_end (second_ends) and newton_lane_step (newton_round) eight lanes a step as
+// two vectors, with one evaluate() for the three. batch_avx512.hpp's operations in the same order (no FMA, no contraction), so every lane
 // is bit for bit the portable loops'. Included by batch.cpp only, inside its intrinsics section (x86-64 GCC or
 // Clang).
 //
@@ -254,10 +254,10 @@ COBOTSAFE_AVX2_FUNCTION inline unsigned wanted_lanes(const PairBatch& b, std::si
 
 // ---- The ratio's loops (batch_avx512.hpp's, lane for lane) ----
 //
-// Written once for a type W of lanes: V (four pairs) or Two (eight, as two vectors). The loops run Two: the
+// Written once for a type W of lanes: V (four pairs) or Two (eight, as two vectors). The loops run Two (Step): the
 // make_problem + ends step is a chain of dependent square roots and divisions (docs/benchmarks.md, roofline) about
-// as long as the out-of-order window, so one group of four left the core idle; two groups, each operation done for
-// both, give it two independent chains in the same instructions. Every count of lanes here is a multiple of 8
+// as long as the out-of-order window; two groups, each operation done for both, give the core two independent chains
+// in the same instructions (5 % faster than one group a step, though the two spill more of the 16 registers). Every count of lanes here is a multiple of 8
 // (batch.cpp's whole_vectors), and the uniform branches (no lane with c > 0) are taken for the eight lanes at once,
 // as on AVX-512.
 
@@ -592,12 +592,9 @@ COBOTSAFE_AVX2_INLINE void newton_group(const RatioConstants& k, PairBatch& b, s
     store(b.n_s + q, select(stop, s, next));
 }
 
-// The lanes a step of the loops below (Two: eight; V: four, which COBOTSAFE_AVX2_LANES=4 builds, to compare).
-#if defined(COBOTSAFE_AVX2_LANES) && COBOTSAFE_AVX2_LANES == 4
-using Step = V;
-#else
+// The lanes a step of the loops below: eight (four a step, W = V, was 5 % slower on W without pruning; sixteen, as
+// four vectors, 8 % slower: docs/benchmarks.md).
 using Step = Two;
-#endif
 constexpr std::size_t step_lanes = sizeof(Step) / sizeof(double);
 
 // ratio_ends a step at a time: the whole vectors of `m` lanes (a multiple of 8, batch.cpp's whole_vectors).
