@@ -433,3 +433,32 @@ def test_latest_cloud_is_what_the_kernel_indexed_for_the_view():
     np.testing.assert_array_equal(points[:500], cl.points)
     np.testing.assert_array_equal(labels[500:], fused.skeletons.labels)
     assert out.region == region_names()[labels[out.limiting.point]]
+
+
+@pytest.mark.parametrize("motion", ["reach", "walk_in_out"])
+def test_the_measured_speed_allowance_holds_on_the_motion_library(motion):
+    """The monitor on a moving person, the measured speed in its allowance once the window fills: its delta
+    is never above the kernel's on the body model's dense cloud one frame (33 ms > the 31 ms latency) later."""
+    from cobotsafe.human.motion import MOTIONS
+
+    b = R.body()
+    traj = MOTIONS[motion](b, start=b.standing(), seed=5)          # 30 Hz frames
+    q, dq, _ = R.scene(np.random.default_rng(9))
+    place = b.standing(0.75, 0.0, math.pi, floor=-0.95)
+    mon = monitor()
+    model = ContactModel()
+    measured = compared = 0
+    for i in range(len(traj.times) - 1):
+        t = 100.0 + traj.times[i]
+        mon.joint_state(t, q, dq)
+        assert mon.skeleton(t, keypoints_of(KSET, b.pose(traj.q[i], place @ traj.base[i])))
+        out = mon.step(t)
+        assert out.ok
+        measured += mon.skeletons.speeds[0] != 1.6
+        if i % 6:
+            continue
+        later = b.pose(traj.q[i + 1], place @ traj.base[i + 1])
+        mp, mc, mh = R.mesh_cloud(later, model, density=20000, seed=i)
+        assert out.kernel_delta <= R.kernel_delta(q, dq, mp, mc, mh, 0.0), i
+        compared += 1
+    assert compared >= 10 and measured >= len(traj.times) - 4
