@@ -447,7 +447,7 @@ def test_the_measured_speed_allowance_holds_on_the_motion_library(motion):
     place = b.standing(0.75, 0.0, math.pi, floor=-0.95)
     mon = monitor()
     model = ContactModel()
-    measured = compared = 0
+    measured = compared = limited = 0
     for i in range(len(traj.times) - 1):
         t = 100.0 + traj.times[i]
         mon.joint_state(t, q, dq)
@@ -459,6 +459,8 @@ def test_the_measured_speed_allowance_holds_on_the_motion_library(motion):
             continue
         later = b.pose(traj.q[i + 1], place @ traj.base[i + 1])
         mp, mc, mh = R.mesh_cloud(later, model, density=20000, seed=i)
-        assert out.kernel_delta <= R.kernel_delta(q, dq, mp, mc, mh, 0.0), i
+        reference = R.kernel_delta(q, dq, mp, mc, mh, 0.0)
+        assert out.kernel_delta <= reference, i
         compared += 1
-    assert compared >= 10 and measured >= len(traj.times) - 4
+        limited += reference < 1.0
+    assert compared >= 10 and limited >= compared // 2 and measured >= len(traj.times) - 4
