@@ -119,6 +119,13 @@ class ClampingModel:
         touched = np.any(~(dist > touch[:, None]), axis=0)
         # (C) pushed (by one segment, or handed from one to the next) onto a cell shape
         pinned = ~(sq - e - fastest * lam > 0.0)
+        # the other tests only where they can change the outcome: touched and not yet pinned
+        rest = np.flatnonzero(touched & ~pinned)
+        if rest.size == 0:
+            clamped[rows[touched & pinned]] = True
+            return clamped
+        dist, rq = dist[:, rest], rq[rest]
+        more = np.zeros(len(rest), dtype=bool)
         # (P) against another rigid body j of the robot: p riding on a segment k of another body approaches j at most
         # at u_jk, the fastest any point of j moves relative to any point of k (the norm of an affine function of
         # (s_j, s_k) is largest at a vertex: the four endpoint pairs); riding on j's own body it keeps its distance.
@@ -135,10 +142,11 @@ class ClampingModel:
         body_of = np.searchsorted(bodies[order][starts], bodies)                  # (L,) row of by_body
         by_other = by_body.sum(axis=0)[None, :] > by_body[body_of]                # (L, F): another body reaches p
         anvil = radius + e + closing * lam                                        # (L,) [m], -inf: no other body
-        pinned |= np.any(~(dist > anvil[:, None] + rq[None, :]) & by_other, axis=0)
+        more |= np.any(~(dist > anvil[:, None] + rq[None, :]) & by_other, axis=0)
         # (G) into a segment that pinches on its own (a gripper's jaws), moving toward a point pushed toward it
         for g in self.pinch_segments:
-            pinned |= ~(dist[g] > radius[g] + e + (speed[g] + fastest) * lam)
+            more |= ~(dist[g] > radius[g] + e + (speed[g] + fastest) * lam)
+        pinned[rest[more]] = True
         clamped[rows[touched & pinned]] = True
         return clamped
 

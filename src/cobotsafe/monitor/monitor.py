@@ -203,6 +203,7 @@ class Monitor:
         self._xyz = np.empty((3, 0))
         self._clamped = np.empty(0, dtype=bool)
         self._clamping_ready = -1      # the cloud size the per-cloud clamping buffers hold (-1: none)
+        self._cloud_c_max = 0.0
         self._c = np.empty(0)
         self._h = np.empty(0)
         self._k = np.empty(0)
@@ -217,8 +218,8 @@ class Monitor:
         is larger: both are safe, so the larger is, and the transient c and 1/m_H of the free points enlarge the
         certified allowance (b_k of docs/monitor.md §4), which can cost more than they gain. Run only where the
         all-clamped allowance is smaller for some segment (else the geometry's δ is the larger: the kernel's δ falls
-        with the radius and rises with c and 1/m_H) and where the time left holds 1.5 x the first call (`first` [s])
-        and 0.5 ms more; marks every point clamped when the all-clamped result is taken."""
+        with the radius and rises with c and 1/m_H) and where the time left holds 2 x the first call (`first` [s])
+        and 1 ms more; marks every point clamped when the all-clamped result is taken."""
         extra = np.empty_like(self._extra)
         allowance_radii(self._radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=e_h,
                         robot_time=max(joint_age, 0.0) + self._latency, criterion=self._criterion, mode=self._mode,
@@ -226,7 +227,7 @@ class Monitor:
         if not (extra < self._extra).any():
             return res
         budget = self.config.watchdog.max_compute_time - (self._timer() - t0)
-        if budget < 1.5 * first + 5e-4:
+        if budget < 2.0 * first + 1e-3:
             return res
         self._params.time_budget = budget if self._kernel_budget else 0.0
         geometry_radius = seg.radius
@@ -446,6 +447,7 @@ class Monitor:
         less the reach, its transient c and 1/m_H."""
         labels = self._labels[:n]
         self._clamping_ready = n
+        self._cloud_c_max = float(self._c[:n].max()) if n else 0.0     # [sqrt(N m)] the quasi-static c's largest
         self._xyz[:, :n] = self._points[:n].T
         self._clamping.reach(labels, out=self._reach[:n])
         self._clamping.slack(None, labels, out=self._slack[:n], columns=self._xyz[:, :n])
@@ -551,15 +553,21 @@ class Monitor:
                                                 seg.b, seg.va, seg.vb, self._radius, horizon, out=self._clamped[:nc],
                                                 columns=self._xyz[:, :nc])
                 c, h = self._c_used[:n], self._h_used[:n]
-                np.copyto(c, self._c[:n])                     # the loader's quasi-static c (and the skeleton's)
-                np.copyto(h[nc:], self._h[nc:n])
-                np.copyto(c[:nc], self._c_free[:nc], where=~clamped)
-                np.copyto(h[:nc], self._h_free[:nc])
-                h[:nc][clamped] = 0.0                         # clamped: 1/m_H = 0
-                if n:    # the allowance bounds the c and 1/m_H of this cycle's points (docs/monitor.md §4); the
-                    # energy model's PFL speed c' v <= c sqrt(lambda) needs no 1/m_H (the comment at _impact_model)
-                    c_max = float(c.max())
-                    h_max = 0.0 if self._impact_model == "energy" else float(h.max())
+                np.copyto(c, self._c[:n])      # the loader's quasi-static c and 1/m_H = 0 (and the skeleton's own)
+                np.copyto(h, self._h[:n])
+                free = np.flatnonzero(~clamped)
+                c[free] = self._c_free[free]
+                h[free] = self._h_free[free]
+                # the allowance bounds this cycle's c and 1/m_H (docs/monitor.md §4): the cloud's quasi-static ones
+                # (their maximum once per cloud), the skeleton's and the free points'; the energy model's PFL speed
+                # c' v <= c sqrt(lambda) needs no 1/m_H (the comment at _impact_model)
+                c_max, h_max = self._cloud_c_max, 0.0
+                for part in (slice(nc, n), free):
+                    if len(c[part]):
+                        c_max = max(c_max, float(c[part].max()))
+                        h_max = max(h_max, float(h[part].max()))
+                if self._impact_model == "energy":
+                    h_max = 0.0
             allowance_radii(self._radius, seg.va, seg.vb, seg.maa, seg.mbb, human_allowance=e_h,
                             robot_time=max(joint_age, 0.0) + self._latency, criterion=self._criterion,
                             mode=self._mode, stop_time=stop_time, c_max=c_max, h_max=h_max, out=self._extra)
