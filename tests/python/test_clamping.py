@@ -358,3 +358,15 @@ def test_no_simulated_push_pins_a_free_point():
         assert not np.any(pinned & ~got), (seed, np.flatnonzero(pinned & ~got)[:5])
         pins += int(pinned.sum())
     assert pins > 50        # the simulation does pin points: the check has teeth
+
+
+def test_the_columns_the_monitor_keeps_give_the_same_decision():
+    rng = np.random.default_rng(2600)
+    m, points, labels, seg, e, horizon = random_scene(rng, n=500, hugging=0.5)
+    slack = m.slack(points, labels)
+    columns = np.ascontiguousarray(points.T)
+    np.testing.assert_array_equal(slack, m.slack(None, labels, columns=columns))
+    want = m.decide(points, slack, m.reach(labels), e, *seg, horizon)
+    got = m.decide(points, slack, m.reach(labels), e, *seg, horizon, columns=columns)
+    np.testing.assert_array_equal(got, want)
+    assert 0 < want.mean() < 1

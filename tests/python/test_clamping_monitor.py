@@ -185,3 +185,31 @@ def test_the_view_draws_the_cells_shapes():
             assert view.server.scene.get_handle_by_name(f"/cell/{name}") is not None
         bench = view.server.scene.get_handle_by_name("/cell/bench")
         np.testing.assert_allclose(bench.position, [0.0, 1.1, -0.2])
+
+
+def test_a_cell_file_with_a_mesh_next_to_it(tmp_path, rng=np.random.default_rng(11)):
+    """A cell TOML naming a mesh by a path relative to it, loaded by the monitor: the points on the mesh's fixture are
+    clamped, the same points lifted 1.5 m free (the robot still)."""
+    o3d = pytest.importorskip("open3d")
+    from cobotsafe.monitor import load_config
+
+    box = o3d.geometry.TriangleMesh.create_box(0.4, 0.4, 0.1).translate((-0.2, -0.2, -0.1))   # top face at z = 0
+    box.compute_triangle_normals()
+    (tmp_path / "meshes").mkdir()
+    assert o3d.io.write_triangle_mesh(str(tmp_path / "meshes" / "fixture.stl"), box)
+    text = cell_path("baxter").read_text() + (
+        '\n[geometry]\nmargin = 0.05\n[[geometry.mesh]]\nname = "fixture"\nfile = "meshes/fixture.stl"\n'
+        'position = [1.0, 0.0, -0.3]\n')
+    (tmp_path / "cell.toml").write_text(text)
+    cfg = load_config(tmp_path / "cell.toml")
+    assert cfg.geometry.shapes.shapes[0].watertight
+    mon = Monitor.from_config(cfg, timer=lambda: 0.0)
+    robot = mon.robot
+    q = np.clip(np.zeros(robot.nq), robot.lower, robot.upper)
+    on = np.column_stack([1.0 + rng.uniform(-0.15, 0.15, 50), rng.uniform(-0.15, 0.15, 50), np.full(50, -0.28)])
+    hand = cfg.regions.index("hand")
+    for t, points, expect in ((1.0, on, True), (2.0, on + [0.0, 0.0, 1.5], False)):
+        assert mon.joint_state(t, q, np.zeros(robot.nq)) and mon.cloud(t, points, np.full(50, hand))
+        out = mon.step(t + 0.004)
+        assert out.ok and out.clamped is not None
+        assert bool(out.clamped.all()) is expect and bool(out.clamped.any()) is expect
