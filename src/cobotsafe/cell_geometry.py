@@ -130,11 +130,12 @@ class Mesh:
         return d
 
 
-def _name(key: str, entry: Mapping, index: int) -> str:
-    return text(f"{key}.name", entry.get("name", f"{key.split('.')[-1].split('[')[0]}{index}"))
+def _name(key: str, entry: Mapping, kind: str, index: int) -> str:
+    """The shape's name: given, or its kind and index ("plane0")."""
+    return text(f"{key}.name", entry.get("name", f"{kind}{index}"))
 
 
-def _plane(key: str, entry: Mapping, index: int) -> Plane:
+def _plane(key: str, entry: Mapping, index: int, base: Optional[Path]) -> Plane:
     known_dotted_keys(key, entry, ("name", "point", "normal"))
     for required in ("point", "normal"):
         if required not in entry:
@@ -143,10 +144,10 @@ def _plane(key: str, entry: Mapping, index: int) -> Plane:
     length = float(np.linalg.norm(normal))
     if not length > 1e-9:
         raise ValueError(f"{key}.normal = {entry['normal']!r}: expected a non-zero direction (toward the free side)")
-    return Plane(_name(key, entry, index), _vector(f"{key}.point", entry["point"], unit="m"), normal / length)
+    return Plane(_name(key, entry, "plane", index), _vector(f"{key}.point", entry["point"], unit="m"), normal / length)
 
 
-def _box(key: str, entry: Mapping, index: int) -> Box:
+def _box(key: str, entry: Mapping, index: int, base: Optional[Path]) -> Box:
     known_dotted_keys(key, entry, ("name", "center", "size", "rpy"))
     for required in ("center", "size"):
         if required not in entry:
@@ -156,7 +157,7 @@ def _box(key: str, entry: Mapping, index: int) -> Box:
         if not s > 0:
             raise ValueError(f"{key}.size[{i}] = {entry['size'][i]!r}: expected a length > 0 [m]")
     rpy = _vector(f"{key}.rpy", entry.get("rpy", [0.0, 0.0, 0.0]), unit="rad")
-    return Box(_name(key, entry, index), _vector(f"{key}.center", entry["center"], unit="m"), size, rotation(rpy))
+    return Box(_name(key, entry, "box", index), _vector(f"{key}.center", entry["center"], unit="m"), size, rotation(rpy))
 
 
 def _mesh(key: str, entry: Mapping, index: int, base: Optional[Path]) -> Mesh:
@@ -183,8 +184,11 @@ def _mesh(key: str, entry: Mapping, index: int, base: Optional[Path]) -> Mesh:
     position = _vector(f"{key}.position", entry.get("position", [0.0, 0.0, 0.0]), unit="m")
     rpy = _vector(f"{key}.rpy", entry.get("rpy", [0.0, 0.0, 0.0]), unit="rad")
     world = (scale * vertices) @ rotation(rpy).T + position
-    return Mesh(_name(key, entry, index), str(path), position, rpy, scale, world, triangles,
+    return Mesh(_name(key, entry, "mesh", index), str(path), position, rpy, scale, world, triangles,
                 watertight=bool(mesh.is_watertight()))
+
+
+_BUILDERS = {"plane": _plane, "box": _box, "mesh": _mesh}   # one entry per SHAPE_KINDS: where a kind is added
 
 
 @dataclass(frozen=True)
@@ -201,7 +205,8 @@ class CellGeometry:
         """Shapes from the [[geometry.plane]], [[geometry.box]], [[geometry.mesh]] arrays of `section` (other keys
         are the caller's). ValueError naming the dotted key with its index and the value."""
         shapes = []
-        for kind, build in (("plane", _plane), ("box", _box), ("mesh", None)):
+        for kind in SHAPE_KINDS:
+            build = _BUILDERS[kind]
             entries = section.get(kind, [])
             if not isinstance(entries, list):
                 raise ValueError(f"{key}.{kind} is a {type(entries).__name__}: expected an array of tables "
@@ -210,7 +215,7 @@ class CellGeometry:
                 where = f"{key}.{kind}[{i}]"
                 if not isinstance(entry, Mapping):
                     raise ValueError(f"{where} is a {type(entry).__name__}: expected a table")
-                shapes.append(_mesh(where, entry, i, base) if kind == "mesh" else build(where, entry, i))
+                shapes.append(build(where, entry, i, base))
         names = [s.name for s in shapes]
         for i, n in enumerate(names):
             if names.index(n) != i:

@@ -19,7 +19,7 @@ from typing import Any, Mapping, Optional, Tuple, Union
 
 from .. import _core
 from .. import robots as _robots
-from ..cell_geometry import CellGeometry
+from ..cell_geometry import SHAPE_KINDS, CellGeometry
 from ..clamping import MARGIN, THICKNESS
 from ..checks import flag, integer_in, known_dotted_keys, number_in, one_of, ros_topic, text, unique_names
 from ..contact import ContactModel
@@ -376,7 +376,7 @@ def _inputs(raw: Mapping, table: Mapping[str, BodyRegion]) -> InputConfig:
 def _geometry(raw: Mapping, base: Optional[Path], contact: ContactConfig) -> Optional[GeometryConfig]:
     if "geometry" not in raw:
         return None
-    sec = _section("geometry", raw, ("plane", "box", "mesh", "margin", "thickness", "pinch_segments"))
+    sec = _section("geometry", raw, SHAPE_KINDS + ("margin", "thickness", "pinch_segments"))
     if contact.model != "quasi-static":
         raise ValueError(f"geometry is given with contact.model = {contact.model!r}: expected contact.model = "
                          f"'quasi-static' (the geometry decides which points may take the transient limits)")
