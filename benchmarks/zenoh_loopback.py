@@ -408,6 +408,8 @@ def main(argv=None) -> int:
                         help="the cell's cycle.realtime_priority: SCHED_FIFO at P for the monitor's loop thread")
     parser.add_argument("--gil-switch-interval", type=float, default=None, metavar="S",
                         help="the cell's cycle.gil_switch_interval [s] (default: the cell's, Python's 0.005)")
+    parser.add_argument("--threads", type=int, default=1, metavar="T",
+                        help="the cell's cycle.threads: the monitor's kernel (and cloud conversion) on T threads")
     parser.add_argument("--no-reserve", action="store_true",
                         help="inputs.expected_points = 0: the monitor allocates for the first cloud in its first cycle")
     parser.add_argument("--shared-memory", choices=tuple(SHM_MODES), default="both",
@@ -421,6 +423,8 @@ def main(argv=None) -> int:
         CYCLE["realtime_priority"] = args.realtime_priority
     if args.gil_switch_interval is not None:
         CYCLE["gil_switch_interval"] = args.gil_switch_interval
+    if args.threads != 1:
+        CYCLE["threads"] = args.threads
     scale = 0.1 if args.quick else 1.0
     import cobotsafe as cs
     import zenoh_ros2_sdk
