@@ -213,3 +213,33 @@ def test_a_cell_file_with_a_mesh_next_to_it(tmp_path, rng=np.random.default_rng(
         out = mon.step(t + 0.004)
         assert out.ok and out.clamped is not None
         assert bool(out.clamped.all()) is expect and bool(out.clamped.any()) is expect
+
+
+def test_a_skeletons_points_keep_the_quasi_static_limits_beside_a_decided_cloud():
+    """A cell fusing a labelled cloud and a skeleton, with [geometry]: the decision covers the cloud's points; the
+    skeleton's sampled points, after them, keep the coefficients their input gave them (quasi-static)."""
+    pytest.importorskip("open3d")
+    import math
+
+    from cobotsafe.human.keypoints import keypoint_set
+    from cobotsafe.human.skeleton import keypoints_of
+    from cobotsafe.monitor import load_config
+
+    import skeleton_reference as R
+
+    raw = raw_cell(geometry=GEOMETRY, skeleton={"keypoint_set": "coco17", "with_cloud": True})
+    raw["outputs"] = []
+    mon = Monitor(R.robot(), load_config(raw), timer=lambda: 0.0)
+    body = R.body()
+    kp = keypoints_of(keypoint_set("coco17"), body.pose(np.zeros(body.nq), body.standing(0.8, 0.35, math.pi,
+                                                                                         floor=FLOOR)))
+    cloud = body.sample(body.pose(np.zeros(body.nq), body.standing(1.0, -0.4, math.pi, floor=FLOOR)), 2000, rng=2)
+    q, dq, _ = R.scene(np.random.default_rng(5))
+    assert mon.joint_state(2.0, q, dq) and mon.skeleton(2.0, kp) and mon.cloud(2.0, cloud.points, cloud.labels)
+    out = mon.step(2.002)
+    assert out.ok and out.points > 2000 and len(out.clamped) == 2000
+    low = cloud.points[:, 2] < FLOOR + 0.2          # the feet and shins (reach 0.19 m + e): by the floor
+    assert low.sum() > 50 and out.clamped[low].all() and not out.clamped.all()
+    m = out.points - 2000
+    np.testing.assert_array_equal(mon._c_used[2000:out.points], mon.skeletons.c[:m])
+    assert not mon._h_used[2000:out.points].any()
