@@ -165,7 +165,7 @@ def test_the_geometry_delta_is_safe_by_dense_sampling(recording, bag):
         o = res.outputs[i]
         frame, joint = frames[round(o.cloud_stamp * 1e9)], joints[round(o.joint_stamp * 1e9)]
         lab = frame.labels
-        c = np.where(o.clamped, qs[0][lab], tr[0][lab])
+        c = np.where(o.clamped, qs[0][lab], np.minimum(tr[0][lab], qs[0].max()))   # a free point's c, capped
         h = np.where(o.clamped, 0.0, tr[1][lab])
         st = audit.robot_state(robot, joint.q, joint.dq, impact_model="energy").with_radius(
             np.asarray(robot.radius) + o.allowance)

@@ -171,8 +171,10 @@ class Monitor:
         if self._clamping is not None:
             free = ContactModel("transient", scale=cfg.contact.c_scale, table=cfg.contact.regions)
             self._c_free_table, self._h_free_table = free.coefficients(cfg.regions)
+            # a free point's c at most the largest quasi-static one: the certified allowance, which grows with c_max,
+            # then stays the all-clamped cell's (the hand's transient c is below it; the torso's would double it)
+            np.minimum(self._c_free_table, self._c_max, out=self._c_free_table)
             self._quasi_static = False
-            self._c_max = max(self._c_max, float(self._c_free_table.max()))
             self._h_max = max(self._h_max, float(self._h_free_table.max()))
         # the PFL term (docs/design.md §11). The certified allowance's bound on the PFL speed, c_max sqrt(lambda +
         # h_max), also bounds the energy model's c' v (Cauchy-Schwarz: v^2 <= lambda q^T B q), so it holds for both.
