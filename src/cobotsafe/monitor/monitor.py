@@ -206,6 +206,7 @@ class Monitor:
         self._clamped = np.empty(0, dtype=bool)
         self._clamping_ready = -1      # the cloud size the per-cloud clamping buffers hold (-1: none)
         self._cloud_c_max = 0.0
+        self._free_before = np.empty(0, dtype=np.intp)   # the points the last cycle on this cloud gave transient c
         self._c = np.empty(0)
         self._h = np.empty(0)
         self._k = np.empty(0)
@@ -450,6 +451,8 @@ class Monitor:
         labels = self._labels[:n]
         self._clamping_ready = n
         self._cloud_c_max = float(self._c[:n].max()) if n else 0.0     # [sqrt(N m)] the quasi-static c's largest
+        self._c_used[:n], self._h_used[:n] = self._c[:n], 0.0            # every point clamped until a cycle decides
+        self._free_before = np.empty(0, dtype=np.intp)
         self._xyz[:, :n] = self._points[:n].T
         self._clamping.reach(labels, out=self._reach[:n])
         self._clamping.slack(None, labels, out=self._slack[:n], columns=self._xyz[:, :n])
@@ -554,12 +557,16 @@ class Monitor:
                 clamped = self._clamping.decide(self._points[:nc], self._slack[:nc], self._reach[:nc], e_h, seg.a,
                                                 seg.b, seg.va, seg.vb, self._radius, horizon, out=self._clamped[:nc],
                                                 columns=self._xyz[:, :nc])
+                # the kernel's c and 1/m_H: the loader's quasi-static ones (set once per cloud), the previous cycle's
+                # free points put back, the skeleton's own, this cycle's free points' transient ones
                 c, h = self._c_used[:n], self._h_used[:n]
-                np.copyto(c, self._c[:n])      # the loader's quasi-static c and 1/m_H = 0 (and the skeleton's own)
-                np.copyto(h, self._h[:n])
+                prev = self._free_before
+                c[prev], h[prev] = self._c[prev], 0.0
+                c[nc:n], h[nc:n] = self._c[nc:n], self._h[nc:n]
                 free = np.flatnonzero(~clamped)
                 c[free] = self._c_free[free]
                 h[free] = self._h_free[free]
+                self._free_before = free
                 # the allowance bounds this cycle's c and 1/m_H (docs/monitor.md §4): the cloud's quasi-static ones
                 # (their maximum once per cloud), the skeleton's and the free points'; the energy model's PFL speed
                 # c' v <= c sqrt(lambda) needs no 1/m_H (the comment at _impact_model)
