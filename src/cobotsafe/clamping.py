@@ -15,6 +15,7 @@ per point). Vectorised over the cloud with NumPy.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Mapping, Optional, Sequence
 
@@ -58,6 +59,18 @@ class ClampingModel:
         if missing:
             raise ValueError(f"region {missing[0]!r} has no thickness: expected one of {', '.join(self.thickness)} "
                              f"or a [geometry.thickness] entry for it [m]")
+        for name in self.regions:
+            t = self.thickness[name]
+            if not (isinstance(t, (int, float)) and math.isfinite(t) and t > 0):
+                raise ValueError(f"thickness[{name!r}] = {t!r}: expected a depth > 0 [m]")
+        if not (isinstance(self.margin, (int, float)) and math.isfinite(self.margin) and self.margin >= 0):
+            raise ValueError(f"margin = {self.margin!r}: expected a length >= 0 [m]")
+        bodies = np.asarray(self.segment_bodies)
+        if bodies.ndim != 1 or bodies.dtype.kind not in "iu":
+            raise ValueError(f"segment_bodies has shape {bodies.shape} and dtype {bodies.dtype}: expected (L,) integers")
+        for i, k in enumerate(self.pinch_segments):
+            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < len(bodies):
+                raise ValueError(f"pinch_segments[{i}] = {k!r}: expected a segment index in 0..{len(bodies) - 1}")
         object.__setattr__(self, "regions", tuple(self.regions))
         object.__setattr__(self, "segment_bodies", np.asarray(self.segment_bodies, dtype=np.int64))
         object.__setattr__(self, "pinch_segments", tuple(int(k) for k in self.pinch_segments))

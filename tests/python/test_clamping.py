@@ -370,3 +370,17 @@ def test_the_columns_the_monitor_keeps_give_the_same_decision():
     got = m.decide(points, slack, m.reach(labels), e, *seg, horizon, columns=columns)
     np.testing.assert_array_equal(got, want)
     assert 0 < want.mean() < 1
+
+
+def test_a_model_with_bad_parameters_is_refused():
+    geo = CellGeometry(())
+    with pytest.raises(ValueError, match=r"thickness\['hand'\] = -0.1: expected a depth > 0"):
+        ClampingModel(geo, REGIONS, np.array([0]), thickness={**THICKNESS, "hand": -0.1})
+    with pytest.raises(ValueError, match="region 'paw' has no thickness"):
+        ClampingModel(geo, REGIONS + ("paw",), np.array([0]))
+    with pytest.raises(ValueError, match="margin = nan: expected a length >= 0"):
+        ClampingModel(geo, REGIONS, np.array([0]), margin=float("nan"))
+    with pytest.raises(ValueError, match=r"pinch_segments\[0\] = 3: expected a segment index in 0..1"):
+        ClampingModel(geo, REGIONS, np.array([0, 1]), pinch_segments=(3,))
+    with pytest.raises(ValueError, match="segment_bodies has shape"):
+        ClampingModel(geo, REGIONS, np.array([0.5]))

@@ -10,7 +10,6 @@ import tomllib
 import numpy as np
 import pytest
 
-import cobotsafe as cs
 from cobotsafe.kernel import Human, Result, Workspace, parameters
 from cobotsafe.monitor import Monitor, cell_path, parse_config
 from cobotsafe.monitor.replay import replay
