@@ -24,12 +24,13 @@ import numpy as np
 from .cell_geometry import CellGeometry
 
 # [m] the depth of each body region through which a rigid surface behind it can press it against the robot: an
-# upper (95th-percentile adult) value of the part's dimension, rounded up (hand: thickness at the metacarpals with
-# the fingers flexed; arm and leg parts: their diameter; torso regions: the chest, abdomen and buttock depths; head:
-# glabella to back of the head). A cell's risk assessment may set its own ([geometry.thickness]).
+# upper (95th-percentile adult) value of the part's largest cross-section dimension, rounded up (hand: its breadth
+# at the metacarpals, a hand standing on its edge or a fist; arm and leg parts: their diameter; torso regions: the
+# chest, abdomen and buttock depths; head: glabella to back of the head). A cell's risk assessment may set its own
+# ([geometry.thickness]).
 THICKNESS = {
     "skull_forehead": 0.21, "face": 0.21, "neck": 0.14, "back_shoulders": 0.30, "chest": 0.30, "abdomen": 0.35,
-    "pelvis": 0.30, "upper_arm": 0.12, "lower_arm": 0.09, "hand": 0.05, "thigh": 0.20, "lower_leg": 0.14,
+    "pelvis": 0.30, "upper_arm": 0.12, "lower_arm": 0.09, "hand": 0.10, "thigh": 0.20, "lower_leg": 0.14,
 }
 MARGIN = 0.05   # [m] added to every thickness: the capsule fit, the cloud's depth noise, soft tissue
 

@@ -108,7 +108,7 @@ def test_an_open_mesh_is_a_surface(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
-# the decision's cases (a tool capsule descending at 0.5 m/s, the hand 5 cm thick + 5 cm margin)
+# the decision's cases (a tool capsule descending at 0.5 m/s; a hand's reach: 0.10 m thickness + 0.05 m margin)
 # ---------------------------------------------------------------------------------------------
 TOOL = dict(a=[[0.0, 0.0, 0.40]], b=[[0.0, 0.0, 0.20]], va=[[0.0, 0.0, -0.5]], vb=[[0.0, 0.0, -0.5]], radius=[0.04])
 HORIZON = 0.4      # [s]
@@ -188,22 +188,26 @@ def test_unsure_is_clamped():
 
 
 def test_a_point_between_two_links_is_clamped_and_one_link_alone_is_not():
-    # two parallel links 0.2 m apart along x, the point midway; link 1 closes on link 0 at 0.3 m/s
-    a = [[0.0, -0.3, 0.0], [0.2, -0.3, 0.0]]
-    b = [[0.0, 0.3, 0.0], [0.2, 0.3, 0.0]]
+    # two parallel links 0.3 m apart along x, a hand point midway; link 1 closes on link 0 at 0.3 m/s
+    a = [[0.0, -0.3, 0.0], [0.3, -0.3, 0.0]]
+    b = [[0.0, 0.3, 0.0], [0.3, 0.3, 0.0]]
     still, closing = [[0.0, 0.0, 0.0]] * 2, [[0.0, 0.0, 0.0], [-0.3, 0.0, 0.0]]
-    p = np.array([[0.1, 0.0, 0.0]])
+    p = np.array([[0.15, 0.0, 0.0]])
     lab = np.array([HAND])
     radius = [0.03, 0.03]
     assert decide(model(bodies=(0, 1)), p, lab, 0.0, a, b, closing, closing, radius, 0.5)[0]
     # one rigid body (two capsules of one link): nothing closes on the point
     assert not decide(model(bodies=(0, 0)), p, lab, 0.0, a, b, closing, closing, radius, 0.5)[0]
-    # two still bodies too far apart for the hand (0.2 m - 2 x 0.03 > 0.05 + 0.05 + their reach of each other)
+    # two still bodies: nothing touches the point
     assert not decide(model(bodies=(0, 1)), p, lab, 0.0, a, b, still, still, radius, 0.5)[0]
-    # a gripper's jaws pinch on their own: a point the jaws touch, with nothing else near
+    # a point on link 0, link 1's surface 0.25 m away, beyond the hand's reach (0.10 + 0.05 m): free; a gripper's
+    # jaws pinch on their own
     touched = np.array([[0.02, 0.0, 0.0]])
     assert not decide(model(bodies=(0, 1)), touched, lab, 0.0, a, b, still, still, radius, 0.5)[0]
     assert decide(model(bodies=(0, 1), pinch=(0,)), touched, lab, 0.0, a, b, still, still, radius, 0.5)[0]
+    # ... and with link 1 within the reach of it (0.15 m from the point's surface): clamped
+    near = [[0.0, -0.3, 0.0], [0.2, -0.3, 0.0]], [[0.0, 0.3, 0.0], [0.2, 0.3, 0.0]]
+    assert decide(model(bodies=(0, 1)), touched, lab, 0.0, *near, still, still, radius, 0.5)[0]
 
 
 # ---------------------------------------------------------------------------------------------
