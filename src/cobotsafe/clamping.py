@@ -111,9 +111,9 @@ class ClampingModel:
         if len(radius) == 0:
             return clamped
         speed = np.maximum(np.linalg.norm(va, axis=1), np.linalg.norm(vb, axis=1))   # [m/s] bounds every axis point
-        if not (np.isfinite(e) and np.isfinite(lam) and np.isfinite(speed).all() and np.isfinite(a).all()
-                and np.isfinite(b).all() and np.isfinite(radius).all()):
-            clamped[:] = True         # the robot's motion cannot be bounded: every point may be pinned
+        if not (np.isfinite(e) and e >= 0 and np.isfinite(lam) and lam >= 0 and np.isfinite(speed).all()
+                and np.isfinite(a).all() and np.isfinite(b).all() and np.isfinite(radius).all()):
+            clamped[:] = True         # the motions cannot be bounded: every point may be pinned
             return clamped
         fastest = float(speed.max())                # [m/s] the farthest any push can carry a point: fastest * Λ
         touch = radius + e + speed * lam            # (L,) [m] segment k can touch p only if |p - axis_k| <= touch_k

@@ -182,6 +182,8 @@ def test_unsure_is_clamped():
     assert m.decide(p, d - r_nan, r_nan, E, *args, HORIZON)[1]
     assert m.decide(p, d - r, r, np.nan, *args, HORIZON).all()          # NaN allowance
     assert m.decide(p, d - r, r, E, *args, np.nan).all()                # NaN horizon
+    assert m.decide(p, d - r, r, E, *args, -0.1).all()                  # a negative horizon or allowance
+    assert m.decide(p, d - r, r, -0.01, *args, HORIZON).all()
     bad = [x.copy() for x in args]
     bad[2][0, 1] = np.nan                                               # a NaN velocity
     assert m.decide(p, d - r, r, E, *bad, HORIZON).all()
