@@ -66,7 +66,8 @@ def run(cfg, robot, q, dq, points, labels, cycles: int):
         out = mon.step(now + 0.002)
         assert out.ok or out.reason == "overrun", out.detail
         compute.append(out.compute_time)
-        outs.append(out)
+        # what the rows need, not the outputs (217,088-point masks kept over 300 cycles would be the harness's memory)
+        outs.append((out.ok, out.ok and out.clamped is not None and bool(out.clamped.all())))
         if model is not None:    # the decision alone, on the cycle's own inputs
             n = len(points)
             seg = robot.segments(q, dq, validate=False)
@@ -85,9 +86,9 @@ def measure(base, geo, robot, q, dq, points, labels, cycles: int) -> dict:
     prepare, decide, with_geo, outs, shares = run(geo, robot, q, dq, points, labels, cycles)
     return {"prepare": stats(prepare), "decide": stats(decide), "step_without": stats(plain),
             "step_with": stats(with_geo), "clamped_share": float(np.mean(shares)),
-            "all_clamped_taken": float(np.mean([o.ok and o.clamped.all() for o in outs])),
+            "all_clamped_taken": float(np.mean([taken for _, taken in outs])),
             "overruns_without": int(sum(t > base.watchdog.max_compute_time for t in plain)),
-            "overruns_with": int(sum(not o.ok for o in outs)), "points": len(points)}
+            "overruns_with": int(sum(not ok for ok, _ in outs)), "points": len(points)}
 
 
 def main(argv=None) -> int:
