@@ -290,31 +290,23 @@ void build_blocks(Kernel& kernel) noexcept {
         }
     // Place blocks (cell_start[c] becomes the write position of cell c).
     for (std::size_t j = 0; j < block_count; ++j) block_order[cell_start[block_cell[j]]++] = j;
-    // Each cell's box (over its blocks, in their order) and sphere, and the blocks' spheres in cell order: each its
-    // own, so in ranges on the threads.
-    auto spheres_part = [&](std::size_t t) {
-        const PartRange cell_range = part_range(cell_count, parts, t, 8);
-        for (std::size_t g = cell_range.begin; g < cell_range.end; ++g) {
-            PointBlock& cell = cells[g];
-            for (std::size_t m = cell.begin; m < cell.end; ++m) {
-                const PointBlock& blk = blocks[block_order[m]];
-                for (int a = 0; a < 3; ++a) {
-                    cell.lo[a] = std::min(cell.lo[a], blk.lo[a]);
-                    cell.hi[a] = std::max(cell.hi[a], blk.hi[a]);
-                }
-                cell.c_min = std::min(cell.c_min, blk.c_min);
-                cell.c_max = std::max(cell.c_max, blk.c_max);
-                cell.h_min = std::min(cell.h_min, blk.h_min);
-                cell.first = std::min(cell.first, blk.first);
+    for (std::size_t g = 0; g < cell_count; ++g) {
+        PointBlock& cell = cells[g];
+        for (std::size_t m = cell.begin; m < cell.end; ++m) {
+            const PointBlock& blk = blocks[block_order[m]];
+            for (int a = 0; a < 3; ++a) {
+                cell.lo[a] = std::min(cell.lo[a], blk.lo[a]);
+                cell.hi[a] = std::max(cell.hi[a], blk.hi[a]);
             }
-            finish_sphere(cell);
-            buffers.cell_spheres.set(g, cell);
+            cell.c_min = std::min(cell.c_min, blk.c_min);
+            cell.c_max = std::max(cell.c_max, blk.c_max);
+            cell.h_min = std::min(cell.h_min, blk.h_min);
+            cell.first = std::min(cell.first, blk.first);
         }
-        const PartRange block_range = part_range(block_count, parts, t, 8);
-        for (std::size_t m = block_range.begin; m < block_range.end; ++m)
-            buffers.block_spheres.set(m, blocks[block_order[m]]);
-    };
-    run_parts(buffers.pool, parts, spheres_part);
+        finish_sphere(cell);
+        buffers.cell_spheres.set(g, cell);
+    }
+    for (std::size_t m = 0; m < block_count; ++m) buffers.block_spheres.set(m, blocks[block_order[m]]);
 }
 
 bool box_is_finite(const Kernel& kernel) noexcept {
@@ -370,21 +362,17 @@ void sort_spatially(Kernel& kernel) noexcept {
         };
         run_parts(buffers.pool, parts, tally_part);
         // counts[g]: cell g's points in all parts; each part's tally becomes its offset in the cell (the points of
-        // the parts before it). Cell by cell, so in ranges of cells on the threads.
-        auto sum_part = [&](std::size_t t) {
-            const PartRange cells = part_range(total, parts, t, 64);
-            for (std::size_t g = cells.begin; g < cells.end; ++g) {
-                std::uint32_t before = 0;
-                for (std::size_t u = 0; u < parts; ++u) {
-                    std::uint32_t& part_count = buffers.scratch[u].sort_counts[g];
-                    const std::uint32_t n = part_count;
-                    part_count = before;
-                    before += n;
-                }
-                counts[g] = before;
+        // the parts before it).
+        for (std::size_t g = 0; g < total; ++g) {
+            std::uint32_t before = 0;
+            for (std::size_t t = 0; t < parts; ++t) {
+                std::uint32_t& part_count = buffers.scratch[t].sort_counts[g];
+                const std::uint32_t n = part_count;
+                part_count = before;
+                before += n;
             }
-        };
-        run_parts(buffers.pool, parts, sum_part);
+            counts[g] = before;
+        }
     }
     with_criterion(kernel.params.criterion, [&](auto criterion) {
         constexpr Criterion C = decltype(criterion)::value;
