@@ -309,9 +309,13 @@ void run_pairs(Kernel& kernel) noexcept {
         constexpr Criterion C = decltype(criterion)::value;
         if constexpr (rule_of(C).pairs == PairRule::ratio) {
             KernelBuffers& buffers = kernel.buffers;
-            // Per-point deltas couple the segments (a point's delta so far is its pairs' threshold): one thread.
-            const std::size_t threads =
-                kernel.params.per_point ? 1 : std::clamp<std::size_t>(kernel.segments.count, 1, buffers.scratch.size());
+            // Per-point deltas couple the segments (a point's delta so far is its pairs' threshold): one thread. A
+            // pruned cloud of fewer than split_min_points points is scanned in tens of microseconds, no more than
+            // handing its segments out costs (P: 1.34 x slower on two threads, docs/benchmarks.md).
+            const bool worth_splitting = !kernel.pruning() || kernel.input.count >= split_min_points;
+            const std::size_t threads = kernel.params.per_point || !worth_splitting
+                                            ? 1
+                                            : std::clamp<std::size_t>(kernel.segments.count, 1, buffers.scratch.size());
             for (std::size_t t = 0; t < threads; ++t) {
                 ScanScratch& s = buffers.scratch[t];
                 s.pairs_solved = s.paper_fallbacks = 0;

@@ -1,7 +1,8 @@
 // Workspace threads (Workspace(max_segments, max_points, threads)): the pair scan split by segments over the
 // workspace's threads gives, bit for bit, one thread's delta, limiting pair, counts, per-segment deltas and iteration
 // histogram, on every criterion, solver, impact model and pruning setting, on random scenes and on clouds large
-// enough that every thread gets segments with pairs to solve. Run on every SIMD path by `make test`.
+// enough that every thread gets segments with pairs to solve (a pruned cloud of fewer than 16,384 points scans on one
+// thread: those compare the unpruned calls' split). Run on every SIMD path by `make test`.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -141,7 +142,8 @@ TEST(Threads, EveryThreadCountGivesOneThreadsResult) {
 }
 
 // Clouds large enough that the cloud's passes (measuring, sorting, blocking) are split over the threads too
-// (split_min_points = 16,384 a thread): sizes that are and are not multiples of the parts' alignment, spread
+// (split_min_points = 16,384 a thread), and a pruned call's scan with them (a smaller pruned cloud scans on one
+// thread): sizes that are and are not multiples of the parts' alignment, spread
 // clouds (many sort cells) and dense ones, with and without 1/m_H, and an invalid value in a later part (the same
 // refusal, naming the same point).
 TEST(Threads, CloudPassesSplitOverThreadsGiveOneThreadsResult) {
@@ -160,20 +162,27 @@ TEST(Threads, CloudPassesSplitOverThreadsGiveOneThreadsResult) {
         std::vector<cobotsafe::Workspace> workspaces;
         for (std::size_t t = 1; t <= 4; ++t) workspaces.emplace_back(sc.segment_count(), sc.point_count(), t);
         for (const Criterion criterion : {Criterion::mixed, Criterion::ssm, Criterion::pfl})
-            for (const bool per_point : {false, true}) {
-                Parameters params = sc.parameters(criterion);
-                params.per_point = per_point;
-                const Outcome one = run(sc, params, workspaces[0]);
-                ASSERT_EQ(one.status, Status::ok);
-                limited += one.result.delta < 1.0;
-                reordered += one.result.reordered;
-                for (std::size_t t = 2; t <= 4; ++t) {
-                    SCOPED_TRACE(testing::Message() << "case " << n << " " << support::name(criterion) << " points "
-                                                    << points << " per_point " << per_point << " threads " << t);
-                    ExpectSame(one, run(sc, params, workspaces[t - 1]));
-                    ++compared;
-                }
-            }
+            for (const Solver solver : {Solver::exact, Solver::paper})
+                for (const auto model : {cobotsafe::ImpactModel::two_body, cobotsafe::ImpactModel::energy})
+                    for (const bool per_point : {false, true}) {
+                        if (per_point && (solver == Solver::paper || model == cobotsafe::ImpactModel::energy)) continue;
+                        Parameters params = sc.parameters(criterion);
+                        params.solver = solver;
+                        params.impact_model = model;
+                        params.per_point = per_point;
+                        const Outcome one = run(sc, params, workspaces[0]);
+                        ASSERT_EQ(one.status, Status::ok);
+                        limited += one.result.delta < 1.0;
+                        reordered += one.result.reordered;
+                        for (std::size_t t = 2; t <= 4; ++t) {
+                            SCOPED_TRACE(testing::Message()
+                                         << "case " << n << " " << support::name(criterion) << " solver " << int(solver)
+                                         << " model " << int(model) << " points " << points << " per_point "
+                                         << per_point << " threads " << t);
+                            ExpectSame(one, run(sc, params, workspaces[t - 1]));
+                            ++compared;
+                        }
+                    }
         // A non-finite coordinate, then a negative c, in the last part: refused alike, naming the same point.
         for (const int bad : {0, 1}) {
             Scene broken = sc;
@@ -195,7 +204,7 @@ TEST(Threads, CloudPassesSplitOverThreadsGiveOneThreadsResult) {
         if (support::failures_so_far() > 0) break;
     }
     EXPECT_GT(limited, compared / 6);
-    EXPECT_GT(reordered, compared / 6);  // the sort ran: its split was compared
+    EXPECT_GT(reordered, compared / 3 / 3);  // the sort ran (in over a third of the calls): its split was compared
     std::printf("[          ] %zu comparisons of split cloud passes with 2-4 threads on %s\n", compared,
                 cobotsafe::simd_path_name(cobotsafe::simd_path()));
 }
