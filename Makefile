@@ -32,7 +32,7 @@ PY_STAMP := $(VENV)/.cobotsafe-installed
 PY_INPUTS := pyproject.toml CMakeLists.txt $(shell find include src/core bindings -type f 2>/dev/null)
 python: $(PY_STAMP)
 $(PY_STAMP): $(PY) $(PY_INPUTS)
-	$(PIP) install -q -e ".[test,robots,human,sim,monitor,view,physics,campaign]"
+	$(PIP) install -q -e ".[test,robots,human,sim,monitor,geometry,view,physics,campaign]"
 	touch $@
 
 cpp: system-deps
