@@ -6,13 +6,15 @@
 Data flow (one thread does all the work; Zenoh's threads only queue what arrives):
 
     Zenoh callbacks --(message, receipt time)--> mailbox --> loop thread:
-        MessageFeeder (cobotsafe.monitor.ros_msgs: decode, map joints by name, pair q with q̇ₙ, reject)
+        MessageFeeder (cobotsafe.monitor.ros_msgs: decode, map joints by name, pair q with q̇ₙ, reject; with a
+        [skeleton] section the SkeletonFeeder of cobotsafe.monitor.skeleton_io also takes the skeleton topic)
         -> Monitor.step(now) -> every configured output (SpeedScalingFactor, Float64, Int16 override, UR slider;
            with an output folder the CSV and the δ bag too: the output registry, cobotsafe.monitor.outputs)
 
 The loop cycles at ``cycle.rate`` (the watchdog's cycles: a cloud that stops arriving gives δ = 0 within
 max_cloud_age + one period even when nothing arrives) and, with ``cycle.step_on_cloud``, right after each
-cloud message. ``now`` is the wall clock (time.time()), the time base of ROS stamps: the sensors' clocks
+cloud message (or skeleton frame: a [skeleton] cell without skeleton.with_cloud does not subscribe to the
+cloud topic at all). ``now`` is the wall clock (time.time()), the time base of ROS stamps: the sensors' clocks
 must agree with this host's to within watchdog.clock_tolerance (a future stamp is rejected).
 
 A cloud whose kernel call overran watchdog.max_compute_time (δ = 0) is not run again by the periodic cycles
@@ -54,6 +56,7 @@ from .config import CellConfig, resolve_config
 from .monitor import CSV_FIELDS, Monitor, MonitorOutput
 from .outputs import OutputContext, build_outputs, close_all, outputs_from_config, parse_output, publish_all
 from .ros_msgs import MessageFeeder
+from .skeleton_io import MESSAGE_TYPES, make_feeder
 
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -114,7 +117,7 @@ class LiveMonitor:
         self.on_message = on_message
         self.stats = LiveStats()
         self.monitor = monitor if monitor is not None else Monitor.from_config(cfg, clock=clock)
-        self.feeder = MessageFeeder(self.monitor, cfg)
+        self.feeder = make_feeder(self.monitor, cfg)     # + the [skeleton] topic when the cell has one
         self._own_node = node is None
         if node is None:
             from .zenoh_io import RosNode  # optional extra [monitor] (zenoh): the cobotsafe CLI imports this module
@@ -140,12 +143,19 @@ class LiveMonitor:
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
         self._cloud: Optional[Tuple[object, float]] = None           # newest cloud message and its receipt time
+        self._skeleton: Optional[Tuple[object, float]] = None        # newest skeleton frame and its receipt time
         self._joints: Deque[Tuple[str, object, float]] = deque()     # (topic, message, receipt time)
         self._stop = threading.Event()
         self._node_rejected: Dict[Tuple[str, str], int] = {}
         inp = cfg.inputs
-        self._input_kind = {inp.cloud_topic: "cloud", inp.joint_state_topic: "joint_state"}
-        node.subscribe_messages(inp.cloud_topic, POINT_CLOUD2, self._on_cloud)
+        self._input_kind = {inp.joint_state_topic: "joint_state"}
+        sk = cfg.skeleton
+        if sk is None or sk.with_cloud:       # a [skeleton] cell without with_cloud does not read the cloud
+            self._input_kind[inp.cloud_topic] = "cloud"
+            node.subscribe_messages(inp.cloud_topic, POINT_CLOUD2, self._on_cloud)
+        if sk is not None:
+            self._input_kind[sk.topic] = "skeleton"
+            node.subscribe_messages(sk.topic, MESSAGE_TYPES[sk.message], self._on_skeleton)
         node.subscribe_messages(inp.joint_state_topic, JOINT_STATE, self._on_joint(inp.joint_state_topic))
         if inp.nominal_source == "topic":
             self._input_kind[inp.nominal_topic] = "joint_state"
@@ -161,6 +171,15 @@ class LiveMonitor:
             if self._cloud is not None:
                 self.stats.superseded_clouds += 1
             self._cloud = (msg, received)
+            self._wake.notify()
+
+    def _on_skeleton(self, msg, received: float) -> None:
+        topic = self.config.skeleton.topic
+        if self.on_message is not None:
+            self.on_message(topic, msg, received)
+        with self._wake:
+            self.stats.messages[topic] += 1
+            self._skeleton = (msg, received)     # the newest frame wins, as for clouds
             self._wake.notify()
 
     def _on_joint(self, topic: str):
@@ -202,13 +221,14 @@ class LiveMonitor:
             while not self._stop.is_set():
                 with self._wake:
                     while not self._stop.is_set():
-                        if cfg.cycle.step_on_cloud and self._cloud is not None:
+                        if cfg.cycle.step_on_cloud and (self._cloud is not None or self._skeleton is not None):
                             break
                         timeout = min(next_tick, end) - self.clock()
                         if timeout <= 0:
                             break
                         self._wake.wait(timeout)
                     cloud, self._cloud = self._cloud, None
+                    skeleton, self._skeleton = self._skeleton, None
                     joints, self._joints = self._joints, deque()
                 if self._stop.is_set() or self.clock() >= end:
                     break
@@ -218,6 +238,8 @@ class LiveMonitor:
                     self.feeder.handle(topic, msg, received)
                 if cloud is not None:
                     self.feeder.handle(cfg.inputs.cloud_topic, cloud[0], cloud[1])
+                if skeleton is not None:
+                    self.feeder.handle(cfg.skeleton.topic, skeleton[0], skeleton[1])
                 now = self.clock()
                 # A cloud whose kernel call overran is not run again by the periodic cycles (they stop with
                 # 'overrun'): re-running it held this thread for the whole call while a newer cloud waited.
