@@ -294,7 +294,9 @@ class LiveMonitor:
         p50, p99, worst = self.stats.percentiles()
         rejected = sum(self.monitor.rejected.values())
         state = "ok" if out.ok else out.reason
-        return (f"δ {out.delta:.3f} {state} | joint {_ms(out.joint_age)} ms, cloud {_ms(out.cloud_age)} ms old | "
+        sk = self.config.skeleton
+        human = "skeleton" if sk is not None and not sk.with_cloud else "cloud"   # cloud_age: the frame's age then
+        return (f"δ {out.delta:.3f} {state} | joint {_ms(out.joint_age)} ms, {human} {_ms(out.cloud_age)} ms old | "
                 f"cycle {_ms(self.stats.cycle_times[-1])} ms (p99 {_ms(p99)}) compute {_ms(out.compute_time)} ms | "
                 f"{self.stats.cycles} cycles | rejected {rejected} | superseded clouds {self.stats.superseded_clouds}")
 
