@@ -52,7 +52,10 @@ endif()
 if(COBOTSAFE_BUILD_PYTHON)
   find_package(Python 3.9 COMPONENTS Interpreter Development.Module REQUIRED)
   find_package(nanobind CONFIG REQUIRED)
-  nanobind_add_module(_core NB_STATIC bindings/core.cpp)
+  # NOMINSIZE: nanobind compiles a module with -Os by default, and the bindings instantiate the cloud loader
+  # (cobotsafe/cloud.hpp, a template) in it: at -Os its loop took 7 ns a point against 2.2 at -O3 (3x the
+  # monitor's conversion time, docs/benchmarks.md "Monitor latency").
+  nanobind_add_module(_core NOMINSIZE NB_STATIC bindings/core.cpp)
   target_link_libraries(_core PRIVATE cobotsafe)
   install(TARGETS _core LIBRARY DESTINATION cobotsafe)
 endif()
