@@ -48,20 +48,40 @@ void brake_blocks(const SegmentsView& s, double travel_time, double* maa, double
     }
 }
 
-void energy_c(const HumanView& h, double kinetic_energy, double fastest_speed, double reaction_time,
+bool energy_c(const HumanView& h, double kinetic_energy, double fastest_speed, double reaction_time,
               double* c_out) noexcept {
     const double two_e = 2.0 * kinetic_energy;
     const double v2 = fastest_speed * fastest_speed;
-    for (std::size_t i = 0; i < h.count; ++i) {
-        double push = 0.0;  // [kg] the added mass of the drive's push: k t_r^2, at most 4 m_H (a free human mass)
-        if (reaction_time > 0.0) {
-            push = h.stiffness[i] * reaction_time * reaction_time;
-            const double inv_m = h.inv_human_mass != nullptr ? h.inv_human_mass[i] : 0.0;
+    const double* inv_mass = h.inv_human_mass;
+    // 1 once a c or 1/m_H is NaN, infinite or negative (x * 0 is 0 for finite x, NaN otherwise): no branch per point
+    double flag = 0.0;
+    if (reaction_time > 0.0) {
+        for (std::size_t i = 0; i < h.count; ++i) {
+            const double c = h.c[i];
+            const double inv_m = inv_mass != nullptr ? inv_mass[i] : 0.0;
+            flag = ((c * 0.0 == 0.0) & (c >= 0.0) & (inv_m * 0.0 == 0.0) & (inv_m >= 0.0)) ? flag : 1.0;
+            // [kg] the added mass of the drive's push: k t_r^2, at most 4 m_H (a free human mass)
+            double push = h.stiffness[i] * reaction_time * reaction_time;
             if (inv_m > 0.0) push = std::min(push, 4.0 / inv_m);
+            const double w = two_e + v2 * push;  // [J * 2]
+            c_out[i] = w > 0.0 ? c / std::sqrt(w) : c;
         }
-        const double w = two_e + v2 * push;  // [J * 2]
-        c_out[i] = w > 0.0 ? h.c[i] / std::sqrt(w) : h.c[i];
+        return flag == 0.0;
     }
+    // No reaction time: no push, one w for every point (computed as above, so the same bits: v2 * 0 is NaN for an
+    // infinite v2, and then c passes unchanged).
+    const double w = two_e + v2 * 0.0;
+    const bool divide = w > 0.0;
+    const double root = divide ? std::sqrt(w) : 1.0;
+    for (std::size_t i = 0; i < h.count; ++i) {
+        const double c = h.c[i];
+        flag = ((c * 0.0 == 0.0) & (c >= 0.0)) ? flag : 1.0;
+        c_out[i] = divide ? c / root : c;
+    }
+    if (inv_mass != nullptr)
+        for (std::size_t i = 0; i < h.count; ++i)
+            flag = ((inv_mass[i] * 0.0 == 0.0) & (inv_mass[i] >= 0.0)) ? flag : 1.0;
+    return flag == 0.0;
 }
 
 void brake_c(const HumanView& h, double travel_time, double* c_out) noexcept {

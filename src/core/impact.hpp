@@ -27,7 +27,10 @@ void brake_blocks(const SegmentsView& segments, double travel_time, double* maa,
 //   c_i / sqrt(2E + V^2 min(k_i t_r^2, 4 m_H,i))
 // (2E = qdot_n^T B qdot_n, V = push_speed; the second term is the push of the drive during t_r).
 // Where nothing moves (2E = V = 0) no pair can limit and c_i is passed on unchanged.
-void energy_c(const HumanView& human, double kinetic_energy, double fastest_speed, double reaction_time,
+// Returns whether every c_i and 1/m_H,i (when given) is finite and >= 0: the cloud's c and masses are checked in
+// this pass (run_impact then names a problem with check_human); the points are checked by the kernel's run().
+// human.c must not be null when human.count > 0.
+bool energy_c(const HumanView& human, double kinetic_energy, double fastest_speed, double reaction_time,
               double* c_out) noexcept;
 
 // The brake reaction's c of each point [m/s] for a drive that travels `travel_time` = t_r + delta T_b / 2: the speed

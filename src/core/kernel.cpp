@@ -123,13 +123,26 @@ struct KernelAccess {
         result = Result{};
         result.delta = 0.0;
         InputIssue found = capacity_issue(segments, human, ws);
+        const bool torque_off = params.contact_reaction == ContactReaction::torque_off;
+        if (found.status == Status::ok) found = check_parameters(params);
+        if (found.status == Status::ok) found = check_segments(segments);
         if (found.status == Status::ok) {
-            found = check_parameters(params);
-            if (found.status == Status::ok) found = check_segments(segments);
             // The human is checked here although run() checks its own view again: the model's view drops
             // inv_human_mass (energy) or replaces c, so run() would not see a bad 1/m_H or name the input's c.
-            if (found.status == Status::ok) found = check_human(human);
-            if (found.status == Status::ok) found = check_impact(segments, human, params);
+            // Torque-off: energy_c checks c and 1/m_H in its pass and run() the points in the one that measures the
+            // cloud (a pass over the cloud fewer: 15 % of a 651,264-point call); check_human then only names a
+            // problem, in the same order (the human before the model's own inputs).
+            const bool null_human = human.count > 0 && (human.points == nullptr || human.c == nullptr);
+            if (!torque_off || null_human) {
+                found = check_human(human);
+                if (found.status == Status::ok) found = check_impact(segments, human, params);
+            } else {
+                found = check_impact(segments, human, params);
+                if (found.status != Status::ok) {
+                    const InputIssue in_human = check_human(human);
+                    if (in_human.status != Status::ok) found = in_human;
+                }
+            }
         }
         if (found.status != Status::ok) return refuse(found, segments, ws, result);
         KernelBuffers& buf = *ws.buffers_;
@@ -143,8 +156,9 @@ struct KernelAccess {
         if (params.contact_reaction == ContactReaction::torque_off) {
             energy_blocks(segments, buf.impact_maa.data(), buf.impact_mab.data(), buf.impact_mbb.data(),
                           buf.impact_zone.data());
-            energy_c(human, segments.kinetic_energy, push_speed(segments, params.contact_reaction_time),
-                     params.contact_reaction_time, buf.impact_c.data());
+            if (!energy_c(human, segments.kinetic_energy, push_speed(segments, params.contact_reaction_time),
+                          params.contact_reaction_time, buf.impact_c.data()))
+                return refuse(check_human(human), segments, ws, result);
             model_human.inv_human_mass = nullptr;  // the energy bound holds for any human mass
             status = run(model_segments, model_human, params, ws, result, buf.impact_zone.data(), true);
         } else {

@@ -279,6 +279,75 @@ TEST(ImpactModels, BadInputsStop) {
     }
 }
 
+// The energy model's torque-off path checks the cloud's c and 1/m_H in the pass that computes its c, and the points
+// in the kernel's pass that measures the cloud (no check_human pass when all is well). Whatever is wrong, and
+// wherever, it must stop exactly as the checks in their documented order say: the segments, the human (points, then
+// c, then 1/m_H, check_human), then the model's own inputs (check_impact). Pruned and unpruned, with and without a
+// reaction time, on clouds large enough to be blocked.
+TEST(ImpactModels, TorqueOffRejectsTheHumanAsTheChecksInOrder) {
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    const double inf = std::numeric_limits<double>::infinity();
+    std::size_t compared = 0, stopped = 0;
+    for (int case_index = 0; case_index < 24; ++case_index) {
+        std::mt19937_64 rng(support::case_seed(961, case_index));
+        reference::GeneratorOptions opt;
+        opt.max_points = 80;
+        opt.human_mass = case_index % 3 != 0;
+        Scene sc = reference::random_scene(rng, opt);
+        while (sc.point_count() == 0) sc = reference::random_scene(rng, opt);
+        reference::add_impact_inputs(sc, rng);
+        std::uniform_int_distribution<int> fault_kind(0, 10);
+        std::uniform_real_distribution<double> u(0.0, 1.0);
+        for (int trial = 0; trial < 12; ++trial) {
+            Scene s = sc;
+            const std::size_t n = s.point_count();
+            // one to three faults: points, c, 1/m_H (NaN, inf, negative), stiffness, kinetic energy
+            const int faults = 1 + trial % 3;
+            for (int f = 0; f < faults; ++f) {
+                const std::size_t i = static_cast<std::size_t>(u(rng) * static_cast<double>(n)) % n;
+                const double bad[] = {nan, inf, -inf, -0.5};
+                const double value = bad[static_cast<int>(u(rng) * 4.0) % 4];
+                switch (fault_kind(rng)) {
+                    case 0: case 1: case 2: s.points[3 * i + static_cast<std::size_t>(u(rng) * 3.0) % 3] =
+                                                  value == -0.5 ? nan : value; break;
+                    case 3: case 4: s.c[i] = value; break;
+                    case 5: case 6: if (!s.inv_human_mass.empty()) s.inv_human_mass[i] = value; break;
+                    case 7: s.stiffness[i] = value; break;
+                    case 8: s.kinetic_energy = value == -0.5 ? -1.0 : value; break;
+                    case 9: if (!s.radius.empty()) s.radius[0] = value; break;   // a segment's: checked first
+                    default: break;  // no fault this time: the call must go through
+                }
+            }
+            for (const double t_r : {0.0, 0.01})
+                for (const bool prune : {true, false})
+                    for (const Criterion criterion : {Criterion::mixed, Criterion::pfl}) {
+                        Parameters p = impact_parameters(s, criterion, ContactReaction::torque_off, t_r);
+                        p.prune = prune;
+                        cobotsafe::InputIssue expected = cobotsafe::check_segments(s.segments_view());
+                        if (expected.status == Status::ok) expected = cobotsafe::check_human(s.human_view());
+                        if (expected.status == Status::ok)
+                            expected = cobotsafe::check_impact(s.segments_view(), s.human_view(), p);
+                        const support::Run got = support::run(s, p);
+                        SCOPED_TRACE(testing::Message() << "case " << case_index << " trial " << trial << " t_r "
+                                                        << t_r << " prune " << prune);
+                        ++compared;
+                        if (expected.status == Status::ok) {
+                            EXPECT_EQ(got.status, Status::ok) << cobotsafe::describe(got.result.issue);
+                            continue;
+                        }
+                        ++stopped;
+                        EXPECT_EQ(got.status, expected.status) << cobotsafe::describe(got.result.issue);
+                        EXPECT_EQ(got.result.delta, 0.0);
+                        EXPECT_EQ(std::string(got.result.issue.quantity), std::string(expected.quantity));
+                        EXPECT_EQ(got.result.issue.index, expected.index);
+                        for (double d : got.segment_delta) EXPECT_EQ(d, 0.0);
+                    }
+        }
+    }
+    EXPECT_GT(stopped, compared / 2);   // most trials have a fault
+    EXPECT_LT(stopped, compared);       // and some none
+}
+
 // A hand-checked case: one segment moving at 1 m/s straight at a point 1e-9 m from its surface, 2E = 4 J
 // (m_E = 4 kg), chest-like c = F/sqrt(k) = 140/sqrt(25000) for a clamped contact.
 TEST(ImpactModels, OneSegmentByHand) {
