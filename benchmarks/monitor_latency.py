@@ -6,7 +6,7 @@ alone measured in the same run.
 Path timed per call (the bundled Baxter cell, its certified allowance, 14 segments: the longest capsule of
 each of the 14 arm links, as workloads P and F of docs/benchmarks.md):
   CDR bytes of a sensor_msgs/PointCloud2 (rosbags) -> deserialize_cdr -> cloud_arrays (one frombuffer)
-  -> Monitor.cloud (float32 -> float64 once, label -> c by np.take) -> Monitor.step (robot kinematics,
+  -> Monitor.cloud (the C++ loader: float32 -> float64, label -> c, checked, in one pass) -> Monitor.step (robot kinematics,
   allowance, kernel) -> control_msgs/SpeedScalingFactor serialised (the delta out)
 Rows: "F 217,088" (512 x 424 frame: every pixel a human point, benchmarks/scenes.py's F), "P 5,000" (the
 paper's workload: 5,000 points of the human model seen by the simulated camera) and "3F 651,264" (three cameras'

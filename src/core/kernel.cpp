@@ -116,6 +116,28 @@ struct KernelAccess {
         return Status::ok;
     }
 
+    // energy_c into buf.impact_c on the workspace's threads, in parts of at least split_min_points points (as the
+    // cloud's passes, docs/design.md §9): each point's c' is its own, so the same values whatever the split.
+    // Returns whether every c and 1/m_H is finite and >= 0.
+    static bool energy_c_parts(const HumanView& human, double kinetic_energy, double fastest_speed,
+                               double reaction_time, KernelBuffers& buf) noexcept {
+        const std::size_t parts = std::clamp<std::size_t>(human.count / split_min_points, 1, buf.scratch.size());
+        bool valid[Workspace::max_threads];
+        auto energy_part = [&](std::size_t t) {
+            const PartRange r = part_range(human.count, parts, t, split_align);
+            HumanView part;   // the part's rows (null arrays stay null)
+            part.count = r.end - r.begin;
+            part.c = human.c + r.begin;
+            part.inv_human_mass = human.inv_human_mass ? human.inv_human_mass + r.begin : nullptr;
+            part.stiffness = human.stiffness ? human.stiffness + r.begin : nullptr;
+            valid[t] = energy_c(part, kinetic_energy, fastest_speed, reaction_time, buf.impact_c.data() + r.begin);
+        };
+        run_parts(buf.pool, parts, energy_part);
+        for (std::size_t t = 0; t < parts; ++t)
+            if (!valid[t]) return false;
+        return true;
+    }
+
     // The impact model (docs/design.md §11): checks its inputs, hands the kernel its blocks and c, and reports the
     // limiting point's own c.
     static Status run_impact(const SegmentsView& segments, const HumanView& human, const Parameters& params,
@@ -156,8 +178,8 @@ struct KernelAccess {
         if (params.contact_reaction == ContactReaction::torque_off) {
             energy_blocks(segments, buf.impact_maa.data(), buf.impact_mab.data(), buf.impact_mbb.data(),
                           buf.impact_zone.data());
-            if (!energy_c(human, segments.kinetic_energy, push_speed(segments, params.contact_reaction_time),
-                          params.contact_reaction_time, buf.impact_c.data()))
+            if (!energy_c_parts(human, segments.kinetic_energy, push_speed(segments, params.contact_reaction_time),
+                                params.contact_reaction_time, buf))
                 return refuse(check_human(human), segments, ws, result);
             model_human.inv_human_mass = nullptr;  // the energy bound holds for any human mass
             status = run(model_segments, model_human, params, ws, result, buf.impact_zone.data(), true);

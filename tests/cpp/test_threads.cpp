@@ -183,22 +183,26 @@ TEST(Threads, CloudPassesSplitOverThreadsGiveOneThreadsResult) {
                             ++compared;
                         }
                     }
-        // A non-finite coordinate, then a negative c, in the last part: refused alike, naming the same point.
+        // A non-finite coordinate, then a negative c, in the last part: refused alike, naming the same point (on the
+        // energy model too, whose c' pass checks c split over the threads).
         for (const int bad : {0, 1}) {
             Scene broken = sc;
             const std::size_t i = broken.point_count() - 1 - static_cast<std::size_t>(n) * 5;
             if (bad == 0) broken.points[3 * i + 1] = std::nan("");
             else broken.c[i] = -0.5;
-            const Parameters params = broken.parameters(Criterion::mixed);
-            const Outcome one = run(broken, params, workspaces[0]);
-            EXPECT_NE(one.status, Status::ok);
-            EXPECT_EQ(one.result.issue.index, static_cast<long>(i));
-            for (std::size_t t = 2; t <= 4; ++t) {
-                const Outcome many = run(broken, params, workspaces[t - 1]);
-                EXPECT_EQ(many.status, one.status);
-                EXPECT_EQ(many.result.issue.index, one.result.issue.index);
-                EXPECT_STREQ(many.result.issue.quantity, one.result.issue.quantity);
-                EXPECT_EQ(many.result.delta, 0.0);
+            for (const auto model : {cobotsafe::ImpactModel::two_body, cobotsafe::ImpactModel::energy}) {
+                Parameters params = broken.parameters(Criterion::mixed);
+                params.impact_model = model;
+                const Outcome one = run(broken, params, workspaces[0]);
+                EXPECT_NE(one.status, Status::ok);
+                EXPECT_EQ(one.result.issue.index, static_cast<long>(i));
+                for (std::size_t t = 2; t <= 4; ++t) {
+                    const Outcome many = run(broken, params, workspaces[t - 1]);
+                    EXPECT_EQ(many.status, one.status);
+                    EXPECT_EQ(many.result.issue.index, one.result.issue.index);
+                    EXPECT_STREQ(many.result.issue.quantity, one.result.issue.quantity);
+                    EXPECT_EQ(many.result.delta, 0.0);
+                }
             }
         }
         if (support::failures_so_far() > 0) break;
