@@ -242,3 +242,23 @@ def test_a_skeletons_points_keep_the_quasi_static_limits_beside_a_decided_cloud(
     m = out.points - 2000
     np.testing.assert_array_equal(mon._c_used[2000:out.points], mon.skeletons.c[:m])
     assert not mon._h_used[2000:out.points].any()
+
+
+def test_the_bundled_geometry_cell_replays_a_simulated_bag(bag):
+    """`cobotsafe replay BAG --config baxter_geometry`: the bundled cell is the Baxter cell plus the simulator's floor
+    and Baxter's stand; on the simulated bag its δ is never below the all-clamped Baxter cell's and above it where
+    the person limits the robot."""
+    from cobotsafe.sim.human import STATIONS
+
+    raw = tomllib.loads(cell_path("baxter_geometry").read_text())
+    base = raw_cell()
+    assert {k: v for k, v in raw.items() if k not in ("name", "description", "geometry")} == \
+        {k: v for k, v in base.items() if k not in ("name", "description")}
+    assert raw["geometry"]["plane"][0]["point"][2] == STATIONS["baxter"]["floor"]
+    _, clamped = replayed(bag, base)
+    geo_res, geo = replayed(bag, raw)
+    assert (clamped < 1).sum() >= 2                                   # the person limits the robot
+    assert np.all(geo >= clamped)
+    assert (geo > clamped).sum() >= 2
+    outs = [geo_res.outputs[i] for i in geo_res.cloud_cycles]
+    assert 0.0 < np.mean([o.clamped.mean() for o in outs]) < 1.0      # some points free, some clamped
