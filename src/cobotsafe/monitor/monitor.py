@@ -207,6 +207,7 @@ class Monitor:
         self._clamping_ready = -1      # the cloud size the per-cloud clamping buffers hold (-1: none)
         self._cloud_c_max = 0.0
         self._free_before = np.empty(0, dtype=np.intp)   # the points the last cycle on this cloud gave transient c
+        self._skeleton_rows = None     # (the skeleton frame's samples, their first row) in the buffers, or None
         self._c = np.empty(0)
         self._h = np.empty(0)
         self._k = np.empty(0)
@@ -420,6 +421,7 @@ class Monitor:
             self._clamping_ready = -1
         self._workspace = Workspace(len(self._radius), cap, self.config.cycle.threads)
         self._capacity = cap
+        self._skeleton_rows = None
 
     def _load_cloud(self, points, labels):
         pts = points if isinstance(points, np.ndarray) else np.asarray(points)
@@ -430,6 +432,7 @@ class Monitor:
         if lab.shape != (n,) or lab.dtype.kind not in "fiu":
             return "shape", f"labels have shape {lab.shape} and dtype {lab.dtype}: expected ({n},) region codes"
         self._n = 0  # the buffers are overwritten now: the previous cloud is gone (never reused)
+        self._skeleton_rows = None
         self._reserve(n)
         if n == 0:
             return None
@@ -526,9 +529,12 @@ class Monitor:
         skel = self.skeletons
         if skel is not None:    # the skeleton's points after the cloud's (fused: one kernel call for both)
             m = skel.count
-            self._grow(n + m)
-            self._points[n:n + m], self._c[n:n + m] = skel.points, skel.c
-            self._h[n:n + m], self._labels[n:n + m] = skel.h, skel.labels
+            # copied once per frame and cloud (a frame's samples are new arrays; a cloud or a regrowth rewrites rows)
+            if self._skeleton_rows is None or self._skeleton_rows[0] is not skel.points or self._skeleton_rows[1] != n:
+                self._grow(n + m)
+                self._points[n:n + m], self._c[n:n + m] = skel.points, skel.c
+                self._h[n:n + m], self._labels[n:n + m] = skel.h, skel.labels
+                self._skeleton_rows = (skel.points, n)
             n += m
         try:
             reacting = self._reaction_time > 0.0

@@ -341,6 +341,7 @@ class MessageFeeder:
         if cfg.inputs.nominal_source == "topic":
             self.types[cfg.inputs.nominal_topic] = ("inputs.nominal_topic", JOINT_STATE)
         self.topics = set(self.types)
+        self.frame_topics = {cfg.inputs.cloud_topic}   # the topics after whose messages a replay cycles (step_on_cloud)
 
     def handle(self, topic: str, msg, now: float) -> Optional[str]:
         """Offer one message received at `now` [s]; returns "cloud" / "joint_state" when an input was accepted

@@ -129,11 +129,6 @@ class SkeletonFeeder(MessageFeeder):
 
 
 def make_feeder(monitor, config=None) -> MessageFeeder:
-    """The feeder of a cell: SkeletonFeeder when it has a [skeleton] section, else MessageFeeder (whose
-    frame_topics is the cloud topic)."""
+    """The feeder of a cell: SkeletonFeeder when it has a [skeleton] section, else MessageFeeder."""
     cfg = monitor.config if config is None else config
-    if cfg.skeleton is not None:
-        return SkeletonFeeder(monitor, cfg)
-    feeder = MessageFeeder(monitor, cfg)
-    feeder.frame_topics = {cfg.inputs.cloud_topic}
-    return feeder
+    return SkeletonFeeder(monitor, cfg) if cfg.skeleton is not None else MessageFeeder(monitor, cfg)
