@@ -26,6 +26,7 @@ add_library(cobotsafe
   src/core/impact.cpp
   src/core/pool.cpp
   src/core/prune.cpp
+  src/core/records.cpp
   src/core/segment.cpp
   src/core/simd.cpp
   src/core/solve.cpp
@@ -71,6 +72,7 @@ if(COBOTSAFE_BUILD_TESTS)
     tests/cpp/test_validation.cpp
     tests/cpp/test_allocation.cpp
     tests/cpp/test_cloud.cpp
+    tests/cpp/test_cloud_view.cpp
     tests/cpp/test_budget.cpp
     tests/cpp/test_mass_bound.cpp
     tests/cpp/test_ratio_ends.cpp

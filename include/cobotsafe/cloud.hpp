@@ -15,6 +15,7 @@
 #include <cstring>
 #include <type_traits>
 
+#include "cobotsafe/types.hpp"
 #include "cobotsafe/workspace.hpp"
 
 namespace cobotsafe {
@@ -148,5 +149,57 @@ CloudCheck load_labelled_cloud(Workspace& workspace, std::size_t count, Strided<
         if (job.checks[t].issue != CloudIssue::none) return job.checks[t];
     return {};
 }
+
+// -- The cloud read in place by the kernel ---------------------------------------------------------------------------
+//
+// load_labelled_cloud writes 44 bytes a point (float64 positions, c, 1/m_H, the code) that the kernel then reads
+// in three passes more: on three cameras' 651,264 points that is ~36 MB, more than a server's L3 holds. scale() on a
+// LabelledCloudView reads the sensor's records where they are instead: each of its passes over the cloud converts
+// a few hundred records at a time into a buffer on its thread's stack and runs the kernel's own pass on it, and only
+// the points of the cells that may limit are copied (docs/design.md §18).
+
+// The field types of a sensor_msgs/PointField, with its numbers.
+enum class FieldType : int {
+    int8 = 1,
+    uint8 = 2,
+    int16 = 3,
+    uint16 = 4,
+    int32 = 5,
+    uint32 = 6,
+    float32 = 7,
+    float64 = 8,
+};
+
+// A labelled cloud in the sensor's layout, e.g. a PointCloud2's data: point i's x at xyz + i * xyz_stride, its y and
+// z xyz_component and 2 * xyz_component bytes after it, its label at label + i * label_stride. Read with memcpy (any
+// alignment), in the machine's byte order. The per-point c, 1/m_H and k are the tables' entries of the point's
+// label: the call is exactly scale() on the HumanView that load_labelled_cloud makes of it (the same result, bit
+// for bit), except that every table entry is checked, not only those of the labels present.
+struct LabelledCloudView {
+    std::size_t count = 0;                    // N, number of points
+    const unsigned char* xyz = nullptr;       // [m] x of point 0 (float32 or float64, xyz_type)
+    std::ptrdiff_t xyz_stride = 12;           // [bytes] from a point's x to the next point's
+    std::ptrdiff_t xyz_component = 4;         // [bytes] from x to y and from y to z
+    FieldType xyz_type = FieldType::float32;  // float32 or float64
+    const unsigned char* label = nullptr;     // [-] the label of point 0: a region code 0 .. regions - 1
+    std::ptrdiff_t label_stride = 2;          // [bytes] from a point's label to the next point's
+    FieldType label_type = FieldType::uint16;  // any FieldType; a floating-point label must be integral
+    std::size_t regions = 0;                  // entries of each table, at most max_cloud_regions
+    const double* region_c = nullptr;         // [sqrt(N*m)] (regions) F_max/sqrt(k) of each region, >= 0
+    const double* region_inv_human_mass = nullptr;  // [1/kg] (regions) 1/m_H >= 0; nullptr: 0 (quasi-static)
+    const double* region_stiffness = nullptr;  // [N/m] (regions) k > 0, where HumanView::stiffness is needed
+};
+
+// The most regions a LabelledCloudView's tables may have (error_capacity, quantity "regions", above).
+constexpr std::size_t max_cloud_regions = 4096;
+
+// scale() on a cloud read in place. A bad point is named as load_labelled_cloud names it: Status::error_non_finite
+// with quantity "points" (a coordinate NaN or inf), Status::error_label with quantity "labels" (a label that is not
+// a code 0 .. regions - 1, or a floating-point label with a fraction); a bad table entry with the HumanView's status
+// and quantity "region_c", "region_inv_human_mass" or "region_stiffness" at its index. The points are checked in the
+// kernel's first pass over them, after the segments, the parameters and the tables. Result::limiting.point is the
+// record's index, limiting.c its region's c. Never allocates, never throws.
+Status scale(const SegmentsView& segments, const LabelledCloudView& cloud, const Parameters& params,
+             Workspace& workspace, Result& result) noexcept;
 
 }  // namespace cobotsafe

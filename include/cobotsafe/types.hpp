@@ -62,6 +62,8 @@ enum class Status : int {
     error_braking_time = -118,          // braking_time missing (NaN) or negative under ContactReaction::brake
     error_stiffness = -119,             // stiffness null, not finite or <= 0 where the reaction needs it
     error_path_acceleration = -120,     // path_acceleration null, not finite or < 0 where the reaction needs it
+    error_label = -121,                 // a LabelledCloudView's label is not a region code (cobotsafe/cloud.hpp)
+    error_field_type = -122,            // a LabelledCloudView's xyz_type or label_type is not one it reads
 };
 
 // Largest k_max accepted for Algorithm 1; also the size of the iteration histogram minus one.

@@ -72,6 +72,7 @@ struct KernelBuffers {
     std::vector<double> impact_maa, impact_mab, impact_mbb;  // (max_segments x 9) energy or brake blocks
     std::vector<double> impact_c;                            // (max_points) the model's c of each point
     std::vector<double> impact_zone;                         // (max_segments) SegmentSetup::zone_scale
+    std::vector<double> region_model_c;  // (max_cloud_regions) the model's c of each region of a LabelledCloudView
     // The pair scan's threads: one scratch each, and the workers (the caller is thread 0).
     std::vector<ScanScratch> scratch;
     ThreadPool pool;

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstddef>
 
+#include "cobotsafe/cloud.hpp"
 #include "cobotsafe/scale.hpp"
 #include "cobotsafe/workspace.hpp"
 #include "buffers.hpp"
@@ -11,6 +12,7 @@
 #include "impact.hpp"
 #include "kernel.hpp"
 #include "ratio.hpp"
+#include "records.hpp"
 #include "segment.hpp"
 
 namespace cobotsafe {
@@ -44,8 +46,11 @@ struct KernelAccess {
 
     // zone_scale: nullptr, or per segment the energy model's SegmentSetup::zone_scale (its blocks are rank 1);
     // trusted: segments and parameters were checked by the caller (the model's blocks are built from checked ones).
+    // records: the cloud read in place (human then holds its count only; every input checked by the caller but the
+    // points, which the pass that measures them checks).
     static Status run(const SegmentsView& segments, const HumanView& human, const Parameters& params, Workspace& ws,
-                      Result& result, const double* zone_scale = nullptr, bool trusted = false) noexcept {
+                      Result& result, const double* zone_scale = nullptr, bool trusted = false,
+                      const RecordSource* records = nullptr) noexcept {
         const double start = params.time_budget > 0.0 ? now(params) : 0.0;
         result = Result{};
         result.delta = 0.0;
@@ -57,9 +62,12 @@ struct KernelAccess {
         if (found.status != Status::ok) return refuse(found, segments, ws, result);
         KernelBuffers& buf = *ws.buffers_;
         Kernel kernel{segments, human, params, buf, result, 1.0 / params.stop_time};
+        kernel.records = records;
         // With pruning, the cloud is validated in the pass that measures its box; check_human() then only names the
-        // problem. Without, it is the check.
-        if (!kernel.pruning() || !measure_cloud(kernel)) {
+        // problem. Without, it is the check. Records are always measured: that pass is their check.
+        if (records != nullptr) {
+            if (human.count > 0) found = measure_records(kernel);
+        } else if (!kernel.pruning() || !measure_cloud(kernel)) {
             found = check_human(human);
             if (found.status == Status::ok && kernel.pruning())  // cannot happen: same conditions
                 found = {Status::error_non_finite, "points", -1, 0.0, 0.0};
@@ -84,8 +92,13 @@ struct KernelAccess {
         // (docs/design.md §8). A cloud whose box is too wide for doubles (coordinates near +-1e308: its extent
         // overflows) has no grid to sort by, and is blocked as given.
         if (kernel.pruning()) {
-            if (box_is_finite(kernel)) sort_spatially(kernel);
+            if (box_is_finite(kernel))
+                sort_spatially(kernel);
+            else if (records != nullptr)
+                copy_in_order(kernel);
             build_blocks(kernel);
+        } else if (records != nullptr && human.count > 0) {
+            copy_in_order(kernel);
         }
         if (params.per_point)
             for (std::size_t i = 0; i < human.count; ++i) kernel.point_delta[i] = 1.0;
@@ -111,7 +124,7 @@ struct KernelAccess {
             return result.status;
         }
         finish(kernel);
-        result.reordered = kernel.sorted;
+        result.reordered = kernel.sorted && !kernel.in_order;
         result.status = Status::ok;
         return Status::ok;
     }
@@ -196,8 +209,11 @@ struct KernelAccess {
     // x* = g(x*) is found by regula falsi (Illinois) on g(x) - x in [g(1), 1]; the best safe g(x) is returned,
     // once it is within brake_tolerance (relative) of an x >= x*, or after brake_evaluations kernel calls
     // (docs/design.md §11).
+    // regions, records: a cloud read in place, its tables as a HumanView of one entry a region, and the source whose
+    // c (KernelBuffers::region_model_c) each evaluation rewrites.
     static Status run_brake(const SegmentsView& segments, const HumanView& human, const Parameters& params,
-                            Workspace& ws, Result& result, SegmentsView& model_segments, HumanView& model_human) {
+                            Workspace& ws, Result& result, SegmentsView& model_segments, HumanView& model_human,
+                            const HumanView* regions = nullptr, const RecordSource* records = nullptr) {
         model_human.inv_human_mass = nullptr;
         KernelBuffers& buf = *ws.buffers_;
         Parameters inner = params;
@@ -221,8 +237,11 @@ struct KernelAccess {
             const double travel_time = params.contact_reaction_time + 0.5 * x * segments.braking_time;
             brake_blocks(segments, travel_time, buf.impact_maa.data(), buf.impact_mab.data(), buf.impact_mbb.data(),
                          buf.impact_zone.data());
-            brake_c(human, travel_time, buf.impact_c.data());
-            return run(model_segments, model_human, inner, ws, out, buf.impact_zone.data(), true);
+            if (records != nullptr)
+                brake_c(*regions, travel_time, buf.region_model_c.data());
+            else
+                brake_c(human, travel_time, buf.impact_c.data());
+            return run(model_segments, model_human, inner, ws, out, buf.impact_zone.data(), true, records);
         };
         Status status = g(1.0, result);
         if (status != Status::ok || result.delta >= 1.0 || result.delta <= 0.0) return status;
@@ -263,7 +282,108 @@ struct KernelAccess {
         if (last != hi) status = g(hi, result);
         return status;
     }
+
+    // A LabelledCloudView's tables and field types (before the points, which the kernel checks as it measures them).
+    static InputIssue check_tables(const LabelledCloudView& v, const Parameters& params) noexcept {
+        const auto value = [](std::size_t n) { return static_cast<double>(n); };
+        if (v.regions > max_cloud_regions)
+            return {Status::error_capacity, "regions", -1, value(v.regions), value(max_cloud_regions)};
+        if (v.count > 0 && v.xyz == nullptr) return {Status::error_null_pointer, "points", -1, value(v.count), 0.0};
+        if (v.count > 0 && v.label == nullptr) return {Status::error_null_pointer, "labels", -1, value(v.count), 0.0};
+        if (record_passes(v.xyz_type, v.label_type) == nullptr)
+            return {Status::error_field_type, record_passes(v.xyz_type, FieldType::uint8) ? "label_type" : "xyz_type",
+                    -1, static_cast<double>(static_cast<int>(
+                            record_passes(v.xyz_type, FieldType::uint8) ? v.label_type : v.xyz_type)),
+                    0.0};
+        if (v.regions > 0 && v.region_c == nullptr)
+            return {Status::error_null_pointer, "region_c", -1, value(v.regions), 0.0};
+        for (std::size_t r = 0; r < v.regions; ++r) {
+            const double c = v.region_c[r];
+            if (!std::isfinite(c)) return {Status::error_non_finite, "region_c", static_cast<long>(r), c, 0.0};
+            if (c < 0.0) return {Status::error_negative_c, "region_c", static_cast<long>(r), c, 0.0};
+        }
+        if (v.region_inv_human_mass != nullptr)
+            for (std::size_t r = 0; r < v.regions; ++r) {
+                const double h = v.region_inv_human_mass[r];
+                if (!std::isfinite(h))
+                    return {Status::error_non_finite, "region_inv_human_mass", static_cast<long>(r), h, 0.0};
+                if (h < 0.0)
+                    return {Status::error_negative_inv_human_mass, "region_inv_human_mass", static_cast<long>(r), h,
+                            0.0};
+            }
+        if (params.impact_model == ImpactModel::energy && has_contact_term(params.criterion) &&
+            impact_needs_stiffness(params)) {
+            if (v.regions > 0 && v.region_stiffness == nullptr)
+                return {Status::error_stiffness, "region_stiffness", -1, value(v.regions), 0.0};
+            for (std::size_t r = 0; r < v.regions; ++r) {
+                const double k = v.region_stiffness[r];
+                if (!(k > 0.0) || !std::isfinite(k))
+                    return {Status::error_stiffness, "region_stiffness", static_cast<long>(r), k, 0.0};
+            }
+        }
+        return {};
+    }
+
+    // scale() on a LabelledCloudView: the checks, then the kernel (run) on the records with the tables' c and 1/m_H,
+    // or, for the energy model, with the model's c of each region (energy_c and brake_c on the tables: a point's c is
+    // its region's, so the same values as the HumanView's per-point pass).
+    static Status run_cloud(const SegmentsView& segments, const LabelledCloudView& cloud, const Parameters& params,
+                            Workspace& ws, Result& result) noexcept {
+        result = Result{};
+        result.delta = 0.0;
+        HumanView human;  // the count only: the kernel reads the records
+        human.count = cloud.count;
+        InputIssue found = capacity_issue(segments, human, ws);
+        if (found.status == Status::ok) found = check_parameters(params);
+        if (found.status == Status::ok) found = check_segments(segments);
+        if (found.status == Status::ok) found = check_tables(cloud, params);
+        if (found.status == Status::ok) found = check_impact(segments, HumanView{}, params);
+        if (found.status != Status::ok) return refuse(found, segments, ws, result);
+        KernelBuffers& buf = *ws.buffers_;
+        RecordSource source;
+        source.view = &cloud;
+        source.passes = record_passes(cloud.xyz_type, cloud.label_type);
+        const bool model = params.impact_model == ImpactModel::energy && has_contact_term(params.criterion);
+        Status status;
+        if (!model) {
+            source.c = cloud.region_c;
+            source.h = cloud.region_inv_human_mass;
+            status = run(segments, human, params, ws, result, nullptr, true, &source);
+        } else {
+            HumanView regions;  // the tables as one point a region
+            regions.count = cloud.regions;
+            regions.c = cloud.region_c;
+            regions.inv_human_mass = cloud.region_inv_human_mass;
+            regions.stiffness = cloud.region_stiffness;
+            SegmentsView model_segments = segments;
+            model_segments.maa = buf.impact_maa.data();
+            model_segments.mab = buf.impact_mab.data();
+            model_segments.mbb = buf.impact_mbb.data();
+            source.c = buf.region_model_c.data();
+            source.h = nullptr;  // the energy bound holds for any human mass
+            if (params.contact_reaction == ContactReaction::torque_off) {
+                energy_blocks(segments, buf.impact_maa.data(), buf.impact_mab.data(), buf.impact_mbb.data(),
+                              buf.impact_zone.data());
+                energy_c(regions, segments.kinetic_energy, push_speed(segments, params.contact_reaction_time),
+                         params.contact_reaction_time, buf.region_model_c.data());
+                status = run(model_segments, human, params, ws, result, buf.impact_zone.data(), true, &source);
+            } else {
+                HumanView model_human = human;
+                status = run_brake(segments, human, params, ws, result, model_segments, model_human, &regions,
+                                   &source);
+            }
+        }
+        if (status == Status::ok && result.limiting.point >= 0)
+            result.limiting.c =
+                cloud.region_c[source.passes->code(source, static_cast<std::size_t>(result.limiting.point))];
+        return status;
+    }
 };
+
+Status scale(const SegmentsView& segments, const LabelledCloudView& cloud, const Parameters& params,
+             Workspace& workspace, Result& result) noexcept {
+    return KernelAccess::run_cloud(segments, cloud, params, workspace, result);
+}
 
 Status scale(const SegmentsView& segments, const HumanView& human, const Parameters& params, Workspace& workspace,
              Result& result) noexcept {

@@ -15,6 +15,7 @@
 #include "buffers.hpp"
 #include "cobotsafe/types.hpp"
 #include "criterion.hpp"
+#include "records.hpp"
 
 namespace cobotsafe::detail {
 
@@ -40,6 +41,10 @@ struct Kernel {
     double* point_delta_out = buffers.point_delta.data();  // the caller's per-point deltas, by input index
     const double* index = nullptr;  // when sorted: input index of each position
     bool sorted = false;
+    // A cloud read in place (scale() on a LabelledCloudView): input then has its count only, and the passes over the
+    // cloud read the records; the pair loop always reads a copy (sorted, or in_order: every point in input order).
+    const RecordSource* records = nullptr;
+    bool in_order = false;
     std::size_t block_count = 0;
     std::size_t cell_count = 0;
     double cloud_lo[3] = {0, 0, 0}, cloud_hi[3] = {0, 0, 0};  // [m] the input cloud's bounding box (measure_cloud)
@@ -66,7 +71,16 @@ struct Kernel {
     bool pruning() const {
         // Null arrays are left to check_human(), which reports them.
         return params.prune && params.solver == Solver::exact && rule_of(params.criterion).pairs == PairRule::ratio &&
-               human.count > 0 && human.points != nullptr && human.c != nullptr;
+               human.count > 0 && (records != nullptr || (human.points != nullptr && human.c != nullptr));
+    }
+
+    // Input point i's coordinates [m] and c [sqrt(N*m)] (the HumanView's, or the records' and their table's).
+    void input_point(std::size_t i, double* xyz) const noexcept {
+        if (records != nullptr) return records->passes->point(*records, i, xyz);
+        for (int a = 0; a < 3; ++a) xyz[a] = input.points[3 * i + a];
+    }
+    double input_c(std::size_t i) const noexcept {
+        return records != nullptr ? records->c[records->passes->code(*records, i)] : input.c[i];
     }
 };
 
@@ -74,6 +88,11 @@ struct Kernel {
 // The input cloud's box and its ranges of c and 1/m_H, in one pass that also validates it; false if a point, c or
 // 1/m_H is invalid (the caller reports which).
 bool measure_cloud(Kernel& kernel) noexcept;
+// measure_cloud on the records (Kernel::records), which it validates: the issue of the first bad point, or none.
+InputIssue measure_records(Kernel& kernel) noexcept;
+// The records copied in input order into the buffers the sort copies to (the cloud the solve reads when it is not
+// sorted: no pruning, or a box too wide for doubles).
+void copy_in_order(Kernel& kernel) noexcept;
 // Whether the box is narrow enough for doubles (no grid otherwise: the cloud is blocked as given).
 bool box_is_finite(const Kernel& kernel) noexcept;
 // Copies the (validated) cloud in the order of a grid without the cells that cannot limit, and makes the copy the

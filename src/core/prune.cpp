@@ -243,6 +243,46 @@ inline void copy_kept(const HumanView& input, std::size_t begin, std::size_t end
     }
 }
 
+// copy_kept from a cloud read in place: the kept points converted, c and 1/m_H from the source's tables.
+inline void copy_kept(const RecordSource& records, std::size_t begin, std::size_t end, const std::uint32_t* cell_of,
+                      const std::uint8_t* keep, std::uint32_t* position, const SortDestination& to) noexcept {
+    const RecordPasses& passes = *records.passes;
+    for (std::size_t i = begin; i < end; ++i) {
+        const std::uint32_t g = cell_of[i];
+        if (!keep[g]) continue;
+        const std::uint32_t j = position[g]++;
+        passes.point(records, i, to.points + 3 * j);
+        const std::size_t code = passes.code(records, i);
+        to.c[j] = records.c[code];
+        if (records.h) to.h[j] = records.h[code];
+        to.index[j] = static_cast<double>(i);
+    }
+}
+
+// The sort keys of input points [begin, end) into key + begin.
+void input_keys(const Kernel& kernel, const SortGrid& grid, std::size_t begin, std::size_t end,
+                std::uint32_t* key) noexcept {
+    if (kernel.records != nullptr)
+        return kernel.records->passes->keys(*kernel.records, grid, begin, end, key + begin);
+    sort_keys(grid, kernel.input.points + 3 * begin, end - begin, key + begin);
+}
+
+// Makes the copy at `to` of `count` points the cloud the solve reads.
+void read_copy(Kernel& kernel, const SortDestination& to, std::size_t count, bool with_h) noexcept {
+    HumanView& human = kernel.human;
+    human.count = count;
+    human.points = to.points;
+    human.c = to.c;
+    human.inv_human_mass = with_h ? to.h : nullptr;
+    kernel.index = to.index;
+    kernel.sorted = true;
+    kernel.point_delta = kernel.buffers.sorted_point_delta.data();
+}
+
+SortDestination sort_destination(KernelBuffers& buffers) noexcept {
+    return {buffers.sorted_points.data(), buffers.sorted_c.data(), buffers.sorted_h.data(), buffers.point_index.data()};
+}
+
 }  // namespace
 
 // Blocks of block_size (16) consecutive points, each with a bounding sphere, grouped by a coarse grid of their
@@ -333,6 +373,53 @@ bool measure_cloud(Kernel& kernel) noexcept {
     return e.valid;
 }
 
+InputIssue measure_records(Kernel& kernel) noexcept {
+    const RecordSource& records = *kernel.records;
+    KernelBuffers& buffers = kernel.buffers;
+    const std::size_t count = kernel.input.count;
+    const std::size_t parts = cloud_parts(buffers, count);
+    CloudCheck checks[Workspace::max_threads];
+    auto measure_part = [&](std::size_t t) {
+        const PartRange r = part_range(count, parts, t, split_align);
+        buffers.scratch[t].extent = records.passes->measure(records, r.begin, r.end, checks[t]);
+    };
+    run_parts(buffers.pool, parts, measure_part);
+    for (std::size_t t = 0; t < parts; ++t) {  // the earliest part with a bad point holds the cloud's first
+        const CloudCheck& check = checks[t];
+        if (check.issue == CloudIssue::none) continue;
+        const long index = static_cast<long>(check.index);
+        if (check.issue == CloudIssue::non_finite) {
+            double xyz[3];
+            records.passes->point(records, check.index, xyz);
+            const double bad = std::isfinite(xyz[0]) ? (std::isfinite(xyz[1]) ? xyz[2] : xyz[1]) : xyz[0];
+            return {Status::error_non_finite, "points", index, bad, 0.0};
+        }
+        return {Status::error_label, "labels", index, records.passes->label(records, check.index),
+                static_cast<double>(records.view->regions)};
+    }
+    Extent e = buffers.scratch[0].extent;
+    for (std::size_t t = 1; t < parts; ++t) merge_extent(e, buffers.scratch[t].extent);
+    for (int a = 0; a < 3; ++a) kernel.cloud_lo[a] = e.lo[a], kernel.cloud_hi[a] = e.hi[a];
+    kernel.cloud_c_min = e.c_min, kernel.cloud_c_max = e.c_max, kernel.cloud_h_min = e.h_min;
+    return {};
+}
+
+void copy_in_order(Kernel& kernel) noexcept {
+    const RecordSource& records = *kernel.records;
+    KernelBuffers& buffers = kernel.buffers;
+    const SortDestination to = sort_destination(buffers);
+    const std::size_t count = kernel.input.count;
+    const std::size_t parts = cloud_parts(buffers, count);
+    auto copy_part = [&](std::size_t t) {
+        const PartRange r = part_range(count, parts, t, split_align);
+        records.passes->convert(records, r.begin, r.end, to.points + 3 * r.begin, to.c + r.begin, to.h + r.begin);
+        for (std::size_t i = r.begin; i < r.end; ++i) to.index[i] = static_cast<double>(i);
+    };
+    run_parts(buffers.pool, parts, copy_part);
+    read_copy(kernel, to, count, records.h != nullptr);
+    kernel.in_order = true;
+}
+
 // Copies the (validated) cloud in the order of a grid of cells of at least sort_min_cell (SortGrid; counting
 // sort: stable, O(N), no allocation), leaving out the cells that cannot limit (mark_cells_that_may_limit),
 // and makes the copy the cloud the pair loop reads. A cell's points keep their input order.
@@ -342,8 +429,7 @@ bool measure_cloud(Kernel& kernel) noexcept {
 void sort_spatially(Kernel& kernel) noexcept {
     KernelBuffers& buffers = kernel.buffers;
     const HumanView& input = kernel.input;
-    const SortDestination to{buffers.sorted_points.data(), buffers.sorted_c.data(), buffers.sorted_h.data(),
-                             buffers.point_index.data()};
+    const SortDestination to = sort_destination(buffers);
     std::uint32_t* cell_of = buffers.point_cell.data();
     std::uint32_t* counts = buffers.sort_counts.data();
     const std::uint8_t* sort_keep = buffers.sort_keep.data();
@@ -352,12 +438,12 @@ void sort_spatially(Kernel& kernel) noexcept {
     const std::size_t total = grid.size();
     const std::size_t parts = cloud_parts(buffers, N);
     if (parts == 1) {
-        sort_keys(grid, input.points, N, cell_of);
+        input_keys(kernel, grid, 0, N, cell_of);
         count_keys(cell_of, N, total, counts);
     } else {
         auto tally_part = [&](std::size_t t) {
             const PartRange r = part_range(N, parts, t, split_align);
-            sort_keys(grid, input.points + 3 * r.begin, r.end - r.begin, cell_of + r.begin);
+            input_keys(kernel, grid, r.begin, r.end, cell_of);
             count_keys(cell_of + r.begin, r.end - r.begin, total, buffers.scratch[t].sort_counts.data());
         };
         run_parts(buffers.pool, parts, tally_part);
@@ -385,25 +471,24 @@ void sort_spatially(Kernel& kernel) noexcept {
         counts[g] = kept;
         kept += n;
     }
+    const auto copy = [&](std::size_t begin, std::size_t end, std::uint32_t* position) {
+        if (kernel.records != nullptr)
+            copy_kept(*kernel.records, begin, end, cell_of, sort_keep, position, to);
+        else
+            copy_kept(input, begin, end, cell_of, sort_keep, position, to);
+    };
     if (parts == 1) {
-        copy_kept(input, 0, N, cell_of, sort_keep, counts, to);
+        copy(0, N, counts);
     } else {
         auto copy_part = [&](std::size_t t) {
             const PartRange r = part_range(N, parts, t, split_align);
             std::uint32_t* position = buffers.scratch[t].sort_counts.data();
             for (std::size_t g = 0; g < total; ++g) position[g] += counts[g];
-            copy_kept(input, r.begin, r.end, cell_of, sort_keep, position, to);
+            copy(r.begin, r.end, position);
         };
         run_parts(buffers.pool, parts, copy_part);
     }
-    HumanView& human = kernel.human;
-    human.count = kept;
-    human.points = to.points;
-    human.c = to.c;
-    human.inv_human_mass = input.inv_human_mass ? to.h : nullptr;
-    kernel.index = to.index;
-    kernel.sorted = true;
-    kernel.point_delta = buffers.sorted_point_delta.data();
+    read_copy(kernel, to, kept, kernel.records != nullptr ? kernel.records->h != nullptr : input.inv_human_mass != nullptr);
 }
 
 }  // namespace cobotsafe::detail

@@ -400,13 +400,15 @@ void finish(Kernel& kernel) noexcept {
     lp.segment = winner;
     lp.point = b.point;
     lp.s = b.s;
-    lp.c = input.c[b.point];
+    lp.c = kernel.input_c(static_cast<std::size_t>(b.point));
     double rs[3], w[3], vs[3];
     for (int i = 0; i < 3; ++i) {
         rs[i] = seg.a[i] + b.s * seg.rba[i];
         vs[i] = seg.va[i] + b.s * seg.dv[i];
     }
-    sub3(input.points + 3 * b.point, rs, w);
+    double p[3];
+    kernel.input_point(static_cast<std::size_t>(b.point), p);
+    sub3(p, rs, w);
     const double D = norm3(w);
     lp.distance = D - seg.radius;
     // Pure-PFL pairs bound the largest speed of the segment, a per-segment criterion (pfl) the speed at s, the rest

@@ -324,6 +324,8 @@ const char* status_name(Status status) noexcept {
         case Status::error_braking_time: return "error_braking_time";
         case Status::error_stiffness: return "error_stiffness";
         case Status::error_path_acceleration: return "error_path_acceleration";
+        case Status::error_label: return "error_label";
+        case Status::error_field_type: return "error_field_type";
     }
     return "unknown status";
 }
@@ -450,6 +452,14 @@ std::string describe(const InputIssue& is) {
                               is.value);
             else
                 std::snprintf(buf, sizeof buf, "%s = %g N/m: expected a finite spring constant k > 0", w, is.value);
+            break;
+        case Status::error_label:
+            std::snprintf(buf, sizeof buf, "%s = %g: expected an integer region code in 0..%.0f", w, is.value,
+                          is.limit - 1);
+            break;
+        case Status::error_field_type:
+            std::snprintf(buf, sizeof buf, "%s = %.0f: expected a sensor_msgs/PointField datatype (1-8)%s", w,
+                          is.value, std::string(is.quantity) == "xyz_type" ? " of float32 (7) or float64 (8)" : "");
             break;
         case Status::error_iterations:
             std::snprintf(buf, sizeof buf, "paper_max_iterations = %.0f: expected an integer in [1, %.0f]", is.value,

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "buffers.hpp"
+#include "cobotsafe/cloud.hpp"
 
 namespace cobotsafe {
 
@@ -50,6 +51,7 @@ KernelBuffers::KernelBuffers(std::size_t max_segments, std::size_t max_points, s
       impact_mbb(9 * max_segments),
       impact_c(max_points),
       impact_zone(max_segments),
+      region_model_c(max_cloud_regions),
       pool(threads) {
     scratch.reserve(threads);
     const std::size_t split_keys = threads > 1 ? sort_counts.size() : 0;  // the cloud's passes, split (prune.cpp)
