@@ -6,7 +6,8 @@ alone measured in the same run.
 Path timed per call (the bundled Baxter cell, its certified allowance, 14 segments: the longest capsule of
 each of the 14 arm links, as workloads P and F of docs/benchmarks.md):
   CDR bytes of a sensor_msgs/PointCloud2 (rosbags) -> deserialize_cdr -> cloud_arrays (one frombuffer)
-  -> Monitor.cloud (the C++ loader: float32 -> float64, label -> c, checked, in one pass) -> Monitor.step (robot kinematics,
+  -> Monitor.cloud (the message's records checked; the kernel reads them in place, docs/design.md §18; with
+  --convert-copy the C++ loader: float32 -> float64, label -> c, checked, in one pass) -> Monitor.step (robot kinematics,
   allowance, kernel) -> control_msgs/SpeedScalingFactor serialised (the delta out)
 Rows: "F 217,088" (512 x 424 frame: every pixel a human point, benchmarks/scenes.py's F), "P 5,000" (the
 paper's workload: 5,000 points of the human model seen by the simulated camera) and "3F 651,264" (three cameras'
@@ -115,6 +116,9 @@ def main(argv=None) -> int:
     parser.add_argument("--threads", type=int, default=1,
                         help="the kernel's threads (the cell's cycle.threads; pinned to CPUs cpu .. cpu + threads - 1)")
     parser.add_argument("--json", type=Path, default=HERE / "results" / "monitor_latency.json")
+    parser.add_argument("--convert-copy", action="store_true",
+                        help="a writable message buffer: the monitor converts the cloud into its buffers instead of "
+                             "reading the message in place (the path before docs/design.md §18)")
     parser.add_argument("--mix-workloads", action="store_true",
                         help="alternate the workloads' rounds (each round starts with the other's data in cache)")
     args = parser.parse_args(argv)
@@ -135,9 +139,14 @@ def main(argv=None) -> int:
     rows = {}
     for name, (q, dq, points, labels) in workloads(args.seed).items():
         t_stamp = 1_000_000_000_000
-        # the CDR bytes as rosbags hands them out (a memoryview: deserialize_cdr then makes msg.data a view; from a
-        # `bytes` object it copies the 3.5 MB payload first, ~0.3 ms more)
+        # the CDR bytes as the Zenoh subscriber hands them over (zenoh_io.decode_payload: a memoryview of a bytes
+        # object, so that deserialize_cdr makes msg.data a view; from a `bytes` object itself it copies the 3.5 MB
+        # payload first, ~0.3 ms more). The message is immutable, so the monitor reads it in place; --convert-copy
+        # keeps serialize_cdr's bytearray (writable views), which the monitor converts into its buffers, as it did
+        # every message before docs/design.md §18.
         raw = store.serialize_cdr(cloud_msg(store, t_stamp, points, labels, frame_id="base"), POINT_CLOUD2)
+        if not args.convert_copy:
+            raw = memoryview(bytes(raw))
         mon = Monitor(robot, cfg)
         now = t_stamp * 1e-9 + 0.02          # the cloud is 20 ms old when the cycle runs
         mon.joint_state(now - 0.005, q, dq)
@@ -214,7 +223,7 @@ def main(argv=None) -> int:
     result = {"machine": machine(), "python": platform.python_version(), "numpy": np.__version__,
               "cobotsafe": cs.__version__, "cpu": args.cpu, "threads": args.threads, "cell": cfg.name, "segments": len(robot),
               "allowance": cfg.safety.allowance, "date": time.strftime("%Y-%m-%d %H:%M"),
-              "mix_workloads": args.mix_workloads, "rows": {}}
+              "mix_workloads": args.mix_workloads, "convert_copy": args.convert_copy, "rows": {}}
     print(f"\n| workload | row | p50 [ms] | p99 [ms] | worst [ms] | target p99 |")
     print("|---|---|---|---|---|---|")
     for name, r in rows.items():

@@ -137,7 +137,9 @@ struct PyResult {
 
 // Runs the kernel on the arrays and fills `out`. Values are checked by scale() itself; a value error comes back
 // as ValueError with the message of the check that found it (Result::issue), a time-budget stop as a result.
-cobotsafe::Status run_scale(cobotsafe::Workspace& ws, const SegmentsView& seg, const HumanView& human,
+// Human: a HumanView or a LabelledCloudView (the cloud read in place).
+template <class Human>
+cobotsafe::Status run_scale(cobotsafe::Workspace& ws, const SegmentsView& seg, const Human& human,
                             const Parameters& params, PyResult& out) {
     cobotsafe::Status status;
     {
@@ -212,6 +214,87 @@ void def_load_cloud(nb::module_& m) {
         "codes_out"_a.noconvert(), "workspace"_a = nb::none());
 }
 
+// The FieldType of a coordinate or label type.
+template <class T>
+constexpr cobotsafe::FieldType field_type() {
+    using cobotsafe::FieldType;
+    if constexpr (std::is_same_v<T, std::int8_t>) return FieldType::int8;
+    else if constexpr (std::is_same_v<T, std::uint8_t>) return FieldType::uint8;
+    else if constexpr (std::is_same_v<T, std::int16_t>) return FieldType::int16;
+    else if constexpr (std::is_same_v<T, std::uint16_t>) return FieldType::uint16;
+    else if constexpr (std::is_same_v<T, std::int32_t>) return FieldType::int32;
+    else if constexpr (std::is_same_v<T, std::uint32_t>) return FieldType::uint32;
+    else if constexpr (std::is_same_v<T, float>) return FieldType::float32;
+    else return FieldType::float64;
+}
+
+// scale_cloud(workspace, segments, xyz (N,3) any strides, labels (N,) any stride, table_c, table_inv_mass|None,
+// table_stiffness|None, params, result) -> Status: cobotsafe::scale on a LabelledCloudView of NumPy views (a message's
+// buffer read in place). One overload per (coordinate, label) dtype pair, without conversion (a TypeError otherwise).
+template <class Coord, class Label>
+void def_scale_cloud(nb::module_& m) {
+    m.def(
+        "scale_cloud",
+        [](cobotsafe::Workspace& ws, const SegmentArrays& segments,
+           nb::ndarray<const Coord, nb::ndim<2>, nb::device::cpu> xyz,
+           nb::ndarray<const Label, nb::ndim<1>, nb::device::cpu> labels, const Vector& table_c,
+           const OptVector& table_inv_mass, const OptVector& table_stiffness, const Parameters& params,
+           PyResult& result) {
+            const std::size_t n = xyz.shape(0);
+            if (xyz.shape(1) != 3)
+                throw std::invalid_argument("scale_cloud: xyz has shape " + shape_text(xyz) + ": expected (N, 3)");
+            check_rows("scale_cloud", "labels", labels, n, "one per point, as xyz");
+            const char* per_region = "one per region code, as table_c";
+            if (table_inv_mass) check_rows("scale_cloud", "table_inv_mass", *table_inv_mass, table_c.shape(0), per_region);
+            if (table_stiffness) check_rows("scale_cloud", "table_stiffness", *table_stiffness, table_c.shape(0), per_region);
+            cobotsafe::LabelledCloudView view;
+            view.count = n;
+            view.xyz = reinterpret_cast<const unsigned char*>(xyz.data());
+            view.xyz_stride = static_cast<std::ptrdiff_t>(xyz.stride(0) * sizeof(Coord));
+            view.xyz_component = static_cast<std::ptrdiff_t>(xyz.stride(1) * sizeof(Coord));
+            view.xyz_type = field_type<Coord>();
+            view.label = reinterpret_cast<const unsigned char*>(labels.data());
+            view.label_stride = static_cast<std::ptrdiff_t>(labels.stride(0) * sizeof(Label));
+            view.label_type = field_type<Label>();
+            view.regions = table_c.shape(0);
+            view.region_c = table_c.data();
+            view.region_inv_human_mass = table_inv_mass ? table_inv_mass->data() : nullptr;
+            view.region_stiffness = table_stiffness ? table_stiffness->data() : nullptr;
+            return run_scale(ws, segments_view("scale_cloud", segments), view, params, result);
+        },
+        "workspace"_a, "segments"_a, "xyz"_a.noconvert(), "labels"_a.noconvert(), "table_c"_a.noconvert(),
+        "table_inv_mass"_a.noconvert().none(), "table_stiffness"_a.noconvert().none(), "params"_a, "result"_a);
+}
+
+// check_cloud(xyz, labels, regions, workspace) -> (CloudIssue, index): cobotsafe::check_labelled_cloud (load_cloud's
+// checks, nothing written) on the workspace's threads.
+template <class Coord, class Label>
+void def_check_cloud(nb::module_& m) {
+    m.def(
+        "check_cloud",
+        [](nb::ndarray<const Coord, nb::ndim<2>, nb::device::cpu> xyz,
+           nb::ndarray<const Label, nb::ndim<1>, nb::device::cpu> labels, std::size_t regions,
+           cobotsafe::Workspace& workspace) {
+            const std::size_t n = xyz.shape(0);
+            if (xyz.shape(1) != 3)
+                throw std::invalid_argument("check_cloud: xyz has shape " + shape_text(xyz) + ": expected (N, 3)");
+            check_rows("check_cloud", "labels", labels, n, "one per point, as xyz");
+            cobotsafe::Strided<Coord> coords{reinterpret_cast<const unsigned char*>(xyz.data()),
+                                             static_cast<std::ptrdiff_t>(xyz.stride(0) * sizeof(Coord)),
+                                             static_cast<std::ptrdiff_t>(xyz.stride(1) * sizeof(Coord))};
+            cobotsafe::Strided<Label> codes{reinterpret_cast<const unsigned char*>(labels.data()),
+                                            static_cast<std::ptrdiff_t>(labels.stride(0) * sizeof(Label)), 0};
+            cobotsafe::CloudCheck check;
+            {
+                nb::gil_scoped_release unlocked;
+                check = cobotsafe::check_labelled_cloud(workspace, n, coords, codes, regions);
+            }
+            return nb::make_tuple(check.issue, check.index);
+        },
+        "xyz"_a.noconvert(), "labels"_a.noconvert(), "regions"_a, "workspace"_a);
+}
+
+// load_cloud, check_cloud and scale_cloud for every label type with coordinates of type Coord.
 template <class Coord>
 void def_load_cloud_labels(nb::module_& m) {
     def_load_cloud<Coord, std::uint8_t>(m);
@@ -222,6 +305,22 @@ void def_load_cloud_labels(nb::module_& m) {
     def_load_cloud<Coord, std::int32_t>(m);
     def_load_cloud<Coord, float>(m);
     def_load_cloud<Coord, double>(m);
+    def_scale_cloud<Coord, std::uint8_t>(m);
+    def_check_cloud<Coord, std::uint8_t>(m);
+    def_scale_cloud<Coord, std::uint16_t>(m);
+    def_check_cloud<Coord, std::uint16_t>(m);
+    def_scale_cloud<Coord, std::uint32_t>(m);
+    def_check_cloud<Coord, std::uint32_t>(m);
+    def_scale_cloud<Coord, std::int8_t>(m);
+    def_check_cloud<Coord, std::int8_t>(m);
+    def_scale_cloud<Coord, std::int16_t>(m);
+    def_check_cloud<Coord, std::int16_t>(m);
+    def_scale_cloud<Coord, std::int32_t>(m);
+    def_check_cloud<Coord, std::int32_t>(m);
+    def_scale_cloud<Coord, float>(m);
+    def_check_cloud<Coord, float>(m);
+    def_scale_cloud<Coord, double>(m);
+    def_check_cloud<Coord, double>(m);
 }
 
 // An enum field's value from its member or its name ("ssm" for Criterion.ssm).
@@ -332,7 +431,7 @@ NB_MODULE(_core, m) {
               Status::error_unknown_criterion, Status::error_unknown_solver, Status::error_iterations,
               Status::error_time_budget, Status::error_unknown_impact_model, Status::error_reaction_time,
               Status::error_kinetic_energy, Status::error_braking_time, Status::error_stiffness,
-              Status::error_path_acceleration})
+              Status::error_path_acceleration, Status::error_label, Status::error_field_type})
             status.value(cobotsafe::status_name(s), s);
     }
     nb::enum_<cobotsafe::CloudIssue>(m, "CloudIssue")

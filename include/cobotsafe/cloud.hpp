@@ -150,6 +150,62 @@ CloudCheck load_labelled_cloud(Workspace& workspace, std::size_t count, Strided<
     return {};
 }
 
+// load_labelled_cloud's checks alone, writing nothing: the same first offending point. For a cloud the kernel reads in
+// place (below), checked when it arrives so that a bad one is refused then.
+template <class Coord, class Label>
+CloudCheck check_labelled_cloud(std::size_t count, Strided<Coord> xyz, Strided<Label> label,
+                                std::size_t regions) noexcept {
+    for (std::size_t i = 0; i < count; ++i) {
+        const double x = static_cast<double>(xyz.at(i, 0));
+        const double y = static_cast<double>(xyz.at(i, 1));
+        const double z = static_cast<double>(xyz.at(i, 2));
+        if (!((x - x) + (y - y) + (z - z) == 0.0)) return {CloudIssue::non_finite, i};
+        const Label raw = label.at(i);
+        if constexpr (std::is_floating_point_v<Label>) {
+            if (!(raw == std::floor(raw))) return {CloudIssue::label_not_integral, i};
+            if (!(raw >= 0 && raw < static_cast<Label>(regions))) return {CloudIssue::label_out_of_range, i};
+        } else {
+            if constexpr (std::is_signed_v<Label>) {
+                if (raw < 0) return {CloudIssue::label_out_of_range, i};
+            }
+            if (static_cast<std::size_t>(raw) >= regions) return {CloudIssue::label_out_of_range, i};
+        }
+    }
+    return {};
+}
+
+// check_labelled_cloud on the workspace's threads, in parts as load_labelled_cloud's (the same first point).
+template <class Coord, class Label>
+CloudCheck check_labelled_cloud(Workspace& workspace, std::size_t count, Strided<Coord> xyz, Strided<Label> label,
+                                std::size_t regions) noexcept {
+    std::size_t parts = count / split_cloud_points;
+    parts = parts < 1 ? 1 : (parts > workspace.threads() ? workspace.threads() : parts);
+    if (parts <= 1) return check_labelled_cloud(count, xyz, label, regions);
+    struct Job {
+        std::size_t count, parts;
+        Strided<Coord> xyz;
+        Strided<Label> label;
+        std::size_t regions;
+        CloudCheck checks[Workspace::max_threads];
+
+        static void run(void* context, std::size_t t) noexcept {
+            Job& j = *static_cast<Job*>(context);
+            const std::size_t begin = j.count * t / j.parts, end = j.count * (t + 1) / j.parts;
+            Strided<Coord> xyz = j.xyz;
+            Strided<Label> label = j.label;
+            xyz.data += static_cast<std::ptrdiff_t>(begin) * xyz.stride;
+            label.data += static_cast<std::ptrdiff_t>(begin) * label.stride;
+            CloudCheck check = check_labelled_cloud(end - begin, xyz, label, j.regions);
+            check.index += begin;
+            j.checks[t] = check;
+        }
+    } job{count, parts, xyz, label, regions, {}};
+    workspace.run_parts(parts, &Job::run, &job);
+    for (std::size_t t = 0; t < parts; ++t)
+        if (job.checks[t].issue != CloudIssue::none) return job.checks[t];
+    return {};
+}
+
 // -- The cloud read in place by the kernel ---------------------------------------------------------------------------
 //
 // load_labelled_cloud writes 44 bytes a point (float64 positions, c, 1/m_H, the code) that the kernel then reads

@@ -316,6 +316,28 @@ class Workspace:
         return self._workspace.scale(segments._arrays(), human.points, human.c, human.inv_human_mass,
                                      human.stiffness, params, result)
 
+    def scale_cloud(self, segments: "Segments", xyz, labels, table_c, table_inv_mass, table_stiffness,
+                    params: Parameters, result: Result) -> Status:
+        """cobotsafe::scale on a LabelledCloudView (cobotsafe/cloud.hpp): a sensor's cloud read in place, e.g. NumPy
+        views of a PointCloud2's buffer (xyz (N, 3) float32/float64 and labels (N,) integer or float region codes, any
+        strides), with each point's c [sqrt(N m)], 1/m_H [1/kg] (None: 0) and k [N/m] (None where not needed) its
+        region's entry of the tables (float64, one per code). The same result, bit for bit, as scale() on the Human
+        that load_cloud makes of it, without the conversion's copy (docs/design.md §18); a bad point or table entry
+        raises ValueError naming it. A dtype or byte order it does not read is a TypeError (the caller converts)."""
+        if not isinstance(segments, Segments):
+            raise ValueError(f"segments is a {type(segments).__name__}: expected cobotsafe.Segments")
+        if not isinstance(params, Parameters):
+            raise ValueError(f"params is a {type(params).__name__}: expected cobotsafe.Parameters")
+        if not isinstance(result, Result):
+            raise ValueError(f"result is a {type(result).__name__}: expected cobotsafe.Result")
+        return _core.scale_cloud(self._workspace, segments._arrays(), xyz, labels, table_c, table_inv_mass,
+                                 table_stiffness, params, result)
+
+    def check_cloud(self, xyz, labels, regions: int):
+        """load_cloud's checks alone (cobotsafe::check_labelled_cloud), nothing written, on this workspace's threads:
+        (CloudIssue, index of the first offending point). A dtype it does not read is a TypeError."""
+        return _core.check_cloud(xyz, labels, regions, self._workspace)
+
     def load_cloud(self, xyz, labels, table_c, table_inv_mass, points_out, c_out, inv_mass_out, codes_out):
         """cobotsafe::load_labelled_cloud (cobotsafe/cloud.hpp) split over this workspace's threads: a sensor's
         cloud (xyz (N, 3) float32/float64 and labels (N,) integer or float codes, any strides, e.g. views of a

@@ -292,6 +292,17 @@ TEST(CloudView, TheFirstBadPointIsNamedWhateverTheThreads) {
                                 regions.c.size(), p.data(), c.data(), nullptr);
                         EXPECT_NE(check.issue, cobotsafe::CloudIssue::none);
                         EXPECT_EQ(check.index, bad);
+                        // and so do its checks alone (check_labelled_cloud: what the monitor runs on arrival)
+                        const cobotsafe::CloudCheck alone =
+                            v.xyz_type == FieldType::float32
+                                ? cobotsafe::check_labelled_cloud(
+                                      *ws, points, cobotsafe::Strided<float>{v.xyz, v.xyz_stride, v.xyz_component},
+                                      cobotsafe::Strided<std::uint16_t>{v.label, v.label_stride, 2}, regions.c.size())
+                                : cobotsafe::check_labelled_cloud(
+                                      *ws, points, cobotsafe::Strided<double>{v.xyz, v.xyz_stride, v.xyz_component},
+                                      cobotsafe::Strided<float>{v.label, v.label_stride, 4}, regions.c.size());
+                        EXPECT_EQ(alone.issue, check.issue);
+                        EXPECT_EQ(alone.index, check.index);
                     }
                     std::string message = cobotsafe::describe(got.result.issue);
                     EXPECT_NE(message.find("[" + std::to_string(bad) + "]"), std::string::npos) << message;

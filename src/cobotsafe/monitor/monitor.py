@@ -31,6 +31,21 @@ from .config import CellConfig, resolve_config
 from .skeletons import SkeletonInput
 
 
+def _views_immutable_bytes(array) -> bool:
+    """Whether `array` views a bytes object (through views and memoryviews), whose contents cannot change: a decoded
+    message's buffer, which the monitor may then read in place until the next cloud."""
+    obj = array
+    for _ in range(64):
+        if isinstance(obj, bytes):
+            return True
+        if isinstance(obj, memoryview):
+            return obj.readonly and isinstance(obj.obj, bytes)
+        obj = getattr(obj, "base", None)
+        if obj is None:
+            return False
+    return False
+
+
 @dataclass(frozen=True)
 class MonitorOutput:
     """One cycle's result (SI units). When nothing limits, or the cycle stopped before computing, the limiting
@@ -212,6 +227,11 @@ class Monitor:
         self._h = np.empty(0)
         self._k = np.empty(0)
         self._n = 0
+        # A cloud that views an immutable message (bytes: what the bag reader and the Zenoh subscriber hand over) is
+        # read by the kernel in place, (points, labels), when nothing else needs the points converted (no [geometry],
+        # no [skeleton]): checked when it arrives, no copy (docs/design.md §18). None: the buffers above hold it.
+        self._read_in_place = self._clamping is None and self.skeletons is None
+        self._view = None
         self._last_now = -math.inf
         self.cycles = 0
         self._clouds_loaded = 0        # accepted clouds so far (identifies the cloud a cycle uses)
@@ -294,8 +314,12 @@ class Monitor:
         if self._use_cloud:
             if not dog.cloud.valid:
                 return None
-            points.append(self._points[: self._n])
-            labels.append(self._labels[: self._n])
+            if self._view is not None:
+                points.append(np.asarray(self._view[0], dtype=np.float64))
+                labels.append(np.asarray(self._view[1]).astype(np.int32))
+            else:
+                points.append(self._points[: self._n])
+                labels.append(self._labels[: self._n])
         if self.skeletons is not None:
             if not dog.skeleton.valid:
                 return None
@@ -352,8 +376,9 @@ class Monitor:
 
     def cloud(self, stamp: float, points, labels, *, received: Optional[float] = None) -> bool:
         """Offer a labelled cloud: stamp [s] (capture time), points (N, 3) [m] in the robot base frame (any float
-        dtype, strided views welcome: converted once into the monitor's buffer), labels (N,) integer codes into
-        cfg.regions (integral floats accepted). Returns True when accepted; a rejected one is counted."""
+        dtype, strided views welcome: converted once into the monitor's buffer; views of a message's bytes, as the bag
+        reader and the Zenoh subscriber give, are checked here and read in place by the kernel when the cell has no
+        [geometry] and no [skeleton]), labels (N,) integer codes into cfg.regions (integral floats accepted). Returns True when accepted; a rejected one is counted."""
         dog, stream = self.watchdog, self.watchdog.cloud
         bad = dog.check_stamp(stream, stamp, self._received(received))
         if bad is None:
@@ -433,9 +458,21 @@ class Monitor:
             return "shape", f"labels have shape {lab.shape} and dtype {lab.dtype}: expected ({n},) region codes"
         self._n = 0  # the buffers are overwritten now: the previous cloud is gone (never reused)
         self._skeleton_rows = None
+        self._view = None
         self._reserve(n)
         if n == 0:
             return None
+        if self._read_in_place and _views_immutable_bytes(pts) and _views_immutable_bytes(lab):
+            try:
+                issue, i = self._workspace.check_cloud(pts, lab, len(self._regions))
+            except TypeError:    # a dtype or byte order the kernel does not read in place: converted below
+                issue = None
+            if issue is not None:
+                if issue == CloudIssue.none:
+                    self._view = (pts, lab)
+                    self._n = n
+                    return None
+                return self._cloud_issue(issue, i, pts, lab)
         bad = self._load_cloud_fused(pts, lab, n)
         if bad is False:
             # A dtype, byte order or alignment the C++ loader does not take (64-bit, byte-swapped or misaligned fields,
@@ -476,6 +513,10 @@ class Monitor:
         if issue == CloudIssue.none:
             self._n = n
             return None
+        return self._cloud_issue(issue, i, pts, lab)
+
+    def _cloud_issue(self, issue, i, pts, lab):
+        """The (reason, detail) rejection of a cloud whose point i has the loader's `issue`."""
         if issue == CloudIssue.non_finite:
             return "non_finite", f"point {i} = {np.asarray(pts[i], float).tolist()}: expected finite coordinates [m]"
         if issue == CloudIssue.label_not_integral:
@@ -539,7 +580,7 @@ class Monitor:
         try:
             reacting = self._reaction_time > 0.0
             seg = robot.segments(self._q, self._dq, validate=False, path_acceleration=reacting)
-            if reacting:  # each point's k from its label (the clouds' loaders fill c, 1/m_H and the labels)
+            if reacting and self._view is None:  # each point's k from its label (the loaders fill c, 1/m_H, labels)
                 np.take(self._k_table, self._labels[:n], out=self._k[:n], mode="clip")
             stop_time, human_extra = self._stop_time, self._human_extra
             if self._stop_curve is not None:   # one T_s for the kernel, the allowance and the human's motion
@@ -598,10 +639,15 @@ class Monitor:
                 params = self._params
                 params.per_point = per_point
                 params.time_budget = budget if self._kernel_budget else 0.0   # 0: no budget
-                human = Human(self._points[:n], c, h, self._k[:n] if reacting else None)
                 res = Result()   # a new one each cycle: the outputs keep its arrays
                 t1 = timer()
-                self._workspace.scale(seg, human, params, res)
+                if self._view is not None:   # the same c, 1/m_H and k, from the tables (bit for bit the same result)
+                    self._workspace.scale_cloud(seg, self._view[0], self._view[1], self._c_table,
+                                                None if self._quasi_static else self._h_table,
+                                                self._k_table if reacting else None, params, res)
+                else:
+                    self._workspace.scale(seg, Human(self._points[:n], c, h, self._k[:n] if reacting else None),
+                                          params, res)
                 if clamped is not None and res.delta < 1.0 and not res.timed_out and not clamped.all():
                     res = self._larger_all_clamped(seg, res, clamped, n, reacting, e_h, joint_age, stop_time, t0,
                                                    timer() - t1)
@@ -624,7 +670,8 @@ class Monitor:
         lim = res.limiting
         k = lim.segment
         allowance = self._extra.copy()
-        region = self._regions[int(self._labels[lim.point])] if lim.point >= 0 else None
+        labels = self._labels if self._view is None else self._view[1]
+        region = self._regions[int(labels[lim.point])] if lim.point >= 0 else None
         return MonitorOutput(
             stamp=now, delta=min(res.delta, cap), ok=True, reason="", detail="", kernel_delta=res.delta,
             ramp_limit=cap, limiting=lim, segment_name=robot.segment_names[k] if k >= 0 else "",
