@@ -237,7 +237,7 @@ TEST(CloudView, TheFirstBadPointIsNamedWhateverTheThreads) {
     for (const Fault f : {Fault{Layout::point_cloud2, 0}, Fault{Layout::float64_record, 1},
                           Fault{Layout::point_cloud2, 2}, Fault{Layout::float64_record, 3},
                           Fault{Layout::padded, 2}, Fault{Layout::arrays, 2}}) {
-        for (const std::size_t bad : {points - 3, points / 2 + 5, std::size_t{7}}) {
+        for (const std::size_t bad : {points - 3, points / 2 + 5, std::size_t{7}, points - 1}) {
             Scene s = sc;
             Records r = make_records(s, label, regions, f.layout);
             const LabelledCloudView& v = r.view;
