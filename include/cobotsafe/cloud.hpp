@@ -15,6 +15,10 @@
 #include <cstring>
 #include <type_traits>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "cobotsafe/types.hpp"
 #include "cobotsafe/workspace.hpp"
 
@@ -154,7 +158,24 @@ CloudCheck load_labelled_cloud(Workspace& workspace, std::size_t count, Strided<
 // place (below), checked when it arrives so that a bad one is refused then.
 template <class Coord, class Label>
 CloudCheck check_labelled_cloud(std::size_t count, Strided<Coord> xyz, Strided<Label> label,
-                                std::size_t regions) noexcept {
+                                std::size_t regions) noexcept;
+
+namespace detail {
+// Whether a label is a region code 0 .. regions - 1 (a floating-point one must be integral): load_labelled_cloud's
+// test, without a branch.
+template <class Label>
+bool is_region_code(Label raw, std::size_t regions) noexcept {
+    if constexpr (std::is_floating_point_v<Label>)
+        return (raw == std::floor(raw)) & (raw >= 0) & (raw < static_cast<Label>(regions));
+    else if constexpr (std::is_signed_v<Label>)
+        return (raw >= 0) & (static_cast<std::size_t>(raw) < regions);
+    else
+        return static_cast<std::size_t>(raw) < regions;
+}
+
+// check_labelled_cloud's points one by one.
+template <class Coord, class Label>
+CloudCheck check_points(std::size_t count, Strided<Coord> xyz, Strided<Label> label, std::size_t regions) noexcept {
     for (std::size_t i = 0; i < count; ++i) {
         const double x = static_cast<double>(xyz.at(i, 0));
         const double y = static_cast<double>(xyz.at(i, 1));
@@ -172,6 +193,46 @@ CloudCheck check_labelled_cloud(std::size_t count, Strided<Coord> xyz, Strided<L
         }
     }
     return {};
+}
+}  // namespace detail
+
+template <class Coord, class Label>
+CloudCheck check_labelled_cloud(std::size_t count, Strided<Coord> xyz, Strided<Label> label,
+                                std::size_t regions) noexcept {
+#if defined(__SSE2__)
+    // float32 x, y, z side by side at increasing addresses (a PointCloud2's): one 16-byte load a point, the lanes'
+    // x * 0 OR-ed (0 while finite), 256 points at a time; a run with a bad point, and the cloud's last point (the 16
+    // bytes from its x may end outside the buffer), go through the point-by-point checks.
+    if (std::is_same_v<Coord, float> && xyz.component == 4 && xyz.stride >= 12 && count > 0) {
+        constexpr std::size_t run = 256;
+        const __m128 xyz_lanes = _mm_castsi128_ps(_mm_set_epi32(0, -1, -1, -1));
+        const __m128 zero = _mm_setzero_ps();
+        for (std::size_t first = 0; first < count; first += run) {
+            const std::size_t n = first + run < count ? run : count - first;
+            const std::size_t packed = first + n < count ? n : n - 1;
+            const unsigned char* x = xyz.data + static_cast<std::ptrdiff_t>(first) * xyz.stride;
+            __m128 poison = zero;
+            bool labels_ok = true;
+            for (std::size_t i = 0; i < packed; ++i, x += xyz.stride) {
+                const __m128 p = _mm_and_ps(_mm_loadu_ps(reinterpret_cast<const float*>(x)), xyz_lanes);
+                poison = _mm_or_ps(poison, _mm_mul_ps(p, zero));
+                labels_ok &= detail::is_region_code(label.at(first + i), regions);
+            }
+            if (labels_ok && _mm_movemask_ps(_mm_cmpeq_ps(poison, zero)) == 0xF && packed == n) continue;
+            Strided<Coord> part_xyz = xyz;
+            Strided<Label> part_label = label;
+            part_xyz.data += static_cast<std::ptrdiff_t>(first) * xyz.stride;
+            part_label.data += static_cast<std::ptrdiff_t>(first) * label.stride;
+            CloudCheck check = detail::check_points(n, part_xyz, part_label, regions);
+            if (check.issue != CloudIssue::none) {
+                check.index += first;
+                return check;
+            }
+        }
+        return {};
+    }
+#endif
+    return detail::check_points(count, xyz, label, regions);
 }
 
 // check_labelled_cloud on the workspace's threads, in parts as load_labelled_cloud's (the same first point).

@@ -36,18 +36,6 @@ bool packed_float_xyz(const LabelledCloudView& v) noexcept {
     return std::is_same_v<Coord, float> && v.xyz_component == 4 && v.xyz_stride >= 12;
 }
 
-// Whether a label is a region code (load_labelled_cloud's test), and the code.
-template <class Label>
-bool region_code(Label raw, std::size_t regions, std::size_t& code) noexcept {
-    if constexpr (std::is_floating_point_v<Label>) {
-        if (!(raw == std::floor(raw)) || !(raw >= 0 && raw < static_cast<Label>(regions))) return false;
-    } else if constexpr (std::is_signed_v<Label>) {
-        if (raw < 0) return false;
-    }
-    code = static_cast<std::size_t>(raw);
-    return code < regions;
-}
-
 template <class Coord, class Label>
 struct Passes {
 #if defined(__SSE2__)
@@ -69,9 +57,9 @@ struct Passes {
             lo = _mm_min_ps(p, lo);  // p < lo ? p : lo, and hi < p ? p : hi: cloud_extent's operand order
             hi = _mm_max_ps(p, hi);
             poison = _mm_or_ps(poison, _mm_mul_ps(p, zero));
-            std::size_t code = 0;
-            labels_ok &= region_code(label.at(i), v.regions, code);
-            present[labels_ok ? code : 0] = 1;
+            const Label raw = label.at(i);
+            labels_ok &= is_region_code(raw, v.regions);
+            present[labels_ok ? static_cast<std::size_t>(raw) : 0] = 1;
         }
         return labels_ok && _mm_movemask_ps(_mm_cmpeq_ps(poison, zero)) == 0xF;
     }
