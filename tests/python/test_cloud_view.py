@@ -187,3 +187,26 @@ def test_a_bad_message_read_in_place_is_refused_as_the_copy_is(fault):
     for mon in (in_place, copied):
         out = mon.step(10.01)
         assert out.delta == 0.0 and not out.ok
+
+
+def test_a_message_the_kernel_cannot_read_in_place_is_converted():
+    """Big-endian fields (a PointCloud2 with is_bigendian) or a float16 label: not read in place (the kernel reads the
+    machine's byte order and the PointField types), converted as any writable cloud, with the same outputs."""
+    robot, cfg = cs.robots.load("panda"), load_cell("panda")
+    rng = np.random.default_rng(4)
+    n = 900
+    xyz, lab = records(rng, n, np.uint16)
+    swapped = memoryview(np.array(xyz, dtype=">f4").tobytes())
+    big_xyz = np.frombuffer(swapped, dtype=">f4").reshape(n, 3)
+    big_lab = np.frombuffer(memoryview(np.array(lab, dtype=">u2").tobytes()), dtype=">u2")
+    assert not big_xyz.flags.writeable
+    half_lab = np.frombuffer(memoryview(np.asarray(lab, dtype=np.float16).tobytes()), dtype=np.float16)
+    reference = fresh(robot, cfg)
+    assert reference.cloud(10.0, np.array(xyz), np.array(lab))
+    want = reference.step(10.01)
+    for points, labels in ((big_xyz, big_lab), (xyz, half_lab)):
+        mon = fresh(robot, cfg)
+        assert mon.cloud(10.0, points, labels)
+        assert mon._view is None
+        got = mon.step(10.01)
+        assert got.ok and (got.delta, got.limiting, got.region) == (want.delta, want.limiting, want.region)
