@@ -110,21 +110,53 @@ __attribute__((target("avx512f"))) void keys_avx512(const KeyConstants k, const 
 #endif
 
 #if COBOTSAFE_SIMD_PATHS
+// The key arithmetic of the AVX2 path, four points a step: the grid's numbers broadcast once, then the cell of each
+// point from its x, y and z, as keys_body computes it (the select before the conversion as vminpd, the cell
+// arithmetic in 32-bit lanes): the same keys, operation for operation.
+struct KeyVectors {
+    __m256d lo_x, lo_y, lo_z, inv_x, inv_y, inv_z, below_x, below_y, below_z;
+    __m128i mask, bricks_x, bricks_xy;
+};
+
+__attribute__((target("avx2"), always_inline)) inline KeyVectors key_vectors(const KeyConstants& k) {
+    return {_mm256_set1_pd(k.lo[0]),
+            _mm256_set1_pd(k.lo[1]),
+            _mm256_set1_pd(k.lo[2]),
+            _mm256_set1_pd(k.inv_cell[0]),
+            _mm256_set1_pd(k.inv_cell[1]),
+            _mm256_set1_pd(k.inv_cell[2]),
+            _mm256_set1_pd(static_cast<double>(k.last[0])),
+            _mm256_set1_pd(static_cast<double>(k.last[1])),
+            _mm256_set1_pd(static_cast<double>(k.last[2])),
+            _mm_set1_epi32(SortGrid::brick - 1),
+            _mm_set1_epi32(k.bricks_x),
+            _mm_set1_epi32(k.bricks_xy)};
+}
+
+__attribute__((target("avx2"), always_inline)) inline __m128i keys4(const KeyVectors& v, __m256d x, __m256d y,
+                                                                      __m256d z) {
+    constexpr int bits = SortGrid::brick_bits;
+    const __m256d tx = _mm256_mul_pd(_mm256_sub_pd(x, v.lo_x), v.inv_x);
+    const __m256d ty = _mm256_mul_pd(_mm256_sub_pd(y, v.lo_y), v.inv_y);
+    const __m256d tz = _mm256_mul_pd(_mm256_sub_pd(z, v.lo_z), v.inv_z);
+    const __m128i ix = _mm256_cvttpd_epi32(_mm256_min_pd(tx, v.below_x));
+    const __m128i iy = _mm256_cvttpd_epi32(_mm256_min_pd(ty, v.below_y));
+    const __m128i iz = _mm256_cvttpd_epi32(_mm256_min_pd(tz, v.below_z));
+    const __m128i b = _mm_add_epi32(_mm_add_epi32(_mm_mullo_epi32(_mm_srai_epi32(iz, bits), v.bricks_xy),
+                                                  _mm_mullo_epi32(_mm_srai_epi32(iy, bits), v.bricks_x)),
+                                    _mm_srai_epi32(ix, bits));
+    const __m128i local = _mm_or_si128(_mm_or_si128(_mm_slli_epi32(_mm_and_si128(iz, v.mask), 2 * bits),
+                                                    _mm_slli_epi32(_mm_and_si128(iy, v.mask), bits)),
+                                       _mm_and_si128(ix, v.mask));
+    return _mm_or_si128(_mm_slli_epi32(b, 3 * bits), local);
+}
+
 // keys four points a step on the AVX2 path, as keys_avx512 eight: the coordinates de-interleaved from six 16-byte
 // loads (points 0 and 2, then 1 and 3, side by side in the two halves) and three in-lane shuffles, which GCC's
-// vectorisation of the portable loop's stride-3 loads does with many more; the select as vminpd, the cell
-// arithmetic in 32-bit lanes. The same keys, operation for operation (a test compares them with SortGrid::key).
+// vectorisation of the portable loop's stride-3 loads does with many more.
 __attribute__((target("avx2"))) void keys_avx2(const KeyConstants k, const double* __restrict points, std::size_t n,
                                                std::uint32_t* __restrict key) {
-    constexpr int bits = SortGrid::brick_bits;
-    const __m256d lo_x = _mm256_set1_pd(k.lo[0]), lo_y = _mm256_set1_pd(k.lo[1]), lo_z = _mm256_set1_pd(k.lo[2]);
-    const __m256d inv_x = _mm256_set1_pd(k.inv_cell[0]), inv_y = _mm256_set1_pd(k.inv_cell[1]);
-    const __m256d inv_z = _mm256_set1_pd(k.inv_cell[2]);
-    const __m256d below_x = _mm256_set1_pd(static_cast<double>(k.last[0]));
-    const __m256d below_y = _mm256_set1_pd(static_cast<double>(k.last[1]));
-    const __m256d below_z = _mm256_set1_pd(static_cast<double>(k.last[2]));
-    const __m128i mask = _mm_set1_epi32(SortGrid::brick - 1);
-    const __m128i bricks_x = _mm_set1_epi32(k.bricks_x), bricks_xy = _mm_set1_epi32(k.bricks_xy);
+    const KeyVectors v = key_vectors(k);
     std::size_t i = 0;
     for (; i + 4 <= n; i += 4) {
         const double* p = points + 3 * i;
@@ -135,27 +167,43 @@ __attribute__((target("avx2"))) void keys_avx2(const KeyConstants k, const doubl
         const __m256d x = _mm256_shuffle_pd(r0, r1, 0b1010);
         const __m256d y = _mm256_shuffle_pd(r0, r2, 0b0101);
         const __m256d z = _mm256_shuffle_pd(r1, r2, 0b1010);
-        const __m256d tx = _mm256_mul_pd(_mm256_sub_pd(x, lo_x), inv_x);
-        const __m256d ty = _mm256_mul_pd(_mm256_sub_pd(y, lo_y), inv_y);
-        const __m256d tz = _mm256_mul_pd(_mm256_sub_pd(z, lo_z), inv_z);
-        const __m128i ix = _mm256_cvttpd_epi32(_mm256_min_pd(tx, below_x));
-        const __m128i iy = _mm256_cvttpd_epi32(_mm256_min_pd(ty, below_y));
-        const __m128i iz = _mm256_cvttpd_epi32(_mm256_min_pd(tz, below_z));
-        const __m128i b = _mm_add_epi32(_mm_add_epi32(_mm_mullo_epi32(_mm_srai_epi32(iz, bits), bricks_xy),
-                                                      _mm_mullo_epi32(_mm_srai_epi32(iy, bits), bricks_x)),
-                                        _mm_srai_epi32(ix, bits));
-        const __m128i local = _mm_or_si128(_mm_or_si128(_mm_slli_epi32(_mm_and_si128(iz, mask), 2 * bits),
-                                                        _mm_slli_epi32(_mm_and_si128(iy, mask), bits)),
-                                           _mm_and_si128(ix, mask));
-        _mm_storeu_si128(reinterpret_cast<__m128i*>(key + i), _mm_or_si128(_mm_slli_epi32(b, 3 * bits), local));
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(key + i), keys4(v, x, y, z));
     }
     if (i < n) keys(k, points + 3 * i, n - i, key + i);
+}
+
+// The keys of float32 points whose x, y, z lie side by side, `stride` bytes apart (a PointCloud2's records), four a
+// step: each point's 16 bytes from x in one load (the caller keeps them inside the buffer), the four transposed, x, y
+// and z widened to doubles (exactly: every float is a double), then keys4. The keys of the doubles, bit for bit.
+__attribute__((target("avx2"))) void packed_float_keys_avx2(const KeyConstants k, const unsigned char* x,
+                                                            std::ptrdiff_t stride, std::size_t n,
+                                                            std::uint32_t* __restrict key) {
+    const KeyVectors v = key_vectors(k);
+    std::size_t i = 0;
+    for (; i + 4 <= n; i += 4, x += 4 * stride) {
+        __m128 p0 = _mm_loadu_ps(reinterpret_cast<const float*>(x));
+        __m128 p1 = _mm_loadu_ps(reinterpret_cast<const float*>(x + stride));
+        __m128 p2 = _mm_loadu_ps(reinterpret_cast<const float*>(x + 2 * stride));
+        __m128 p3 = _mm_loadu_ps(reinterpret_cast<const float*>(x + 3 * stride));
+        _MM_TRANSPOSE4_PS(p0, p1, p2, p3);  // p0 = the four x, p1 the y, p2 the z
+        _mm_storeu_si128(reinterpret_cast<__m128i*>(key + i),
+                         keys4(v, _mm256_cvtps_pd(p0), _mm256_cvtps_pd(p1), _mm256_cvtps_pd(p2)));
+    }
+    double rest[12];
+    for (std::size_t j = 0; i + j < n; ++j, x += stride)
+        for (int a = 0; a < 3; ++a) {
+            float value;
+            std::memcpy(&value, x + 4 * a, sizeof value);
+            rest[3 * j + a] = static_cast<double>(value);
+        }
+    if (i < n) keys(k, rest, n - i, key + i);
 }
 #endif
 
 }  // namespace
 
-void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::uint32_t* key) noexcept {
+namespace {
+KeyConstants key_constants(const SortGrid& grid) {
     KeyConstants k{};
     for (int a = 0; a < 3; ++a) {
         k.lo[a] = grid.lo[a];
@@ -163,6 +211,12 @@ void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::u
         k.last[a] = grid.dims[a] - 1;
     }
     k.bricks_x = grid.bricks[0], k.bricks_xy = grid.bricks[0] * grid.bricks[1];
+    return k;
+}
+}  // namespace
+
+void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::uint32_t* key) noexcept {
+    const KeyConstants k = key_constants(grid);
 #if COBOTSAFE_AVX512_INTRINSICS
     if (on_avx512_path()) return keys_avx512(k, points, n, key);
 #endif
@@ -170,6 +224,19 @@ void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::u
     if (loaded_simd_path == SimdPath::avx2) return keys_avx2(k, points, n, key);
 #endif
     keys(k, points, n, key);
+}
+
+bool packed_float_keys(const SortGrid& grid, const unsigned char* x, std::ptrdiff_t stride, std::size_t n,
+                       std::uint32_t* key) noexcept {
+#if COBOTSAFE_SIMD_PATHS
+    // AVX2 instructions: the AVX-512 path's machines run them too
+    if (loaded_simd_path == SimdPath::avx2 || loaded_simd_path == SimdPath::avx512) {
+        packed_float_keys_avx2(key_constants(grid), x, stride, n, key);
+        return true;
+    }
+#endif
+    (void)grid, (void)x, (void)stride, (void)n, (void)key;
+    return false;
 }
 
 #if defined(__GNUC__) && !defined(__clang__)

@@ -48,6 +48,12 @@ struct SortGrid {
 // instruction (to an unsigned 64-bit one, several: this pass took 0.75 ms on 217,088 points).
 void sort_keys(const SortGrid& grid, const double* points, std::size_t n, std::uint32_t* key) noexcept;
 
+// sort_keys on float32 points whose x, y, z lie side by side, `stride` > 0 bytes apart from x (a PointCloud2's
+// records): the keys of their float64 values, bit for bit, on the AVX2 (and AVX-512) path; the 16 bytes from each
+// point's x must lie in the buffer. false (nothing written) on the portable path: the caller converts the points.
+bool packed_float_keys(const SortGrid& grid, const unsigned char* x, std::ptrdiff_t stride, std::size_t n,
+                       std::uint32_t* key) noexcept;
+
 // counts[g] = the number of points whose key is g < total (counts is zeroed first).
 void count_keys(const std::uint32_t* key, std::size_t n, std::size_t total, std::uint32_t* counts) noexcept;
 

@@ -135,6 +135,19 @@ struct Passes {
                      std::uint32_t* key) noexcept {
         double points[3 * chunk + 1];  // + 1: the packed conversion stores a point's 4 lanes (x, y, z, the next's x)
         const LabelledCloudView& v = *s.view;
+        if (packed_float_xyz<Coord>(v)) {
+            // the points but the cloud's last straight from the records (AVX2), the last one field by field
+            const std::size_t packed_end = std::min(end, v.count - 1);
+            if (packed_end > begin &&
+                packed_float_keys(grid, v.xyz + static_cast<std::ptrdiff_t>(begin) * v.xyz_stride, v.xyz_stride,
+                                  packed_end - begin, key)) {
+                if (packed_end < end) {
+                    point(s, packed_end, points);
+                    sort_keys(grid, points, 1, key + (packed_end - begin));
+                }
+                return;
+            }
+        }
         for (std::size_t first = begin; first < end; first += chunk) {
             const std::size_t n = std::min(chunk, end - first);
             const Strided<Coord> xyz = coordinates<Coord>(v, first);

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <random>
 #include <vector>
@@ -67,6 +68,47 @@ TEST(SortKeys, MatchTheGridsKeyOfEveryPoint) {
     }
     EXPECT_GT(compared, 50000u);
     EXPECT_GT(on_faces, 10000u);
+}
+
+// packed_float_keys (a PointCloud2's float32 records, read in place): the keys sort_keys gives the points' float64
+// values, bit for bit, for strides of 12, 16 and 28 bytes and every length mod 4; false, writing nothing, on the
+// portable path.
+TEST(SortKeys, PackedFloatRecordsGiveTheirDoublesKeys) {
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    std::size_t compared = 0;
+    bool ran = false;
+    for (std::size_t n = 0; n < support::case_count(600) / 3 + 1; ++n) {
+        std::mt19937_64 rng(support::case_seed(914, n));
+        double lo[3], hi[3];
+        for (int a = 0; a < 3; ++a) lo[a] = -2.0 + 4.0 * u(rng), hi[a] = lo[a] + 4.0 * u(rng);
+        const SortGrid grid(lo, hi, 0.01 + 0.5 * u(rng), 32);
+        const std::size_t N = static_cast<std::size_t>(u(rng) * 200);
+        const std::size_t stride = std::size_t{12} + 4 * (n % 3) * (n % 3);  // 12, 16, 28
+        std::vector<unsigned char> records(stride * N + 16);   // the 16 bytes from the last x: inside
+        std::vector<double> points(3 * N);
+        for (std::size_t i = 0; i < N; ++i)
+            for (int a = 0; a < 3; ++a) {
+                const double pick = u(rng);
+                const float x = static_cast<float>(pick < 0.1 ? lo[a] : pick < 0.2 ? hi[a] : lo[a] + (hi[a] - lo[a]) * u(rng));
+                std::memcpy(records.data() + stride * i + 4 * a, &x, 4);
+                points[3 * i + a] = x;
+            }
+        std::vector<std::uint32_t> want(N + 1, 0xDEADBEEFu), got(N + 1, 0xDEADBEEFu);
+        cobotsafe::detail::sort_keys(grid, points.data(), N, want.data());
+        ran = cobotsafe::detail::packed_float_keys(grid, records.data(), static_cast<std::ptrdiff_t>(stride), N,
+                                                   got.data());
+        if (!ran) {
+            EXPECT_EQ(got, std::vector<std::uint32_t>(N + 1, 0xDEADBEEFu));
+            continue;
+        }
+        ASSERT_EQ(got, want) << "case " << n << " stride " << stride << " points " << N;
+        compared += N;
+    }
+    if (ran) {
+        EXPECT_GT(compared, 10000u);
+    }
+    std::printf("[          ] %zu packed float keys compared on %s\n", compared,
+                cobotsafe::simd_path_name(cobotsafe::simd_path()));
 }
 
 }  // namespace
