@@ -68,7 +68,7 @@ def test_result_mirrors_the_cpp_struct():
 def test_status_and_cloud_issue_are_the_cpp_enums():
     # every C++ status by its status_name(); the error values are negative as in types.hpp
     names = [s.name for s in cs.Status]
-    assert names[:2] == ["ok", "stopped_time_budget"] and len(names) == len(set(names)) == 23
+    assert names[:2] == ["ok", "stopped_time_budget"] and len(names) == len(set(names)) == 25
     assert all(s.value < 0 for s in cs.Status if s.name.startswith("error_"))
     assert [i.name for i in cs.CloudIssue] == ["none", "non_finite", "label_out_of_range", "label_not_integral"]
     assert cs.CRITERIA == tuple(m.name for m in cs.Criterion) == ("mixed", "ssm", "pfl")
