@@ -2,6 +2,7 @@
 // pruning, the solve, the result) and, for the energy model and its contact reactions, the kernel on the model's
 // blocks and c.
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 
 #include "cobotsafe/cloud.hpp"
@@ -290,11 +291,12 @@ struct KernelAccess {
             return {Status::error_capacity, "regions", -1, value(v.regions), value(max_cloud_regions)};
         if (v.count > 0 && v.xyz == nullptr) return {Status::error_null_pointer, "points", -1, value(v.count), 0.0};
         if (v.count > 0 && v.label == nullptr) return {Status::error_null_pointer, "labels", -1, value(v.count), 0.0};
-        if (record_passes(v.xyz_type, v.label_type) == nullptr)
-            return {Status::error_field_type, record_passes(v.xyz_type, FieldType::uint8) ? "label_type" : "xyz_type",
-                    -1, static_cast<double>(static_cast<int>(
-                            record_passes(v.xyz_type, FieldType::uint8) ? v.label_type : v.xyz_type)),
-                    0.0};
+        if (record_passes(v.xyz_type, v.label_type) == nullptr) {
+            const bool xyz_read = record_passes(v.xyz_type, FieldType::uint8) != nullptr;  // then the label's is not
+            const FieldType bad = xyz_read ? v.label_type : v.xyz_type;
+            return {Status::error_field_type, xyz_read ? "label_type" : "xyz_type", -1,
+                    static_cast<double>(static_cast<int>(bad)), 0.0};
+        }
         if (v.regions > 0 && v.region_c == nullptr)
             return {Status::error_null_pointer, "region_c", -1, value(v.regions), 0.0};
         for (std::size_t r = 0; r < v.regions; ++r) {
