@@ -6,11 +6,14 @@
 
 #include <atomic>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <new>
 #include <random>
 #include <utility>
+#include <vector>
 
+#include "cobotsafe/cloud.hpp"
 #include "cobotsafe/cobotsafe.hpp"
 #include "impact_reference.hpp"
 #include "reference.hpp"
@@ -103,6 +106,17 @@ Counts counted_call(const cobotsafe::SegmentsView& s, const cobotsafe::HumanView
     g_deallocations = 0;
     g_armed = true;
     const Status status = cobotsafe::scale(s, h, p, ws, result);
+    g_armed = false;
+    return {g_allocations.load(), g_deallocations.load(), status};
+}
+
+// The same for a cloud read in place (scale() on a LabelledCloudView).
+Counts counted_call(const cobotsafe::SegmentsView& s, const cobotsafe::LabelledCloudView& cloud, const Parameters& p,
+                    cobotsafe::Workspace& ws, cobotsafe::Result& result) {
+    g_allocations = 0;
+    g_deallocations = 0;
+    g_armed = true;
+    const Status status = cobotsafe::scale(s, cloud, p, ws, result);
     g_armed = false;
     return {g_allocations.load(), g_deallocations.load(), status};
 }
@@ -259,6 +273,80 @@ TEST(Allocation, InvalidInputAllocatesNothing) {
     c = counted_call(sv, base.human_view(), base.parameters(Criterion::mixed), ws, result);
     EXPECT_EQ(c.status, Status::error_null_pointer);
     EXPECT_EQ(c.allocations, 0);
+}
+
+}  // namespace
+
+namespace {
+
+// A cloud read in place (PointCloud2-like float32 records, a uint16 label), every criterion, solver, pruning setting
+// and impact model, 1 and 2 threads, a bad label too: nothing allocates.
+TEST(Allocation, CloudReadInPlaceAllocatesNothing) {
+    constexpr std::size_t max_segments = 14, max_points = 40000;
+    for (std::size_t threads = 1; threads <= 2; ++threads) {
+        cobotsafe::Workspace ws(max_segments, max_points, threads);
+        cobotsafe::Result result;
+        std::mt19937_64 rng(support::case_seed(903, threads));
+        reference::GeneratorOptions opt;
+        opt.max_segments = static_cast<int>(max_segments);
+        Scene sc = reference::random_scene(rng, opt);
+        std::mt19937_64 impact_rng(threads);
+        reference::add_impact_inputs(sc, impact_rng);
+        if (sc.braking_time == 0.0) sc.braking_time = 0.1;
+        const std::size_t N = threads == 1 ? 3000 : 36000;  // 36,000: the cloud's passes split over the threads
+        std::uniform_real_distribution<double> u(-1.0, 1.0);
+        std::vector<unsigned char> records(16 * N);
+        for (std::size_t i = 0; i < N; ++i) {
+            for (int a = 0; a < 3; ++a) {
+                const float x = static_cast<float>(u(rng));
+                std::memcpy(records.data() + 16 * i + 4 * a, &x, 4);
+            }
+            const std::uint16_t code = static_cast<std::uint16_t>(i % 5);
+            std::memcpy(records.data() + 16 * i + 12, &code, 2);
+        }
+        const std::vector<double> table_c{0.3, 0.5, 0.9, 1.1, 0.2}, table_h{0.0, 0.1, 0.05, 0.2, 0.0},
+            table_k{2e4, 5e4, 7e4, 1e5, 3e4};
+        cobotsafe::LabelledCloudView cloud;
+        cloud.count = N;
+        cloud.xyz = records.data();
+        cloud.xyz_stride = 16;
+        cloud.label = records.data() + 12;
+        cloud.label_stride = 16;
+        cloud.regions = 5;
+        cloud.region_c = table_c.data();
+        cloud.region_inv_human_mass = table_h.data();
+        cloud.region_stiffness = table_k.data();
+        sc.kinetic_energy = 1e4;
+        int calls = 0;
+        for (const Criterion criterion : {Criterion::mixed, Criterion::ssm, Criterion::pfl})
+            for (const Solver solver : {Solver::exact, Solver::paper})
+                for (const bool prune : {true, false})
+                    for (const auto model : {cobotsafe::ImpactModel::two_body, cobotsafe::ImpactModel::energy})
+                        for (const auto reaction :
+                             {cobotsafe::ContactReaction::torque_off, cobotsafe::ContactReaction::brake}) {
+                            if (model == cobotsafe::ImpactModel::two_body &&
+                                reaction == cobotsafe::ContactReaction::brake)
+                                continue;
+                            Parameters params = sc.parameters(criterion);
+                            params.solver = solver;
+                            params.prune = prune;
+                            params.impact_model = model;
+                            params.contact_reaction = reaction;
+                            params.contact_reaction_time = 0.01;
+                            const Counts c = counted_call(sc.segments_view(), cloud, params, ws, result);
+                            ++calls;
+                            ASSERT_EQ(c.status, Status::ok);
+                            EXPECT_EQ(c.allocations, 0) << support::name(criterion) << " solver " << int(solver)
+                                                        << " prune " << prune << " model " << int(model);
+                            EXPECT_EQ(c.deallocations, 0);
+                        }
+        EXPECT_EQ(calls, 3 * 2 * 2 * 3);
+        const std::uint16_t bad = 9;
+        std::memcpy(records.data() + 16 * (N - 2) + 12, &bad, 2);
+        const Counts c = counted_call(sc.segments_view(), cloud, sc.parameters(Criterion::mixed), ws, result);
+        EXPECT_EQ(c.status, Status::error_label);
+        EXPECT_EQ(c.allocations, 0);
+    }
 }
 
 }  // namespace
