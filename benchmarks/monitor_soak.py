@@ -50,6 +50,10 @@ def main(argv=None) -> int:
     parser.add_argument("--warmup", type=int, default=300, help="frames before the first memory reading")
     parser.add_argument("--seed", type=int, default=2020)
     parser.add_argument("--cpu", type=int, default=0, help="pin to this CPU (-1: no pinning)")
+    parser.add_argument("--immutable", action="store_true",
+                        help="hand each frame over as a bytes object (a copy made before the timed section), as the "
+                             "Zenoh subscriber does: the monitor then reads the cloud in place (docs/design.md §18); "
+                             "by default the frames are the patched bytearrays, which the monitor converts")
     parser.add_argument("--json", type=Path, default=HERE / "results" / "monitor_soak.json")
     args = parser.parse_args(argv)
     if args.cpu >= 0:
@@ -90,6 +94,8 @@ def main(argv=None) -> int:
         js = store.serialize_cdr(joint_state_msg(store, t_ns - 3_000_000, names, q, dq0), JOINT_STATE)
         buf = clouds[i % len(clouds)]
         struct.pack_into("<iI", buf, 4, t_ns // 1_000_000_000, t_ns % 1_000_000_000)
+        if args.immutable:
+            buf = bytes(buf)    # what zenoh_io.decode_payload's to_bytes() hands over
         t0 = time.perf_counter()
         msg = store.deserialize_cdr(js, JOINT_STATE)
         feeder.handle(inp.joint_state_topic, msg, t)
@@ -114,6 +120,7 @@ def main(argv=None) -> int:
     result = {
         "machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M"), "frames": frames, "points": len(points),
         "variants": args.variants, "segments": len(robot), "cpu": args.cpu, "wall_s": wall,
+        "immutable": args.immutable, "read_in_place": mon._view is not None,
         "cycle_ms": {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)), "worst": float(ms.max()),
                      "mean": float(ms.mean())},
         "rss_kib": {"after_warmup": rss_warm, "end": rss_end, "growth_fraction": growth, "samples": rss},
