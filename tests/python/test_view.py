@@ -8,6 +8,7 @@ The browser test (what the page shows) is tests/python/test_view_browser.py.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -433,7 +434,13 @@ def test_play_skips_late_frames_and_counts_them():
 def test_view_command(capsys):
     assert view_main(["--duration", "0.4", "--fps", "5", "--port", "0", "--meshes", "none", "--quiet"]) == 0
     out = capsys.readouterr().out
-    assert "cobotsafe view: http://127.0.0.1:" in out and "3 frames drawn" in out
+    assert "cobotsafe view: http://127.0.0.1:" in out
+    # 0.4 s at 5 fps: 3 frames due, each drawn or, on a machine too busy to keep the wall-clock pace, skipped as late
+    # (the verdict must not depend on the load: play()'s own test paces an injected clock)
+    found = re.search(r"(\d+) frames drawn over .*?; (\d+) frames skipped \(late\)", out)
+    assert found, out
+    drawn, skipped = int(found.group(1)), int(found.group(2))
+    assert drawn >= 1 and drawn + skipped == 3, out
     assert view_main(["--seed", "-1", "--port", "0"]) == 2
     assert "--seed -1" in capsys.readouterr().err
     with pytest.raises(SystemExit):
