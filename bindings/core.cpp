@@ -166,19 +166,42 @@ cobotsafe::Status run_scale(cobotsafe::Workspace& ws, const SegmentsView& seg, c
 // an unsupported dtype is a TypeError for the caller to fall back on, never a silent copy.
 using Out = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
 using OptOut = std::optional<Out>;
+template <class T, std::size_t Dims>
+using CloudArray = nb::ndarray<const T, nb::ndim<Dims>, nb::device::cpu>;  // xyz: 2, labels: 1
+
+// A message's xyz (N, 3) and labels (N,) views, any strides, checked for shape, as the loader's strided records.
+template <class Coord, class Label>
+struct StridedCloud {
+    std::size_t count;
+    cobotsafe::Strided<Coord> xyz;
+    cobotsafe::Strided<Label> label;
+};
+
+template <class Coord, class Label>
+StridedCloud<Coord, Label> strided_cloud(const char* function, const CloudArray<Coord, 2>& xyz,
+                                         const CloudArray<Label, 1>& labels) {
+    if (xyz.shape(1) != 3)
+        throw std::invalid_argument(std::string(function) + ": xyz has shape " + shape_text(xyz) +
+                                    ": expected (N, 3)");
+    const std::size_t n = xyz.shape(0);
+    check_rows(function, "labels", labels, n, "one per point, as xyz");
+    return {n,
+            {reinterpret_cast<const unsigned char*>(xyz.data()),
+             static_cast<std::ptrdiff_t>(xyz.stride(0) * sizeof(Coord)),
+             static_cast<std::ptrdiff_t>(xyz.stride(1) * sizeof(Coord))},
+            {reinterpret_cast<const unsigned char*>(labels.data()),
+             static_cast<std::ptrdiff_t>(labels.stride(0) * sizeof(Label)), 0}};
+}
 
 template <class Coord, class Label>
 void def_load_cloud(nb::module_& m) {
     m.def(
         "load_cloud",
-        [](nb::ndarray<const Coord, nb::ndim<2>, nb::device::cpu> xyz,
-           nb::ndarray<const Label, nb::ndim<1>, nb::device::cpu> labels, const Vector& table_c,
+        [](const CloudArray<Coord, 2>& xyz, const CloudArray<Label, 1>& labels, const Vector& table_c,
            const OptVector& table_inv_mass, Out points_out, Out c_out, const OptOut& inv_mass_out,
            nb::ndarray<std::int32_t, nb::c_contig, nb::device::cpu> codes_out, cobotsafe::Workspace* workspace) {
-            const std::size_t n = xyz.shape(0);
-            if (xyz.shape(1) != 3)
-                throw std::invalid_argument("load_cloud: xyz has shape " + shape_text(xyz) + ": expected (N, 3)");
-            check_rows("load_cloud", "labels", labels, n, "one per point, as xyz");
+            const StridedCloud<Coord, Label> cloud = strided_cloud("load_cloud", xyz, labels);
+            const std::size_t n = cloud.count;
             if (table_inv_mass)
                 check_rows("load_cloud", "table_inv_mass", *table_inv_mass, table_c.shape(0),
                            "one per region code, as table_c");
@@ -188,11 +211,8 @@ void def_load_cloud(nb::module_& m) {
             check_buffer("c_out", c_out, n, 0);
             if (inv_mass_out) check_buffer("inv_mass_out", *inv_mass_out, n, 0);
             check_buffer("codes_out", codes_out, n, 0);
-            cobotsafe::Strided<Coord> coords{reinterpret_cast<const unsigned char*>(xyz.data()),
-                                             static_cast<std::ptrdiff_t>(xyz.stride(0) * sizeof(Coord)),
-                                             static_cast<std::ptrdiff_t>(xyz.stride(1) * sizeof(Coord))};
-            cobotsafe::Strided<Label> codes{reinterpret_cast<const unsigned char*>(labels.data()),
-                                            static_cast<std::ptrdiff_t>(labels.stride(0) * sizeof(Label)), 0};
+            const auto& coords = cloud.xyz;
+            const auto& codes = cloud.label;
             cobotsafe::CloudCheck check;
             {
                 nb::gil_scoped_release unlocked;
@@ -235,26 +255,21 @@ template <class Coord, class Label>
 void def_scale_cloud(nb::module_& m) {
     m.def(
         "scale_cloud",
-        [](cobotsafe::Workspace& ws, const SegmentArrays& segments,
-           nb::ndarray<const Coord, nb::ndim<2>, nb::device::cpu> xyz,
-           nb::ndarray<const Label, nb::ndim<1>, nb::device::cpu> labels, const Vector& table_c,
-           const OptVector& table_inv_mass, const OptVector& table_stiffness, const Parameters& params,
-           PyResult& result) {
-            const std::size_t n = xyz.shape(0);
-            if (xyz.shape(1) != 3)
-                throw std::invalid_argument("scale_cloud: xyz has shape " + shape_text(xyz) + ": expected (N, 3)");
-            check_rows("scale_cloud", "labels", labels, n, "one per point, as xyz");
+        [](cobotsafe::Workspace& ws, const SegmentArrays& segments, const CloudArray<Coord, 2>& xyz,
+           const CloudArray<Label, 1>& labels, const Vector& table_c, const OptVector& table_inv_mass,
+           const OptVector& table_stiffness, const Parameters& params, PyResult& result) {
+            const StridedCloud<Coord, Label> cloud = strided_cloud("scale_cloud", xyz, labels);
             const char* per_region = "one per region code, as table_c";
             if (table_inv_mass) check_rows("scale_cloud", "table_inv_mass", *table_inv_mass, table_c.shape(0), per_region);
             if (table_stiffness) check_rows("scale_cloud", "table_stiffness", *table_stiffness, table_c.shape(0), per_region);
             cobotsafe::LabelledCloudView view;
-            view.count = n;
-            view.xyz = reinterpret_cast<const unsigned char*>(xyz.data());
-            view.xyz_stride = static_cast<std::ptrdiff_t>(xyz.stride(0) * sizeof(Coord));
-            view.xyz_component = static_cast<std::ptrdiff_t>(xyz.stride(1) * sizeof(Coord));
+            view.count = cloud.count;
+            view.xyz = cloud.xyz.data;
+            view.xyz_stride = cloud.xyz.stride;
+            view.xyz_component = cloud.xyz.component;
             view.xyz_type = field_type<Coord>();
-            view.label = reinterpret_cast<const unsigned char*>(labels.data());
-            view.label_stride = static_cast<std::ptrdiff_t>(labels.stride(0) * sizeof(Label));
+            view.label = cloud.label.data;
+            view.label_stride = cloud.label.stride;
             view.label_type = field_type<Label>();
             view.regions = table_c.shape(0);
             view.region_c = table_c.data();
@@ -272,22 +287,13 @@ template <class Coord, class Label>
 void def_check_cloud(nb::module_& m) {
     m.def(
         "check_cloud",
-        [](nb::ndarray<const Coord, nb::ndim<2>, nb::device::cpu> xyz,
-           nb::ndarray<const Label, nb::ndim<1>, nb::device::cpu> labels, std::size_t regions,
+        [](const CloudArray<Coord, 2>& xyz, const CloudArray<Label, 1>& labels, std::size_t regions,
            cobotsafe::Workspace& workspace) {
-            const std::size_t n = xyz.shape(0);
-            if (xyz.shape(1) != 3)
-                throw std::invalid_argument("check_cloud: xyz has shape " + shape_text(xyz) + ": expected (N, 3)");
-            check_rows("check_cloud", "labels", labels, n, "one per point, as xyz");
-            cobotsafe::Strided<Coord> coords{reinterpret_cast<const unsigned char*>(xyz.data()),
-                                             static_cast<std::ptrdiff_t>(xyz.stride(0) * sizeof(Coord)),
-                                             static_cast<std::ptrdiff_t>(xyz.stride(1) * sizeof(Coord))};
-            cobotsafe::Strided<Label> codes{reinterpret_cast<const unsigned char*>(labels.data()),
-                                            static_cast<std::ptrdiff_t>(labels.stride(0) * sizeof(Label)), 0};
+            const StridedCloud<Coord, Label> cloud = strided_cloud("check_cloud", xyz, labels);
             cobotsafe::CloudCheck check;
             {
                 nb::gil_scoped_release unlocked;
-                check = cobotsafe::check_labelled_cloud(workspace, n, coords, codes, regions);
+                check = cobotsafe::check_labelled_cloud(workspace, cloud.count, cloud.xyz, cloud.label, regions);
             }
             return nb::make_tuple(check.issue, check.index);
         },
@@ -295,32 +301,23 @@ void def_check_cloud(nb::module_& m) {
 }
 
 // load_cloud, check_cloud and scale_cloud for every label type with coordinates of type Coord.
+template <class Coord, class Label>
+void def_cloud_functions(nb::module_& m) {
+    def_load_cloud<Coord, Label>(m);
+    def_check_cloud<Coord, Label>(m);
+    def_scale_cloud<Coord, Label>(m);
+}
+
 template <class Coord>
 void def_load_cloud_labels(nb::module_& m) {
-    def_load_cloud<Coord, std::uint8_t>(m);
-    def_load_cloud<Coord, std::uint16_t>(m);
-    def_load_cloud<Coord, std::uint32_t>(m);
-    def_load_cloud<Coord, std::int8_t>(m);
-    def_load_cloud<Coord, std::int16_t>(m);
-    def_load_cloud<Coord, std::int32_t>(m);
-    def_load_cloud<Coord, float>(m);
-    def_load_cloud<Coord, double>(m);
-    def_scale_cloud<Coord, std::uint8_t>(m);
-    def_check_cloud<Coord, std::uint8_t>(m);
-    def_scale_cloud<Coord, std::uint16_t>(m);
-    def_check_cloud<Coord, std::uint16_t>(m);
-    def_scale_cloud<Coord, std::uint32_t>(m);
-    def_check_cloud<Coord, std::uint32_t>(m);
-    def_scale_cloud<Coord, std::int8_t>(m);
-    def_check_cloud<Coord, std::int8_t>(m);
-    def_scale_cloud<Coord, std::int16_t>(m);
-    def_check_cloud<Coord, std::int16_t>(m);
-    def_scale_cloud<Coord, std::int32_t>(m);
-    def_check_cloud<Coord, std::int32_t>(m);
-    def_scale_cloud<Coord, float>(m);
-    def_check_cloud<Coord, float>(m);
-    def_scale_cloud<Coord, double>(m);
-    def_check_cloud<Coord, double>(m);
+    def_cloud_functions<Coord, std::uint8_t>(m);
+    def_cloud_functions<Coord, std::uint16_t>(m);
+    def_cloud_functions<Coord, std::uint32_t>(m);
+    def_cloud_functions<Coord, std::int8_t>(m);
+    def_cloud_functions<Coord, std::int16_t>(m);
+    def_cloud_functions<Coord, std::int32_t>(m);
+    def_cloud_functions<Coord, float>(m);
+    def_cloud_functions<Coord, double>(m);
 }
 
 // An enum field's value from its member or its name ("ssm" for Criterion.ssm).

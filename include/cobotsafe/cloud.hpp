@@ -116,22 +116,21 @@ CloudCheck load_labelled_cloud(std::size_t count, Strided<Coord> xyz, Strided<La
 // part stops at its own first; the earliest part with one holds the cloud's first).
 constexpr std::size_t split_cloud_points = 16384;
 
-template <class Coord, class Label>
-CloudCheck load_labelled_cloud(Workspace& workspace, std::size_t count, Strided<Coord> xyz, Strided<Label> label,
-                               const double* table_c, const double* table_inv_mass, std::size_t regions,
-                               double* points, double* c, double* inv_mass, std::int32_t* codes = nullptr) noexcept {
+namespace detail {
+// part(n, xyz, label, begin) -> the CloudCheck of points [begin, begin + n) (xyz and label start at point begin), run
+// on the workspace's threads in contiguous parts of at least split_cloud_points points (one part below that); the
+// earliest part with an issue holds the cloud's first, with its index in the cloud.
+template <class Coord, class Label, class Part>
+CloudCheck run_in_parts(Workspace& workspace, std::size_t count, Strided<Coord> xyz, Strided<Label> label,
+                        const Part& part) noexcept {
     std::size_t parts = count / split_cloud_points;
     parts = parts < 1 ? 1 : (parts > workspace.threads() ? workspace.threads() : parts);
-    if (parts <= 1)
-        return load_labelled_cloud(count, xyz, label, table_c, table_inv_mass, regions, points, c, inv_mass, codes);
+    if (parts <= 1) return part(count, xyz, label, std::size_t{0});
     struct Job {
         std::size_t count, parts;
         Strided<Coord> xyz;
         Strided<Label> label;
-        const double *table_c, *table_inv_mass;
-        std::size_t regions;
-        double *points, *c, *inv_mass;
-        std::int32_t* codes;
+        const Part& part;
         CloudCheck checks[Workspace::max_threads];
 
         static void run(void* context, std::size_t t) noexcept {
@@ -141,17 +140,27 @@ CloudCheck load_labelled_cloud(Workspace& workspace, std::size_t count, Strided<
             Strided<Label> label = j.label;
             xyz.data += static_cast<std::ptrdiff_t>(begin) * xyz.stride;
             label.data += static_cast<std::ptrdiff_t>(begin) * label.stride;
-            CloudCheck check = load_labelled_cloud(
-                end - begin, xyz, label, j.table_c, j.table_inv_mass, j.regions, j.points + 3 * begin, j.c + begin,
-                j.inv_mass ? j.inv_mass + begin : nullptr, j.codes ? j.codes + begin : nullptr);
+            CloudCheck check = j.part(end - begin, xyz, label, begin);
             check.index += begin;
             j.checks[t] = check;
         }
-    } job{count, parts, xyz, label, table_c, table_inv_mass, regions, points, c, inv_mass, codes, {}};
+    } job{count, parts, xyz, label, part, {}};
     workspace.run_parts(parts, &Job::run, &job);
     for (std::size_t t = 0; t < parts; ++t)
         if (job.checks[t].issue != CloudIssue::none) return job.checks[t];
     return {};
+}
+}  // namespace detail
+
+template <class Coord, class Label>
+CloudCheck load_labelled_cloud(Workspace& workspace, std::size_t count, Strided<Coord> xyz, Strided<Label> label,
+                               const double* table_c, const double* table_inv_mass, std::size_t regions,
+                               double* points, double* c, double* inv_mass, std::int32_t* codes = nullptr) noexcept {
+    const auto part = [&](std::size_t n, Strided<Coord> part_xyz, Strided<Label> part_label, std::size_t begin) {
+        return load_labelled_cloud(n, part_xyz, part_label, table_c, table_inv_mass, regions, points + 3 * begin,
+                                   c + begin, inv_mass ? inv_mass + begin : nullptr, codes ? codes + begin : nullptr);
+    };
+    return detail::run_in_parts(workspace, count, xyz, label, part);
 }
 
 // load_labelled_cloud's checks alone, writing nothing: the same first offending point. For a cloud the kernel reads in
@@ -239,32 +248,10 @@ CloudCheck check_labelled_cloud(std::size_t count, Strided<Coord> xyz, Strided<L
 template <class Coord, class Label>
 CloudCheck check_labelled_cloud(Workspace& workspace, std::size_t count, Strided<Coord> xyz, Strided<Label> label,
                                 std::size_t regions) noexcept {
-    std::size_t parts = count / split_cloud_points;
-    parts = parts < 1 ? 1 : (parts > workspace.threads() ? workspace.threads() : parts);
-    if (parts <= 1) return check_labelled_cloud(count, xyz, label, regions);
-    struct Job {
-        std::size_t count, parts;
-        Strided<Coord> xyz;
-        Strided<Label> label;
-        std::size_t regions;
-        CloudCheck checks[Workspace::max_threads];
-
-        static void run(void* context, std::size_t t) noexcept {
-            Job& j = *static_cast<Job*>(context);
-            const std::size_t begin = j.count * t / j.parts, end = j.count * (t + 1) / j.parts;
-            Strided<Coord> xyz = j.xyz;
-            Strided<Label> label = j.label;
-            xyz.data += static_cast<std::ptrdiff_t>(begin) * xyz.stride;
-            label.data += static_cast<std::ptrdiff_t>(begin) * label.stride;
-            CloudCheck check = check_labelled_cloud(end - begin, xyz, label, j.regions);
-            check.index += begin;
-            j.checks[t] = check;
-        }
-    } job{count, parts, xyz, label, regions, {}};
-    workspace.run_parts(parts, &Job::run, &job);
-    for (std::size_t t = 0; t < parts; ++t)
-        if (job.checks[t].issue != CloudIssue::none) return job.checks[t];
-    return {};
+    const auto part = [regions](std::size_t n, Strided<Coord> part_xyz, Strided<Label> part_label, std::size_t) {
+        return check_labelled_cloud(n, part_xyz, part_label, regions);
+    };
+    return detail::run_in_parts(workspace, count, xyz, label, part);
 }
 
 // -- The cloud read in place by the kernel ---------------------------------------------------------------------------

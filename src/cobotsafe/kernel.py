@@ -268,6 +268,22 @@ def _size(name: str, value) -> int:
     return n
 
 
+_NO_HUMAN = object()   # scale_cloud takes arrays, not a Human
+
+
+def _check_call_types(segments, params, result, human=_NO_HUMAN) -> None:
+    """The types of a Workspace call's segments, human (scale), parameters and result, in that order (ValueError
+    naming the first that is wrong)."""
+    if not isinstance(segments, Segments):
+        raise ValueError(f"segments is a {type(segments).__name__}: expected cobotsafe.Segments")
+    if human is not _NO_HUMAN and not isinstance(human, Human):
+        raise ValueError(f"human is a {type(human).__name__}: expected cobotsafe.Human")
+    if not isinstance(params, Parameters):
+        raise ValueError(f"params is a {type(params).__name__}: expected cobotsafe.Parameters")
+    if not isinstance(result, Result):
+        raise ValueError(f"result is a {type(result).__name__}: expected cobotsafe.Result")
+
+
 class Workspace:
     """The kernel's memory (cobotsafe::Workspace) for up to max_segments segments and max_points points,
     allocated once here: the caller's, for the hot loop (one caller at a time; a monitor owns one).
@@ -305,14 +321,7 @@ class Workspace:
         """cobotsafe::scale: fills `result` (a :class:`Result`, reused from call to call) and returns its status,
         ``Status.ok`` or ``Status.stopped_time_budget`` (delta = 0). Invalid values, and more segments or points
         than the workspace holds, raise ValueError naming the quantity, index and value."""
-        if not isinstance(segments, Segments):
-            raise ValueError(f"segments is a {type(segments).__name__}: expected cobotsafe.Segments")
-        if not isinstance(human, Human):
-            raise ValueError(f"human is a {type(human).__name__}: expected cobotsafe.Human")
-        if not isinstance(params, Parameters):
-            raise ValueError(f"params is a {type(params).__name__}: expected cobotsafe.Parameters")
-        if not isinstance(result, Result):
-            raise ValueError(f"result is a {type(result).__name__}: expected cobotsafe.Result")
+        _check_call_types(segments, params, result, human)
         return self._workspace.scale(segments._arrays(), human.points, human.c, human.inv_human_mass,
                                      human.stiffness, params, result)
 
@@ -324,12 +333,7 @@ class Workspace:
         region's entry of the tables (float64, one per code). The same result, bit for bit, as scale() on the Human
         that load_cloud makes of it, without the conversion's copy (docs/design.md §18); a bad point or table entry
         raises ValueError naming it. A dtype or byte order it does not read is a TypeError (the caller converts)."""
-        if not isinstance(segments, Segments):
-            raise ValueError(f"segments is a {type(segments).__name__}: expected cobotsafe.Segments")
-        if not isinstance(params, Parameters):
-            raise ValueError(f"params is a {type(params).__name__}: expected cobotsafe.Parameters")
-        if not isinstance(result, Result):
-            raise ValueError(f"result is a {type(result).__name__}: expected cobotsafe.Result")
+        _check_call_types(segments, params, result)
         return _core.scale_cloud(self._workspace, segments._arrays(), xyz, labels, table_c, table_inv_mass,
                                  table_stiffness, params, result)
 

@@ -99,24 +99,15 @@ struct Counts {
     Status status;
 };
 
-// One scale() call with the counters armed around it and nothing else (no gtest macro inside).
-Counts counted_call(const cobotsafe::SegmentsView& s, const cobotsafe::HumanView& h, const Parameters& p,
-                    cobotsafe::Workspace& ws, cobotsafe::Result& result) {
+// One scale() call with the counters armed around it and nothing else (no gtest macro inside). Human: a HumanView,
+// or a LabelledCloudView (the cloud read in place).
+template <class Human>
+Counts counted_call(const cobotsafe::SegmentsView& s, const Human& h, const Parameters& p, cobotsafe::Workspace& ws,
+                    cobotsafe::Result& result) {
     g_allocations = 0;
     g_deallocations = 0;
     g_armed = true;
     const Status status = cobotsafe::scale(s, h, p, ws, result);
-    g_armed = false;
-    return {g_allocations.load(), g_deallocations.load(), status};
-}
-
-// The same for a cloud read in place (scale() on a LabelledCloudView).
-Counts counted_call(const cobotsafe::SegmentsView& s, const cobotsafe::LabelledCloudView& cloud, const Parameters& p,
-                    cobotsafe::Workspace& ws, cobotsafe::Result& result) {
-    g_allocations = 0;
-    g_deallocations = 0;
-    g_armed = true;
-    const Status status = cobotsafe::scale(s, cloud, p, ws, result);
     g_armed = false;
     return {g_allocations.load(), g_deallocations.load(), status};
 }
